@@ -1,0 +1,111 @@
+"""Planar poses of the COM and the feet: metres and radians, angles wrapped to (-pi, pi]."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+TAU = 2.0 * math.pi
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle in (-pi, pi]; every angle difference in the navigator goes through it."""
+    wrapped = math.remainder(angle, TAU)
+    return math.pi if wrapped <= -math.pi else wrapped
+
+
+class Pose2(NamedTuple):
+    """A pose on the ground: position (m) and yaw about z (rad) in the world frame."""
+
+    x: float
+    y: float
+    theta: float
+
+    def wrapped(self) -> Pose2:
+        return Pose2(self.x, self.y, wrap_angle(self.theta))
+
+
+class Stance(NamedTuple):
+    """Both feet on the ground, world frame."""
+
+    left: Pose2
+    right: Pose2
+
+    def foot(self, side: str) -> Pose2:
+        return self.left if side == "left" else self.right
+
+    def with_foot(self, side: str, pose: Pose2) -> Stance:
+        return Stance(pose, self.right) if side == "left" else Stance(self.left, pose)
+
+
+SIDES = ("left", "right")
+
+
+def other_side(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+def side_sign(side: str) -> float:
+    """+1 for the left foot, -1 for the right: the sign of p_FC in eq. (9)-(10)."""
+    return 1.0 if side == "left" else -1.0
+
+
+def rotate(theta: float, x: float, y: float) -> tuple[float, float]:
+    """R(theta) [x y]^T, eq. (11)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return c * x - s * y, s * x + c * y
+
+
+def midpoint(a: Pose2, b: Pose2) -> Pose2:
+    """Midpoint of two poses; the yaw is the circular mean, half way along the short arc."""
+    return Pose2(
+        0.5 * (a.x + b.x), 0.5 * (a.y + b.y), wrap_angle(b.theta + 0.5 * wrap_angle(a.theta - b.theta))
+    )
+
+
+def relative_pose(pose: Pose2, frame: Pose2) -> Pose2:
+    """`pose` expressed in the frame of `frame` (yaw wrapped)."""
+    x, y = rotate(-frame.theta, pose.x - frame.x, pose.y - frame.y)
+    return Pose2(x, y, wrap_angle(pose.theta - frame.theta))
+
+
+def compose(frame: Pose2, local: Pose2) -> Pose2:
+    """A pose given in `frame`, expressed in the world (inverse of `relative_pose`)."""
+    x, y = rotate(frame.theta, local.x, local.y)
+    return Pose2(frame.x + x, frame.y + y, wrap_angle(frame.theta + local.theta))
+
+
+def canonical_foot(com: Pose2, side: str, p_fc: tuple[float, float], theta_fb: float) -> Pose2:
+    """Foot of the canonical stance of a COM configuration, eq. (9)-(10) (NOTES.md signs)."""
+    sign = side_sign(side)
+    dx, dy = rotate(com.theta, p_fc[0], p_fc[1])
+    return Pose2(com.x + sign * dx, com.y + sign * dy, wrap_angle(com.theta + sign * theta_fb))
+
+
+def canonical_stance(com: Pose2, p_fc: tuple[float, float], theta_fb: float) -> Stance:
+    return Stance(
+        canonical_foot(com, "left", p_fc, theta_fb), canonical_foot(com, "right", p_fc, theta_fb)
+    )
+
+
+def canonical_com_of_pivot(
+    pivot: Pose2, side: str, p_fc: tuple[float, float], theta_fb: float
+) -> Pose2:
+    """COM configuration whose canonical stance holds the pivot foot, eq. (25)-(26)."""
+    sign = side_sign(side)
+    theta_b = wrap_angle(pivot.theta - sign * theta_fb)  # (26)
+    dx, dy = rotate(theta_b, p_fc[0], p_fc[1])
+    return Pose2(pivot.x - sign * dx, pivot.y - sign * dy, theta_b)  # (25)
+
+
+def pose_distance(a: Pose2, b: Pose2, yaw_radius: float) -> float:
+    """One measure for position and yaw: a yaw change counts as the arc it sweeps at
+    `yaw_radius` metres (the foot-to-COM lever |p_FC|)."""
+    dtheta = wrap_angle(a.theta - b.theta)
+    return math.sqrt((a.x - b.x) ** 2 + (a.y - b.y) ** 2 + (yaw_radius * dtheta) ** 2)
+
+
+def poses_close(a: Pose2, b: Pose2, tol: float) -> bool:
+    return (
+        abs(a.x - b.x) <= tol and abs(a.y - b.y) <= tol and abs(wrap_angle(a.theta - b.theta)) <= tol
+    )

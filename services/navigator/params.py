@@ -1,0 +1,92 @@
+"""Navigator parameters: the canonical offsets and the feasible landing area."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from services.navigator.errors import ConfigError
+from services.navigator.geometry import Pose2
+
+
+def _check_range(name: str, bounds: tuple[float, float]) -> None:
+    lo, hi = bounds
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ConfigError(f"{name}: bounds must be finite, got {bounds}")
+    if not lo < hi:
+        raise ConfigError(f"{name}: empty range, lower {lo} is not below upper {hi}")
+
+
+@dataclass(frozen=True)
+class LandingArea:
+    """Box of feasible LEFT-foot poses in the RIGHT foot's frame (m, m, rad).
+
+    The right foot's area in the left foot's frame is its mirror: (x, -y, -theta).
+    """
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    theta: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "theta"):
+            _check_range(f"landing_area.{name}", getattr(self, name))
+        if self.theta[0] < -math.pi or self.theta[1] > math.pi:
+            raise ConfigError(f"landing_area.theta: must lie within [-pi, pi], got {self.theta}")
+
+    def contains(self, left_in_right: Pose2, tol: float = 1e-9) -> bool:
+        x, y, theta = left_in_right
+        return (
+            self.x[0] - tol <= x <= self.x[1] + tol
+            and self.y[0] - tol <= y <= self.y[1] + tol
+            and self.theta[0] - tol <= theta <= self.theta[1] + tol
+        )
+
+    def margin(self, left_in_right: Pose2) -> float:
+        """Smallest distance to a face of the box (negative outside); m and rad mixed."""
+        x, y, theta = left_in_right
+        return min(
+            x - self.x[0], self.x[1] - x, y - self.y[0], self.y[1] - y,
+            theta - self.theta[0], self.theta[1] - theta,
+        )
+
+
+@dataclass(frozen=True)
+class FootShape:
+    """Sole rectangle centred on the foot frame, length along the foot's x (m)."""
+
+    length: float
+    width: float
+
+    def __post_init__(self) -> None:
+        for name in ("length", "width"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"foot.{name}: must be a positive length in m, got {value}")
+
+
+@dataclass(frozen=True)
+class NavigatorParams:
+    """Eq. (9)-(10) offsets and the feasible landing area.
+
+    p_fc: offset from the COM to the LEFT foot in the body frame (m); theta_fb: body-to-left-foot
+    yaw offset (rad). landing_area None is the unbounded area of the basic scheme (Sec. II.B);
+    foot None disables the overlap test.
+    """
+
+    p_fc: tuple[float, float]
+    theta_fb: float = 0.0
+    landing_area: LandingArea | None = None
+    foot: FootShape | None = None
+
+    def __post_init__(self) -> None:
+        values = (*self.p_fc, self.theta_fb)
+        if len(self.p_fc) != 2 or not all(math.isfinite(v) for v in values):
+            raise ConfigError(f"p_fc/theta_fb: must be finite, got {self.p_fc}, {self.theta_fb}")
+        if math.hypot(*self.p_fc) == 0.0:
+            raise ConfigError("p_fc: must not be zero, the feet would coincide")
+
+    @property
+    def yaw_radius(self) -> float:
+        """Lever (m) that turns a yaw change into a displacement when comparing steps."""
+        return math.hypot(*self.p_fc)

@@ -1,0 +1,83 @@
+"""The navigator as the service and the CLI use it: streaming decisions and whole plans."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Literal
+
+from services.navigator.baselines import neo_step, nishiwaki_step
+from services.navigator.geometry import Pose2, Stance
+from services.navigator.milestone import Milestone
+from services.navigator.overlap import FootOverlap
+from services.navigator.params import NavigatorParams
+from services.navigator.self_consistent import self_consistent_step
+from services.navigator.stance_check import check_finite_stance, check_initial_stance
+
+Method = Literal["self-consistent", "neo", "nishiwaki"]
+METHODS: tuple[Method, ...] = ("self-consistent", "neo", "nishiwaki")
+
+
+class Navigator:
+    """Streaming navigator: the latest target may change at any time; each call to
+    `next_milestone` decides one step from the feet it is given (measured or planned)."""
+
+    def __init__(self, params: NavigatorParams, method: Method = "self-consistent") -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}")
+        self.params = params
+        self.method = method
+        self._overlap = FootOverlap(params.foot) if params.foot is not None else None
+        self._target: Pose2 | None = None
+        self._last_swing: str | None = None
+
+    @property
+    def target(self) -> Pose2 | None:
+        return self._target
+
+    def set_target(self, target: Pose2) -> None:
+        self._target = Pose2(*map(float, target)).wrapped()
+
+    def next_milestone(self, stance: Stance) -> Milestone:
+        """The next step from `stance`; stands still when no target was ever set."""
+        check_finite_stance(stance)
+        if self._target is None:
+            raise ValueError("no target set: call set_target first")
+        if self.method == "self-consistent":
+            milestone = self_consistent_step(self.params, stance, self._target, self._overlap)
+        else:
+            step = neo_step if self.method == "neo" else nishiwaki_step
+            milestone = step(self.params, stance, self._target, self._baseline_swing(stance),
+                             self._overlap)
+        if milestone.swing is not None:
+            self._last_swing = milestone.swing
+        return milestone
+
+    def _baseline_swing(self, stance: Stance) -> str:
+        """Feet alternate, the first one chosen as the self-consistent method would."""
+        if self._last_swing is not None:
+            return "right" if self._last_swing == "left" else "left"
+        first = self_consistent_step(self.params, stance, self._target, self._overlap)
+        return first.swing or "left"
+
+
+def plan(
+    params: NavigatorParams, initial: Stance, targets: Sequence[Pose2], steps: int,
+    method: Method = "self-consistent",
+) -> list[tuple[int, Milestone]]:
+    """Steps i = 1..steps; targets[k] is the target at step k+1, the last one then held."""
+    if not targets:
+        raise ValueError("targets: at least one target is needed")
+    navigator = Navigator(params, method)
+    check_initial_stance(params, initial, navigator._overlap)
+    stance, result = initial, []
+    for i in range(1, steps + 1):
+        navigator.set_target(targets[min(i, len(targets)) - 1])
+        milestone = navigator.next_milestone(stance)
+        result.append((i, milestone))
+        stance = milestone.stance
+    return result
+
+
+def milestone_with_target(milestone: Milestone, target: Pose2) -> Milestone:
+    return replace(milestone, target=target)

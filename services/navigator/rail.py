@@ -1,0 +1,34 @@
+"""The virtual rail: the canonical stance along a nominal COM path, eq. (14)-(19), (23)-(24)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from services.navigator.geometry import Pose2, canonical_foot, wrap_angle
+
+
+@dataclass(frozen=True)
+class VirtualRail:
+    """Straight nominal COM path from `start` to `goal`, parametrised by s in [0, 1].
+
+    `start` is the desired COM of the previous step (14)-(15), or the canonical COM of a pivot
+    foot after a deadlock (23)-(24); the COM does not have to follow the path, the feet do.
+    """
+
+    start: Pose2
+    goal: Pose2
+
+    @property
+    def turn(self) -> float:
+        """Yaw swept from start to goal, the short way (rad)."""
+        return wrap_angle(self.goal.theta - self.start.theta)
+
+    def com(self, s: float) -> Pose2:
+        x = self.start.x + s * (self.goal.x - self.start.x)  # (14) / (23)
+        y = self.start.y + s * (self.goal.y - self.start.y)
+        # (15) / (24) with the offset NOTES.md restores; the ratio of norms there equals s.
+        return Pose2(x, y, wrap_angle(self.start.theta + s * self.turn))
+
+    def foot(self, side: str, s: float, p_fc: tuple[float, float], theta_fb: float) -> Pose2:
+        """Rail foot: the canonical foot of the rail COM, (16)-(19) with the signs of (9)-(10)."""
+        return canonical_foot(self.com(s), side, p_fc, theta_fb)
