@@ -1,0 +1,98 @@
+"""Every key expression of railstep, and helpers to build and parse them.
+
+All keys live under the root ``railstep``. A ``prefix`` puts the whole tree under another
+root, e.g. ``prefix="replay"`` gives ``replay/railstep/target``, so a replay never mixes with
+live traffic.
+"""
+
+import re
+
+from schemas.errors import KeyExprError
+
+ROOT = "railstep"
+
+TARGET_KEY = "railstep/target"
+HEARTBEAT_KEY = "railstep/operator/heartbeat"
+STOP_KEY = "railstep/stop"
+MILESTONE_KEY = "railstep/milestone"
+ROBOT_STATE_KEY = "railstep/robot/state"
+JOINT_COMMAND_KEY = "railstep/joint/command"
+JOINT_STATE_KEY = "railstep/joint/state"
+
+# Per-service keys: railstep/log/<service>, railstep/alive/<service>.
+LOG_KEY_ROOT = "railstep/log"
+ALIVE_KEY_ROOT = "railstep/alive"
+LOG_KEY_EXPR = "railstep/log/*"
+ALIVE_KEY_EXPR = "railstep/alive/*"
+ALL_KEY_EXPR = "railstep/**"
+
+# A service name is one key chunk: no '/', no wildcard or selector characters.
+_SERVICE_NAME = re.compile(r"[A-Za-z0-9_\-]+")
+_PREFIX = re.compile(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*")
+
+
+def check_service_name(service: str) -> str:
+    """Return ``service`` if it is a valid single-chunk service name, else raise KeyExprError."""
+    if not isinstance(service, str) or not _SERVICE_NAME.fullmatch(service):
+        raise KeyExprError(f"invalid service name {service!r}: use letters, digits, '_' or '-'")
+    return service
+
+
+def check_prefix(prefix: str) -> str:
+    """Return ``prefix`` ('' or chunks like 'replay' / 'replay/run1'), else raise KeyExprError."""
+    if prefix and not _PREFIX.fullmatch(prefix):
+        raise KeyExprError(f"invalid key prefix {prefix!r}: chunks of letters, digits, '_', '-'")
+    return prefix
+
+
+def with_prefix(key: str, prefix: str = "") -> str:
+    """Put a canonical ``railstep/...`` key (or key expression) under ``prefix``."""
+    if key != ROOT and not key.startswith(ROOT + "/"):
+        raise KeyExprError(f"{key!r} is not under the {ROOT!r} root")
+    return f"{check_prefix(prefix)}/{key}" if prefix else key
+
+
+def split_prefix(key: str) -> tuple[str, str]:
+    """Split ``replay/railstep/target`` into ``("replay", "railstep/target")``.
+
+    The canonical part starts at the first chunk equal to ``railstep``.
+    """
+    chunks = key.split("/")
+    try:
+        root_index = chunks.index(ROOT)
+    except ValueError:
+        raise KeyExprError(f"{key!r} has no {ROOT!r} chunk") from None
+    return "/".join(chunks[:root_index]), "/".join(chunks[root_index:])
+
+
+def canonical_key(key: str) -> str:
+    """The key without its prefix: ``replay/railstep/target`` -> ``railstep/target``."""
+    return split_prefix(key)[1]
+
+
+def log_key(service: str, prefix: str = "") -> str:
+    """``railstep/log/<service>``: where ``service`` publishes its LogRecords."""
+    return with_prefix(f"{LOG_KEY_ROOT}/{check_service_name(service)}", prefix)
+
+
+def alive_key(service: str, prefix: str = "") -> str:
+    """``railstep/alive/<service>``: the liveliness token of ``service``."""
+    return with_prefix(f"{ALIVE_KEY_ROOT}/{check_service_name(service)}", prefix)
+
+
+def _parse_service_key(key: str, root: str) -> str:
+    canonical = canonical_key(key)
+    head, _, service = canonical.rpartition("/")
+    if head != root:
+        raise KeyExprError(f"{key!r} is not of the form {root}/<service>")
+    return check_service_name(service)
+
+
+def parse_log_key(key: str) -> str:
+    """The service name in ``[prefix/]railstep/log/<service>``."""
+    return _parse_service_key(key, LOG_KEY_ROOT)
+
+
+def parse_alive_key(key: str) -> str:
+    """The service name in ``[prefix/]railstep/alive/<service>``."""
+    return _parse_service_key(key, ALIVE_KEY_ROOT)

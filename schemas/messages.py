@@ -1,0 +1,158 @@
+"""Message models: what travels on each key, field by field, with units.
+
+Every message carries ``t``: seconds on the sender's clock (simulated time when the robot
+runs faster than real time). Numbers are strict: no strings, no bools, no NaN or infinity.
+Angles are radians, lengths metres, all in the world frame unless a field says otherwise.
+"""
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+
+# Strict scalar types: a JSON string, bool or non-finite value is a malformed message.
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Int = Annotated[int, Field(strict=True)]
+Bool = Annotated[bool, Field(strict=True)]
+Stamp = Annotated[
+    float,
+    Field(strict=True, allow_inf_nan=False, ge=0.0, description="sender clock, s"),
+]
+
+# Fixed-size vectors, sent as JSON arrays.
+Pose2 = tuple[Finite, Finite, Finite]
+"""[x (m), y (m), theta (rad)]"""
+Point2 = tuple[Finite, Finite]
+"""[x (m), y (m)]"""
+Pose6 = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
+"""[x, y, z (m), roll, pitch, yaw (rad)]"""
+SolePose = tuple[Finite, Finite, Finite, Finite]
+"""[x, y, z (m), yaw (rad)] of the sole frame"""
+
+Side = Literal["left", "right"]
+Frame = Literal["world", "robot"]
+LogLevel = Literal["debug", "info", "warning", "error", "critical"]
+
+JOINT_COUNT = 12
+"""Joints actuated by the pattern generator: 6 per leg."""
+
+SCHEMA_NAMESPACE = "railstep"
+
+
+def wrap_angle(theta: float) -> float:
+    """``theta`` (rad) wrapped to (-pi, pi]."""
+    wrapped = math.remainder(theta, math.tau)
+    return math.pi if wrapped <= -math.pi else wrapped
+
+
+class Message(BaseModel):
+    """Base of every message: frozen, unknown fields refused, stamped."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    t: Stamp
+
+
+class Target(Message):
+    """Where the operator wants the robot to go: a pose goal."""
+
+    x: Finite = Field(description="m")
+    y: Finite = Field(description="m")
+    theta: Annotated[Finite, AfterValidator(wrap_angle)] = Field(
+        default=0.0, description="rad, wrapped to (-pi, pi]"
+    )
+    frame: Frame = Field(default="world", description="'robot' is relative to the base now")
+    source: str = Field(min_length=1, description="who sent it: 'api', 'operator', 'replay'...")
+
+
+class Heartbeat(Message):
+    """Operator dead-man signal; silence for HEARTBEAT_TIMEOUT_S means stop."""
+
+    source: str = Field(min_length=1, description="the operator client sending it")
+    seq: Int = Field(ge=0, description="increments by one per beat")
+
+
+class StopCommand(Message):
+    """Stop walking now: the navigator drops its target and the robot stands still."""
+
+    source: str = Field(min_length=1)
+    reason: str = ""
+
+
+class Milestone(Message):
+    """One planner step: the footstep the navigator committed to."""
+
+    i: Int = Field(ge=0, description="step index")
+    swing: Side | None = Field(description="swinging foot; null for a double-support step")
+    left: Pose2 = Field(description="left sole [x, y, theta]")
+    right: Pose2 = Field(description="right sole [x, y, theta]")
+    com: Pose2 = Field(description="centre of mass [x, y, heading]")
+    target: Pose2 = Field(description="goal the step aims at [x, y, theta]")
+    s: Finite | None = Field(default=None, description="path parameter, null if not on a path")
+    feasible: Bool
+    escape: Bool = Field(description="true when the step escapes a local minimum")
+
+
+class Contacts(BaseModel):
+    """Which soles touch the ground."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    left: Bool
+    right: Bool
+
+
+class RobotState(Message):
+    """The simulated robot's measured state, published at >= ROBOT_STATE_RATE_HZ."""
+
+    base: Pose6 = Field(description="floating base [x, y, z, roll, pitch, yaw]")
+    left_foot: SolePose = Field(description="left sole [x, y, z, yaw]")
+    right_foot: SolePose = Field(description="right sole [x, y, z, yaw]")
+    contacts: Contacts
+    cop: Point2 | None = Field(description="centre of pressure [x, y]; null when airborne")
+    fallen: Bool
+    step: Int = Field(ge=0, description="index of the step being walked")
+
+
+def _check_joint_vectors(names: tuple[str, ...], **vectors: tuple[float, ...]) -> None:
+    if len(names) != JOINT_COUNT:
+        raise ValueError(f"expected {JOINT_COUNT} joint names, got {len(names)}")
+    if len(set(names)) != len(names):
+        raise ValueError("joint names must be unique")
+    for field_name, values in vectors.items():
+        if len(values) != len(names):
+            raise ValueError(f"{field_name} has {len(values)} values for {len(names)} names")
+
+
+class JointCommand(Message):
+    """Joint position targets from the pattern generator, at JOINT_COMMAND_RATE_HZ."""
+
+    names: tuple[str, ...] = Field(description=f"{JOINT_COUNT} joint names")
+    positions: tuple[Finite, ...] = Field(description="rad, one per name")
+    seq: Int = Field(ge=0, description="increments by one per command")
+
+    @model_validator(mode="after")
+    def _same_lengths(self) -> "JointCommand":
+        _check_joint_vectors(self.names, positions=self.positions)
+        return self
+
+
+class JointState(Message):
+    """Measured joint positions and velocities from the robot."""
+
+    names: tuple[str, ...] = Field(description=f"{JOINT_COUNT} joint names")
+    positions: tuple[Finite, ...] = Field(description="rad, one per name")
+    velocities: tuple[Finite, ...] = Field(description="rad/s, one per name")
+
+    @model_validator(mode="after")
+    def _same_lengths(self) -> "JointState":
+        _check_joint_vectors(self.names, positions=self.positions, velocities=self.velocities)
+        return self
+
+
+class LogRecord(Message):
+    """One log line a service publishes on railstep/log/<service>."""
+
+    level: LogLevel
+    service: str = Field(min_length=1)
+    message: str

@@ -1,0 +1,31 @@
+"""Rates (Hz) and periods (s) of every stream: the timing half of the contract.
+
+Periods are derived from rates so the two can never disagree.
+"""
+
+# Joint commands: pattern generator -> robot.
+JOINT_COMMAND_RATE_HZ = 200
+JOINT_COMMAND_PERIOD_S = 1.0 / JOINT_COMMAND_RATE_HZ
+
+# Joint states: robot -> everyone, at the same rate as the commands it answers.
+JOINT_STATE_RATE_HZ = 200
+JOINT_STATE_PERIOD_S = 1.0 / JOINT_STATE_RATE_HZ
+
+# Robot state: the robot publishes at least this often.
+ROBOT_STATE_RATE_HZ = 100
+ROBOT_STATE_PERIOD_S = 1.0 / ROBOT_STATE_RATE_HZ
+
+# One footstep per step period; the navigator publishes one milestone per step.
+STEP_PERIOD_S = 0.5
+MILESTONE_RATE_HZ = 1.0 / STEP_PERIOD_S
+
+# Operator dead-man: heartbeats at this rate; silence longer than the timeout means stop.
+HEARTBEAT_RATE_HZ = 10
+HEARTBEAT_PERIOD_S = 1.0 / HEARTBEAT_RATE_HZ
+HEARTBEAT_TIMEOUT_S = 0.5
+
+# Liveliness: a token appearing or vanishing is reported to subscribers within this delay.
+LIVELINESS_UPDATE_S = 0.1
+
+# MCAP recording: data on disk is never older than this (a kill -9 loses at most this much).
+MCAP_FLUSH_PERIOD_S = 0.5

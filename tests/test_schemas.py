@@ -1,0 +1,248 @@
+"""The contract: round trips, every malformed case refused, keys and schemas."""
+
+import json
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import schemas
+from schemas import (
+    Contacts,
+    Heartbeat,
+    JointCommand,
+    JointState,
+    LogRecord,
+    MessageError,
+    Milestone,
+    RobotState,
+    StopCommand,
+    Target,
+    decode,
+    encode,
+)
+
+NAMES = tuple(
+    f"{side}_{joint}" for side in ("l", "r") for joint in ("hy", "hr", "hp", "kp", "ap", "ar")
+)
+
+SAMPLES: dict[str, schemas.Message] = {
+    schemas.TARGET_KEY: Target(t=1.5, x=1.0, y=-2.0, theta=0.5, frame="robot", source="api"),
+    schemas.HEARTBEAT_KEY: Heartbeat(t=2.0, source="operator", seq=7),
+    schemas.STOP_KEY: StopCommand(t=3.0, source="api", reason="user"),
+    schemas.MILESTONE_KEY: Milestone(
+        t=0.5,
+        i=3,
+        swing="left",
+        left=(0.1, 0.1, 0.0),
+        right=(0.0, -0.1, 0.0),
+        com=(0.05, 0.0, 0.0),
+        target=(2.0, 0.0, 0.0),
+        s=0.25,
+        feasible=True,
+        escape=False,
+    ),
+    schemas.ROBOT_STATE_KEY: RobotState(
+        t=0.01,
+        base=(0.0, 0.0, 0.8, 0.0, 0.01, 0.2),
+        left_foot=(0.0, 0.1, 0.0, 0.0),
+        right_foot=(0.0, -0.1, 0.0, 0.0),
+        contacts=Contacts(left=True, right=False),
+        cop=(0.01, 0.09),
+        fallen=False,
+        step=4,
+    ),
+    schemas.JOINT_COMMAND_KEY: JointCommand(t=0.005, names=NAMES, positions=[0.1] * 12, seq=1),
+    schemas.JOINT_STATE_KEY: JointState(
+        t=0.005, names=NAMES, positions=[0.1] * 12, velocities=[-0.2] * 12
+    ),
+    schemas.log_key("navigator"): LogRecord(
+        t=4.0, level="warning", service="navigator", message="no path"
+    ),
+}
+
+
+def sample_dict(key: str) -> dict:
+    return json.loads(encode(SAMPLES[key]))
+
+
+@pytest.mark.parametrize("key", SAMPLES)
+def test_round_trip(key):
+    message = SAMPLES[key]
+    payload = encode(message)
+    assert b" " not in payload.replace(b"no path", b"")  # compact JSON
+    assert decode(key, payload) == message
+    assert decode("replay/" + key, payload.decode()) == message
+
+
+def test_every_topic_has_a_sample_and_a_schema():
+    sampled = {schemas.model_for_key(key) for key in SAMPLES}
+    assert sampled == {topic.model for topic in schemas.TOPICS}
+    for key_expr, schema in schemas.json_schemas().items():
+        model = schemas.model_for_key(key_expr.replace("*", "someone"))
+        assert schema["title"] == f"railstep.{model.__name__}"
+        assert schema["type"] == "object"
+        assert schema["additionalProperties"] is False
+        assert "t" in schema["required"]
+
+
+MALFORMED_VALUES = [
+    pytest.param("1.0", id="string-number"),
+    pytest.param(True, id="bool-as-number"),
+    pytest.param(None, id="null"),
+    pytest.param([1.0], id="array"),
+]
+
+
+@pytest.mark.parametrize("key", SAMPLES)
+def test_unknown_field_refused(key):
+    body = sample_dict(key) | {"extra": 1}
+    with pytest.raises(MessageError, match="extra"):
+        decode(key, json.dumps(body))
+
+
+@pytest.mark.parametrize("key", SAMPLES)
+def test_missing_stamp_refused(key):
+    body = sample_dict(key)
+    del body["t"]
+    with pytest.raises(MessageError, match=key):
+        decode(key, json.dumps(body))
+
+
+@pytest.mark.parametrize("value", MALFORMED_VALUES)
+@pytest.mark.parametrize("key", SAMPLES)
+def test_wrong_stamp_type_refused(key, value):
+    body = sample_dict(key) | {"t": value}
+    with pytest.raises(MessageError, match="t:"):
+        decode(key, json.dumps(body))
+
+
+# Raw JSON texts: NaN, Infinity and 1e400 cannot be produced by json.dumps(allow_nan=False).
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity", "1e400", "-1e400"])
+@pytest.mark.parametrize("key", SAMPLES)
+def test_non_finite_refused(key, literal):
+    text = encode(SAMPLES[key]).decode()
+    stamp = json.dumps(SAMPLES[key].t)
+    text = text.replace(f'"t":{stamp}', f'"t":{literal}', 1)
+    assert literal in text
+    with pytest.raises(MessageError, match="finite"):
+        decode(key, text)
+
+
+@pytest.mark.parametrize(
+    ("key", "field", "value"),
+    [
+        (schemas.TARGET_KEY, "x", "1"),
+        (schemas.TARGET_KEY, "theta", True),
+        (schemas.TARGET_KEY, "frame", "map"),
+        (schemas.MILESTONE_KEY, "i", 1.0),
+        (schemas.MILESTONE_KEY, "i", True),
+        (schemas.MILESTONE_KEY, "left", [0.0, 0.0]),
+        (schemas.MILESTONE_KEY, "left", [0.0, "0", 0.0]),
+        (schemas.MILESTONE_KEY, "swing", "both"),
+        (schemas.MILESTONE_KEY, "feasible", 1),
+        (schemas.MILESTONE_KEY, "s", "0.5"),
+        (schemas.ROBOT_STATE_KEY, "contacts", {"left": True}),
+        (schemas.ROBOT_STATE_KEY, "contacts", {"left": True, "right": False, "x": True}),
+        (schemas.ROBOT_STATE_KEY, "step", -1),
+        (schemas.ROBOT_STATE_KEY, "cop", [0.0, False]),
+        (schemas.JOINT_COMMAND_KEY, "positions", [0.0] * 11),
+        (schemas.JOINT_COMMAND_KEY, "names", list(NAMES[:11]) + [NAMES[0]]),
+        (schemas.JOINT_STATE_KEY, "velocities", [0.0] * 13),
+        (schemas.HEARTBEAT_KEY, "seq", "1"),
+    ],
+)
+def test_malformed_field_refused(key, field, value):
+    body = sample_dict(key) | {field: value}
+    with pytest.raises(MessageError) as raised:
+        decode(key, json.dumps(body))
+    assert key in str(raised.value)
+
+
+@pytest.mark.parametrize("payload", [b"", b"{", b"[]", b"null", b"\xff\xfe", b'{"t": 1}'])
+def test_garbage_refused(payload):
+    with pytest.raises(MessageError, match="railstep/target"):
+        decode(schemas.TARGET_KEY, payload)
+
+
+def test_unknown_key_refused():
+    with pytest.raises(MessageError, match="railstep/nothing"):
+        decode("railstep/nothing", b"{}")
+    with pytest.raises(MessageError):
+        decode("other/target", encode(SAMPLES[schemas.TARGET_KEY]))
+
+
+def test_log_record_must_come_from_its_own_key():
+    payload = encode(SAMPLES[schemas.log_key("navigator")])
+    with pytest.raises(MessageError, match="robot"):
+        decode(schemas.log_key("robot"), payload)
+
+
+def test_numbers_strict_in_python_construction_too():
+    with pytest.raises(ValueError):
+        Target(t=0, x="1", y=0, source="api")
+    with pytest.raises(ValueError):
+        Target(t=0, x=True, y=0, source="api")
+    with pytest.raises(ValueError):
+        Target(t=0, x=math.nan, y=0, source="api")
+    assert Target(t=0, x=1, y=0, source="api").x == 1.0  # ints are numbers
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
+def test_theta_wrapped_to_half_open_interval(theta):
+    wrapped = Target(t=0, x=0, y=0, theta=theta, source="api").theta
+    assert -math.pi < wrapped <= math.pi
+    assert math.isclose(math.cos(wrapped), math.cos(theta), abs_tol=1e-6)
+    assert math.isclose(math.sin(wrapped), math.sin(theta), abs_tol=1e-6)
+
+
+def test_theta_boundaries():
+    assert schemas.wrap_angle(math.pi) == math.pi
+    assert schemas.wrap_angle(-math.pi) == math.pi
+    assert schemas.wrap_angle(3 * math.pi) == math.pi
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@given(
+    t=st.floats(min_value=0, max_value=1e9, allow_nan=False),
+    left=st.tuples(finite, finite, finite),
+    s=st.none() | finite,
+    swing=st.sampled_from(["left", "right", None]),
+)
+def test_milestone_round_trip_any_values(t, left, s, swing):
+    sample = SAMPLES[schemas.MILESTONE_KEY]
+    message = sample.model_copy(update={"t": t, "left": left, "s": s, "swing": swing})
+    assert decode(schemas.MILESTONE_KEY, encode(message)) == message
+
+
+def test_keys_build_and_parse():
+    assert schemas.log_key("navigator") == "railstep/log/navigator"
+    assert schemas.alive_key("robot", prefix="replay") == "replay/railstep/alive/robot"
+    assert schemas.parse_alive_key("replay/x/railstep/alive/robot") == "robot"
+    assert schemas.parse_log_key("railstep/log/api") == "api"
+    assert schemas.split_prefix("replay/railstep/target") == ("replay", "railstep/target")
+    assert schemas.with_prefix(schemas.TARGET_KEY, "replay") == "replay/railstep/target"
+    assert schemas.with_prefix(schemas.ALL_KEY_EXPR) == "railstep/**"
+    for bad in ("a/b", "*", "", "x y"):
+        with pytest.raises(MessageError):
+            schemas.alive_key(bad)
+    with pytest.raises(MessageError):
+        schemas.parse_alive_key("railstep/log/robot")
+    with pytest.raises(MessageError):
+        schemas.with_prefix(schemas.TARGET_KEY, "re*play")
+
+
+def test_check_key_for():
+    schemas.check_key_for(schemas.TARGET_KEY, SAMPLES[schemas.TARGET_KEY])
+    with pytest.raises(MessageError, match="Target"):
+        schemas.check_key_for(schemas.TARGET_KEY, SAMPLES[schemas.STOP_KEY])
+
+
+def test_rates_and_periods_agree():
+    assert schemas.JOINT_COMMAND_RATE_HZ == 200
+    assert schemas.STEP_PERIOD_S == 0.5
+    assert math.isclose(schemas.JOINT_COMMAND_PERIOD_S * schemas.JOINT_COMMAND_RATE_HZ, 1.0)
+    assert schemas.ROBOT_STATE_RATE_HZ >= 100
