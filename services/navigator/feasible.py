@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from services.navigator.geometry import TAU, Pose2, rotate, side_sign
+from services.navigator.geometry import TAU, Pose2, relative_pose, rotate, side_sign
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import LandingArea, NavigatorParams
 from services.navigator.rail import VirtualRail
@@ -25,34 +25,31 @@ from services.navigator.rail import VirtualRail
 Interval = tuple[float, float]
 
 ROOT_TOL = 1e-13
-OVERLAP_SAMPLES = 128  # rail samples for the overlap search: islands narrower than 1/128 missed
+OVERLAP_SAMPLES = 64  # rail samples for the overlap search: clear islands under 1/64 are missed
 OVERLAP_TOL = 1e-10
 
 
-def _bracketed_root(f: Callable[[float], float], lo: float, hi: float, f_lo: float) -> float:
-    """Root of a monotone f on [lo, hi] with a sign change (Illinois false position)."""
-    f_hi = f(hi)
-    side = 0
+def _bracketed_root(
+    f: Callable[[float], float], df: Callable[[float], float], lo: float, hi: float, f_lo: float
+) -> float:
+    """Root of a monotone f on [lo, hi] with a sign change: Newton, kept inside the bracket
+    (bisection where a Newton step would leave it)."""
+    rising = f_lo < 0.0
+    s = 0.5 * (lo + hi)
     for _ in range(100):
-        if hi - lo <= ROOT_TOL:
-            break
-        mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
-        if not lo < mid < hi:
-            mid = 0.5 * (lo + hi)
-        f_mid = f(mid)
-        if f_mid == 0.0:
-            return mid
-        if (f_mid > 0.0) == (f_lo > 0.0):
-            lo, f_lo = mid, f_mid
-            if side == -1:
-                f_hi *= 0.5
-            side = -1
+        value = f(s)
+        if value == 0.0:
+            return s
+        if (value < 0.0) == rising:
+            lo = s
         else:
-            hi, f_hi = mid, f_mid
-            if side == 1:
-                f_lo *= 0.5
-            side = 1
-    return 0.5 * (lo + hi)
+            hi = s
+        slope = df(s)
+        newton = s - value / slope if slope != 0.0 else s
+        if abs(newton - s) <= ROOT_TOL or hi - lo <= ROOT_TOL:
+            return min(max(newton, lo), hi)
+        s = newton if lo < newton < hi else 0.5 * (lo + hi)
+    return s
 
 
 def _critical_points(b: float, m: float, phase0: float, w: float) -> list[float]:
@@ -83,12 +80,15 @@ def sinusoid_band(
     def g(s: float) -> float:
         return a + b * s + m * math.cos(phase0 + w * s)
 
+    def dg(s: float) -> float:
+        return b - m * w * math.sin(phase0 + w * s)
+
     knots = [0.0, *_critical_points(b, m, phase0, w), 1.0]
     intervals: list[Interval] = []
     g_a = g(0.0)
     for s_a, s_b in zip(knots[:-1], knots[1:], strict=True):
         g_b = g(s_b)
-        piece = _monotone_band(g, s_a, s_b, g_a, g_b, lo, hi)
+        piece = _monotone_band(g, dg, s_a, s_b, g_a, g_b, lo, hi)
         if piece is not None:
             if intervals and piece[0] - intervals[-1][1] <= ROOT_TOL:
                 intervals[-1] = (intervals[-1][0], piece[1])
@@ -99,7 +99,7 @@ def sinusoid_band(
 
 
 def _monotone_band(
-    g: Callable[[float], float], s_a: float, s_b: float, g_a: float, g_b: float,
+    g: Callable[[float], float], dg: Callable[[float], float], s_a: float, s_b: float, g_a: float, g_b: float,
     lo: float, hi: float,
 ) -> Interval | None:
     increasing = g_b >= g_a
@@ -108,11 +108,11 @@ def _monotone_band(
         return None
     # where g enters the band (crossing lo if increasing, hi if decreasing) and where it leaves
     if increasing:
-        start = s_a if g_a >= lo else _bracketed_root(lambda s: g(s) - lo, s_a, s_b, g_a - lo)
-        end = s_b if g_b <= hi else _bracketed_root(lambda s: g(s) - hi, s_a, s_b, g_a - hi)
+        start = s_a if g_a >= lo else _bracketed_root(lambda s: g(s) - lo, dg, s_a, s_b, g_a - lo)
+        end = s_b if g_b <= hi else _bracketed_root(lambda s: g(s) - hi, dg, s_a, s_b, g_a - hi)
     else:
-        start = s_a if g_a <= hi else _bracketed_root(lambda s: g(s) - hi, s_a, s_b, g_a - hi)
-        end = s_b if g_b >= lo else _bracketed_root(lambda s: g(s) - lo, s_a, s_b, g_a - lo)
+        start = s_a if g_a <= hi else _bracketed_root(lambda s: g(s) - hi, dg, s_a, s_b, g_a - hi)
+        end = s_b if g_b >= lo else _bracketed_root(lambda s: g(s) - lo, dg, s_a, s_b, g_a - lo)
     return (start, end) if start <= end else None
 
 
@@ -187,7 +187,8 @@ def largest_feasible_s(
         return intervals[-1][1] if intervals else None
 
     def clear(s: float) -> bool:
-        return not overlap.overlaps(rail.foot(side, s, params.p_fc, params.theta_fb), support)
+        foot = rail.foot(side, s, params.p_fc, params.theta_fb)
+        return not overlap.overlaps_relative(relative_pose(foot, support))
 
     for lo, hi in reversed(intervals):
         if clear(hi):

@@ -6,7 +6,7 @@ import math
 
 import pymunk
 
-from services.navigator.geometry import Pose2
+from services.navigator.geometry import Pose2, relative_pose
 from services.navigator.params import FootShape
 
 # Soles may touch along an edge; only a penetration deeper than this is an overlap (m).
@@ -14,32 +14,48 @@ PENETRATION_TOL = 1e-9
 
 
 class FootOverlap:
-    """Whether a foot placed at one pose would overlap the other foot's sole.
+    """Whether a foot at one pose would overlap the other foot's sole.
 
-    Holds one pymunk space with the support sole in it and a probe sole that is moved and
-    queried; not shared between threads.
+    The support sole sits at the origin of a pymunk space and the probe sole is placed at the
+    foot's pose relative to it, so one query costs one body update. Not thread-safe.
     """
 
     def __init__(self, foot: FootShape) -> None:
         self.foot = foot
-        self._circumdiameter = math.hypot(foot.length, foot.width)
+        self._clear_beyond = math.hypot(foot.length, foot.width)  # circumcircles apart
+        self._overlap_within = min(foot.length, foot.width)  # incircles overlap
         self._space = pymunk.Space()
-        self._support_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self._support = pymunk.Poly.create_box(self._support_body, (foot.length, foot.width))
-        self._space.add(self._support_body, self._support)
+        support = pymunk.Poly.create_box(self._space.static_body, (foot.length, foot.width))
+        self._space.add(support)
         self._probe_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         self._probe = pymunk.Poly.create_box(self._probe_body, (foot.length, foot.width))
 
     def overlaps(self, foot: Pose2, other: Pose2) -> bool:
-        if math.hypot(foot.x - other.x, foot.y - other.y) >= self._circumdiameter:
-            return False  # the circumscribed circles are apart: no query needed
-        self._support_body.position = (other.x, other.y)
-        self._support_body.angle = other.theta
-        self._space.reindex_shapes_for_body(self._support_body)
-        self._probe_body.position = (foot.x, foot.y)
-        self._probe_body.angle = foot.theta
+        return self.overlaps_relative(relative_pose(foot, other))
+
+    def overlaps_relative(self, foot_in_other: Pose2) -> bool:
+        """`foot_in_other`: the foot's pose in the other foot's frame (m, rad)."""
+        x, y, theta = foot_in_other
+        centre_distance = math.hypot(x, y)
+        if centre_distance >= self._clear_beyond:
+            return False
+        if centre_distance < self._overlap_within:
+            return True
+        if self._apart_along_support_axes(x, y, theta):
+            return False
+        self._probe_body.position = (x, y)
+        self._probe_body.angle = theta
         self._probe.cache_bb()
         for hit in self._space.shape_query(self._probe):
             if any(p.distance < -PENETRATION_TOL for p in hit.contact_point_set.points):
                 return True
         return False
+
+    def _apart_along_support_axes(self, x: float, y: float, theta: float) -> bool:
+        """Separating-axis test on the support sole's own two axes only: a sufficient condition
+        for clearance that settles side-by-side feet without a pymunk query."""
+        half_l, half_w = 0.5 * self.foot.length, 0.5 * self.foot.width
+        c, s = abs(math.cos(theta)), abs(math.sin(theta))
+        reach_x = half_l * c + half_w * s
+        reach_y = half_l * s + half_w * c
+        return abs(x) - reach_x >= half_l or abs(y) - reach_y >= half_w
