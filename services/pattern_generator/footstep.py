@@ -1,0 +1,70 @@
+"""Footsteps as the pattern generator takes them, and the adapter from navigator milestones."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from services.pattern_generator.geometry import Pose2, Stance
+
+Side = Literal["left", "right"]
+SIDES: tuple[Side, Side] = ("left", "right")
+
+
+def other_side(side: str) -> Side:
+    return "right" if side == "left" else "left"
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One step: which foot swings and both sole poses AFTER the step (world, m and rad)."""
+
+    swing: Side
+    left: Pose2
+    right: Pose2
+
+    def __post_init__(self) -> None:
+        if self.swing not in SIDES:
+            raise ValueError(f"swing must be 'left' or 'right', got {self.swing!r}")
+
+    @property
+    def support(self) -> Side:
+        return other_side(self.swing)
+
+    @property
+    def landing(self) -> Pose2:
+        """Landing pose of the swing foot."""
+        return self.foot(self.swing)
+
+    def foot(self, side: str) -> Pose2:
+        return self.left if side == "left" else self.right
+
+    @property
+    def stance(self) -> Stance:
+        return Stance(self.left, self.right)
+
+
+def _pose(p: Any) -> Pose2:
+    if hasattr(p, "theta"):
+        return Pose2(float(p.x), float(p.y), float(p.theta))
+    x, y, theta = p
+    return Pose2(float(x), float(y), float(theta))
+
+
+def footstep_from_milestone(milestone: Any) -> Footstep | None:
+    """Navigator milestone -> Footstep; None for a standing milestone (swing None).
+
+    Duck-typed: needs `swing` and the feet after the step as `left`/`right`, or as a
+    `stance`/`feet` Stance.
+    """
+    if milestone is None:
+        return None
+    if isinstance(milestone, Footstep):
+        return milestone
+    swing = getattr(milestone, "swing", None)
+    if swing is None:
+        return None
+    feet = getattr(milestone, "stance", None) or getattr(milestone, "feet", None)
+    left = milestone.left if feet is None else feet.left
+    right = milestone.right if feet is None else feet.right
+    return Footstep(str(swing), _pose(left), _pose(right))  # type: ignore[arg-type]

@@ -1,0 +1,327 @@
+"""Online pattern generator: footsteps in, task-space targets out, one tick (dt) at a time.
+
+A step lasts `step_time`: double support first (the ZMP moves from the previous support foot
+to this step's support foot), then single support (the swing foot flies to its landing pose).
+Footsteps arrive one at a time while walking; `submit` replaces the next step that has not
+started, never the one in progress. With nothing queued the robot finishes its step and stands
+(the ZMP, and so the COM, settles at the midpoint of the feet).
+
+Closed loop where Kajita 2003 is open loop: at each liftoff -- one double support after the
+support foot touched down -- the plan is re-anchored to the MEASURED support foot: the COM
+state is moved by the rigid transform that carries the planned support sole onto the measured
+one, and the swing starts from the measured swing sole. Landing targets stay in the world, so
+errors do not accumulate over a long walk.
+
+No clocks: time is the tick counter; measurements come in as arguments to `tick`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from services.pattern_generator.footstep import Footstep, Side, other_side
+from services.pattern_generator.geometry import Pose2, Stance, compose, mean_yaw, relative
+from services.pattern_generator.preview import PreviewAxes, PreviewGains, preview_gains
+from services.pattern_generator.swing import SwingTrajectory
+from services.pattern_generator.zmp import ZmpReference, support_point
+
+
+@dataclass(frozen=True)
+class PatternConfig:
+    """Timing (s), geometry (m) and preview-control weights (Kajita 2003: Qe 1, R 1e-6)."""
+
+    dt: float = 0.005
+    step_time: float = 0.5
+    double_support_ratio: float = 0.2
+    com_height: float = 0.26
+    preview_time: float = 1.6
+    step_height: float = 0.03
+    zmp_offset: tuple[float, float] = (0.0, 0.0)  # (forward, inward) in the sole frame
+    start_delay: float = 0.5  # standing time with the first step known before it starts
+    settle_time: float = 0.2  # ZMP shift from the last support foot to the feet midpoint
+    landing: Literal["world", "relative"] = "world"
+    qe: float = 1.0
+    r: float = 1e-6
+    ground_z: float = 0.0
+
+    def ticks(self, seconds: float) -> int:
+        return max(1, int(round(seconds / self.dt)))
+
+    @property
+    def n_step(self) -> int:
+        return self.ticks(self.step_time)
+
+    @property
+    def n_ds(self) -> int:
+        return min(self.n_step - 1, self.ticks(self.step_time * self.double_support_ratio))
+
+    @property
+    def n_ss(self) -> int:
+        return self.n_step - self.n_ds
+
+
+Phase = Literal["stand", "double", "single"]
+
+
+@dataclass(frozen=True)
+class PatternSample:
+    """Targets for the end of this tick, t = (tick + 1) * dt; world frame, m and rad."""
+
+    tick: int
+    t: float
+    phase: Phase
+    support: Side | None  # support foot of the step in progress (None when standing)
+    step_index: int  # index of the step in progress, or of the last one when standing; -1 before
+    com: tuple[float, float, float]
+    com_vel: tuple[float, float]
+    zmp_ref: tuple[float, float]
+    zmp: tuple[float, float]  # cart-table ZMP of the planned COM, eq. (8)
+    pelvis_yaw: float
+    left_sole: tuple[float, float, float, float]  # x, y, z, yaw
+    right_sole: tuple[float, float, float, float]
+    step_started: bool = False
+    liftoff: bool = False
+    touchdown: bool = False
+    wants_milestone: bool = False
+    anchor_correction: tuple[float, float, float] | None = None  # measured - planned support
+
+
+@dataclass
+class _Step:
+    index: int
+    footstep: Footstep
+    start: int
+    zmp_from: tuple[float, float]
+    landing: Pose2
+    swing: SwingTrajectory | None = None
+
+    @property
+    def swing_side(self) -> Side:
+        return self.footstep.swing
+
+    @property
+    def support_side(self) -> Side:
+        return self.footstep.support
+
+
+class PatternGenerator:
+    """Kajita 2003 preview-control walking pattern, online and re-anchored at each step."""
+
+    def __init__(
+        self,
+        stance: Stance,
+        config: PatternConfig | None = None,
+        com_xy: tuple[float, float] | None = None,
+    ) -> None:
+        self.config = cfg = config or PatternConfig()
+        self.gains: PreviewGains = preview_gains(
+            cfg.dt, cfg.com_height, cfg.preview_time, cfg.qe, cfg.r
+        )
+        self.tick_count = 0
+        self.feet: dict[str, Pose2] = {"left": Pose2(*stance.left), "right": Pose2(*stance.right)}
+        mid = self._mid(self.feet)
+        self.preview = PreviewAxes(self.gains, com_xy if com_xy is not None else mid)
+        self.active: _Step | None = None
+        self.pending: list[Footstep] = []
+        self.next_start: int | None = None
+        self.steps_started = 0
+        self._stand_knots: tuple[list[float], list[tuple[float, float]]] = ([0.0], [mid])
+        self._ref = self._rebuild()
+
+    # -- plan -------------------------------------------------------------------------------
+
+    @property
+    def standing(self) -> bool:
+        """No step in progress and none queued."""
+        return self.active is None and not self.pending
+
+    def submit(self, footstep: Footstep | None) -> None:
+        """The next step that has not started becomes `footstep` (later queued steps, planned
+        on the old one, are dropped). None cancels the queued steps: stop after this step."""
+        self.pending = [] if footstep is None else [footstep]
+        self._queue_changed()
+
+    def extend(self, footsteps: Iterable[Footstep]) -> None:
+        """Queue several steps after those already queued (a preview over a known plan)."""
+        self.pending.extend(footsteps)
+        self._queue_changed()
+
+    def base_stance(self) -> Stance:
+        """Feet after the step in progress (its landing target): what the next step follows."""
+        feet = dict(self.feet)
+        if self.active is not None:
+            feet[self.active.swing_side] = self.active.landing
+        return Stance(feet["left"], feet["right"])
+
+    def _queue_changed(self) -> None:
+        if self.active is None:
+            if self.pending and self.next_start is None:
+                self.next_start = self.tick_count + self.config.ticks(self.config.start_delay)
+            if not self.pending:
+                self.next_start = None
+        self._ref = self._rebuild()
+
+    def _resolve_landing(self, fs: Footstep, feet: dict[str, Pose2]) -> Pose2:
+        if self.config.landing == "relative":
+            local = relative(fs.landing, fs.foot(fs.support))
+            return compose(feet[fs.support], local)
+        return Pose2(*fs.landing)
+
+    @staticmethod
+    def _mid(feet: dict[str, Pose2]) -> tuple[float, float]:
+        return (0.5 * (feet["left"].x + feet["right"].x), 0.5 * (feet["left"].y + feet["right"].y))
+
+    def _support_point(self, feet: dict[str, Pose2], side: str) -> tuple[float, float]:
+        return support_point(feet[side], side, self.config.zmp_offset)
+
+    def _rebuild(self) -> ZmpReference:
+        """ZMP knots of the step in progress, the queued steps and the standing after them."""
+        cfg = self.config
+        ts: list[float] = []
+        ps: list[tuple[float, float]] = []
+        feet = dict(self.feet)
+        if self.active is not None:
+            a = self.active
+            sup = self._support_point(feet, a.support_side)
+            ts += [a.start, a.start + cfg.n_ds, a.start + cfg.n_step]
+            ps += [a.zmp_from, sup, sup]
+            feet[a.swing_side] = a.landing
+            t, prev = a.start + cfg.n_step, sup
+        else:
+            ts += list(self._stand_knots[0])
+            ps += list(self._stand_knots[1])
+            t = self.next_start if self.next_start is not None else self.tick_count
+            t = max(t, int(ts[-1]))
+            stand = ZmpReference(ts, ps).at(t)
+            prev = (float(stand[0]), float(stand[1]))
+            if self.pending:
+                ts.append(t)
+                ps.append(prev)
+        for fs in self.pending:
+            sup = self._support_point(feet, fs.support)
+            ts += [t, t + cfg.n_ds, t + cfg.n_step]
+            ps += [prev, sup, sup]
+            feet[fs.swing] = self._resolve_landing(fs, feet)
+            t, prev = t + cfg.n_step, sup
+        if self.active is not None or self.pending:
+            ts += [t, t + cfg.ticks(cfg.settle_time)]
+            ps += [prev, self._mid(feet)]
+        return ZmpReference(ts, ps)
+
+    # -- run --------------------------------------------------------------------------------
+
+    def tick(self, measured: Stance | None = None) -> PatternSample:
+        """Advance one dt. `measured`: the measured soles (world), used at liftoff to re-anchor.
+
+        Returns the targets for the end of the tick.
+        """
+        cfg = self.config
+        k = self.tick_count
+        started = liftoff = touchdown = False
+        correction: tuple[float, float, float] | None = None
+        dirty = False
+
+        a = self.active
+        if a is not None and k == a.start + cfg.n_step:  # touchdown
+            self.feet[a.swing_side] = a.landing
+            self.active = None
+            touchdown = dirty = True
+            if not self.pending:
+                sup = self._support_point(self.feet, a.support_side)
+                settle = k + cfg.ticks(cfg.settle_time)
+                self._stand_knots = ([k, settle], [sup, self._mid(self.feet)])
+                self.next_start = None
+            else:
+                self.next_start = k
+        due = self.next_start is not None and k >= self.next_start
+        if self.active is None and self.pending and due:
+            fs = self.pending.pop(0)
+            z = self._ref.at(k)
+            self.active = _Step(
+                self.steps_started, fs, k, (float(z[0]), float(z[1])),
+                self._resolve_landing(fs, self.feet),
+            )
+            self.steps_started += 1
+            self.next_start = None
+            started = dirty = True
+        a = self.active
+        if a is not None and k == a.start + cfg.n_ds:  # liftoff: re-anchor, then plan the swing
+            if measured is not None:
+                correction = self._reanchor(a, measured)
+            a.landing = self._resolve_landing(a.footstep, self.feet)
+            a.swing = SwingTrajectory(
+                self.feet[a.swing_side], a.landing, cfg.n_ss * cfg.dt, cfg.step_height,
+                cfg.ground_z,
+            )
+            liftoff = dirty = True
+        if dirty:
+            self._ref = self._rebuild()
+
+        n = self.gains.horizon
+        ref_now = self._ref.at(k)
+        self.preview.step(ref_now, self._ref.window(k + 1, n))
+        self.tick_count = k + 1
+        return self._sample(k, ref_now, started, liftoff, touchdown, correction)
+
+    def _reanchor(self, a: _Step, measured: Stance) -> tuple[float, float, float]:
+        """Carry the plan onto the measured support sole (rigid 2-D transform of the COM)."""
+        sup = a.support_side
+        planned = self.feet[sup]
+        m = Pose2(*measured.left) if sup == "left" else Pose2(*measured.right)
+        swing_m = Pose2(*measured.right) if sup == "left" else Pose2(*measured.left)
+        rel = relative(m, planned)
+        self.preview.transform(rel.theta, (planned.x, planned.y), (m.x, m.y))
+        self.feet[sup] = m
+        self.feet[other_side(sup)] = swing_m
+        return (m.x - planned.x, m.y - planned.y, rel.theta)
+
+    def _sample(
+        self,
+        k: int,
+        ref_now: np.ndarray,
+        started: bool,
+        liftoff: bool,
+        touchdown: bool,
+        correction: tuple[float, float, float] | None,
+    ) -> PatternSample:
+        cfg = self.config
+        gz = cfg.ground_z
+        soles = {s: (p.x, p.y, gz, p.theta) for s, p in self.feet.items()}
+        a = self.active
+        phase: Phase = "stand"
+        support: Side | None = None
+        if a is not None:
+            support = a.support_side
+            if a.swing is not None and k >= a.start + cfg.n_ds:
+                phase = "single"
+                soles[a.swing_side] = a.swing.sample((k + 1 - a.start - cfg.n_ds) * cfg.dt)
+            else:
+                phase = "double"
+        idle = self.active is None and not self.pending
+        wants = started or (idle and k % cfg.n_step == 0)
+        st = self.preview.state
+        zmp = self.preview.zmp()
+        left, right = soles["left"], soles["right"]
+        return PatternSample(
+            tick=k,
+            t=(k + 1) * cfg.dt,
+            phase=phase,
+            support=support,
+            step_index=a.index if a is not None else self.steps_started - 1,
+            com=(float(st[0, 0]), float(st[0, 1]), gz + cfg.com_height),
+            com_vel=(float(st[1, 0]), float(st[1, 1])),
+            zmp_ref=(float(ref_now[0]), float(ref_now[1])),
+            zmp=(float(zmp[0]), float(zmp[1])),
+            pelvis_yaw=mean_yaw(left[3], right[3]),
+            left_sole=left,
+            right_sole=right,
+            step_started=started,
+            liftoff=liftoff,
+            touchdown=touchdown,
+            wants_milestone=wants,
+            anchor_correction=correction,
+        )

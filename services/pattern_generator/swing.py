@@ -1,0 +1,61 @@
+"""Swing-foot trajectory: quintic in x, y, yaw and a sin^2 bump in z.
+
+Both profiles start and end with zero velocity, so the foot lifts off and lands at rest and
+reaches the landing pose exactly at the end of single support.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from services.pattern_generator.geometry import Pose2, wrap_angle
+
+
+def quintic(tau: float) -> tuple[float, float]:
+    """Minimum-jerk blend s(tau) in [0, 1] and ds/dtau: zero velocity and acceleration at ends."""
+    tau = min(1.0, max(0.0, tau))
+    t2 = tau * tau
+    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - tau) ** 2
+    return s, ds
+
+
+@dataclass(frozen=True)
+class SwingTrajectory:
+    """Sole of the swing foot from `start` to `end` in `duration` s, lifted by `height` m.
+
+    `ground_z` is the sole height on the ground (m). Frame: world.
+    """
+
+    start: Pose2
+    end: Pose2
+    duration: float
+    height: float
+    ground_z: float = 0.0
+
+    def sample(self, t: float) -> tuple[float, float, float, float]:
+        """Sole (x, y, z, yaw) at time t (s) since liftoff; clamped outside [0, duration]."""
+        tau = min(1.0, max(0.0, t / self.duration))
+        s, _ = quintic(tau)
+        dyaw = wrap_angle(self.end.theta - self.start.theta)
+        x = self.start.x + s * (self.end.x - self.start.x)
+        y = self.start.y + s * (self.end.y - self.start.y)
+        z = self.ground_z + self.height * math.sin(math.pi * tau) ** 2
+        if tau >= 1.0:  # land exactly on the target, no rounding left in the yaw sum
+            return self.end.x, self.end.y, self.ground_z, wrap_angle(self.end.theta)
+        return x, y, z, wrap_angle(self.start.theta + s * dyaw)
+
+    def velocity(self, t: float) -> tuple[float, float, float, float]:
+        """d/dt of `sample` (m/s, rad/s)."""
+        tau = min(1.0, max(0.0, t / self.duration))
+        _, ds = quintic(tau)
+        k = ds / self.duration
+        dyaw = wrap_angle(self.end.theta - self.start.theta)
+        dz = self.height * math.pi * math.sin(2.0 * math.pi * tau) / self.duration
+        return (
+            k * (self.end.x - self.start.x),
+            k * (self.end.y - self.start.y),
+            dz,
+            k * dyaw,
+        )

@@ -1,0 +1,49 @@
+"""ZMP reference from footsteps: piecewise linear in time, sampled on the tick grid.
+
+Single support: the ZMP sits on the support foot. Double support: it moves linearly from the
+previous support to the next one. After the last known step it moves to the midpoint of the
+feet and stays (standing), which is also how a preview longer than the plan is padded.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from services.pattern_generator.geometry import Pose2
+
+
+def support_point(foot: Pose2, side: str, offset: tuple[float, float]) -> tuple[float, float]:
+    """ZMP target of a support foot: `offset` (forward, inward) m in the sole frame."""
+    inward = -offset[1] if side == "left" else offset[1]
+    c, s = math.cos(foot.theta), math.sin(foot.theta)
+    return foot.x + c * offset[0] - s * inward, foot.y + s * offset[0] + c * inward
+
+
+class ZmpReference:
+    """Piecewise-linear ZMP reference over absolute ticks (world, m); held outside the knots."""
+
+    def __init__(self, ticks: Sequence[float], points: Sequence[Sequence[float]]) -> None:
+        t = np.asarray(ticks, dtype=float)
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        if t.ndim != 1 or t.shape[0] != p.shape[0] or t.shape[0] == 0:
+            raise ValueError("ticks and points must have the same non-zero length")
+        if np.any(np.diff(t) < 0.0):
+            raise ValueError("ticks must be non-decreasing")
+        self.ticks = t
+        self.points = p
+
+    def at(self, k: float) -> np.ndarray:
+        """Reference at tick k, (2,)."""
+        t, p = self.ticks, self.points
+        return np.array([np.interp(k, t, p[:, 0]), np.interp(k, t, p[:, 1])])
+
+    def window(self, k0: int, n: int) -> np.ndarray:
+        """References at ticks k0 .. k0+n-1, (n, 2)."""
+        ks = np.arange(k0, k0 + n, dtype=float)
+        out = np.empty((n, 2))
+        out[:, 0] = np.interp(ks, self.ticks, self.points[:, 0])
+        out[:, 1] = np.interp(ks, self.ticks, self.points[:, 1])
+        return out
