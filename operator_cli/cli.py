@@ -1,32 +1,45 @@
-"""The `railstep` command: one entry point, one module per subcommand."""
+"""The `railstep` command: one entry point, one module per subcommand, imported on demand."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
-# name -> module; each module has `add_arguments(parser)` and `run(args) -> int`.
+# name -> (module, help); each module has `add_arguments(parser)` and `run(args) -> int`.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("operator_cli.plan_cmd", "plan footstep milestones for a scenario (JSON to stdout)"),
     "figures": ("operator_cli.figures_cmd", "reproduce the paper's Fig. 9, 11, 13/14 as PNG"),
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="railstep", description=__doc__)
+def build_parser(command: str | None) -> argparse.ArgumentParser:
+    """The full parser, with the arguments of `command` only (the others stay unimported)."""
+    parser = argparse.ArgumentParser(
+        prog="railstep", description="Real-time humanoid steering (Kobayashi & Sugihara)."
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module_name, help_text) in SUBCOMMANDS.items():
-        module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        if name == command:
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return int(args._run(args) or 0)
+    argv = sys.argv[1:] if argv is None else argv
+    command = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(command if command in SUBCOMMANDS else None).parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # `railstep plan ... | head`: the reader left, not an error of ours
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silences the flush at exit
+        return 0
 
 
 if __name__ == "__main__":
