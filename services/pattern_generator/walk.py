@@ -1,0 +1,225 @@
+"""The walking loop: milestones in, a robot backend stepped every dt, per-tick records out.
+
+No Zenoh and no clocks (simulated time only): `railstep simulate` and the pattern-generator
+service both drive this loop. The milestone source is asked for the next milestone at each step
+start, with the MEASURED feet; what it returns becomes the step after the one in progress.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from robot_sim.backend import Observation, Pose, RobotBackend
+from robot_sim.kinematics import (
+    NOMINAL_COM_HEIGHT,
+    TaskSpaceTarget,
+    UnreachableError,
+    solve_whole_body,
+)
+from services.pattern_generator.footstep import Footstep, footstep_from_milestone, other_side
+from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
+from services.pattern_generator.geometry import Pose2, Stance, relative, wrap_angle
+
+
+def default_config(**overrides: Any) -> PatternConfig:
+    """PatternConfig for the railstep humanoid (its nominal COM height), with overrides."""
+    return PatternConfig(**{"com_height": NOMINAL_COM_HEIGHT, **overrides})
+
+
+def measured_stance(obs: Observation) -> Stance:
+    """The observation's soles as a Stance of Pose2 (x, y, yaw; world)."""
+    lx, ly, _, lyaw = obs.left_sole
+    rx, ry, _, ryaw = obs.right_sole
+    return Stance(Pose2(lx, ly, wrap_angle(lyaw)), Pose2(rx, ry, wrap_angle(ryaw)))
+
+
+def task_space_target(sample: PatternSample) -> TaskSpaceTarget:
+    """The robot's IK target for one pattern sample."""
+    return TaskSpaceTarget(sample.com, sample.pelvis_yaw, sample.left_sole, sample.right_sole)
+
+
+class JointCommander:
+    """Pattern sample -> 12 joint targets by the robot's whole-body IK.
+
+    Warm start: the pelvis guess is the last pelvis moved by the COM change divided by the
+    COM-per-pelvis ratio (~0.8), so most ticks converge on the first evaluation. tol (m) is the
+    COM error accepted: 0.1 mm is far below what 5 ms position servos track.
+    An unreachable or non-converging target keeps the previous command (counted in `failures`).
+    """
+
+    def __init__(self, tol: float = 1e-4, com_per_pelvis: float = 0.8) -> None:
+        self.tol = tol
+        self.com_per_pelvis = com_per_pelvis
+        self._pelvis: np.ndarray | None = None
+        self._com: np.ndarray | None = None
+        self._q: np.ndarray | None = None
+        self.failures = 0
+        self.iterations = 0
+
+    def __call__(self, sample: PatternSample) -> np.ndarray:
+        target = task_space_target(sample)
+        guess = None
+        if self._pelvis is not None and self._com is not None:
+            guess = self._pelvis + (np.asarray(target.com) - self._com) / self.com_per_pelvis
+        try:
+            sol = solve_whole_body(target, pelvis_guess=guess, tol=self.tol)
+        except (UnreachableError, ValueError):
+            self.failures += 1
+            if self._q is None:
+                raise
+            return self._q
+        self.iterations += sol.iterations
+        self._pelvis, self._com, self._q = sol.pelvis_pos, sol.com, sol.q
+        return sol.q
+
+
+@dataclass(frozen=True)
+class StepRequest:
+    """What the milestone source sees at a step start (world frame, m and rad).
+
+    measured: the soles now. base: the feet after the step in progress (its support foot
+    measured, its swing foot at its landing target); the milestone returned steps from it.
+    """
+
+    t: float
+    step_index: int  # index the returned step will get
+    measured: Stance
+    base: Stance
+
+
+MilestoneSource = Callable[[StepRequest], Any]  # -> navigator Milestone | Footstep | None
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """One tick: the plan sample, the command sent and what was measured after it."""
+
+    sample: PatternSample
+    q_cmd: np.ndarray
+    obs: Observation
+
+
+@dataclass(frozen=True)
+class TouchdownRecord:
+    """A landed step, measured one double support after touchdown.
+
+    error: measured (landing foot in the measured support foot's frame) minus the milestone's
+    (landing foot in its support foot's frame): dx, dy (m), dyaw (rad).
+    """
+
+    step_index: int
+    t: float
+    footstep: Footstep
+    measured: Stance
+    error: tuple[float, float, float]
+
+    @property
+    def position_error(self) -> float:
+        return math.hypot(self.error[0], self.error[1])
+
+
+@dataclass
+class WalkResult:
+    records: list[TickRecord] = field(default_factory=list)
+    touchdowns: list[TouchdownRecord] = field(default_factory=list)
+    footsteps: list[Footstep] = field(default_factory=list)
+    fallen: bool = False
+    ik_failures: int = 0
+
+    @property
+    def final(self) -> Observation:
+        return self.records[-1].obs
+
+    @property
+    def sim_time(self) -> float:
+        return self.records[-1].obs.t if self.records else 0.0
+
+
+def footstep_source(footsteps: list[Footstep]) -> MilestoneSource:
+    """A source that hands out a fixed footstep list, one per step start, then None."""
+    it = iter(footsteps)
+
+    def source(_: StepRequest) -> Footstep | None:
+        return next(it, None)
+
+    return source
+
+
+def walk(
+    backend: RobotBackend,
+    source: MilestoneSource,
+    *,
+    start: Stance | None = None,
+    config: PatternConfig | None = None,
+    max_time: float = 120.0,
+    idle_time: float = 1.0,
+    on_tick: Callable[[TickRecord], None] | None = None,
+) -> WalkResult:
+    """Walk the milestones from `source` on `backend` until it has nothing more to give.
+
+    start: reset the backend standing on these soles (None: walk from its current state).
+    Stops when the robot falls, after `max_time` s of simulated time, or once it has stood
+    `idle_time` s with the source returning None.
+    """
+    cfg = config or default_config()
+    if start is not None:
+        obs = backend.reset(
+            Pose(start.left.x, start.left.y, start.left.theta),
+            Pose(start.right.x, start.right.y, start.right.theta),
+        )
+    else:
+        obs = backend.observation()
+    pg = PatternGenerator(measured_stance(obs), cfg)
+    command = JointCommander()
+    result = WalkResult()
+    n_idle = cfg.ticks(idle_time)
+    idle_ticks = 0
+    exhausted = False
+    landed = 0
+    check_at: dict[int, int] = {}  # tick -> index of the step whose landing to measure
+    n_max = cfg.ticks(max_time)
+    for _ in range(n_max):
+        measured = measured_stance(obs)
+        sample = pg.tick(measured)
+        if sample.touchdown:  # steps land in order: the n-th touchdown is step n
+            check_at[sample.tick + cfg.n_ds] = landed
+            landed += 1
+        if sample.wants_milestone:
+            req = StepRequest(obs.t, pg.steps_started + len(pg.pending), measured,
+                              pg.base_stance())  # fmt: skip
+            fs = footstep_from_milestone(source(req))
+            exhausted = fs is None
+            pg.submit(fs)
+            if fs is not None:
+                result.footsteps.append(fs)
+        q = command(sample)
+        obs = backend.step(q, cfg.dt)
+        rec = TickRecord(sample, q, obs)
+        result.records.append(rec)
+        if on_tick is not None:
+            on_tick(rec)
+        j = check_at.pop(sample.tick, None)
+        if j is not None and j < len(result.footsteps):
+            result.touchdowns.append(_touchdown(j, obs, result.footsteps[j]))
+        if obs.fallen:
+            result.fallen = True
+            break
+        idle_ticks = idle_ticks + 1 if (exhausted and pg.standing) else 0
+        if idle_ticks >= n_idle and not check_at:
+            break
+    result.ik_failures = command.failures
+    return result
+
+
+def _touchdown(index: int, obs: Observation, fs: Footstep) -> TouchdownRecord:
+    m = measured_stance(obs)
+    sup = other_side(fs.swing)
+    meas = relative(m.foot(fs.swing), m.foot(sup))
+    plan = relative(fs.landing, fs.foot(sup))
+    err = (meas.x - plan.x, meas.y - plan.y, wrap_angle(meas.theta - plan.theta))
+    return TouchdownRecord(index, obs.t, fs, m, err)
