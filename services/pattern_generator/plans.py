@@ -60,14 +60,18 @@ def body_path(
     return steps
 
 
-def straight(start: Stance, n: int, stride: float, half_width: float = HALF_WIDTH) -> list[Footstep]:
+def straight(
+    start: Stance, n: int, stride: float, half_width: float = HALF_WIDTH
+) -> list[Footstep]:
     """n steps along the body heading, each foot `stride` m ahead of the other (negative:
     backwards), then the closing step; n + 1 footsteps."""
     incs = [(stride / 2, 0.0, 0.0)] + [(stride, 0.0, 0.0)] * (n - 1) if n else []
     return body_path(start, incs, "left", half_width)
 
 
-def sideways(start: Stance, n_pairs: int, dy: float, half_width: float = HALF_WIDTH) -> list[Footstep]:
+def sideways(
+    start: Stance, n_pairs: int, dy: float, half_width: float = HALF_WIDTH
+) -> list[Footstep]:
     """Lateral walk: the leading foot steps out by |dy|, the trailing one follows; dy > 0 left."""
     lead: Side = "left" if dy > 0 else "right"
     body = body_of(start)
