@@ -96,3 +96,8 @@ def parse_log_key(key: str) -> str:
 def parse_alive_key(key: str) -> str:
     """The service name in ``[prefix/]railstep/alive/<service>``."""
     return _parse_service_key(key, ALIVE_KEY_ROOT)
+
+
+def alive_key_expr(prefix: str = "") -> str:
+    """``railstep/alive/*`` under ``prefix``: every service's liveliness token."""
+    return with_prefix(ALIVE_KEY_EXPR, prefix)

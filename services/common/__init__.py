@@ -1,0 +1,1 @@
+"""Plumbing every railstep process shares: the bus (Zenoh), its configuration, MCAP logging."""

@@ -1,0 +1,500 @@
+"""The bus every railstep service talks through; the only module that opens zenoh sessions.
+
+Keys handed to and from a bus are canonical (``railstep/...``); a bus opened with
+``prefix="replay"`` puts them on the wire as ``replay/railstep/...`` and strips the prefix on
+receipt, so a service is unaware of the prefix it runs under.
+
+Callbacks run on the bus's delivery thread (zenoh's, or the publisher's for InMemoryBus):
+keep them short. A malformed payload is dropped with one log line naming the key and the
+reason, and an exception raised by a callback is logged, never raised into zenoh.
+"""
+
+import argparse
+import logging
+import os
+import threading
+import weakref
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable
+from types import TracebackType
+from typing import Self
+
+import zenoh
+
+from schemas import keys
+from schemas.errors import MessageError
+from schemas.messages import Message
+from schemas.registry import check_key_for, decode, encode
+from services.common.errors import BusError
+from services.common.zenoh_config import open_session, zenoh_config_from_args
+
+logger = logging.getLogger("railstep.bus")
+
+MessageCallback = Callable[[str, Message], None]
+LivelinessCallback = Callable[[str, bool], None]
+
+# Commands that must not be dropped under load, unlike the periodic streams they steer.
+_BLOCKING_KEYS = frozenset({keys.STOP_KEY, keys.TARGET_KEY})
+_WAIT_POLL_S = 0.01
+
+
+class Subscription(ABC):
+    """A declared subscriber, token or watcher; ``close()`` undeclares it (idempotent)."""
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+class _Undeclarer(Subscription):
+    """Closes a zenoh entity once, however often close() is called."""
+
+    def __init__(self, undeclare: Callable[[], None], on_close: Callable[[], None]) -> None:
+        self._undeclare: Callable[[], None] | None = undeclare
+        self._on_close = on_close
+        self._lock = threading.Lock()
+
+    def close(self) -> None:
+        with self._lock:
+            undeclare, self._undeclare = self._undeclare, None
+        if undeclare is None:
+            return
+        try:
+            undeclare()
+        except zenoh.ZError as error:  # the session may already be closed
+            logger.debug("undeclare after session close: %s", error)
+        self._on_close()
+
+
+class Bus(ABC):
+    """Publish/subscribe of railstep messages, liveliness of services."""
+
+    def __init__(self, *, prefix: str = "") -> None:
+        self.prefix = keys.check_prefix(prefix)
+        self._alive: set[str] = set()
+        self._alive_changed = threading.Condition()
+        self._liveliness_watch: Subscription | None = None
+
+    # -- to implement -------------------------------------------------------------------
+    @abstractmethod
+    def publish_raw(self, key: str, payload: bytes) -> None:
+        """Put ``payload`` on canonical ``key`` without validation (for replays and tests)."""
+
+    @abstractmethod
+    def _subscribe_raw(
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
+    ) -> Subscription: ...
+
+    @abstractmethod
+    def _declare_token(self, wire_key: str) -> Subscription: ...
+
+    @abstractmethod
+    def _watch_tokens(
+        self, wire_key_expr: str, deliver: Callable[[str, bool], None]
+    ) -> Subscription: ...
+
+    @abstractmethod
+    def _close_transport(self) -> None: ...
+
+    # -- public API ---------------------------------------------------------------------
+    def publish(self, key: str, message: Message) -> None:
+        """Publish ``message`` on canonical ``key``; MessageError if it is not key's model."""
+        check_key_for(key, message)
+        self.publish_raw(key, encode(message))
+
+    def subscribe(self, key_expr: str, callback: MessageCallback) -> Subscription:
+        """Call ``callback(key, message)`` for every valid message on ``key_expr``.
+
+        ``key_expr`` is canonical and may hold wildcards (``railstep/**``); ``key`` is the
+        canonical key of each message.
+        """
+        wire_key_expr = keys.with_prefix(key_expr, self.prefix)
+
+        def deliver(wire_key: str, payload: bytes) -> None:
+            self._deliver(wire_key, payload, callback)
+
+        return self._subscribe_raw(wire_key_expr, deliver)
+
+    def declare_liveliness(self, service: str) -> Subscription:
+        """Announce ``service`` as up until the returned token (or the bus) is closed."""
+        return self._declare_token(keys.alive_key(service, self.prefix))
+
+    def watch_liveliness(self, callback: LivelinessCallback) -> Subscription:
+        """Call ``callback(service, alive)`` for services already up and on every change."""
+
+        def deliver(wire_key: str, alive: bool) -> None:
+            try:
+                service = keys.parse_alive_key(wire_key)
+            except MessageError as error:
+                logger.warning("ignoring liveliness token %s: %s", wire_key, error)
+                return
+            try:
+                callback(service, alive)
+            except Exception:
+                logger.exception("liveliness callback failed for %s", wire_key)
+
+        return self._watch_tokens(keys.alive_key_expr(self.prefix), deliver)
+
+    def alive_services(self) -> frozenset[str]:
+        """Services whose liveliness token is currently seen."""
+        self._ensure_liveliness_watch()
+        with self._alive_changed:
+            return frozenset(self._alive)
+
+    def wait_for_services(self, services: Iterable[str], timeout_s: float) -> bool:
+        """Block until every one of ``services`` is alive; False on timeout."""
+        wanted = frozenset(services)
+        return self._wait_alive(lambda alive: wanted <= alive, timeout_s)
+
+    def wait_for_services_gone(self, services: Iterable[str], timeout_s: float) -> bool:
+        """Block until none of ``services`` is alive; False on timeout."""
+        unwanted = frozenset(services)
+        return self._wait_alive(lambda alive: not (unwanted & alive), timeout_s)
+
+    def close(self) -> None:
+        """Undeclare everything and close the transport; safe to call twice."""
+        watch, self._liveliness_watch = self._liveliness_watch, None
+        if watch is not None:
+            watch.close()
+        self._close_transport()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- shared machinery ---------------------------------------------------------------
+    def _deliver(self, wire_key: str, payload: bytes, callback: MessageCallback) -> None:
+        try:
+            key = keys.canonical_key(wire_key)
+            message = decode(key, payload)
+        except MessageError as error:
+            logger.warning("dropped message on %s: %s", wire_key, error)
+            return
+        try:
+            callback(key, message)
+        except Exception:
+            logger.exception("subscriber callback failed on %s", wire_key)
+
+    def _ensure_liveliness_watch(self) -> None:
+        with self._alive_changed:
+            if self._liveliness_watch is not None:
+                return
+
+        def on_change(service: str, alive: bool) -> None:
+            with self._alive_changed:
+                if alive:
+                    self._alive.add(service)
+                else:
+                    self._alive.discard(service)
+                self._alive_changed.notify_all()
+
+        watch = self.watch_liveliness(on_change)
+        with self._alive_changed:
+            if self._liveliness_watch is None:
+                self._liveliness_watch = watch
+                return
+        watch.close()  # another thread won the race
+
+    def _wait_alive(self, done: Callable[[frozenset[str]], bool], timeout_s: float) -> bool:
+        self._ensure_liveliness_watch()
+        with self._alive_changed:
+            return self._alive_changed.wait_for(lambda: done(frozenset(self._alive)), timeout_s)
+
+
+class ZenohBus(Bus):
+    """A Bus over one zenoh 1.x session.
+
+    Open it in the process that uses it, after any fork, and close it (``with ZenohBus(...)``):
+    a session left open keeps zenoh's threads alive and hangs interpreter exit, so an
+    exit hook closes it as a last resort.
+    """
+
+    def __init__(self, config: zenoh.Config | None = None, *, prefix: str = "") -> None:
+        super().__init__(prefix=prefix)
+        self._pid = os.getpid()
+        self._lock = threading.Lock()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._entities: set[Subscription] = set()
+        self._session: zenoh.Session | None = open_session(
+            config if config is not None else zenoh.Config()
+        )
+        _close_at_exit(self)
+        # Start watching now: tokens already up are reported by the time they're asked for.
+        self._ensure_liveliness_watch()
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace, *, prefix: str = "") -> "ZenohBus":
+        """A bus configured by the flags of ``add_zenoh_arguments`` (or ``$ZENOH_CONFIG``)."""
+        return cls(zenoh_config_from_args(args), prefix=prefix)
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The open zenoh session; BusError once closed or in a forked child."""
+        session = self._session
+        if session is None:
+            raise BusError("bus is closed")
+        if os.getpid() != self._pid:
+            raise BusError("zenoh session opened before fork: open the bus in the child")
+        return session
+
+    def _publisher(self, wire_key: str) -> zenoh.Publisher:
+        with self._lock:
+            publisher = self._publishers.get(wire_key)
+            if publisher is None:
+                blocking = keys.canonical_key(wire_key) in _BLOCKING_KEYS
+                publisher = self.session.declare_publisher(
+                    wire_key,
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                    congestion_control=(
+                        zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
+                    ),
+                    # Small periodic messages: send each at once rather than batch them.
+                    express=True,
+                )
+                self._publishers[wire_key] = publisher
+            return publisher
+
+    def publish_raw(self, key: str, payload: bytes) -> None:
+        wire_key = keys.with_prefix(key, self.prefix)
+        try:
+            self._publisher(wire_key).put(payload)
+        except zenoh.ZError as error:
+            raise BusError(f"cannot publish on {wire_key}: {error}") from error
+
+    def _track(self, undeclare: Callable[[], None]) -> Subscription:
+        entity: _Undeclarer
+
+        def forget() -> None:
+            with self._lock:
+                self._entities.discard(entity)
+
+        entity = _Undeclarer(undeclare, forget)
+        with self._lock:
+            self._entities.add(entity)
+        return entity
+
+    def _subscribe_raw(
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
+    ) -> Subscription:
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                deliver(str(sample.key_expr), sample.payload.to_bytes())
+
+        try:
+            subscriber = self.session.declare_subscriber(wire_key_expr, on_sample)
+        except zenoh.ZError as error:
+            raise BusError(f"cannot subscribe to {wire_key_expr}: {error}") from error
+        return self._track(subscriber.undeclare)
+
+    def _declare_token(self, wire_key: str) -> Subscription:
+        try:
+            token = self.session.liveliness().declare_token(wire_key)
+        except zenoh.ZError as error:
+            raise BusError(f"cannot declare liveliness {wire_key}: {error}") from error
+        return self._track(token.undeclare)
+
+    def _watch_tokens(
+        self, wire_key_expr: str, deliver: Callable[[str, bool], None]
+    ) -> Subscription:
+        def on_sample(sample: zenoh.Sample) -> None:
+            deliver(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        try:
+            subscriber = self.session.liveliness().declare_subscriber(
+                wire_key_expr, on_sample, history=True
+            )
+        except zenoh.ZError as error:
+            raise BusError(f"cannot watch liveliness {wire_key_expr}: {error}") from error
+        return self._track(subscriber.undeclare)
+
+    def _close_transport(self) -> None:
+        with self._lock:
+            session, self._session = self._session, None
+            entities = list(self._entities)
+            self._publishers.clear()
+        if session is None:
+            return
+        if os.getpid() != self._pid:
+            return  # a forked child must not touch the parent's zenoh runtime
+        for entity in entities:
+            entity.close()
+        try:
+            session.close()
+        except zenoh.ZError as error:
+            logger.warning("closing zenoh session: %s", error)
+
+
+def _close_at_exit(bus: "ZenohBus") -> None:
+    """Close ``bus`` when the interpreter exits, if it is still open then.
+
+    zenoh-python runs its callbacks on non-daemon Python threads, and the interpreter joins
+    those before it runs ``atexit`` hooks: an open session would hang exit forever. The hook
+    that runs before that join is ``threading._register_atexit`` (what concurrent.futures
+    uses). It holds the bus weakly so a closed, dropped bus is not kept alive.
+    """
+    bus_ref = weakref.ref(bus)
+
+    def close_if_open() -> None:
+        still_open = bus_ref()
+        if still_open is not None:
+            still_open.close()
+
+    threading._register_atexit(close_if_open)  # type: ignore[attr-defined]
+
+
+class InMemoryNetwork:
+    """What connects InMemoryBus instances: give the same network to buses that should talk."""
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+        self._subscribers: dict[int, tuple[zenoh.KeyExpr, Callable[[str, bytes], None]]] = {}
+        self._tokens: dict[int, str] = {}
+        self._watchers: dict[int, tuple[zenoh.KeyExpr, Callable[[str, bool], None]]] = {}
+        self._next_id = 0
+
+    def _new_id(self) -> int:
+        self._next_id += 1
+        return self._next_id
+
+    def put(self, wire_key: str, payload: bytes) -> None:
+        key_expr = _key_expr(wire_key)
+        with self._lock:
+            targets = [cb for expr, cb in self._subscribers.values() if expr.intersects(key_expr)]
+        for deliver in targets:
+            deliver(wire_key, payload)
+
+    def add_subscriber(self, wire_key_expr: str, deliver: Callable[[str, bytes], None]) -> int:
+        with self._lock:
+            handle = self._new_id()
+            self._subscribers[handle] = (_key_expr(wire_key_expr), deliver)
+            return handle
+
+    def remove_subscriber(self, handle: int) -> None:
+        with self._lock:
+            self._subscribers.pop(handle, None)
+
+    def add_token(self, wire_key: str) -> int:
+        with self._lock:
+            handle = self._new_id()
+            self._tokens[handle] = wire_key
+            was_alive = wire_key in self._tokens_except(handle)
+            watchers = self._watchers_of(wire_key)
+        if not was_alive:
+            for deliver in watchers:
+                deliver(wire_key, True)
+        return handle
+
+    def remove_token(self, handle: int) -> None:
+        with self._lock:
+            wire_key = self._tokens.pop(handle, None)
+            if wire_key is None or wire_key in self._tokens.values():
+                return
+            watchers = self._watchers_of(wire_key)
+        for deliver in watchers:
+            deliver(wire_key, False)
+
+    def add_watcher(self, wire_key_expr: str, deliver: Callable[[str, bool], None]) -> int:
+        key_expr = _key_expr(wire_key_expr)
+        with self._lock:
+            handle = self._new_id()
+            self._watchers[handle] = (key_expr, deliver)
+            present = sorted(
+                {key for key in self._tokens.values() if key_expr.intersects(_key_expr(key))}
+            )
+        for wire_key in present:  # history, as zenoh's history=True
+            deliver(wire_key, True)
+        return handle
+
+    def remove_watcher(self, handle: int) -> None:
+        with self._lock:
+            self._watchers.pop(handle, None)
+
+    def _tokens_except(self, handle: int) -> set[str]:
+        return {key for other, key in self._tokens.items() if other != handle}
+
+    def _watchers_of(self, wire_key: str) -> list[Callable[[str, bool], None]]:
+        key_expr = _key_expr(wire_key)
+        return [cb for expr, cb in self._watchers.values() if expr.intersects(key_expr)]
+
+
+def _key_expr(text: str) -> zenoh.KeyExpr:
+    try:
+        return zenoh.KeyExpr(text)
+    except zenoh.ZError as error:
+        raise BusError(f"invalid key expression {text!r}: {error}") from error
+
+
+class InMemoryBus(Bus):
+    """The Bus's semantics in one process, for unit tests of services.
+
+    Delivery is synchronous, in the publisher's thread, after the payload went through the
+    same JSON encode/decode as on the wire. Buses sharing an ``InMemoryNetwork`` see each
+    other's messages and tokens; a closed bus's tokens disappear, like a dead session's.
+    """
+
+    def __init__(self, network: InMemoryNetwork | None = None, *, prefix: str = "") -> None:
+        super().__init__(prefix=prefix)
+        self.network = network if network is not None else InMemoryNetwork()
+        self._lock = threading.Lock()
+        self._entities: set[Subscription] = set()
+        self._closed = False
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BusError("bus is closed")
+
+    def publish_raw(self, key: str, payload: bytes) -> None:
+        self._check_open()
+        self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
+
+    def _track(self, undeclare: Callable[[], None]) -> Subscription:
+        entity: _Undeclarer
+
+        def forget() -> None:
+            with self._lock:
+                self._entities.discard(entity)
+
+        entity = _Undeclarer(undeclare, forget)
+        with self._lock:
+            self._entities.add(entity)
+        return entity
+
+    def _subscribe_raw(
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
+    ) -> Subscription:
+        self._check_open()
+        handle = self.network.add_subscriber(wire_key_expr, deliver)
+        return self._track(lambda: self.network.remove_subscriber(handle))
+
+    def _declare_token(self, wire_key: str) -> Subscription:
+        self._check_open()
+        handle = self.network.add_token(wire_key)
+        return self._track(lambda: self.network.remove_token(handle))
+
+    def _watch_tokens(
+        self, wire_key_expr: str, deliver: Callable[[str, bool], None]
+    ) -> Subscription:
+        self._check_open()
+        handle = self.network.add_watcher(wire_key_expr, deliver)
+        return self._track(lambda: self.network.remove_watcher(handle))
+
+    def _close_transport(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            entities = list(self._entities)
+        for entity in entities:
+            entity.close()

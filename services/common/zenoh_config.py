@@ -1,0 +1,139 @@
+"""Building a zenoh 1.x ``Config`` from command-line flags or ``ZENOH_CONFIG``.
+
+Config keys used (zenoh 1.x, checked against zenoh 1.10 with ``Config.get_json``):
+``mode``, ``connect/endpoints``, ``listen/endpoints``, ``scouting/multicast/enabled``,
+``connect/timeout_ms`` (-1 = wait forever: a client's ``zenoh.open`` blocks until its router
+answers instead of failing), ``connect/exit_on_failure`` and ``connect/retry``
+(``period_init_ms``, ``period_max_ms``, ``period_increase_factor``).
+"""
+
+import argparse
+import json
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import zenoh
+
+from services.common.errors import BusError, ZenohConfigError
+
+MODES = ("peer", "client", "router")
+DEFAULT_MODE = "peer"
+ZENOH_CONFIG_ENV = "ZENOH_CONFIG"
+
+# Forever: a process started before its router waits for it instead of dying.
+CONNECT_TIMEOUT_MS = -1
+# First retry after 100 ms, backing off to 1 s: a router that comes up is found within ~1 s.
+CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the zenoh flags every railstep service accepts to ``parser``."""
+    group = parser.add_argument_group("zenoh", f"ignored where set by ${ZENOH_CONFIG_ENV}")
+    group.add_argument("--mode", choices=MODES, default=None, help=f"default {DEFAULT_MODE}")
+    group.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        nargs="+",
+        action="extend",
+        default=None,
+        help="e.g. tcp/127.0.0.1:7447",
+    )
+    group.add_argument("--listen", metavar="ENDPOINT", nargs="+", action="extend", default=None)
+    group.add_argument("--no-multicast-scouting", action="store_true", default=False)
+    group.add_argument(
+        "--cfg",
+        metavar="KEY:JSON5VALUE",
+        action="append",
+        default=None,
+        help="any zenoh config key, e.g. --cfg 'transport/shared_memory/enabled:false'",
+    )
+
+
+def _insert(config: zenoh.Config, key: str, value: Any) -> None:
+    _insert_json5(config, key, json.dumps(value))
+
+
+def _insert_json5(config: zenoh.Config, key: str, json5_value: str) -> None:
+    try:
+        config.insert_json5(key, json5_value)
+    except zenoh.ZError as error:
+        raise ZenohConfigError(f"zenoh config {key}={json5_value}: {error}") from error
+
+
+def parse_cfg_flag(flag: str) -> tuple[str, str]:
+    """Split ``KEY:JSON5VALUE`` at its first colon (keys never contain one)."""
+    key, separator, value = flag.partition(":")
+    if not separator or not key or not value:
+        raise ZenohConfigError(f"--cfg {flag!r}: expected KEY:JSON5VALUE")
+    return key, value
+
+
+def build_zenoh_config(
+    *,
+    mode: str | None = None,
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
+    multicast_scouting: bool = True,
+    cfg: Sequence[str] = (),
+    base: zenoh.Config | None = None,
+) -> zenoh.Config:
+    """A zenoh Config from explicit settings, applied on top of ``base`` (default: zenoh's)."""
+    config = base if base is not None else zenoh.Config()
+    if mode is not None:
+        if mode not in MODES:
+            raise ZenohConfigError(f"zenoh mode {mode!r}: expected one of {MODES}")
+        _insert(config, "mode", mode)
+    elif base is None:
+        _insert(config, "mode", DEFAULT_MODE)
+    if connect:
+        _insert(config, "connect/endpoints", list(connect))
+        _insert(config, "connect/timeout_ms", CONNECT_TIMEOUT_MS)
+        _insert(config, "connect/exit_on_failure", False)
+        _insert(config, "connect/retry", CONNECT_RETRY)
+    if listen:
+        _insert(config, "listen/endpoints", list(listen))
+    if not multicast_scouting:
+        _insert(config, "scouting/multicast/enabled", False)
+    for flag in cfg:
+        _insert_json5(config, *parse_cfg_flag(flag))
+    return config
+
+
+def zenoh_config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """The Config for parsed flags: ``$ZENOH_CONFIG``'s file if set, flags given on top."""
+    base = None
+    if os.environ.get(ZENOH_CONFIG_ENV):
+        try:
+            base = zenoh.Config.from_env()
+        except zenoh.ZError as error:
+            path = os.environ[ZENOH_CONFIG_ENV]
+            raise ZenohConfigError(f"${ZENOH_CONFIG_ENV}={path}: {error}") from error
+    return build_zenoh_config(
+        mode=getattr(args, "mode", None),
+        connect=getattr(args, "connect", None) or (),
+        listen=getattr(args, "listen", None) or (),
+        multicast_scouting=not getattr(args, "no_multicast_scouting", False),
+        cfg=getattr(args, "cfg", None) or (),
+        base=base,
+    )
+
+
+def open_session(config: zenoh.Config) -> zenoh.Session:
+    """``zenoh.open`` with its ZError wrapped; blocks while a client waits for its router."""
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as error:
+        raise BusError(f"cannot open zenoh session: {error}") from error
+
+
+def start_router(listen_endpoint: str, *, multicast_scouting: bool = False) -> zenoh.Session:
+    """Open a zenoh session in router mode listening on ``listen_endpoint``.
+
+    Enough for ``railstep up`` (no zenohd binary). Use it as a context manager: the router
+    lives until the session is closed.
+    """
+    config = build_zenoh_config(
+        mode="router", listen=[listen_endpoint], multicast_scouting=multicast_scouting
+    )
+    return open_session(config)

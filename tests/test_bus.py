@@ -1,0 +1,246 @@
+"""Behaviour of the bus, on two real zenoh sessions over loopback and on InMemoryBus."""
+
+import logging
+import threading
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from schemas import (
+    HEARTBEAT_KEY,
+    STOP_KEY,
+    TARGET_KEY,
+    Heartbeat,
+    MessageError,
+    StopCommand,
+    Target,
+)
+from services.common.bus import Bus, InMemoryBus, InMemoryNetwork, ZenohBus
+from services.common.errors import BusError
+from services.common.zenoh_config import build_zenoh_config
+from tests.bus_helpers import Inbox, free_tcp_endpoint, wait_until
+
+BusFactory = Callable[..., Bus]
+
+
+@pytest.fixture(params=["memory", "zenoh"])
+def connect(request) -> Iterator[BusFactory]:
+    """``connect(prefix="")`` opens another bus on one shared network.
+
+    For zenoh the first bus is a peer listening on a loopback port, the others clients of
+    it; multicast scouting is off so no other zenoh on the machine can join.
+    """
+    buses: list[Bus] = []
+    network = InMemoryNetwork()
+    endpoint = free_tcp_endpoint()
+
+    def open_bus(prefix: str = "") -> Bus:
+        if request.param == "memory":
+            bus: Bus = InMemoryBus(network, prefix=prefix)
+        elif not buses:
+            config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
+            bus = ZenohBus(config, prefix=prefix)
+        else:
+            config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+            bus = ZenohBus(config, prefix=prefix)
+        buses.append(bus)
+        return bus
+
+    yield open_bus
+    for bus in reversed(buses):
+        bus.close()
+
+
+def target(t: float) -> Target:
+    return Target(t=t, x=1.0, y=2.0, theta=0.5, source="test")
+
+
+def handshake(publisher: Bus, inbox: Inbox, key: str = HEARTBEAT_KEY) -> None:
+    """Publish until the subscriber hears: zenoh propagates subscriptions asynchronously."""
+    assert wait_until(
+        lambda: (
+            publisher.publish(key, Heartbeat(t=0, source="probe", seq=0))
+            or (any(message.t == 0 for message in inbox.messages()))
+        )
+    )
+
+
+def test_messages_cross_in_order(connect):
+    sender, receiver = connect(), connect()
+    inbox = Inbox()
+    receiver.subscribe("railstep/**", inbox)
+    handshake(sender, inbox)
+    first = len(inbox.items)
+    for step in range(1, 51):
+        sender.publish(TARGET_KEY, target(step))
+    assert inbox.wait_for(lambda items: sum(k == TARGET_KEY for k, _ in items) == 50)
+    received = [m for k, m in inbox.items[first:] if k == TARGET_KEY]
+    assert received == [target(step) for step in range(1, 51)]
+
+
+def test_subscription_filters_by_key_expression(connect):
+    sender, receiver = connect(), connect()
+    stops, everything = Inbox(), Inbox()
+    receiver.subscribe(STOP_KEY, stops)
+    receiver.subscribe("railstep/**", everything)
+    handshake(sender, everything)
+    assert wait_until(
+        lambda: sender.publish(STOP_KEY, StopCommand(t=1, source="t")) or bool(stops.items)
+    )
+    sender.publish(TARGET_KEY, target(2))
+    assert everything.wait_for(lambda items: any(k == TARGET_KEY for k, _ in items))
+    assert {key for key, _ in stops.items} == {STOP_KEY}
+
+
+def test_malformed_payload_dropped_with_one_log_line(connect, caplog):
+    caplog.set_level(logging.WARNING, logger="railstep.bus")
+    sender, receiver = connect(), connect()
+    inbox = Inbox()
+    receiver.subscribe(TARGET_KEY, inbox)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, target(0)) or bool(inbox.items))
+    caplog.clear()
+    before = len(inbox.items)
+    sender.publish_raw(TARGET_KEY, b'{"t": 1, "x": "1", "y": 2, "source": "x"}')
+    sender.publish(TARGET_KEY, target(7))
+    assert inbox.wait_for(lambda items: target(7) in [m for _, m in items])
+    after_probes = [m for _, m in inbox.items[before:] if m.t != 0]  # late probes may trail
+    assert after_probes == [target(7)]
+    drops = [r for r in caplog.records if r.name == "railstep.bus"]
+    assert len(drops) == 1
+    assert TARGET_KEY in drops[0].getMessage()
+    assert "x: Input should be a valid number" in drops[0].getMessage()
+
+
+def test_failing_callback_does_not_kill_subscription(connect, caplog):
+    caplog.set_level(logging.ERROR, logger="railstep.bus")
+    sender, receiver = connect(), connect()
+    inbox = Inbox()
+
+    def explode_on_first(key, message):
+        inbox(key, message)
+        if len(inbox.items) == 1:
+            raise RuntimeError("boom")
+
+    receiver.subscribe(TARGET_KEY, explode_on_first)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, target(0)) or bool(inbox.items))
+    sender.publish(TARGET_KEY, target(9))
+    assert inbox.wait_for(lambda items: target(9) in [m for _, m in items])
+    assert any("boom" in (r.exc_text or "") or r.exc_info for r in caplog.records)
+
+
+def test_liveliness_appears_and_disappears(connect):
+    watcher, service = connect(), connect()
+    changes: list[tuple[str, bool]] = []
+    watcher.watch_liveliness(lambda name, alive: changes.append((name, alive)))
+    token = service.declare_liveliness("navigator")
+    assert watcher.wait_for_services(["navigator"], timeout_s=15)
+    assert "navigator" in watcher.alive_services()
+    token.close()
+    token.close()  # idempotent
+    assert watcher.wait_for_services_gone(["navigator"], timeout_s=15)
+    assert wait_until(lambda: changes[-1:] == [("navigator", False)])
+    assert ("navigator", True) in changes
+
+
+def test_liveliness_history_and_bus_close(connect):
+    watcher = connect()
+    service = connect()
+    service.declare_liveliness("robot")
+    service.declare_liveliness("api")
+    assert watcher.wait_for_services(["robot", "api"], timeout_s=15)
+    late = connect()  # declared after the tokens: sees them through history
+    assert late.wait_for_services(["robot", "api"], timeout_s=15)
+    service.close()  # a dead process's tokens vanish with its session
+    assert watcher.wait_for_services_gone(["robot", "api"], timeout_s=15)
+
+
+def test_prefix_separates_replay_from_live(connect):
+    live_sender, live_receiver = connect(), connect()
+    replay_sender, replay_receiver = connect(prefix="replay"), connect(prefix="replay")
+    live, replay = Inbox(), Inbox()
+    live_receiver.subscribe("railstep/**", live)
+    replay_receiver.subscribe("railstep/**", replay)
+    handshake(replay_sender, replay)
+    handshake(live_sender, live)
+    replay_sender.publish(TARGET_KEY, target(5))
+    live_sender.publish(TARGET_KEY, target(6))
+    assert replay.wait_for(lambda items: (TARGET_KEY, target(5)) in items)
+    assert live.wait_for(lambda items: (TARGET_KEY, target(6)) in items)
+    assert target(5) not in live.messages()
+    assert target(6) not in replay.messages()
+    replay_sender.declare_liveliness("replayer")
+    assert replay_receiver.wait_for_services(["replayer"], timeout_s=15)
+    assert "replayer" not in live_receiver.alive_services()
+
+
+def test_publish_checks_model_and_closed_bus(connect):
+    bus = connect()
+    with pytest.raises(MessageError, match="Target"):
+        bus.publish(TARGET_KEY, StopCommand(t=0, source="t"))
+    with pytest.raises(MessageError):
+        bus.publish("railstep/unknown", target(0))
+    with pytest.raises(MessageError):
+        bus.declare_liveliness("not/one/chunk")
+    bus.close()
+    bus.close()
+    with pytest.raises(BusError):
+        bus.publish(TARGET_KEY, target(0))
+
+
+def test_subscription_close_stops_delivery(connect):
+    sender, receiver = connect(), connect()
+    inbox, keeper = Inbox(), Inbox()
+    subscription = receiver.subscribe(TARGET_KEY, inbox)
+    receiver.subscribe(TARGET_KEY, keeper)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, target(0)) or bool(inbox.items))
+    subscription.close()
+    count = len(inbox.items)
+    sender.publish(TARGET_KEY, target(3))
+    assert keeper.wait_for(lambda items: target(3) in [m for _, m in items])
+    assert len(inbox.items) == count
+
+
+def test_bus_is_a_context_manager():
+    network = InMemoryNetwork()
+    watcher = InMemoryBus(network)
+    with InMemoryBus(network) as bus:
+        bus.declare_liveliness("api")
+        assert watcher.alive_services() == {"api"}
+    assert watcher.alive_services() == frozenset()
+
+
+def test_client_started_before_its_router_connects_when_it_appears():
+    from services.common.zenoh_config import start_router
+
+    endpoint = free_tcp_endpoint()
+    client_config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+    opened: list[ZenohBus] = []
+    failures: list[BaseException] = []
+
+    def open_client() -> None:
+        try:
+            opened.append(ZenohBus(client_config))
+        except BaseException as error:  # reported by the main thread
+            failures.append(error)
+
+    opener = threading.Thread(target=open_client, daemon=True)
+    opener.start()
+    opener.join(timeout=0.5)
+    assert not failures, failures  # waiting, not dead, without a router
+    with start_router(endpoint):
+        opener.join(timeout=15)
+        assert not failures, failures
+        assert opened, "client never connected to the router"
+        client = opened[0]
+        other = ZenohBus(
+            build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+        )
+        try:
+            inbox = Inbox()
+            client.subscribe(TARGET_KEY, inbox)
+            assert wait_until(lambda: other.publish(TARGET_KEY, target(1)) or bool(inbox.items))
+            other.declare_liveliness("operator")
+            assert client.wait_for_services(["operator"], timeout_s=15)
+        finally:
+            other.close()
+            client.close()

@@ -1,0 +1,124 @@
+"""Zenoh configuration from flags and $ZENOH_CONFIG, and clean process exit."""
+
+import argparse
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from services.common.errors import ZenohConfigError
+from services.common.zenoh_config import (
+    CONNECT_RETRY,
+    add_zenoh_arguments,
+    build_zenoh_config,
+    parse_cfg_flag,
+    zenoh_config_from_args,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def get(config, key):
+    return json.loads(config.get_json(key))
+
+
+def test_flags_reach_the_zenoh_config(monkeypatch):
+    monkeypatch.delenv("ZENOH_CONFIG", raising=False)
+    args = parse(
+        "--mode",
+        "client",
+        "--connect",
+        "tcp/127.0.0.1:7447",
+        "tcp/127.0.0.1:7448",
+        "--connect",
+        "tcp/127.0.0.1:7449",
+        "--no-multicast-scouting",
+        "--cfg",
+        "transport/shared_memory/enabled:false",
+        "--cfg",
+        "scouting/gossip/enabled:false",
+    )
+    config = zenoh_config_from_args(args)
+    assert get(config, "mode") == "client"
+    assert get(config, "connect/endpoints") == [f"tcp/127.0.0.1:{p}" for p in (7447, 7448, 7449)]
+    assert get(config, "connect/timeout_ms") == -1  # wait for the router, forever
+    assert get(config, "connect/exit_on_failure") is False
+    assert get(config, "connect/retry") == CONNECT_RETRY
+    assert get(config, "scouting/multicast/enabled") is False
+    assert get(config, "transport/shared_memory/enabled") is False
+    assert get(config, "scouting/gossip/enabled") is False
+
+
+def test_defaults_are_a_peer_with_scouting(monkeypatch):
+    monkeypatch.delenv("ZENOH_CONFIG", raising=False)
+    config = zenoh_config_from_args(parse())
+    assert get(config, "mode") == "peer"
+    assert get(config, "connect/endpoints") == []
+    assert get(config, "scouting/multicast/enabled") in (None, True)
+
+
+def test_zenoh_config_file_is_the_base(tmp_path, monkeypatch):
+    path = tmp_path / "zenoh.json5"
+    path.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:7000"] } }')
+    monkeypatch.setenv("ZENOH_CONFIG", str(path))
+    config = zenoh_config_from_args(parse("--listen", "tcp/127.0.0.1:7001"))
+    assert get(config, "mode") == "client"  # from the file, not the peer default
+    assert get(config, "connect/endpoints") == ["tcp/127.0.0.1:7000"]
+    assert get(config, "listen/endpoints") == ["tcp/127.0.0.1:7001"]
+
+
+def test_bad_config_file_is_a_config_error(tmp_path, monkeypatch):
+    path = tmp_path / "zenoh.json5"
+    path.write_text("{ mode: ")
+    monkeypatch.setenv("ZENOH_CONFIG", str(path))
+    with pytest.raises(ZenohConfigError, match="ZENOH_CONFIG"):
+        zenoh_config_from_args(parse())
+
+
+@pytest.mark.parametrize("flag", ["nocolon", ":value", "key:", ""])
+def test_cfg_flag_needs_key_and_value(flag):
+    with pytest.raises(ZenohConfigError):
+        parse_cfg_flag(flag)
+
+
+def test_cfg_value_may_contain_colons():
+    assert parse_cfg_flag('connect/endpoints:["tcp/1.2.3.4:7447"]') == (
+        "connect/endpoints",
+        '["tcp/1.2.3.4:7447"]',
+    )
+
+
+def test_refused_values_are_config_errors():
+    with pytest.raises(ZenohConfigError):
+        build_zenoh_config(mode="satellite")
+    with pytest.raises(ZenohConfigError, match="nonsense"):
+        build_zenoh_config(cfg=["nonsense/key:1"])
+
+
+def test_process_with_open_bus_exits(tmp_path):
+    """A service that forgets close() still exits: the atexit hook closes its session."""
+    script = textwrap.dedent(
+        """
+        from services.common.bus import ZenohBus
+        from services.common.zenoh_config import build_zenoh_config
+        bus = ZenohBus(build_zenoh_config(mode="peer", multicast_scouting=False,
+                                          listen=["tcp/127.0.0.1:0"]))
+        bus.subscribe("railstep/**", lambda key, message: None)
+        bus.declare_liveliness("forgetful")
+        print("opened", flush=True)
+        """
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True, timeout=30
+    )
+    assert done.returncode == 0, done.stderr
+    assert "opened" in done.stdout
