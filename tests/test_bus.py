@@ -1,7 +1,9 @@
 """Behaviour of the bus, on two real zenoh sessions over loopback and on InMemoryBus."""
 
 import logging
+import socket
 import threading
+import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -15,10 +17,55 @@ from schemas import (
     StopCommand,
     Target,
 )
+from schemas.messages import Message
 from services.common.bus import Bus, InMemoryBus, InMemoryNetwork, ZenohBus
 from services.common.errors import BusError
 from services.common.zenoh_config import build_zenoh_config
-from tests.bus_helpers import Inbox, free_tcp_endpoint, wait_until
+
+# A safety net for a broken build, not a performance claim: a healthy loopback answers in ms.
+PATIENCE_S = 15.0
+
+
+def free_tcp_endpoint() -> str:
+    """A zenoh endpoint on a loopback port that was free a moment ago."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    return f"tcp/127.0.0.1:{port}"
+
+
+def wait_until(condition: Callable[[], bool], timeout_s: float = PATIENCE_S) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.005)
+    return condition()
+
+
+class Inbox:
+    """Collects (key, message) pairs from any thread."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, Message]] = []
+        self._changed = threading.Condition()
+
+    def __call__(self, key: str, message: Message) -> None:
+        with self._changed:
+            self.items.append((key, message))
+            self._changed.notify_all()
+
+    def wait_for(self, predicate: Callable[[list[tuple[str, Message]]], bool]) -> bool:
+        with self._changed:
+            return self._changed.wait_for(lambda: predicate(self.items), PATIENCE_S)
+
+    def wait_count(self, count: int) -> bool:
+        return self.wait_for(lambda items: len(items) >= count)
+
+    def messages(self) -> list[Message]:
+        with self._changed:
+            return [message for _, message in self.items]
+
 
 BusFactory = Callable[..., Bus]
 
