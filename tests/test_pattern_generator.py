@@ -1,0 +1,248 @@
+"""The online pattern generator: ZMP in the support polygon, online milestones, standing,
+re-anchoring to the measured support foot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from services.pattern_generator import plans
+from services.pattern_generator.footstep import Footstep, footstep_from_milestone
+from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
+from services.pattern_generator.geometry import Pose2, Stance, compose, relative
+
+FOOT_LENGTH, FOOT_WIDTH = 0.100, 0.065
+START = plans.canonical(Pose2(0.0, 0.0, 0.0))
+
+
+def run(
+    steps: list[Footstep], start: Stance = START, ticks: int | None = None,
+    config: PatternConfig | None = None,
+) -> tuple[PatternGenerator, list[PatternSample]]:  # fmt: skip
+    """Steps handed out one at a time, at each step start, as the walking loop does."""
+    pg = PatternGenerator(start, config)
+    it = iter(steps)
+    n = ticks if ticks is not None else (len(steps) + 4) * pg.config.n_step
+    out = []
+    for _ in range(n):
+        s = pg.tick()
+        if s.wants_milestone:
+            pg.submit(next(it, None))
+        out.append(s)
+    return pg, out
+
+
+def margin(point: tuple[float, float], sole: tuple[float, float, float, float]) -> float:
+    """Distance (m) from a point to the edge of the sole rectangle, negative outside."""
+    local = relative((point[0], point[1], 0.0), (sole[0], sole[1], sole[3]))
+    return min(FOOT_LENGTH / 2 - abs(local.x), FOOT_WIDTH / 2 - abs(local.y))
+
+
+def single_support_margins(samples: list[PatternSample]) -> tuple[float, float]:
+    """Smallest margins of the reference ZMP and of the planned (cart-table) ZMP in single
+    support. The planned ZMP of sample k is that of the state after the tick, i.e. of k+1."""
+    ref_m, plan_m = math.inf, math.inf
+    for s, nxt in zip(samples, samples[1:], strict=False):
+        if s.phase != "single" or nxt.phase != "single":
+            continue
+        sole = s.left_sole if s.support == "left" else s.right_sole
+        ref_m = min(ref_m, margin(nxt.zmp_ref, sole))
+        plan_m = min(plan_m, margin(s.zmp, sole))
+    return ref_m, plan_m
+
+
+SCENARIOS = {
+    "straight": plans.straight(START, 20, 0.05),
+    "backwards": plans.straight(START, 10, -0.04),
+    "sideways_left": plans.sideways(START, 4, 0.03),
+    "sideways_right": plans.sideways(START, 4, -0.03),
+    "turn_180": plans.turn_in_place(START, math.pi, 0.3),
+    "pivot": plans.pivot_turn(START, math.pi / 2, 3, "left"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_zmp_stays_in_the_support_foot_with_margin(name: str) -> None:
+    _, samples = run(SCENARIOS[name])
+    ref_m, plan_m = single_support_margins(samples)
+    assert ref_m >= 0.015
+    assert plan_m >= 0.015
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_every_step_lands_on_its_footstep_and_the_robot_stands(name: str) -> None:
+    steps = SCENARIOS[name]
+    pg, samples = run(steps)
+    assert pg.steps_started == len(steps)
+    last = samples[-1]
+    assert last.phase == "stand" and pg.standing
+    target = steps[-1]
+    assert last.left_sole == pytest.approx((*target.left[:2], 0.0, target.left[2]), abs=1e-12)
+    assert last.right_sole == pytest.approx((*target.right[:2], 0.0, target.right[2]), abs=1e-12)
+    mid = 0.5 * (np.array(target.left[:2]) + np.array(target.right[:2]))
+    assert last.com[:2] == pytest.approx(tuple(mid), abs=1e-4)
+    assert np.hypot(*last.com_vel) < 1e-3
+    for s in samples:  # angles wrapped
+        for a in (s.pelvis_yaw, s.left_sole[3], s.right_sole[3]):
+            assert -math.pi < a <= math.pi
+
+
+def test_touchdowns_and_liftoffs_follow_the_step_timing() -> None:
+    pg, samples = run(SCENARIOS["straight"][:4])
+    cfg = pg.config
+    starts = [s.tick for s in samples if s.step_started]
+    lifts = [s.tick for s in samples if s.liftoff]
+    downs = [s.tick for s in samples if s.touchdown]
+    assert np.all(np.diff(starts) == cfg.n_step)
+    assert [t - s for s, t in zip(starts, lifts, strict=True)] == [cfg.n_ds] * 4
+    assert [t - s for s, t in zip(starts, downs, strict=True)] == [cfg.n_step] * 4
+    # Exactly one foot off the ground in single support, none in double support.
+    for s in samples:
+        airborne = sum(z > 1e-9 for z in (s.left_sole[2], s.right_sole[2]))
+        assert airborne <= 1
+        if s.phase != "single":
+            assert airborne == 0
+
+
+def test_a_milestone_arriving_mid_swing_never_alters_the_current_swing() -> None:
+    steps = SCENARIOS["straight"]
+    other = Footstep("left", Pose2(0.30, 0.06, 0.2), steps[2].right)  # a different step 3
+    ref_pg, ref = run(steps, ticks=700)
+    pg = PatternGenerator(START)
+    it = iter(steps)
+    out = []
+    changed_at = None
+    for _ in range(700):
+        s = pg.tick()
+        if s.wants_milestone:
+            pg.submit(next(it, None))
+        if changed_at is None and s.phase == "single" and s.step_index == 2 and s.tick % 7 == 0:
+            pg.submit(other)  # mid-swing of step 2: replaces step 3, the next not started
+            changed_at = s.tick
+        out.append(s)
+    assert changed_at is not None
+    swing_side = steps[2].swing
+    end = next(s.tick for s in ref if s.touchdown and s.tick > changed_at)
+    for a, b in zip(ref[changed_at:end], out[changed_at:end], strict=True):
+        assert getattr(a, f"{swing_side}_sole") == getattr(b, f"{swing_side}_sole")
+    # ... and the step after it is the new one.
+    landed_3 = next(s for s in out if s.touchdown and s.tick > end)
+    assert landed_3.left_sole == pytest.approx((0.30, 0.06, 0.0, 0.2), abs=1e-12)
+
+
+def test_without_milestones_the_robot_finishes_its_step_and_stands() -> None:
+    steps = SCENARIOS["straight"][:3]  # ends with the right foot ahead: no closing step
+    pg, samples = run(steps, ticks=(3 + 6) * 100)
+    last = samples[-1]
+    assert last.phase == "stand" and last.left_sole[2] == 0.0 and last.right_sole[2] == 0.0
+    mid = 0.5 * (np.array(last.left_sole[:2]) + np.array(last.right_sole[:2]))
+    assert last.com[:2] == pytest.approx(tuple(mid), abs=1e-4)
+    assert last.zmp_ref == pytest.approx(tuple(mid), abs=1e-12)
+    # Still asking for milestones while standing, once per step period.
+    asks = [s.tick for s in samples[-300:] if s.wants_milestone]
+    assert len(asks) == 3
+
+
+def test_preview_beyond_the_known_steps_is_padded_with_standing() -> None:
+    pg = PatternGenerator(START)
+    step = SCENARIOS["straight"][0]
+    pg.submit(step)
+    window = pg._ref.window(0, pg.gains.horizon)
+    mid = 0.5 * (np.array(step.left[:2]) + np.array(step.right[:2]))
+    assert window[-1] == pytest.approx(tuple(mid))
+    support = step.right[:2]
+    assert any(np.allclose(w, support) for w in window)
+
+
+def test_the_first_step_waits_for_the_preview_and_the_com_shifts_first() -> None:
+    pg, samples = run(SCENARIOS["sideways_left"][:1], ticks=300)
+    start = next(s for s in samples if s.step_started)
+    assert start.tick * pg.config.dt >= pg.config.start_delay - 1e-9
+    # The COM moved toward the support (right) foot before the swing.
+    lift = next(s for s in samples if s.liftoff)
+    assert lift.com[1] < -0.01
+
+
+def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
+    steps = SCENARIOS["straight"][:4]
+    pg = PatternGenerator(START)
+    it = iter(steps)
+    offset = Pose2(0.004, -0.003, 0.03)  # measured support = planned one moved by this
+    checked = False
+    prev: PatternSample | None = None
+    for _ in range(900):
+        # Measured soles: the plan's, with the support foot of step 1 displaced.
+        feet = dict(pg.feet)
+        measured = None
+        a = pg.active
+        if a is not None and a.index == 1 and pg.tick_count == a.start + pg.config.n_ds:
+            feet[a.support_side] = compose(feet[a.support_side], offset)
+            measured = Stance(feet["left"], feet["right"])
+        s = pg.tick(measured)
+        if s.wants_milestone:
+            pg.submit(next(it, None))
+        if measured is not None:
+            assert s.anchor_correction is not None
+            assert s.anchor_correction[2] == pytest.approx(offset.theta)
+            side = a.support_side
+            sup = getattr(s, f"{side}_sole")
+            m = measured.foot(side)
+            assert sup == pytest.approx((m.x, m.y, 0.0, m.theta))
+            # The COM seen from the support foot did not jump (joints see no discontinuity).
+            assert prev is not None
+            psup = getattr(prev, f"{side}_sole")
+            before = relative((*prev.com[:2], 0.0), (psup[0], psup[1], psup[3]))
+            after = relative((*s.com[:2], 0.0), (sup[0], sup[1], sup[3]))
+            assert math.hypot(after.x - before.x, after.y - before.y) < 2e-3
+            checked = True
+        else:
+            assert s.anchor_correction is None or np.allclose(s.anchor_correction, 0.0)
+        prev = s
+    assert checked
+    # Landing targets stay in the world: the swing of step 1 still lands on its footstep.
+    assert pg.feet["left"] == pytest.approx(steps[-1].left)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(-0.04, 0.06), st.floats(-0.015, 0.015), st.floats(-0.25, 0.25)),
+        min_size=1, max_size=8,
+    )
+)
+def test_random_walks_keep_the_planned_zmp_in_the_support_foot(incs) -> None:
+    steps = plans.body_path(START, incs)
+    _, samples = run(steps)
+    ref_m, plan_m = single_support_margins(samples)
+    assert ref_m >= 0.015
+    assert plan_m >= 0.015
+
+
+def test_relative_landing_places_the_step_from_the_actual_support_foot() -> None:
+    cfg = PatternConfig(landing="relative")
+    moved = Stance(compose(START.left, (0.0, 0.0, 0.0)), compose(START.right, (0.01, 0.0, 0.1)))
+    pg = PatternGenerator(moved, cfg)
+    step = SCENARIOS["straight"][0]  # planned from START
+    pg.submit(step)
+    for _ in range(250):
+        pg.tick()
+    want = compose(moved.right, relative(step.left, step.right))
+    assert pg.feet["left"] == pytest.approx(want)
+
+
+def test_milestone_adapter_reads_navigator_milestones() -> None:
+    from services.navigator.milestone import Milestone
+
+    stance = Stance(Pose2(0.05, 0.044, 0.0), Pose2(0.0, -0.044, 0.0))
+    m = Milestone("left", stance, Pose2(0.025, 0.0, 0.0), Pose2(1.0, 0.0, 0.0), 0.1, True)
+    fs = footstep_from_milestone(m)
+    assert fs == Footstep("left", stance.left, stance.right)
+    assert footstep_from_milestone(replace(m, swing=None)) is None
+    assert footstep_from_milestone(None) is None
+    with pytest.raises(ValueError):
+        Footstep("up", stance.left, stance.right)  # type: ignore[arg-type]
