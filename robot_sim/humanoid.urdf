@@ -64,21 +64,21 @@
   </link>
   <link name="left_thigh">
     <inertial>
-      <origin xyz="0 0 -0.0475" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.0525" rpy="0 0 0"/>
       <mass value="0.3"/>
-      <inertia ixx="0.00019125" ixy="0" ixz="0" iyy="0.000180625" iyz="0" izz="9.0625e-05"/>
+      <inertia ixx="0.00023125" ixy="0" ixz="0" iyy="0.000220625" iyz="0" izz="9.0625e-05"/>
     </inertial>
-    <visual><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.075"/></geometry><material name="left_thigh_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
-    <collision><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.075"/></geometry></collision>
+    <visual><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.085"/></geometry><material name="left_thigh_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
+    <collision><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.085"/></geometry></collision>
   </link>
   <link name="left_shank">
     <inertial>
-      <origin xyz="0 0 -0.0475" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.0525" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="0.000150520833" ixy="0" ixz="0" iyy="0.000142708333" iyz="0" izz="5.88541667e-05"/>
+      <inertia ixx="0.000183854167" ixy="0" ixz="0" iyy="0.000176041667" iyz="0" izz="5.88541667e-05"/>
     </inertial>
-    <visual><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.075"/></geometry><material name="left_shank_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
-    <collision><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.075"/></geometry></collision>
+    <visual><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.085"/></geometry><material name="left_shank_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
+    <collision><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.085"/></geometry></collision>
   </link>
   <link name="left_ankle_link">
     <inertial>
@@ -123,21 +123,21 @@
   </link>
   <link name="right_thigh">
     <inertial>
-      <origin xyz="0 0 -0.0475" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.0525" rpy="0 0 0"/>
       <mass value="0.3"/>
-      <inertia ixx="0.00019125" ixy="0" ixz="0" iyy="0.000180625" iyz="0" izz="9.0625e-05"/>
+      <inertia ixx="0.00023125" ixy="0" ixz="0" iyy="0.000220625" iyz="0" izz="9.0625e-05"/>
     </inertial>
-    <visual><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.075"/></geometry><material name="right_thigh_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
-    <collision><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.075"/></geometry></collision>
+    <visual><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.085"/></geometry><material name="right_thigh_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
+    <collision><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.04 0.045 0.085"/></geometry></collision>
   </link>
   <link name="right_shank">
     <inertial>
-      <origin xyz="0 0 -0.0475" rpy="0 0 0"/>
+      <origin xyz="0 0 -0.0525" rpy="0 0 0"/>
       <mass value="0.25"/>
-      <inertia ixx="0.000150520833" ixy="0" ixz="0" iyy="0.000142708333" iyz="0" izz="5.88541667e-05"/>
+      <inertia ixx="0.000183854167" ixy="0" ixz="0" iyy="0.000176041667" iyz="0" izz="5.88541667e-05"/>
     </inertial>
-    <visual><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.075"/></geometry><material name="right_shank_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
-    <collision><origin xyz="0 0 -0.0475" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.075"/></geometry></collision>
+    <visual><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.085"/></geometry><material name="right_shank_mat"><color rgba="0.7 0.7 0.75 1"/></material></visual>
+    <collision><origin xyz="0 0 -0.0525" rpy="0 0 0"/><geometry><box size="0.035 0.04 0.085"/></geometry></collision>
   </link>
   <link name="right_ankle_link">
     <inertial>
@@ -208,14 +208,14 @@
   <joint name="left_knee" type="revolute">
     <parent link="left_thigh"/>
     <child link="left_shank"/>
-    <origin xyz="0 0 -0.095" rpy="0 0 0"/>
+    <origin xyz="0 0 -0.105" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="0" upper="2.5" effort="6" velocity="8"/>
   </joint>
   <joint name="left_ankle_pitch" type="revolute">
     <parent link="left_shank"/>
     <child link="left_ankle_link"/>
-    <origin xyz="0 0 -0.095" rpy="0 0 0"/>
+    <origin xyz="0 0 -0.105" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-1.3" upper="1" effort="6" velocity="8"/>
   </joint>
@@ -255,14 +255,14 @@
   <joint name="right_knee" type="revolute">
     <parent link="right_thigh"/>
     <child link="right_shank"/>
-    <origin xyz="0 0 -0.095" rpy="0 0 0"/>
+    <origin xyz="0 0 -0.105" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="0" upper="2.5" effort="6" velocity="8"/>
   </joint>
   <joint name="right_ankle_pitch" type="revolute">
     <parent link="right_shank"/>
     <child link="right_ankle_link"/>
-    <origin xyz="0 0 -0.095" rpy="0 0 0"/>
+    <origin xyz="0 0 -0.105" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-1.3" upper="1" effort="6" velocity="8"/>
   </joint>

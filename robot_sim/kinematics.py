@@ -68,8 +68,14 @@ class UnreachableError(ValueError):
     `distance` (hip point to ankle point, m), `max_reach` (m), and `reason`.
     """
 
-    def __init__(self, side: str, reason: str, sole_in_world: np.ndarray, hip_in_world: np.ndarray,
-                 distance: float) -> None:  # fmt: skip
+    def __init__(
+        self,
+        side: str,
+        reason: str,
+        sole_in_world: np.ndarray,
+        hip_in_world: np.ndarray,
+        distance: float,
+    ) -> None:
         self.side = side
         self.reason = reason
         self.sole_in_world = tuple(float(v) for v in sole_in_world)
@@ -139,8 +145,9 @@ _UPPER_COM_IN_PELVIS = (
 TOTAL_MASS = model.total_mass()
 
 
-def leg_link_frames(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.ndarray,
-                    side: str) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+def leg_link_frames(
+    pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.ndarray, side: str
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """World poses of the 7 leg link frames (hip yaw link ... foot, sole), URDF link frames."""
     xyz = _LEG_XYZ[side]
     pos = pelvis_pos + pelvis_rot @ xyz[0]
@@ -155,8 +162,9 @@ def leg_link_frames(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.nd
     return frames
 
 
-def leg_fk(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.ndarray,
-           side: str) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def leg_fk(
+    pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.ndarray, side: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Sole pose in world (position m, rotation) from the pelvis pose and the 6 leg angles (rad)."""
     return leg_link_frames(pelvis_pos, pelvis_rot, q_leg, side)[6]
 
@@ -165,8 +173,14 @@ def hip_in_world(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, side: str) -> n
     return pelvis_pos + pelvis_rot @ _LEG_XYZ[side][0]
 
 
-def leg_ik(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, sole_pos: np.ndarray,
-           sole_rot: np.ndarray, side: str, check_limits: bool = True) -> np.ndarray:  # fmt: skip
+def leg_ik(
+    pelvis_pos: np.ndarray,
+    pelvis_rot: np.ndarray,
+    sole_pos: np.ndarray,
+    sole_rot: np.ndarray,
+    side: str,
+    check_limits: bool = True,
+) -> np.ndarray:
     """Closed-form leg IK (Kajita ch. 2): 6 angles (rad) putting the sole frame at the given pose.
 
     Raises UnreachableError when the ankle is beyond the hip's reach, below-hip geometry is
@@ -181,8 +195,9 @@ def leg_ik(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, sole_pos: np.ndarray,
     if dist > a + b:
         raise UnreachableError(side, "beyond leg reach", sole_pos, hip, dist)
     if rz <= 0.0:
-        raise UnreachableError(side, "hip not above the ankle in the foot frame", sole_pos, hip,
-                               dist)  # fmt: skip
+        raise UnreachableError(
+            side, "hip not above the ankle in the foot frame", sole_pos, hip, dist
+        )
     c_knee = (dist * dist - a * a - b * b) / (2 * a * b)
     knee = math.acos(min(1.0, c_knee))
     ankle_roll = math.atan2(ry, rz)
@@ -203,8 +218,9 @@ def leg_ik(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, sole_pos: np.ndarray,
             lo, hi = JOINT_LIMITS[offset + i]
             if not lo - 1e-9 <= v <= hi + 1e-9:
                 name = model.JOINT_NAMES[offset + i]
-                raise UnreachableError(side, f"{name} = {v:.4f} rad outside [{lo}, {hi}]",
-                                       sole_pos, hip, dist)  # fmt: skip
+                raise UnreachableError(
+                    side, f"{name} = {v:.4f} rad outside [{lo}, {hi}]", sole_pos, hip, dist
+                )
     return q
 
 
@@ -238,8 +254,12 @@ def _sole_pose(sole: tuple[float, float, float, float]) -> tuple[np.ndarray, np.
 _J0 = (_UPPER_MASS + 0.5 * (TOTAL_MASS - _UPPER_MASS)) / TOTAL_MASS
 
 
-def solve_whole_body(target: TaskSpaceTarget, pelvis_guess: np.ndarray | None = None,
-                     tol: float = 1e-7, max_iter: int = 20) -> WholeBodySolution:  # fmt: skip
+def solve_whole_body(
+    target: TaskSpaceTarget,
+    pelvis_guess: np.ndarray | None = None,
+    tol: float = 1e-7,
+    max_iter: int = 20,
+) -> WholeBodySolution:
     """Whole-body IK: move the pelvis (yaw fixed by the target, roll = pitch = 0) until the COM
     from the leg IK angles matches `target.com` within `tol` (m); the soles sit exactly on target.
 
@@ -257,8 +277,9 @@ def solve_whole_body(target: TaskSpaceTarget, pelvis_guess: np.ndarray | None = 
     err_prev: np.ndarray | None = None
     step: np.ndarray | None = None
     for it in range(1, max_iter + 1):
-        q = np.concatenate((leg_ik(p, pelvis_rot, lpos, lrot, "left"),
-                            leg_ik(p, pelvis_rot, rpos, rrot, "right")))  # fmt: skip
+        q = np.concatenate(
+            (leg_ik(p, pelvis_rot, lpos, lrot, "left"), leg_ik(p, pelvis_rot, rpos, rrot, "right"))
+        )
         com = com_in_world(p, pelvis_rot, q)
         err = com_des - com
         if float(np.max(np.abs(err))) < tol:
@@ -273,8 +294,12 @@ def solve_whole_body(target: TaskSpaceTarget, pelvis_guess: np.ndarray | None = 
     raise ValueError(f"whole-body IK did not converge: COM error {err} m after {max_iter} steps")
 
 
-def whole_body_ik(target: TaskSpaceTarget, pelvis_guess: np.ndarray | None = None,
-                  tol: float = 1e-7, max_iter: int = 20) -> np.ndarray:  # fmt: skip
+def whole_body_ik(
+    target: TaskSpaceTarget,
+    pelvis_guess: np.ndarray | None = None,
+    tol: float = 1e-7,
+    max_iter: int = 20,
+) -> np.ndarray:
     """12 joint angles (rad, `model.JOINT_NAMES` order, wrapped to (-pi, pi]) for the target.
 
     See `solve_whole_body`, which also returns the pelvis pose.
@@ -286,8 +311,11 @@ def circular_mean(a: float, b: float) -> float:
     return math.atan2(math.sin(a) + math.sin(b), math.cos(a) + math.cos(b))
 
 
-def standing_target(left_sole: tuple[float, float, float], right_sole: tuple[float, float, float],
-                    com_height: float = NOMINAL_COM_HEIGHT) -> TaskSpaceTarget:  # fmt: skip
+def standing_target(
+    left_sole: tuple[float, float, float],
+    right_sole: tuple[float, float, float],
+    com_height: float = NOMINAL_COM_HEIGHT,
+) -> TaskSpaceTarget:
     """Both soles flat on the ground at (x, y, yaw) each, COM above their midpoint at com_height,
     pelvis yaw the mean of the two sole yaws."""
     lx, ly, lyaw = left_sole
@@ -300,8 +328,10 @@ def standing_target(left_sole: tuple[float, float, float], right_sole: tuple[flo
     )
 
 
-def standing_joint_angles(left_sole: tuple[float, float, float] = (0.0, HIP_Y_OFFSET, 0.0),
-                          right_sole: tuple[float, float, float] = (0.0, -HIP_Y_OFFSET, 0.0),
-                          com_height: float = NOMINAL_COM_HEIGHT) -> np.ndarray:  # fmt: skip
+def standing_joint_angles(
+    left_sole: tuple[float, float, float] = (0.0, HIP_Y_OFFSET, 0.0),
+    right_sole: tuple[float, float, float] = (0.0, -HIP_Y_OFFSET, 0.0),
+    com_height: float = NOMINAL_COM_HEIGHT,
+) -> np.ndarray:
     """12 joint angles (rad) standing with soles at (x, y, yaw) in world; see standing_target."""
     return whole_body_ik(standing_target(left_sole, right_sole, com_height))

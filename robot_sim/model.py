@@ -21,8 +21,8 @@ from pathlib import Path
 # --- leg geometry (m) --------------------------------------------------------------------------
 HIP_Y_OFFSET = 0.044  # lateral offset of each hip point from the pelvis origin (+left, -right)
 HIP_Z_OFFSET = 0.030  # hip point is this far below the pelvis origin
-THIGH_LENGTH = 0.095  # hip point to knee axis
-SHANK_LENGTH = 0.095  # knee axis to ankle point
+THIGH_LENGTH = 0.105  # hip point to knee axis
+SHANK_LENGTH = 0.105  # knee axis to ankle point
 ANKLE_HEIGHT = 0.035  # ankle point above the sole
 FOOT_LENGTH = 0.100  # sole box along x
 FOOT_WIDTH = 0.065  # sole box along y
@@ -77,8 +77,11 @@ class Shape:
         """Principal moments (ixx, iyy, izz) about the shape centre, kg m^2."""
         if self.kind == "box":
             a, b, c = self.size
-            return (mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12,
-                    mass * (a * a + b * b) / 12)  # fmt: skip
+            return (
+                mass * (b * b + c * c) / 12,
+                mass * (a * a + c * c) / 12,
+                mass * (a * a + b * b) / 12,
+            )
         if self.kind == "cylinder":
             r, h = self.size
             side = mass * (3 * r * r + h * h) / 12
@@ -142,23 +145,28 @@ SOLE_MASS = 1e-3  # PyBullet needs a mass on the sole frame link; counted in the
 def leg_links(side: str) -> tuple[Link, ...]:
     """The seven moving-or-fixed links of one leg, hip to sole, in chain order."""
     foot_z = -ANKLE_HEIGHT + FOOT_THICKNESS / 2
+    thigh, shank = THIGH_LENGTH, SHANK_LENGTH  # boxes leave 1 cm clear at each joint
     return (
         Link(
             f"{side}_hip_yaw_link",
             0.06,
             Shape("cylinder", (0.02, 0.03), (0.0, 0.0, 0.015)),
             collide=False,
-        ),  # fmt: skip
+        ),
         Link(f"{side}_hip_roll_link", 0.10, Shape("box", (0.04, 0.04, 0.04)), collide=False),
-        Link(f"{side}_thigh", 0.30, Shape("box", (0.04, 0.045, 0.075), (0.0, 0.0, -0.0475))),
-        Link(f"{side}_shank", 0.25, Shape("box", (0.035, 0.04, 0.075), (0.0, 0.0, -0.0475))),
+        Link(
+            f"{side}_thigh", 0.30, Shape("box", (0.04, 0.045, thigh - 0.02), (0.0, 0.0, -thigh / 2))
+        ),
+        Link(
+            f"{side}_shank", 0.25, Shape("box", (0.035, 0.04, shank - 0.02), (0.0, 0.0, -shank / 2))
+        ),
         Link(f"{side}_ankle_link", 0.05, Shape("box", (0.03, 0.03, 0.03)), collide=False),
         Link(
             f"{side}_foot",
             0.19,
             Shape("box", (FOOT_LENGTH, FOOT_WIDTH, FOOT_THICKNESS), (FOOT_X_OFFSET, 0.0, foot_z)),
             rgba="0.2 0.2 0.2 1",
-        ),  # fmt: skip
+        ),
         Link(f"{side}_sole", SOLE_MASS, Shape("sphere", (0.005,)), collide=False),
     )
 
@@ -181,15 +189,25 @@ def all_links() -> tuple[Link, ...]:
 
 
 def all_joints() -> tuple[Joint, ...]:
-    joints = [Joint(f"{u.name}_fixed", "fixed", "pelvis", u.name, UPPER_XYZ[u.name])
-              for u in UPPER_LINKS]  # fmt: skip
+    joints = [
+        Joint(f"{u.name}_fixed", "fixed", "pelvis", u.name, UPPER_XYZ[u.name]) for u in UPPER_LINKS
+    ]
     for side in SIDES:
         links = leg_links(side)
         xyz = leg_joint_xyz(side)
         parent = "pelvis"
         for i, jname in enumerate(LEG_JOINTS):
-            joints.append(Joint(f"{side}_{jname}", "revolute", parent, links[i].name, xyz[i],
-                                LEG_AXES[i], LEG_LIMITS[i]))  # fmt: skip
+            joints.append(
+                Joint(
+                    f"{side}_{jname}",
+                    "revolute",
+                    parent,
+                    links[i].name,
+                    xyz[i],
+                    LEG_AXES[i],
+                    LEG_LIMITS[i],
+                )
+            )
             parent = links[i].name
         joints.append(Joint(f"{side}_sole_fixed", "fixed", parent, links[6].name, xyz[6]))
     return tuple(joints)
@@ -217,20 +235,51 @@ def robot_landing_area() -> dict[str, tuple[float, float]]:
     """Allowed pose of the LEFT sole in the RIGHT sole's frame: {"x", "y", "theta"} (m, m, rad).
 
     The right sole's area in the left sole's frame is the mirror (y and theta negated).
-    Derived from the leg reach at `NOMINAL_COM_HEIGHT`: hip-to-ankle distance kept below 93 % of
-    `LEG_MAX_REACH` with the COM anywhere in the middle of the segment between the soles, feet
-    kept `FOOT_WIDTH` + 1 cm apart so the soles never overlap; tests check every corner with the
-    whole-body IK.
+    Derived from the leg reach at `NOMINAL_COM_HEIGHT`: each sole may sit `horizontal` from its
+    hip (hip-to-ankle distance at 93 % of `LEG_MAX_REACH`). Only part of that budget goes to the
+    stride because the pelvis yaws by half the sole yaw difference and the COM need not be midway;
+    tests check that the whole-body IK reaches every corner with the COM anywhere from a quarter
+    to three quarters of the way between the soles, and that the soles do not overlap for
+    |theta| <= 0.25 rad (a box cannot exclude overlap of a strongly toed-out sole at small y).
     """
     # Vertical hip-to-ankle drop at the walking height (pelvis sits about this far below the COM).
     drop = NOMINAL_COM_HEIGHT - COM_ABOVE_PELVIS_WALKING - HIP_Z_OFFSET - ANKLE_HEIGHT
     horizontal = math.sqrt((0.93 * LEG_MAX_REACH) ** 2 - drop**2)
-    # Each sole may sit `horizontal` from its hip; a stride spans two legs. Keep a third of the
-    # budget for the lateral offset and the COM not being exactly midway.
-    x_hi = round(2 * horizontal * 0.60, 3)
-    y_lo = round(FOOT_WIDTH + 0.010, 3)
-    y_hi = round(2 * HIP_Y_OFFSET + 0.9 * horizontal, 3)
-    return {"x": (round(-0.6 * x_hi, 3), x_hi), "y": (y_lo, y_hi), "theta": (-0.35, 0.70)}
+    x_hi = round(2 * horizontal * 0.42, 3)
+    y_hi = round(2 * HIP_Y_OFFSET + 0.55 * horizontal, 3)
+    # Feet side by side with 1.5 cm between their edges; toe-in limited to 0.25 rad so the inner
+    # front corner still clears the other sole by a few mm (larger toe-out near y_lo does not:
+    # see soles_overlap). Toe-out up to 0.7 rad as in the navigator's example area.
+    y_lo = round(FOOT_WIDTH + 0.015, 3)
+    return {"x": (round(-0.6 * x_hi, 3), x_hi), "y": (y_lo, y_hi), "theta": (-0.25, 0.70)}
+
+
+def sole_corners(x: float, y: float, yaw: float) -> list[tuple[float, float]]:
+    """Corners (x, y) of a sole rectangle centred at (x, y) with the given yaw, m."""
+    hl, hw = FOOT_LENGTH / 2, FOOT_WIDTH / 2
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [
+        (x + c * a - s * b, y + s * a + c * b)
+        for a, b in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))
+    ]
+
+
+def soles_overlap(x: float, y: float, theta: float) -> bool:
+    """Whether the left sole at (x, y, theta) in the right sole's frame overlaps the right sole.
+
+    The landing box bounds reach; it cannot exclude overlap at small y with a large toe-out
+    (theta > 0.25 rad near y_lo), so a planner that cares checks this too (separating axes).
+    """
+    a, b = sole_corners(0.0, 0.0, 0.0), sole_corners(x, y, theta)
+    for poly in (a, b):
+        for i in range(4):
+            (x0, y0), (x1, y1) = poly[i], poly[(i + 1) % 4]
+            ax, ay = y0 - y1, x1 - x0  # edge normal
+            pa = [px * ax + py * ay for px, py in a]
+            pb = [px * ax + py * ay for px, py in b]
+            if max(pa) < min(pb) or max(pb) < min(pa):
+                return False
+    return True
 
 
 #: Whole-body COM height above the pelvis origin in the walking posture (m); computed by
@@ -262,9 +311,11 @@ AXIS_VEC = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 def urdf_text() -> str:
     """The robot's URDF, deterministic text (what `humanoid.urdf` must contain)."""
-    out = ['<?xml version="1.0"?>',
-           "<!-- Generated by robot_sim/model.py; do not edit by hand. -->",
-           '<robot name="railstep_humanoid">']  # fmt: skip
+    out = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by robot_sim/model.py; do not edit by hand. -->",
+        '<robot name="railstep_humanoid">',
+    ]
     for link in all_links():
         ixx, iyy, izz = link.inertia
         geom = _geometry(link.shape)

@@ -1,0 +1,102 @@
+"""The one small interface every robot backend implements, and its measured observation.
+
+Shape taken from upkie's backends: `reset`, `step`, `observation`, `close`. Units SI; world frame
+z up with the ground at z = 0; joint arrays in `model.JOINT_NAMES` order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+#: A pelvis below this height (m, world z of the pelvis origin) counts as fallen.
+FALL_BASE_HEIGHT = 0.13
+#: A pelvis tilted more than this (rad, angle between its z axis and world z) counts as fallen.
+FALL_TILT = 0.7
+
+
+class Pose(NamedTuple):
+    """A sole pose on the ground: x, y (m) and yaw (rad) in world."""
+
+    x: float
+    y: float
+    yaw: float
+
+
+class Contacts(NamedTuple):
+    left: bool
+    right: bool
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a backend measured at simulated time `t` (s).
+
+    base: pelvis x, y, z (m), roll, pitch, yaw (rad; R = Rz(yaw) Ry(pitch) Rx(roll)) in world.
+    left_sole / right_sole: sole frame x, y, z (m), yaw (rad) in world.
+    contacts: which foot touches the ground. cop: centre of pressure (x, y) in world (m), None
+    when airborne. q, dq: 12 joint angles (rad) and rates (rad/s). fallen: pelvis too low or too
+    tilted, or a link other than a foot touching the ground.
+    """
+
+    t: float
+    base: tuple[float, float, float, float, float, float]
+    left_sole: tuple[float, float, float, float]
+    right_sole: tuple[float, float, float, float]
+    contacts: Contacts
+    cop: tuple[float, float] | None
+    q: np.ndarray
+    dq: np.ndarray
+    fallen: bool
+
+
+@runtime_checkable
+class RobotBackend(Protocol):
+    def reset(self, left_sole: Pose, right_sole: Pose) -> Observation:
+        """Put the robot standing, settled, with its soles at these poses; t restarts at 0."""
+        ...
+
+    def step(self, joint_targets: np.ndarray, dt: float = 0.005) -> Observation:
+        """Hold these 12 joint position targets (rad) for dt (s) and observe."""
+        ...
+
+    def observation(self) -> Observation:
+        """The latest observation (no simulation)."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def tilt_of(roll: float, pitch: float) -> float:
+    """Angle (rad) between the body z axis and world z for the given roll and pitch."""
+    return math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
+
+
+def is_fallen(base: tuple[float, ...], non_foot_contact: bool) -> bool:
+    return base[2] < FALL_BASE_HEIGHT or tilt_of(base[3], base[4]) > FALL_TILT or non_foot_contact
+
+
+def _frozen(a: Any) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.flags.writeable = False
+    return arr
+
+
+def backend_names() -> tuple[str, ...]:
+    return ("pybullet", "kinematic")
+
+
+def make_backend(name: str, **kwargs: Any) -> RobotBackend:
+    """Build a backend by name ("pybullet" or "kinematic"); kwargs go to its constructor."""
+    if name == "pybullet":
+        from robot_sim.pybullet_backend import PyBulletBackend
+
+        return PyBulletBackend(**kwargs)
+    if name == "kinematic":
+        from robot_sim.kinematic_backend import KinematicBackend
+
+        return KinematicBackend(**kwargs)
+    raise ValueError(f"unknown robot backend {name!r}; available: {', '.join(backend_names())}")

@@ -1,0 +1,219 @@
+"""The humanoid in PyBullet: 1 ms physics, joint position servos, measured observations.
+
+Settings that made a robot of this size walk open loop (measured): physics at 1 ms, POSITION_CONTROL
+with positionGain 0.1, velocityGain 1.0, force 6 N m, friction 1.0, commands every 5 ms. It fell
+with positionGain >= 0.3 or physics steps of 2 ms or 1/240 s. POSITION_CONTROL ignores the URDF
+effort and velocity limits, so both are passed explicitly. Every call passes this backend's own
+physicsClientId, so several backends can coexist in one process.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from robot_sim import model
+from robot_sim.backend import Contacts, Observation, Pose, _frozen, is_fallen
+from robot_sim.kinematics import solve_whole_body, standing_target
+
+
+def _yaw_of_quat(qx: float, qy: float, qz: float, qw: float) -> float:
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def _quat_of_rot(r: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) quaternion of a rotation matrix (Shepperd's method, w >= 0 branch first)."""
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2
+        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4)
+    i = int(np.argmax([r[0, 0], r[1, 1], r[2, 2]]))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
+    q = [0.0, 0.0, 0.0, (r[k, j] - r[j, k]) / s]
+    q[i] = s / 4
+    q[j] = (r[j, i] + r[i, j]) / s
+    q[k] = (r[k, i] + r[i, k]) / s
+    return (q[0], q[1], q[2], q[3])
+
+
+class PyBulletBackend:
+    """PyBullet simulation of the humanoid on a flat floor. DIRECT unless gui=True."""
+
+    name = "pybullet"
+
+    def __init__(
+        self,
+        gui: bool = False,
+        physics_dt: float = 0.001,
+        position_gain: float = 0.1,
+        velocity_gain: float = 1.0,
+        force: float = model.JOINT_EFFORT,
+        max_velocity: float = model.JOINT_VELOCITY,
+        friction: float = 1.0,
+        settle_time: float = 0.5,
+        urdf_path: Path = model.URDF_PATH,
+    ) -> None:
+        self.physics_dt = physics_dt
+        self.position_gain = position_gain
+        self.velocity_gain = velocity_gain
+        self.force = force
+        self.max_velocity = max_velocity
+        self.settle_time = settle_time
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
+        cid = self.client
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, -model.GRAVITY, physicsClientId=cid)
+        p.setTimeStep(physics_dt, physicsClientId=cid)
+        # Cone friction made the standing robot creep in yaw (~0.01 rad in 10 s, measured); the
+        # pyramid approximation holds it to ~2e-4 rad at the same cost.
+        p.setPhysicsEngineParameter(enableConeFriction=0, physicsClientId=cid)
+        plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+        self.plane_id = p.createMultiBody(0.0, plane_shape, physicsClientId=cid)
+        p.changeDynamics(self.plane_id, -1, lateralFriction=friction, physicsClientId=cid)
+        # Inertias from the file: otherwise PyBullet recomputes them from the collision shapes.
+        self.robot_id = p.loadURDF(
+            str(urdf_path),
+            basePosition=(0.0, 0.0, 0.3),
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=cid,
+        )
+        index = {}
+        link_index = {}
+        for i in range(p.getNumJoints(self.robot_id, physicsClientId=cid)):
+            info = p.getJointInfo(self.robot_id, i, physicsClientId=cid)
+            index[info[1].decode()] = i
+            link_index[info[12].decode()] = i
+        self.joint_indices = [index[n] for n in model.JOINT_NAMES]
+        self.sole_links = [link_index[model.sole_link_name(s)] for s in model.SIDES]
+        self.foot_links = [link_index[model.foot_link_name(s)] for s in model.SIDES]
+        for link in self.foot_links:
+            p.changeDynamics(self.robot_id, link, lateralFriction=friction, physicsClientId=cid)
+        # The default velocity motors would fight the position servos: switch them off.
+        p.setJointMotorControlArray(
+            self.robot_id,
+            self.joint_indices,
+            p.VELOCITY_CONTROL,
+            forces=[0.0] * model.NUM_JOINTS,
+            physicsClientId=cid,
+        )
+        self.t = 0.0
+        self._targets = np.zeros(model.NUM_JOINTS)
+        self._obs: Observation | None = None
+
+    # --- interface --------------------------------------------------------------------------
+
+    def reset(self, left_sole: Pose, right_sole: Pose) -> Observation:
+        """Stand at the walking COM height above the soles' midpoint, settle, restart t at 0."""
+        cid = self.client
+        sol = solve_whole_body(standing_target(tuple(left_sole), tuple(right_sole)))
+        p.resetBasePositionAndOrientation(
+            self.robot_id,
+            sol.pelvis_pos.tolist(),
+            _quat_of_rot(sol.pelvis_rot),
+            physicsClientId=cid,
+        )
+        p.resetBaseVelocity(self.robot_id, [0.0] * 3, [0.0] * 3, physicsClientId=cid)
+        for j, angle in zip(self.joint_indices, sol.q, strict=True):
+            p.resetJointState(self.robot_id, j, float(angle), 0.0, physicsClientId=cid)
+        self._command(sol.q)
+        for _ in range(round(self.settle_time / self.physics_dt)):
+            p.stepSimulation(physicsClientId=cid)
+        self.t = 0.0
+        self._obs = self._measure()
+        return self._obs
+
+    def step(self, joint_targets: np.ndarray, dt: float = 0.005) -> Observation:
+        """Hold the 12 position targets (rad) for dt (s), in physics steps of `physics_dt`."""
+        n = max(1, round(dt / self.physics_dt))
+        self._command(joint_targets)
+        cid = self.client
+        for _ in range(n):
+            p.stepSimulation(physicsClientId=cid)
+        self.t += n * self.physics_dt
+        self._obs = self._measure()
+        return self._obs
+
+    def observation(self) -> Observation:
+        if self._obs is None:
+            self._obs = self._measure()
+        return self._obs
+
+    def close(self) -> None:
+        if self.client >= 0:
+            p.disconnect(physicsClientId=self.client)
+            self.client = -1
+
+    def __enter__(self) -> PyBulletBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- internals --------------------------------------------------------------------------
+
+    def _command(self, joint_targets: np.ndarray) -> None:
+        targets = np.asarray(joint_targets, dtype=float)
+        if targets.shape != (model.NUM_JOINTS,):
+            raise ValueError(f"expected {model.NUM_JOINTS} joint targets, got {targets.shape}")
+        self._targets = targets.copy()
+        cid, rid = self.client, self.robot_id
+        # setJointMotorControlArray has no maxVelocity argument, hence one call per joint.
+        for j, target in zip(self.joint_indices, targets.tolist(), strict=True):
+            p.setJointMotorControl2(
+                rid,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=target,
+                positionGain=self.position_gain,
+                velocityGain=self.velocity_gain,
+                force=self.force,
+                maxVelocity=self.max_velocity,
+                physicsClientId=cid,
+            )
+
+    def _measure(self) -> Observation:
+        cid, rid = self.client, self.robot_id
+        pos, quat = p.getBasePositionAndOrientation(rid, physicsClientId=cid)
+        roll, pitch, yaw = p.getEulerFromQuaternion(quat, physicsClientId=cid)
+        base = (pos[0], pos[1], pos[2], roll, pitch, yaw)
+        states = p.getJointStates(rid, self.joint_indices, physicsClientId=cid)
+        q = [s[0] for s in states]
+        dq = [s[1] for s in states]
+        soles = []
+        for ls in p.getLinkStates(
+            rid, self.sole_links, computeForwardKinematics=1, physicsClientId=cid
+        ):
+            (x, y, z), (qx, qy, qz, qw) = ls[4], ls[5]  # URDF link frame, not the link COM
+            soles.append((x, y, z, _yaw_of_quat(qx, qy, qz, qw)))
+        left_link, right_link = self.foot_links
+        in_contact = [False, False]
+        non_foot = False
+        fsum = fx = fy = 0.0
+        for c in p.getContactPoints(bodyA=rid, bodyB=self.plane_id, physicsClientId=cid):
+            link, point, fn = c[3], c[6], c[9]
+            if link == left_link:
+                in_contact[0] = True
+            elif link == right_link:
+                in_contact[1] = True
+            else:
+                non_foot = True
+            if fn > 0.0:
+                fsum += fn
+                fx += fn * point[0]
+                fy += fn * point[1]
+        cop = (fx / fsum, fy / fsum) if fsum > 0.0 else None
+        return Observation(
+            t=self.t,
+            base=base,
+            left_sole=soles[0],
+            right_sole=soles[1],
+            contacts=Contacts(*in_contact),
+            cop=cop,
+            q=_frozen(q),
+            dq=_frozen(dq),
+            fallen=is_fallen(base, non_foot),
+        )

@@ -1,0 +1,191 @@
+"""The PyBullet backend, in DIRECT mode: standing, observations, falls, COM shifts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from robot_sim import kinematics as k
+from robot_sim import model
+from robot_sim.backend import FALL_BASE_HEIGHT, Observation, Pose, RobotBackend, make_backend
+from robot_sim.kinematic_backend import KinematicBackend
+from robot_sim.pybullet_backend import PyBulletBackend, _quat_of_rot
+
+LEFT = Pose(0.0, model.HIP_Y_OFFSET, 0.0)
+RIGHT = Pose(0.0, -model.HIP_Y_OFFSET, 0.0)
+
+
+@pytest.fixture
+def sim():
+    backend = PyBulletBackend()
+    yield backend
+    backend.close()
+
+
+def _base_in_world(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    x, y, z, roll, pitch, yaw = obs.base
+    return np.array([x, y, z]), k.rot_z(yaw) @ k.rot_y(pitch) @ k.rot_x(roll)
+
+
+def _com_shift_targets(dy: float, ramp_steps: int, hold_steps: int) -> list[np.ndarray]:
+    """Joint targets moving the COM sideways by dy (m) with both soles down, then holding."""
+    out = []
+    for i in range(ramp_steps + hold_steps):
+        s = min(1.0, (i + 1) / ramp_steps)
+        smooth = s * s * (3 - 2 * s)
+        target = k.TaskSpaceTarget(
+            com=(0.0, dy * smooth, model.NOMINAL_COM_HEIGHT),
+            pelvis_yaw=0.0,
+            left_sole=(LEFT.x, LEFT.y, 0.0, 0.0),
+            right_sole=(RIGHT.x, RIGHT.y, 0.0, 0.0),
+        )
+        out.append(k.whole_body_ik(target))
+    return out
+
+
+def test_is_a_robot_backend(sim) -> None:
+    assert isinstance(sim, RobotBackend)
+    assert isinstance(KinematicBackend(), RobotBackend)
+
+
+def test_stands_ten_seconds_without_falling_or_drifting(sim) -> None:
+    start = sim.reset(LEFT, RIGHT)
+    assert start.t == 0.0 and start.contacts == (True, True) and not start.fallen
+    q = k.standing_joint_angles(tuple(LEFT), tuple(RIGHT))
+    obs = start
+    for _ in range(2000):
+        obs = sim.step(q)
+        assert not obs.fallen, obs
+    assert obs.t == pytest.approx(10.0)
+    assert obs.contacts == (True, True)
+    for before, after in (
+        (start.left_sole, obs.left_sole),
+        (start.right_sole, obs.right_sole),
+        (start.base, obs.base),
+    ):
+        assert math.dist(before[:2], after[:2]) < 0.002
+    assert abs(obs.base[5] - start.base[5]) < 0.005
+    # Standing at the walking COM height (COM from our FK of what was measured).
+    pos, rot = _base_in_world(obs)
+    assert k.com_in_world(pos, rot, obs.q)[2] == pytest.approx(model.NOMINAL_COM_HEIGHT, abs=0.003)
+    np.testing.assert_allclose(obs.q, q, atol=0.01)
+    assert obs.cop is not None and math.dist(obs.cop, (0.0, 0.0)) < 0.01
+    assert sim.observation() is obs
+
+
+def test_observed_soles_match_fk_of_measured_joints(sim) -> None:
+    sim.reset(Pose(0.1, 0.3, 0.4), Pose(0.12, 0.21, 0.2))
+    obs = sim.observation()
+    rng = np.random.default_rng(3)
+    q0 = np.array(obs.q)
+    for _ in range(40):  # wiggle the legs so the joints are not at a special pose
+        obs = sim.step(q0 + rng.uniform(-0.05, 0.05, 12))
+    pos, rot = _base_in_world(obs)
+    for i, (side, sole) in enumerate((("left", obs.left_sole), ("right", obs.right_sole))):
+        sole_pos, sole_rot = k.leg_fk(pos, rot, obs.q[6 * i : 6 * i + 6], side)
+        np.testing.assert_allclose(sole[:3], sole_pos, atol=1e-6)
+        assert sole[3] == pytest.approx(k.yaw_of(sole_rot), abs=1e-6)
+
+
+def test_reset_puts_soles_where_asked(sim) -> None:
+    obs = sim.reset(Pose(0.1, 0.3, 0.4), Pose(0.12, 0.21, 0.2))
+    assert obs.left_sole == pytest.approx((0.1, 0.3, 0.0, 0.4), abs=2e-3)
+    assert obs.right_sole == pytest.approx((0.12, 0.21, 0.0, 0.2), abs=2e-3)
+    assert obs.base[5] == pytest.approx(0.3, abs=2e-3)
+
+
+def test_push_makes_it_fall(sim) -> None:
+    obs = sim.reset(LEFT, RIGHT)
+    q = np.array(obs.q)
+    p.resetBaseVelocity(sim.robot_id, [0.0, 1.5, 0.0], [0.0, 0.0, 0.0], physicsClientId=sim.client)
+    for _ in range(400):
+        obs = sim.step(q)
+        if obs.fallen:
+            break
+    assert obs.fallen
+
+
+def test_non_foot_contact_counts_as_fallen(sim) -> None:
+    """Kneeling: pelvis upright and high enough, but the shanks touch the ground."""
+    sim.reset(LEFT, RIGHT)
+    kneel = np.zeros(12)
+    kneel[[3, 9]] = math.pi / 2  # knees bent 90 degrees, shanks horizontal behind
+    p.resetBasePositionAndOrientation(
+        sim.robot_id, [0.0, 0.0, 0.148], [0.0, 0.0, 0.0, 1.0], physicsClientId=sim.client
+    )
+    for j, angle in zip(sim.joint_indices, kneel, strict=True):
+        p.resetJointState(sim.robot_id, j, float(angle), 0.0, physicsClientId=sim.client)
+    obs = sim.step(kneel, dt=0.001)
+    assert obs.base[2] > FALL_BASE_HEIGHT
+    assert abs(obs.base[3]) < 0.1 and abs(obs.base[4]) < 0.1
+    assert obs.fallen
+
+
+def test_com_shift_over_one_foot_keeps_standing(sim) -> None:
+    sim.reset(LEFT, RIGHT)
+    obs = sim.observation()
+    for q in _com_shift_targets(0.035, ramp_steps=200, hold_steps=200):
+        obs = sim.step(q)
+        assert not obs.fallen
+    assert obs.contacts == (True, True)
+    pos, rot = _base_in_world(obs)
+    assert k.com_in_world(pos, rot, obs.q)[1] == pytest.approx(0.035, abs=0.003)
+    assert obs.cop is not None and obs.cop[1] > 0.025  # the weight is on the left foot
+    assert math.dist(obs.left_sole[:2], LEFT[:2]) < 0.002
+    assert math.dist(obs.right_sole[:2], RIGHT[:2]) < 0.002
+
+
+def test_kinematic_backend_agrees_with_pybullet(sim) -> None:
+    kin = KinematicBackend()
+    obs_pb, obs_kin = sim.reset(LEFT, RIGHT), kin.reset(LEFT, RIGHT)
+    for q in _com_shift_targets(-0.03, ramp_steps=100, hold_steps=100):
+        obs_pb, obs_kin = sim.step(q), kin.step(q)
+    for a, b in (
+        (obs_pb.left_sole, obs_kin.left_sole),
+        (obs_pb.right_sole, obs_kin.right_sole),
+        (obs_pb.base, obs_kin.base),
+    ):
+        assert math.dist(a[:3], b[:3]) < 0.003
+    assert obs_pb.contacts == obs_kin.contacts == (True, True)
+
+
+def test_several_backends_coexist() -> None:
+    a, b = PyBulletBackend(), PyBulletBackend()
+    try:
+        assert a.client != b.client
+        oa, ob = a.reset(LEFT, RIGHT), b.reset(Pose(1.0, 0.044, 0.0), Pose(1.0, -0.044, 0.0))
+        a.close()
+        ob = b.step(np.array(ob.q))
+        assert ob.left_sole[0] == pytest.approx(1.0, abs=2e-3) and not ob.fallen
+        assert oa.left_sole[0] == pytest.approx(0.0, abs=2e-3)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_quaternion_roundtrip() -> None:
+    rot = k.rot_z(2.9) @ k.rot_y(-1.2) @ k.rot_x(3.0)
+    quat = _quat_of_rot(rot)
+    back = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    np.testing.assert_allclose(back, rot, atol=1e-12)
+
+
+def test_make_backend() -> None:
+    kin = make_backend("kinematic")
+    assert isinstance(kin, KinematicBackend)
+    sim = make_backend("pybullet")
+    try:
+        assert isinstance(sim, PyBulletBackend)
+    finally:
+        sim.close()
+    with pytest.raises(ValueError, match="pybullet, kinematic"):
+        make_backend("mujoco")
+
+
+def test_wrong_target_shape_rejected(sim) -> None:
+    sim.reset(LEFT, RIGHT)
+    with pytest.raises(ValueError, match="12"):
+        sim.step(np.zeros(6))
