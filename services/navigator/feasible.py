@@ -34,6 +34,8 @@ def _bracketed_root(
 ) -> float:
     """Root of a monotone f on [lo, hi] with a sign change: Newton, kept inside the bracket
     (bisection where a Newton step would leave it)."""
+    if f_lo == 0.0:
+        return lo
     rising = f_lo < 0.0
     s = 0.5 * (lo + hi)
     for _ in range(100):
@@ -54,9 +56,10 @@ def _bracketed_root(
 
 def _critical_points(b: float, m: float, phase0: float, w: float) -> list[float]:
     """s in (0, 1) where d/ds [b s + m cos(phase0 + w s)] = b - m w sin(phase0 + w s) = 0."""
-    if m == 0.0 or w == 0.0:
+    slope_amplitude = m * w
+    if slope_amplitude == 0.0:
         return []
-    ratio = b / (m * w)
+    ratio = b / slope_amplitude
     if abs(ratio) > 1.0:
         return []
     base = math.asin(ratio)

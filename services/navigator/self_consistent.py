@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from services.navigator.errors import DeadlockError
@@ -126,16 +125,3 @@ def target_side(com: Pose2, target: Pose2) -> str:
     if abs(seen.theta) > TIE_TOL:
         return "left" if seen.theta > 0.0 else "right"
     return "left"
-
-
-def steps_bound(params: NavigatorParams, stance: Stance, target: Pose2) -> int:
-    """An upper bound on the steps to reach a held target from `stance` (see the README)."""
-    area = params.landing_area
-    if area is None:
-        return 2
-    com = midpoint(stance.left, stance.right)
-    start = relative_pose(target, com)
-    distance = math.hypot(start.x, start.y)
-    margin = max(1e-3, min(area.x[1] - area.x[0], area.y[1] - area.y[0]) / 2)
-    turn_margin = max(1e-3, (area.theta[1] - area.theta[0]) / 2)
-    return 2 * (math.ceil(distance / margin) + math.ceil(abs(start.theta) / turn_margin)) + 4

@@ -1,0 +1,88 @@
+"""Properties of the self-consistent method over random areas, stances and target sequences."""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from services.navigator.geometry import (
+    Pose2, canonical_stance, midpoint, other_side, poses_close, relative_pose,
+)
+from services.navigator.overlap import FootOverlap
+from services.navigator.planner import Navigator
+from services.navigator.bounds import steps_bound
+from services.navigator.stance_check import mirrored_in_support
+from tests.navigator_strategies import landing_setups, stances_in, target_sequences
+
+STEPS_PER_TARGET = 6  # each target but the last is held this long, then replaced
+CASES = settings(max_examples=2000, deadline=None,
+                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+@st.composite
+def walks(draw):
+    params = draw(landing_setups())
+    stance = draw(stances_in(params))
+    targets = draw(target_sequences(midpoint(stance.left, stance.right)))
+    return params, stance, targets
+
+
+@CASES
+@given(walks())
+def test_every_step_lands_in_the_area_apart_from_the_support_foot_and_reaches_the_held_target(
+    walk,
+):
+    params, stance, targets = walk
+    navigator = Navigator(params)
+    overlap = FootOverlap(params.foot)
+    for target in targets[:-1]:
+        navigator.set_target(target)
+        for _ in range(STEPS_PER_TARGET):
+            stance = check_step(params, overlap, stance, navigator.next_milestone(stance))
+    navigator.set_target(targets[-1])
+    bound = steps_bound(params, stance, targets[-1])
+    goal = canonical_stance(navigator.target, params.p_fc, params.theta_fb)
+    for _ in range(bound):
+        milestone = navigator.next_milestone(stance)
+        if milestone.swing is None:
+            break
+        stance = check_step(params, overlap, stance, milestone)
+    else:
+        raise AssertionError(f"held target not reached within the bound of {bound} steps")
+    assert poses_close(stance.left, goal.left, 1e-6) and poses_close(stance.right, goal.right, 1e-6)
+    assert poses_close(milestone.com, navigator.target, 1e-6)
+
+
+def check_step(params, overlap, before, milestone):
+    after = milestone.stance
+    if milestone.swing is None:
+        assert after == before
+        return after
+    support = other_side(milestone.swing)
+    assert after.foot(support) == before.foot(support), "the support foot never moves"
+    seen = mirrored_in_support(after, milestone.swing)
+    assert params.landing_area.contains(seen, 1e-9), f"outside the landing area: {seen}"
+    assert not overlap.overlaps(after.foot(milestone.swing), after.foot(support))
+    assert milestone.s is not None and 0.0 <= milestone.s <= 1.0
+    com = midpoint(after.left, after.right)
+    assert poses_close(milestone.com, com, 1e-12), "the COM is the midpoint of the feet (12)-(13)"
+    return after
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(walks())
+def test_the_planner_accepts_any_feet_and_decides_from_them(walk):
+    """The stack plans from MEASURED feet: a perturbed stance is a valid start."""
+    params, stance, targets = walk
+    navigator = Navigator(params)
+    navigator.set_target(targets[-1])
+    slipped = stance._replace(left=Pose2(stance.left.x + 0.003, stance.left.y - 0.002,
+                                         stance.left.theta + 0.01))
+    milestone = navigator.next_milestone(slipped)
+    if milestone.swing is not None:
+        support = other_side(milestone.swing)
+        assert milestone.stance.foot(support) == slipped.foot(support)
+        seen = relative_pose(milestone.stance.foot(milestone.swing), slipped.foot(support))
+        assert math.isfinite(seen.x)
