@@ -1,0 +1,276 @@
+"""Recording railstep messages to MCAP, crash-safe, and reading them back.
+
+One channel per key expression (topic = the key), message encoding ``json``, schema encoding
+``jsonschema`` with each model's JSON Schema from ``schemas`` (schema name
+``railstep.<Model>``). ``log_time`` is when the recorder got the message, ``publish_time`` the
+message's own stamp ``t``; both in ns.
+
+Why a flush timer: mcap's Writer keeps the open chunk in memory until it reaches
+``chunk_size`` (1 MiB) and writes the summary only in ``finish()``, so a writer killed with
+-9 leaves a file with no complete chunk: nothing readable. ``Writer.flush()`` (mcap >= 1.3)
+closes the chunk in progress and writes it out; calling it every ``flush_period_s / 2``
+keeps every message older than that on disk, in complete chunks a linear reader can read.
+"""
+
+import json
+import logging
+import os
+import struct
+import threading
+import time
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Literal, NamedTuple, Self
+
+import zstandard
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.writer import CompressionType, Writer
+
+from schemas.errors import MessageError
+from schemas.messages import Message
+from schemas.rates import MCAP_FLUSH_PERIOD_S
+from schemas.registry import check_key_for, decode, encode, json_schema, schema_name
+from services.common.errors import RecordingError
+
+logger = logging.getLogger("railstep.mcap")
+
+Compression = Literal["zstd", "lz4", "none"]
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
+MESSAGE_ENCODING = "json"
+SCHEMA_ENCODING = "jsonschema"
+LIBRARY = "railstep"
+DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes; the timer usually closes chunks well before
+
+# What reading a file cut short by a crash can raise at the point where it was cut.
+_TRUNCATION_ERRORS = (
+    McapError,
+    EOFError,
+    ValueError,
+    RuntimeError,
+    struct.error,
+    zstandard.ZstdError,
+)
+
+
+def seconds_to_ns(seconds: float) -> int:
+    """A stamp in seconds as integer nanoseconds."""
+    return round(seconds * 1e9)
+
+
+class McapLogWriter:
+    """Writes railstep messages to an MCAP file; thread-safe; close() finishes the file.
+
+    Every message is on disk (in the OS, not fsynced unless ``fsync``) within
+    ``flush_period_s`` of being written.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        compression: Compression = "zstd",
+        flush_period_s: float = MCAP_FLUSH_PERIOD_S,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        metadata: Mapping[str, str] | None = None,
+        fsync: bool = False,
+    ) -> None:
+        if compression not in _COMPRESSION:
+            raise RecordingError(f"compression {compression!r}: use one of {list(_COMPRESSION)}")
+        if not flush_period_s > 0:
+            raise RecordingError(f"flush period must be positive, got {flush_period_s}")
+        self.path = Path(path)
+        self._fsync = fsync
+        self._lock = threading.Lock()
+        try:
+            self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 (closed in close())
+        except OSError as error:
+            raise RecordingError(f"cannot create {self.path}: {error}") from error
+        self._writer = Writer(
+            self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
+        )
+        self._writer.start(profile="", library=LIBRARY)
+        if metadata:
+            self._writer.add_metadata(LIBRARY, dict(metadata))
+        self._schema_ids: dict[type[Message], int] = {}
+        self._channel_ids: dict[str, int] = {}
+        self._written = 0
+        self._flushed = 0
+        self._closed = False
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(
+            target=self._flush_periodically,
+            args=(flush_period_s / 2,),
+            name=f"mcap-flush-{self.path.name}",
+            daemon=True,  # never holds up interpreter exit; close() stops it cleanly
+        )
+        self._flusher.start()
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._written
+
+    @property
+    def flushed_message_count(self) -> int:
+        """Messages known to be in complete chunks on disk."""
+        return self._flushed
+
+    def write(self, key: str, message: Message, *, log_time_ns: int | None = None) -> None:
+        """Record ``message`` received on ``key`` at ``log_time_ns`` (default: now, wall)."""
+        check_key_for(key, message)
+        payload = encode(message)
+        log_time = time.time_ns() if log_time_ns is None else log_time_ns
+        with self._lock:
+            if self._closed:
+                raise RecordingError(f"{self.path}: writer is closed")
+            channel_id = self._channel_for(key, type(message))
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=log_time,
+                publish_time=seconds_to_ns(message.t),
+                data=payload,
+                sequence=self._written,
+            )
+            self._written += 1
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the OS now."""
+        with self._lock:
+            if not self._closed:
+                self._flush_locked()
+
+    def close(self) -> None:
+        """Stop the flush timer and finish the file (summary, index, footer). Idempotent."""
+        self._stop.set()
+        if self._flusher is not threading.current_thread():
+            self._flusher.join()
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._writer.finish()
+                self._file.flush()
+                if self._fsync:
+                    os.fsync(self._file.fileno())
+            except OSError as error:
+                raise RecordingError(f"cannot finish {self.path}: {error}") from error
+            finally:
+                self._file.close()
+            self._flushed = self._written
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _channel_for(self, key: str, model: type[Message]) -> int:
+        channel_id = self._channel_ids.get(key)
+        if channel_id is None:
+            schema_id = self._schema_ids.get(model)
+            if schema_id is None:
+                schema_id = self._writer.register_schema(
+                    name=schema_name(model),
+                    encoding=SCHEMA_ENCODING,
+                    data=json.dumps(json_schema(model), separators=(",", ":")).encode(),
+                )
+                self._schema_ids[model] = schema_id
+            channel_id = self._writer.register_channel(
+                topic=key, message_encoding=MESSAGE_ENCODING, schema_id=schema_id
+            )
+            self._channel_ids[key] = channel_id
+        return channel_id
+
+    def _flush_locked(self) -> None:
+        if self._flushed == self._written:
+            return
+        try:
+            self._writer.flush()
+            if self._fsync:
+                os.fsync(self._file.fileno())
+        except OSError as error:
+            raise RecordingError(f"cannot flush {self.path}: {error}") from error
+        self._flushed = self._written
+
+    def _flush_periodically(self, interval_s: float) -> None:
+        while not self._stop.wait(interval_s):
+            try:
+                self.flush()
+            except RecordingError:
+                logger.exception("periodic flush failed; stopping the flush timer")
+                return
+
+
+class RecordedMessage(NamedTuple):
+    """One message read back from a recording."""
+
+    key: str
+    message: Message
+    log_time_ns: int
+    publish_time_ns: int
+
+
+def _decoded(topic: str, data: bytes, log_time: int, publish_time: int) -> RecordedMessage:
+    try:
+        message = decode(topic, data)
+    except MessageError as error:
+        raise RecordingError(f"recorded message does not fit the contract: {error}") from error
+    return RecordedMessage(topic, message, log_time, publish_time)
+
+
+def _open_recording(path: str | Path) -> IO[bytes]:
+    try:
+        return open(path, "rb")  # noqa: SIM115 (the callers close it)
+    except OSError as error:
+        raise RecordingError(f"cannot read {path}: {error}") from error
+
+
+def is_complete(path: str | Path) -> bool:
+    """Whether the file was finished (has its summary); False for one cut short by a crash."""
+    with _open_recording(path) as stream:
+        try:
+            return SeekingReader(stream).get_summary() is not None
+        except _TRUNCATION_ERRORS:
+            return False
+
+
+def iter_recording(
+    path: str | Path, *, keys: Iterable[str] | None = None
+) -> Iterator[RecordedMessage]:
+    """Yield (key, message, log_time_ns, publish_time_ns) for each recorded message.
+
+    A finished file is read through its index, in log-time order. A file cut short by a crash
+    is read linearly, in write order, up to its last complete record.
+    """
+    topics = None if keys is None else list(keys)
+    if is_complete(path):
+        with _open_recording(path) as stream:
+            for _, channel, record in SeekingReader(stream).iter_messages(topics=topics):
+                yield _decoded(channel.topic, record.data, record.log_time, record.publish_time)
+        return
+    count = 0
+    with _open_recording(path) as stream:
+        records = NonSeekingReader(stream).iter_messages(topics=topics, log_time_order=False)
+        try:
+            for _, channel, record in records:
+                yield _decoded(channel.topic, record.data, record.log_time, record.publish_time)
+                count += 1
+        except _TRUNCATION_ERRORS as error:
+            logger.warning("%s is truncated after %d messages: %r", path, count, error)
+
+
+def read_recording(path: str | Path, *, keys: Iterable[str] | None = None) -> list[RecordedMessage]:
+    """All of ``iter_recording`` as a list."""
+    return list(iter_recording(path, keys=keys))
