@@ -1,4 +1,4 @@
-"""Leg forward/inverse kinematics, whole-body COM and whole-body IK, pure numpy.
+"""Leg forward/inverse kinematics, whole-body COM and whole-body IK (NumPy API, no simulator).
 
 Frames: world (z up, ground at z = 0), pelvis (floating base, see `robot_sim.model`), each leg's
 link frames as in the URDF, and the sole frame at the centre of the bottom of each foot. Poses are
@@ -6,28 +6,28 @@ link frames as in the URDF, and the sole frame at the centre of the bottom of ea
 Joint angles are in the order of `model.JOINT_NAMES` (left leg then right leg).
 
 The leg IK is the closed form of Kajita et al., "Introduction to Humanoid Robotics", ch. 2, for a
-leg whose three hip axes (z, x, y) intersect and whose two ankle axes (y, x) intersect.
+leg whose three hip axes (z, x, y) intersect and whose two ankle axes (y, x) intersect. The scalar
+core lives in `robot_sim.leg_chain` (plain floats: much faster than NumPy on 3x3 matrices).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from robot_sim import leg_chain as lc
 from robot_sim import model
 from robot_sim.model import (
     ANKLE_HEIGHT,
     FOOT_LENGTH,
     FOOT_WIDTH,
     HIP_Y_OFFSET,
-    JOINT_LIMITS,
     LEG_MAX_REACH,
     NOMINAL_COM_HEIGHT,
     NOMINAL_HIP_WIDTH,
-    SHANK_LENGTH,
-    THIGH_LENGTH,
 )
 
 __all__ = [
@@ -111,9 +111,6 @@ def rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-_ROT = {"x": rot_x, "y": rot_y, "z": rot_z}
-
-
 def yaw_of(rotation: np.ndarray) -> float:
     """Yaw (rad, about world z) of a rotation matrix in the z-y-x (yaw-pitch-roll) convention."""
     return math.atan2(rotation[1, 0], rotation[0, 0])
@@ -125,52 +122,67 @@ def rpy_of(rotation: np.ndarray) -> tuple[float, float, float]:
     return (math.atan2(rotation[2, 1], rotation[2, 2]), pitch, yaw_of(rotation))
 
 
-# Link-frame offsets along each leg (parent frame), hip yaw link to sole, from the model.
-_LEG_XYZ = {s: tuple(np.array(x) for x in model.leg_joint_xyz(s)) for s in model.SIDES}
-_LEG_COM = {s: tuple(np.array(link.com) for link in model.leg_links(s)) for s in model.SIDES}
-_LEG_MASS = {s: np.array([link.mass for link in model.leg_links(s)]) for s in model.SIDES}
-_SOLE_IN_FOOT = _LEG_XYZ["left"][6]
-_ANKLE_IN_SOLE = -_SOLE_IN_FOOT  # foot frame origin (= ankle point) is rigidly above the sole
-
 # Upper body: pelvis plus everything rigidly fixed to it, lumped once.
 _UPPER = (model.PELVIS, *model.UPPER_LINKS)
 _UPPER_MASS = sum(link.mass for link in _UPPER)
-_UPPER_COM_IN_PELVIS = (
+_UPPER_COM_IN_PELVIS: lc.Vec = tuple(
     sum(
-        link.mass * (np.array(model.UPPER_XYZ.get(link.name, (0.0, 0.0, 0.0))) + np.array(link.com))
+        link.mass * (model.UPPER_XYZ.get(link.name, (0.0, 0.0, 0.0))[i] + link.com[i])
         for link in _UPPER
     )
     / _UPPER_MASS
+    for i in range(3)
 )
 TOTAL_MASS = model.total_mass()
+
+
+def _v(a: np.ndarray | tuple[float, ...]) -> lc.Vec:
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def _m(r: np.ndarray) -> lc.Mat:
+    return tuple(float(x) for x in np.asarray(r).ravel())
+
+
+def _np_m(r: lc.Mat) -> np.ndarray:
+    return np.array(r).reshape(3, 3)
 
 
 def leg_link_frames(
     pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.ndarray, side: str
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """World poses of the 7 leg link frames (hip yaw link ... foot, sole), URDF link frames."""
-    xyz = _LEG_XYZ[side]
-    pos = pelvis_pos + pelvis_rot @ xyz[0]
-    rot = pelvis_rot
-    frames = []
-    for i, axis in enumerate(model.LEG_AXES):
-        if i:
-            pos = pos + rot @ xyz[i]
-        rot = rot @ _ROT[axis](q_leg[i])
-        frames.append((pos, rot))
-    frames.append((pos + rot @ xyz[6], rot))
-    return frames
+    frames = lc.chain(_v(pelvis_pos), _m(pelvis_rot), tuple(float(a) for a in q_leg), side)
+    return [(np.array(p), _np_m(r)) for p, r in frames]
 
 
 def leg_fk(
     pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q_leg: np.ndarray, side: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """Sole pose in world (position m, rotation) from the pelvis pose and the 6 leg angles (rad)."""
-    return leg_link_frames(pelvis_pos, pelvis_rot, q_leg, side)[6]
+    p, r = lc.chain(_v(pelvis_pos), _m(pelvis_rot), tuple(float(a) for a in q_leg), side)[6]
+    return np.array(p), _np_m(r)
 
 
 def hip_in_world(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, side: str) -> np.ndarray:
-    return pelvis_pos + pelvis_rot @ _LEG_XYZ[side][0]
+    """Hip point (intersection of the three hip axes) in world, m."""
+    return np.array(lc.hip(_v(pelvis_pos), _m(pelvis_rot), side))
+
+
+def _ik(
+    pelvis_pos: lc.Vec,
+    pelvis_rot: lc.Mat,
+    sole_pos: lc.Vec,
+    sole_rot: lc.Mat,
+    side: str,
+    check_limits: bool = True,
+) -> tuple[float, ...]:
+    try:
+        return lc.ik(pelvis_pos, pelvis_rot, sole_pos, sole_rot, side, check_limits)
+    except lc.Unreachable as e:
+        raise UnreachableError(
+            side, e.reason, np.array(sole_pos), np.array(e.hip), e.distance
+        ) from None
 
 
 def leg_ik(
@@ -183,55 +195,29 @@ def leg_ik(
 ) -> np.ndarray:
     """Closed-form leg IK (Kajita ch. 2): 6 angles (rad) putting the sole frame at the given pose.
 
-    Raises UnreachableError when the ankle is beyond the hip's reach, below-hip geometry is
-    violated, or (with `check_limits`) an angle falls outside the URDF limits.
+    Picks knee >= 0 and the hip above the ankle in the foot frame. Raises UnreachableError when
+    the ankle is beyond the hip's reach, the hip is not above the ankle, or (with
+    `check_limits`) an angle falls outside the URDF limits.
     """
-    a, b = THIGH_LENGTH, SHANK_LENGTH
-    hip = pelvis_pos + pelvis_rot @ _LEG_XYZ[side][0]
-    ankle = sole_pos + sole_rot @ _ANKLE_IN_SOLE
-    r = sole_rot.T @ (hip - ankle)  # hip seen from the ankle, in the foot frame
-    rx, ry, rz = float(r[0]), float(r[1]), float(r[2])
-    dist = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if dist > a + b:
-        raise UnreachableError(side, "beyond leg reach", sole_pos, hip, dist)
-    if rz <= 0.0:
-        raise UnreachableError(
-            side, "hip not above the ankle in the foot frame", sole_pos, hip, dist
-        )
-    c_knee = (dist * dist - a * a - b * b) / (2 * a * b)
-    knee = math.acos(min(1.0, c_knee))
-    ankle_roll = math.atan2(ry, rz)
-    # The hip-ankle vector in the shank-ankle plane sits at angle atan2(-a sin k, b + a cos k)
-    # from the foot's z axis before the ankle pitch; the pitch rotates it to where r points.
-    ankle_pitch = math.atan2(-a * math.sin(knee), b + a * math.cos(knee)) - math.atan2(
-        rx, math.sqrt(ry * ry + rz * rz)
+    q = _ik(_v(pelvis_pos), _m(pelvis_rot), _v(sole_pos), _m(sole_rot), side, check_limits)
+    return np.array(q)
+
+
+def _com(pelvis_pos: lc.Vec, pelvis_rot: lc.Mat, q: tuple[float, ...]) -> lc.Vec:
+    ux, uy, uz = lc.apply(pelvis_rot, _UPPER_COM_IN_PELVIS)
+    lx, ly, lz = lc.moment(pelvis_pos, pelvis_rot, q[:6], "left")
+    rx, ry, rz = lc.moment(pelvis_pos, pelvis_rot, q[6:], "right")
+    mu = _UPPER_MASS
+    return (
+        (mu * (pelvis_pos[0] + ux) + lx + rx) / TOTAL_MASS,
+        (mu * (pelvis_pos[1] + uy) + ly + ry) / TOTAL_MASS,
+        (mu * (pelvis_pos[2] + uz) + lz + rz) / TOTAL_MASS,
     )
-    # Thigh orientation relative to the pelvis = Rz(yaw) Rx(roll) Ry(pitch).
-    m = pelvis_rot.T @ sole_rot @ rot_x(-ankle_roll) @ rot_y(-ankle_pitch - knee)
-    hip_yaw = math.atan2(-m[0, 1], m[1, 1])
-    hip_roll = math.atan2(m[2, 1], -m[0, 1] * math.sin(hip_yaw) + m[1, 1] * math.cos(hip_yaw))
-    hip_pitch = math.atan2(-m[2, 0], m[2, 2])
-    q = np.array([hip_yaw, hip_roll, hip_pitch, knee, wrap_angle(ankle_pitch), ankle_roll])
-    if check_limits:
-        offset = 0 if side == "left" else 6
-        for i, v in enumerate(q):
-            lo, hi = JOINT_LIMITS[offset + i]
-            if not lo - 1e-9 <= v <= hi + 1e-9:
-                name = model.JOINT_NAMES[offset + i]
-                raise UnreachableError(
-                    side, f"{name} = {v:.4f} rad outside [{lo}, {hi}]", sole_pos, hip, dist
-                )
-    return q
 
 
 def com_in_world(pelvis_pos: np.ndarray, pelvis_rot: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Whole-body COM in world (m) from the pelvis pose and the 12 joint angles (rad)."""
-    total = _UPPER_MASS * (pelvis_pos + pelvis_rot @ _UPPER_COM_IN_PELVIS)
-    for k, side in enumerate(model.SIDES):
-        frames = leg_link_frames(pelvis_pos, pelvis_rot, q[6 * k : 6 * k + 6], side)
-        for (pos, rot), com, mass in zip(frames, _LEG_COM[side], _LEG_MASS[side], strict=True):
-            total = total + mass * (pos + rot @ com)
-    return total / TOTAL_MASS
+    return np.array(_com(_v(pelvis_pos), _m(pelvis_rot), tuple(float(a) for a in q)))
 
 
 @dataclass(frozen=True)
@@ -245,13 +231,47 @@ class WholeBodySolution:
     iterations: int
 
 
-def _sole_pose(sole: tuple[float, float, float, float]) -> tuple[np.ndarray, np.ndarray]:
-    return np.array(sole[:3], dtype=float), rot_z(sole[3])
+def _solve3(a: tuple[float, ...], b: lc.Vec) -> lc.Vec:
+    """Solve the 3x3 system a x = b (a row-major) by Cramer's rule."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    c0, c3, c6 = a4 * a8 - a5 * a7, a5 * a6 - a3 * a8, a3 * a7 - a4 * a6
+    det = a0 * c0 + a1 * c3 + a2 * c6
+    x, y, z = b
+    return (
+        (x * c0 + a1 * (a5 * z - y * a8) + a2 * (y * a7 - a4 * z)) / det,
+        (a0 * (y * a8 - a5 * z) + x * (a5 * a6 - a3 * a8) + a2 * (a3 * z - y * a6)) / det,
+        (a0 * (a4 * z - y * a7) + a1 * (y * a6 - a3 * z) + x * c6) / det,
+    )
 
 
-# Initial guess of how the COM moves per metre of pelvis motion with the feet fixed: the upper
-# body moves fully, each leg roughly by half. Broyden updates refine it within the first steps.
-_J0 = (_UPPER_MASS + 0.5 * (TOTAL_MASS - _UPPER_MASS)) / TOTAL_MASS
+@functools.cache
+def _nominal_linearisation() -> tuple[lc.Vec, lc.Mat]:
+    """(pelvis - COM offset, d COM / d pelvis) at the nominal stance, in the pelvis yaw frame.
+
+    Computed once (deterministic); starts each whole-body IK close to the answer with a good
+    Jacobian so it converges in a few steps.
+    """
+    eye = lc.IDENTITY
+    left, right = (0.0, HIP_Y_OFFSET, 0.0), (0.0, -HIP_Y_OFFSET, 0.0)
+
+    def com_of(p: lc.Vec) -> lc.Vec:
+        return _com(p, eye, _ik(p, eye, left, eye, "left") + _ik(p, eye, right, eye, "right"))
+
+    # Fixed-point iteration from the pelvis under the COM (the Jacobian is about 0.8 I).
+    p = (0.0, 0.0, NOMINAL_COM_HEIGHT - model.COM_ABOVE_PELVIS_WALKING)
+    for _ in range(60):
+        c = com_of(p)
+        p = (p[0] - c[0] / 0.8, p[1] - c[1] / 0.8, p[2] + (NOMINAL_COM_HEIGHT - c[2]) / 0.8)
+    c0 = com_of(p)
+    h = 1e-6
+    cols = []
+    for i in range(3):
+        plus = tuple(p[j] + (h if j == i else 0.0) for j in range(3))
+        minus = tuple(p[j] - (h if j == i else 0.0) for j in range(3))
+        cp, cm = com_of(plus), com_of(minus)
+        cols.append([(cp[j] - cm[j]) / (2 * h) for j in range(3)])
+    jac = tuple(cols[j][i] for i in range(3) for j in range(3))
+    return (p[0] - c0[0], p[1] - c0[1], p[2] - c0[2]), jac
 
 
 def solve_whole_body(
@@ -263,34 +283,40 @@ def solve_whole_body(
     """Whole-body IK: move the pelvis (yaw fixed by the target, roll = pitch = 0) until the COM
     from the leg IK angles matches `target.com` within `tol` (m); the soles sit exactly on target.
 
-    Raises UnreachableError if a sole target cannot be reached on the way, or ValueError if the
-    iteration does not converge.
+    Newton-Broyden on the pelvis position, started from the nominal posture's COM offset and
+    Jacobian. Raises UnreachableError if a sole target cannot be reached on the way, or
+    ValueError if the iteration does not converge.
     """
-    com_des = np.array(target.com, dtype=float)
-    pelvis_rot = rot_z(target.pelvis_yaw)
-    lpos, lrot = _sole_pose(target.left_sole)
-    rpos, rrot = _sole_pose(target.right_sole)
+    cx, cy, cz = (float(v) for v in target.com)
+    rot = lc.rz(target.pelvis_yaw)
+    lpos, lrot = _v(target.left_sole[:3]), lc.rz(target.left_sole[3])
+    rpos, rrot = _v(target.right_sole[:3]), lc.rz(target.right_sole[3])
+    offset, jac_local = _nominal_linearisation()
     if pelvis_guess is None:
-        pelvis_guess = com_des - pelvis_rot @ np.array([0.0, 0.0, model.COM_ABOVE_PELVIS_WALKING])
-    p = np.array(pelvis_guess, dtype=float)
-    jac = np.eye(3) * _J0
-    err_prev: np.ndarray | None = None
-    step: np.ndarray | None = None
+        ox, oy, oz = lc.apply(rot, offset)
+        p = (cx + ox, cy + oy, cz + oz)
+    else:
+        p = _v(pelvis_guess)
+    jac = lc.mul(rot, lc.mul(jac_local, lc.mul_t(rot, lc.IDENTITY)))  # R J R^T in world
+    err_prev: lc.Vec | None = None
+    step: lc.Vec | None = None
+    err: lc.Vec = (math.inf, math.inf, math.inf)
     for it in range(1, max_iter + 1):
-        q = np.concatenate(
-            (leg_ik(p, pelvis_rot, lpos, lrot, "left"), leg_ik(p, pelvis_rot, rpos, rrot, "right"))
-        )
-        com = com_in_world(p, pelvis_rot, q)
-        err = com_des - com
-        if float(np.max(np.abs(err))) < tol:
-            return WholeBodySolution(q, p, pelvis_rot, com, it)
+        q = _ik(p, rot, lpos, lrot, "left") + _ik(p, rot, rpos, rrot, "right")
+        com = _com(p, rot, q)
+        err = (cx - com[0], cy - com[1], cz - com[2])
+        if max(abs(err[0]), abs(err[1]), abs(err[2])) < tol:
+            return WholeBodySolution(np.array(q), np.array(p), _np_m(rot), np.array(com), it)
         if step is not None and err_prev is not None:
-            # Broyden update of d(com)/d(pelvis) from the last step.
-            dcom = err_prev - err
-            jac = jac + np.outer(dcom - jac @ step, step) / float(step @ step)
-        step = np.linalg.solve(jac, err)
+            # Broyden update of d(com)/d(pelvis) from the last step: J += (dc - J s) s^T / s.s
+            dc = (err_prev[0] - err[0], err_prev[1] - err[1], err_prev[2] - err[2])
+            js = lc.apply(jac, step)
+            ss = step[0] * step[0] + step[1] * step[1] + step[2] * step[2]
+            u = ((dc[0] - js[0]) / ss, (dc[1] - js[1]) / ss, (dc[2] - js[2]) / ss)
+            jac = tuple(jac[3 * i + j] + u[i] * step[j] for i in range(3) for j in range(3))
+        step = _solve3(jac, err)
         err_prev = err
-        p = p + step
+        p = (p[0] + step[0], p[1] + step[1], p[2] + step[2])
     raise ValueError(f"whole-body IK did not converge: COM error {err} m after {max_iter} steps")
 
 
