@@ -172,24 +172,24 @@ def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
     steps = SCENARIOS["straight"][:4]
     pg = PatternGenerator(START)
     it = iter(steps)
-    offset = Pose2(0.004, -0.003, 0.03)  # measured support = planned one moved by this
+    offset = Pose2(0.004, -0.003, 0.03)  # measured landing of step 0 = planned one moved by this
     checked = False
     prev: PatternSample | None = None
     for _ in range(900):
-        # Measured soles: the plan's, with the support foot of step 1 displaced.
-        feet = dict(pg.feet)
-        measured = None
         a = pg.active
-        if a is not None and a.index == 1 and pg.tick_count == a.start + pg.config.n_ds:
-            feet[a.support_side] = compose(feet[a.support_side], offset)
+        measured = None
+        if a is not None and a.index == 0 and pg.tick_count == a.start + pg.config.n_step:
+            feet = dict(pg.feet)  # touchdown of step 0: its swing foot lands off target
+            feet[a.swing_side] = compose(a.landing, offset)
             measured = Stance(feet["left"], feet["right"])
         s = pg.tick(measured)
         if s.wants_milestone:
             pg.submit(next(it, None))
         if measured is not None:
+            assert s.touchdown and s.step_started and s.support == a.swing_side
             assert s.anchor_correction is not None
             assert s.anchor_correction[2] == pytest.approx(offset.theta)
-            side = a.support_side
+            side = a.swing_side  # support of step 1
             sup = getattr(s, f"{side}_sole")
             m = measured.foot(side)
             assert sup == pytest.approx((m.x, m.y, 0.0, m.theta))
@@ -198,14 +198,17 @@ def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
             psup = getattr(prev, f"{side}_sole")
             before = relative((*prev.com[:2], 0.0), (psup[0], psup[1], psup[3]))
             after = relative((*s.com[:2], 0.0), (sup[0], sup[1], sup[3]))
-            assert math.hypot(after.x - before.x, after.y - before.y) < 2e-3
+            assert math.hypot(after.x - before.x, after.y - before.y) < 1.5e-3
+            # The next milestone is asked for from the measured support foot.
+            assert pg.base_stance().foot(side) == pytest.approx(m)
             checked = True
         else:
-            assert s.anchor_correction is None or np.allclose(s.anchor_correction, 0.0)
+            assert s.anchor_correction is None
         prev = s
     assert checked
-    # Landing targets stay in the world: the swing of step 1 still lands on its footstep.
+    # Landing targets stay in the world: the later steps land on their footsteps exactly.
     assert pg.feet["left"] == pytest.approx(steps[-1].left)
+    assert pg.feet["right"] == pytest.approx(steps[-1].right)
 
 
 @settings(max_examples=25, deadline=None)

@@ -6,24 +6,25 @@ Footsteps arrive one at a time while walking; `submit` replaces the next step th
 started, never the one in progress. With nothing queued the robot finishes its step and stands
 (the ZMP, and so the COM, settles at the midpoint of the feet).
 
-Closed loop where Kajita 2003 is open loop: at each liftoff -- one double support after the
-support foot touched down -- the plan is re-anchored to the MEASURED support foot: the COM
-state is moved by the rigid transform that carries the planned support sole onto the measured
-one, and the swing starts from the measured swing sole. Landing targets stay in the world, so
-errors do not accumulate over a long walk.
+Closed loop where Kajita 2003 is open loop: at each touchdown the plan is re-anchored to the
+MEASURED support foot: the COM state is moved by the rigid transform that carries the planned
+support sole onto the measured one, and both soles become the measured ones (the swing starts
+from where the foot really is). Landing targets stay in the world, so errors do not accumulate
+over a long walk.
 
 No clocks: time is the tick counter; measurements come in as arguments to `tick`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-from services.pattern_generator.footstep import Footstep, Side, other_side
+from services.pattern_generator.footstep import Footstep, Side
 from services.pattern_generator.geometry import Pose2, Stance, compose, mean_yaw, relative
 from services.pattern_generator.preview import PreviewAxes, PreviewGains, preview_gains
 from services.pattern_generator.swing import SwingTrajectory
@@ -106,6 +107,10 @@ class _Step:
     @property
     def support_side(self) -> Side:
         return self.footstep.support
+
+
+def _identity(p: np.ndarray) -> tuple[float, float]:
+    return (float(p[0]), float(p[1]))
 
 
 class PatternGenerator:
@@ -215,7 +220,8 @@ class PatternGenerator:
     # -- run --------------------------------------------------------------------------------
 
     def tick(self, measured: Stance | None = None) -> PatternSample:
-        """Advance one dt. `measured`: the measured soles (world), used at liftoff to re-anchor.
+        """Advance one dt. `measured`: the measured soles (world), used at touchdown (and at the
+        first step from standing) to re-anchor; None runs open loop.
 
         Returns the targets for the end of the tick.
         """
@@ -225,11 +231,16 @@ class PatternGenerator:
         correction: tuple[float, float, float] | None = None
         dirty = False
 
+        old_ref = self._ref
+        moved = _identity
         a = self.active
         if a is not None and k == a.start + cfg.n_step:  # touchdown
             self.feet[a.swing_side] = a.landing
             self.active = None
             touchdown = dirty = True
+            if measured is not None:  # anchor on the next support foot, else the settled one
+                anchor = self.pending[0].support if self.pending else a.support_side
+                correction, moved = self._reanchor(anchor, measured)
             if not self.pending:
                 sup = self._support_point(self.feet, a.support_side)
                 settle = k + cfg.ticks(cfg.settle_time)
@@ -240,18 +251,17 @@ class PatternGenerator:
         due = self.next_start is not None and k >= self.next_start
         if self.active is None and self.pending and due:
             fs = self.pending.pop(0)
-            z = self._ref.at(k)
+            if measured is not None and not touchdown:  # first step from standing
+                correction, moved = self._reanchor(fs.support, measured)
             self.active = _Step(
-                self.steps_started, fs, k, (float(z[0]), float(z[1])),
+                self.steps_started, fs, k, moved(old_ref.at(k)),
                 self._resolve_landing(fs, self.feet),
             )
             self.steps_started += 1
             self.next_start = None
             started = dirty = True
         a = self.active
-        if a is not None and k == a.start + cfg.n_ds:  # liftoff: re-anchor, then plan the swing
-            if measured is not None:
-                correction = self._reanchor(a, measured)
+        if a is not None and k == a.start + cfg.n_ds:  # liftoff: plan the swing
             a.landing = self._resolve_landing(a.footstep, self.feet)
             a.swing = SwingTrajectory(
                 self.feet[a.swing_side], a.landing, cfg.n_ss * cfg.dt, cfg.step_height,
@@ -267,17 +277,25 @@ class PatternGenerator:
         self.tick_count = k + 1
         return self._sample(k, ref_now, started, liftoff, touchdown, correction)
 
-    def _reanchor(self, a: _Step, measured: Stance) -> tuple[float, float, float]:
-        """Carry the plan onto the measured support sole (rigid 2-D transform of the COM)."""
-        sup = a.support_side
-        planned = self.feet[sup]
-        m = Pose2(*measured.left) if sup == "left" else Pose2(*measured.right)
-        swing_m = Pose2(*measured.right) if sup == "left" else Pose2(*measured.left)
+    def _reanchor(
+        self, anchor: str, measured: Stance
+    ) -> tuple[tuple[float, float, float], Callable[[np.ndarray], tuple[float, float]]]:
+        """Carry the plan onto the measured `anchor` sole: the COM state moves by the rigid 2-D
+        transform taking the planned anchor sole onto the measured one, so the COM seen from
+        the support foot -- what the joints realise -- does not jump; both soles become the
+        measured ones. Returns the correction (dx, dy, dyaw) and the point transform."""
+        planned = self.feet[anchor]
+        m = Pose2(*measured.foot(anchor))
         rel = relative(m, planned)
         self.preview.transform(rel.theta, (planned.x, planned.y), (m.x, m.y))
-        self.feet[sup] = m
-        self.feet[other_side(sup)] = swing_m
-        return (m.x - planned.x, m.y - planned.y, rel.theta)
+        self.feet = {"left": Pose2(*measured.left), "right": Pose2(*measured.right)}
+        c, s = math.cos(rel.theta), math.sin(rel.theta)
+
+        def moved(p: np.ndarray) -> tuple[float, float]:
+            dx, dy = float(p[0]) - planned.x, float(p[1]) - planned.y
+            return (m.x + c * dx - s * dy, m.y + s * dx + c * dy)
+
+        return (m.x - planned.x, m.y - planned.y, rel.theta), moved
 
     def _sample(
         self,

@@ -150,6 +150,16 @@ def footstep_source(footsteps: list[Footstep]) -> MilestoneSource:
     return source
 
 
+def navigator_source(navigator: Any) -> MilestoneSource:
+    """A source asking a navigator (`next_milestone(stance)`) for the step that follows the
+    one in progress, from the measured support foot and the committed landing."""
+
+    def source(req: StepRequest) -> Any:
+        return navigator.next_milestone(req.base)
+
+    return source
+
+
 def walk(
     backend: RobotBackend,
     source: MilestoneSource,
@@ -158,13 +168,16 @@ def walk(
     config: PatternConfig | None = None,
     max_time: float = 120.0,
     idle_time: float = 1.0,
+    min_step: tuple[float, float] = (0.003, math.radians(1.0)),
     on_tick: Callable[[TickRecord], None] | None = None,
 ) -> WalkResult:
     """Walk the milestones from `source` on `backend` until it has nothing more to give.
 
     start: reset the backend standing on these soles (None: walk from its current state).
     Stops when the robot falls, after `max_time` s of simulated time, or once it has stood
-    `idle_time` s with the source returning None.
+    `idle_time` s with the source returning None. A milestone moving its swing foot less than
+    `min_step` (m, rad) from where it is counts as None: with measured feet a navigator never
+    sees its goal stance exactly and would otherwise mark time in millimetre steps.
     """
     cfg = config or default_config()
     if start is not None:
@@ -193,6 +206,8 @@ def walk(
             req = StepRequest(obs.t, pg.steps_started + len(pg.pending), measured,
                               pg.base_stance())  # fmt: skip
             fs = footstep_from_milestone(source(req))
+            if fs is not None and _negligible(fs, req.base, min_step):
+                fs = None
             exhausted = fs is None
             pg.submit(fs)
             if fs is not None:
@@ -214,6 +229,11 @@ def walk(
             break
     result.ik_failures = command.failures
     return result
+
+
+def _negligible(fs: Footstep, base: Stance, min_step: tuple[float, float]) -> bool:
+    d = relative(fs.landing, base.foot(fs.swing))
+    return math.hypot(d.x, d.y) < min_step[0] and abs(d.theta) < min_step[1]
 
 
 def _touchdown(index: int, obs: Observation, fs: Footstep) -> TouchdownRecord:

@@ -1,0 +1,94 @@
+"""The walking loop on the real PyBullet robot (DIRECT): hand-made plans and the navigator.
+
+Each walk: no fall, every touchdown within 5 mm and 2 deg of its milestone (landing foot in
+the measured support foot's frame), never a tick without ground contact, and the final stance
+within 1.5 cm and 3 deg of the last milestone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from services.pattern_generator import plans
+from services.pattern_generator.footstep import Footstep
+from services.pattern_generator.geometry import Pose2, relative
+from services.pattern_generator.walk import (
+    WalkResult,
+    footstep_source,
+    measured_stance,
+    navigator_source,
+    walk,
+)
+
+pybullet_backend = pytest.importorskip("robot_sim.pybullet_backend")
+
+START = plans.canonical(Pose2(0.0, 0.0, 0.0))
+
+
+def _pivots() -> list[Footstep]:
+    """A right turn on the right foot, then back left on the left foot."""
+    first = plans.pivot_turn(START, -math.pi / 2, 3, "right")
+    return first + plans.pivot_turn(first[-1].stance, math.pi / 2, 3, "left")
+
+
+PLANS = {
+    "straight_20": plans.straight(START, 20, 0.05),
+    "sideways_left": plans.sideways(START, 4, 0.03),
+    "sideways_right": plans.sideways(START, 4, -0.03),
+    "turn_180_in_place": plans.turn_in_place(START, math.pi, 0.3),
+    "backwards": plans.straight(START, 10, -0.04),
+    "pivot_turns": _pivots(),
+}
+
+
+def run_walk(source, start=START) -> WalkResult:
+    backend = pybullet_backend.PyBulletBackend()
+    try:
+        return walk(backend, source, start=start, max_time=40.0)
+    finally:
+        backend.close()
+
+
+def check_walk(result: WalkResult, steps: list[Footstep]) -> None:
+    assert not result.fallen
+    assert result.ik_failures == 0
+    assert len(result.touchdowns) == len(steps)
+    for td in result.touchdowns:
+        assert td.position_error <= 0.005, td
+        assert abs(td.error[2]) <= math.radians(2.0), td
+    assert all(r.obs.contacts.left or r.obs.contacts.right for r in result.records)
+    final = measured_stance(result.final)
+    last = steps[-1]
+    for side in ("left", "right"):
+        err = relative(final.foot(side), last.foot(side))
+        assert math.hypot(err.x, err.y) <= 0.015, (side, err)
+        assert abs(err.theta) <= math.radians(3.0), (side, err)
+
+
+@pytest.mark.parametrize("name", list(PLANS))
+def test_hand_made_walks_stay_up_and_land_on_their_milestones(name: str) -> None:
+    steps = PLANS[name]
+    check_walk(run_walk(footstep_source(steps)), steps)
+
+
+def test_navigator_walk_reaches_its_target() -> None:
+    from robot_sim import model
+    from services.navigator.params import FootShape, LandingArea, NavigatorParams
+    from services.navigator.planner import Navigator
+
+    params = NavigatorParams(
+        p_fc=model.ROBOT_P_FC,
+        landing_area=LandingArea(**model.robot_landing_area()),
+        foot=FootShape(model.FOOT_LENGTH, model.FOOT_WIDTH),
+    )
+    nav = Navigator(params)
+    target = Pose2(0.3, 0.1, 0.6)
+    nav.set_target(target)
+    result = run_walk(navigator_source(nav))
+    assert result.footsteps, "the navigator gave no step"
+    check_walk(result, result.footsteps)
+    body = plans.body_of(measured_stance(result.final))
+    assert math.hypot(body.x - target.x, body.y - target.y) <= 0.015
+    assert abs(body.theta - target.theta) <= math.radians(3.0)
