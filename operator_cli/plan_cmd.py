@@ -1,4 +1,4 @@
-"""`railstep plan SCENARIO.json`: the navigator's milestones for a scenario, as one JSON document."""
+"""`railstep plan SCENARIO.json`: the navigator's milestones for a scenario, one JSON document."""
 
 from __future__ import annotations
 
@@ -22,12 +22,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         scenario = planned_scenario(load_scenario(args.scenario))
-        steps = plan(scenario.params, scenario.initial, scenario.targets, scenario.steps,
-                     args.method)
+        steps = plan(
+            scenario.params, scenario.initial, scenario.targets, scenario.steps, args.method
+        )
     except (ScenarioInputError, NavigatorError) as error:
         print(f"railstep plan: {error}", file=sys.stderr)
         return 2
-    json.dump(plan_document(args.method, steps), sys.stdout, indent=args.indent,
-              allow_nan=False)
+    json.dump(plan_document(args.method, steps), sys.stdout, indent=args.indent, allow_nan=False)
     sys.stdout.write("\n")
     return 0

@@ -28,7 +28,8 @@ def landing_setups(draw) -> NavigatorParams:
     ext = [draw(st.floats(0.01, 0.10)) for _ in range(4)]
     turn = [draw(st.floats(0.05, 1.2)) for _ in range(2)]
     area = LandingArea(
-        (cx - ext[0], cx + ext[1]), (cy - ext[2], cy + ext[3]),
+        (cx - ext[0], cx + ext[1]),
+        (cy - ext[2], cy + ext[3]),
         (max(-math.pi, ctheta - turn[0]), min(math.pi, ctheta + turn[1])),
     )
     assume(not FootOverlap(foot).overlaps_relative(Pose2(cx, cy, ctheta)))
@@ -52,7 +53,11 @@ def target_sequences(draw, near: Pose2) -> list[Pose2]:
     targets = []
     for _ in range(count):
         distance, bearing = draw(st.floats(0.0, 1.5)), draw(st.floats(-math.pi, math.pi))
-        targets.append(Pose2(near.x + distance * math.cos(near.theta + bearing),
-                             near.y + distance * math.sin(near.theta + bearing),
-                             wrap_angle(draw(_yaw()))))
+        targets.append(
+            Pose2(
+                near.x + distance * math.cos(near.theta + bearing),
+                near.y + distance * math.sin(near.theta + bearing),
+                wrap_angle(draw(_yaw())),
+            )
+        )
     return targets

@@ -13,7 +13,8 @@ from services.navigator.self_consistent import S_EPS
 from services.navigator.stance_check import mirrored_in_support
 
 ROBOT_AREA = NavigatorParams(
-    p_fc=(0.0, 0.05), landing_area=LandingArea((-0.06, 0.10), (0.07, 0.16), (-0.35, 0.70)),
+    p_fc=(0.0, 0.05),
+    landing_area=LandingArea((-0.06, 0.10), (0.07, 0.16), (-0.35, 0.70)),
     foot=FootShape(0.10, 0.065),
 )
 # The left foot slipped behind and turned out of the area; the operator asks for a right turn.

@@ -34,21 +34,28 @@ def test_wrap_of_minus_pi_is_pi_and_the_mean_yaw_is_circular():
 
 
 @settings(max_examples=400)
-@given(finite, finite, finite, st.floats(-4, 4), st.floats(-math.pi, math.pi), finite,
-       st.floats(0.0, 1.0))
+@given(
+    finite,
+    finite,
+    finite,
+    st.floats(-4, 4),
+    st.floats(-math.pi, math.pi),
+    finite,
+    st.floats(0.0, 1.0),
+)
 def test_the_sinusoid_band_is_exact_against_a_dense_scan(a, b, m, phase, w, lo, width):
     hi = lo + width
     intervals = sinusoid_band(a, b, m, phase, w, lo, hi)
     for k in range(401):
         s = k / 400
         g = a + b * s + m * math.cos(phase + w * s)
-        inside = any(l - 1e-12 <= s <= h + 1e-12 for l, h in intervals)
+        inside = any(lo_ - 1e-12 <= s <= h + 1e-12 for lo_, h in intervals)
         if lo + 1e-9 < g < hi - 1e-9:
             assert inside, (s, g, intervals)
         elif g < lo - 1e-9 or g > hi + 1e-9:
             assert not inside, (s, g, intervals)
-    for l, h in intervals:  # the ends are the faces to 1e-9
-        for s in (l, h):
+    for lo_, h in intervals:  # the ends are the faces to 1e-9
+        for s in (lo_, h):
             g = a + b * s + m * math.cos(phase + w * s)
             assert lo - 1e-9 <= g <= hi + 1e-9
 
@@ -60,7 +67,7 @@ def test_the_wrapped_yaw_band_is_exact(c, w, lo, width):
     for k in range(201):
         s = k / 200
         yaw = wrap_angle(c + w * s)
-        inside = any(l - 1e-12 <= s <= h + 1e-12 for l, h in intervals)
+        inside = any(lo_ - 1e-12 <= s <= h + 1e-12 for lo_, h in intervals)
         if lo + 1e-9 < yaw < hi - 1e-9:
             assert inside
         elif yaw < lo - 1e-9 or yaw > hi + 1e-9:

@@ -16,8 +16,9 @@ EXACT = 1e-9
 
 def run(name: str, method: str, *, unbounded: bool = False, steps: int | None = None):
     scenario = paper_scenario(name, unbounded=unbounded)
-    return scenario, plan(scenario.params, scenario.initial, scenario.targets,
-                          steps or scenario.steps, method)
+    return scenario, plan(
+        scenario.params, scenario.initial, scenario.targets, steps or scenario.steps, method
+    )
 
 
 def first_canonical_step(scenario, steps) -> int | None:
@@ -45,8 +46,9 @@ def test_fig9_proposed_method_reaches_the_same_terminal_stance_from_both_initial
     _, upper = run("fig9_upper", "self-consistent", unbounded=True)
     _, lower = run("fig9_lower", "self-consistent", unbounded=True)
     assert stances_equal(upper[-1][1].stance, lower[-1][1].stance)
-    assert stances_equal(upper[-1][1].stance, Stance(Pose2(-0.08, 0, math.pi / 2),
-                                                     Pose2(0.08, 0, math.pi / 2)))
+    assert stances_equal(
+        upper[-1][1].stance, Stance(Pose2(-0.08, 0, math.pi / 2), Pose2(0.08, 0, math.pi / 2))
+    )
 
 
 def test_fig9_upper_neo_leaves_the_landing_area_as_the_foot_yaw_jumps_by_pi():
@@ -113,7 +115,8 @@ def test_fig13_proposed_method_tracks_three_target_updates_and_never_leaves_the_
     assert reached == 14
     assert all(m.feasible for _, m in steps)
     assert not any(m.escape for _, m in steps)
-    for i, m in steps:
+    for _, m in steps:
         if m.swing is not None:
             assert scenario.params.landing_area.contains(
-                mirrored_in_support(m.stance, m.swing), 1e-9)
+                mirrored_in_support(m.stance, m.swing), 1e-9
+            )

@@ -7,18 +7,26 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from services.navigator.bounds import steps_bound
 from services.navigator.geometry import (
-    Pose2, canonical_stance, midpoint, other_side, poses_close, relative_pose,
+    Pose2,
+    canonical_stance,
+    midpoint,
+    other_side,
+    poses_close,
+    relative_pose,
 )
 from services.navigator.overlap import FootOverlap
 from services.navigator.planner import Navigator
-from services.navigator.bounds import steps_bound
 from services.navigator.stance_check import mirrored_in_support
 from tests.navigator_strategies import landing_setups, stances_in, target_sequences
 
 STEPS_PER_TARGET = 6  # each target but the last is held this long, then replaced
-CASES = settings(max_examples=2000, deadline=None,
-                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+CASES = settings(
+    max_examples=2000,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 
 
 @st.composite
@@ -78,8 +86,9 @@ def test_the_planner_accepts_any_feet_and_decides_from_them(walk):
     params, stance, targets = walk
     navigator = Navigator(params)
     navigator.set_target(targets[-1])
-    slipped = stance._replace(left=Pose2(stance.left.x + 0.003, stance.left.y - 0.002,
-                                         stance.left.theta + 0.01))
+    slipped = stance._replace(
+        left=Pose2(stance.left.x + 0.003, stance.left.y - 0.002, stance.left.theta + 0.01)
+    )
     milestone = navigator.next_milestone(slipped)
     if milestone.swing is not None:
         support = other_side(milestone.swing)

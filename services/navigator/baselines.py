@@ -14,7 +14,10 @@ from services.navigator.stance_check import step_is_feasible
 
 
 def neo_step(
-    params: NavigatorParams, stance: Stance, target: Pose2, swing: str,
+    params: NavigatorParams,
+    stance: Stance,
+    target: Pose2,
+    swing: str,
     overlap: FootOverlap | None = None,
 ) -> Milestone:
     """COM first: the stepping foot mirrors the support foot through the target (1)-(4)."""
@@ -30,7 +33,10 @@ def neo_step(
 
 
 def nishiwaki_step(
-    params: NavigatorParams, stance: Stance, target: Pose2, swing: str,
+    params: NavigatorParams,
+    stance: Stance,
+    target: Pose2,
+    swing: str,
     overlap: FootOverlap | None = None,
 ) -> Milestone:
     """Feet first: the COM displacement becomes a stepping-foot displacement (5)-(8)."""
@@ -48,7 +54,11 @@ def nishiwaki_step(
 
 
 def _milestone(
-    params: NavigatorParams, stance: Stance, target: Pose2, swing: str, foot: Pose2,
+    params: NavigatorParams,
+    stance: Stance,
+    target: Pose2,
+    swing: str,
+    foot: Pose2,
     overlap: FootOverlap | None,
 ) -> Milestone:
     after = stance.with_foot(swing, foot)

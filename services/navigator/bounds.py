@@ -5,7 +5,12 @@ from __future__ import annotations
 import math
 
 from services.navigator.geometry import (
-    Pose2, Stance, canonical_stance, midpoint, relative_pose, wrap_angle,
+    Pose2,
+    Stance,
+    canonical_stance,
+    midpoint,
+    relative_pose,
+    wrap_angle,
 )
 from services.navigator.params import NavigatorParams
 
@@ -34,8 +39,11 @@ def steps_bound(params: NavigatorParams, stance: Stance, target: Pose2) -> int:
     the allowance; `tests/test_navigator_properties.py`).
     """
     goal = canonical_stance(target.wrapped(), params.p_fc, params.theta_fb)
-    pairs = ((midpoint(stance.left, stance.right), target), (stance.left, goal.left),
-             (stance.right, goal.right))
+    pairs = (
+        (midpoint(stance.left, stance.right), target),
+        (stance.left, goal.left),
+        (stance.right, goal.right),
+    )
     distance = max(math.hypot(a.x - b.x, a.y - b.y) for a, b in pairs)
     yaw = max(abs(wrap_angle(a.theta - b.theta)) for a, b in pairs)
     stride, turn = canonical_margins(params)

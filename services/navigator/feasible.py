@@ -15,7 +15,6 @@ is not of that form; it is sampled on the feasible intervals and its boundary bi
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 from services.navigator.geometry import TAU, Pose2, relative_pose, rotate, side_sign
 from services.navigator.overlap import FootOverlap
@@ -26,97 +25,104 @@ Interval = tuple[float, float]
 
 ROOT_TOL = 1e-13
 OVERLAP_SAMPLES = 64  # rail samples for the overlap search: clear islands under 1/64 are missed
-OVERLAP_TOL = 1e-10
+OVERLAP_TOL = 1e-7  # in s: well under a micrometre of a step
 
 
-def _bracketed_root(
-    f: Callable[[float], float], df: Callable[[float], float], lo: float, hi: float, f_lo: float
-) -> float:
-    """Root of a monotone f on [lo, hi] with a sign change: Newton, kept inside the bracket
-    (bisection where a Newton step would leave it)."""
-    if f_lo == 0.0:
-        return lo
-    rising = f_lo < 0.0
-    s = 0.5 * (lo + hi)
-    for _ in range(100):
-        value = f(s)
-        if value == 0.0:
-            return s
-        if (value < 0.0) == rising:
-            lo = s
-        else:
-            hi = s
-        slope = df(s)
-        newton = s - value / slope if slope != 0.0 else s
-        if abs(newton - s) <= ROOT_TOL or hi - lo <= ROOT_TOL:
-            return min(max(newton, lo), hi)
-        s = newton if lo < newton < hi else 0.5 * (lo + hi)
-    return s
+class Sinusoid:
+    """g(s) = a + b s + m cos(phase0 + w s): one coordinate of the rail foot, support frame."""
 
+    __slots__ = ("a", "b", "m", "phase0", "w")
 
-def _critical_points(b: float, m: float, phase0: float, w: float) -> list[float]:
-    """s in (0, 1) where d/ds [b s + m cos(phase0 + w s)] = b - m w sin(phase0 + w s) = 0."""
-    slope_amplitude = m * w
-    if slope_amplitude == 0.0:
-        return []
-    ratio = b / slope_amplitude
-    if abs(ratio) > 1.0:
-        return []
-    base = math.asin(ratio)
-    lo_phase, hi_phase = sorted((phase0, phase0 + w))
-    points = []
-    for root in (base, math.pi - base):
-        k = math.ceil((lo_phase - root) / TAU)
-        while root + k * TAU <= hi_phase:
-            s = (root + k * TAU - phase0) / w
-            if 0.0 < s < 1.0:
-                points.append(s)
-            k += 1
-    return sorted(points)
+    def __init__(self, a: float, b: float, m: float, phase0: float, w: float) -> None:
+        self.a, self.b, self.m, self.phase0, self.w = a, b, m, phase0, w
+
+    def value(self, s: float) -> float:
+        return self.a + self.b * s + self.m * math.cos(self.phase0 + self.w * s)
+
+    def slope(self, s: float) -> float:
+        return self.b - self.m * self.w * math.sin(self.phase0 + self.w * s)
+
+    def critical_points(self, s_lo: float, s_hi: float) -> list[float]:
+        """s in (s_lo, s_hi) where the slope b - m w sin(phase0 + w s) vanishes (closed form)."""
+        slope_amplitude = self.m * self.w
+        if slope_amplitude == 0.0:
+            return []
+        ratio = self.b / slope_amplitude
+        if abs(ratio) > 1.0:
+            return []
+        base = math.asin(ratio)
+        w, phase0 = self.w, self.phase0
+        lo_phase, hi_phase = sorted((phase0 + w * s_lo, phase0 + w * s_hi))
+        points = []
+        for root in (base, math.pi - base):
+            k = math.ceil((lo_phase - root) / TAU)
+            while root + k * TAU <= hi_phase:
+                s = (root + k * TAU - phase0) / w
+                if s_lo < s < s_hi:
+                    points.append(s)
+                k += 1
+        points.sort()
+        return points
+
+    def crossing(self, level: float, lo: float, hi: float, f_lo: float) -> float:
+        """s in [lo, hi] where g = level, g monotone there with g(lo) - level = f_lo and a sign
+        change: Newton kept inside the bracket, bisection where it would leave it."""
+        if f_lo == 0.0:
+            return lo
+        rising = f_lo < 0.0
+        s = 0.5 * (lo + hi)
+        for _ in range(100):
+            value = self.value(s) - level
+            if value == 0.0:
+                return s
+            if (value < 0.0) == rising:
+                lo = s
+            else:
+                hi = s
+            slope = self.slope(s)
+            newton = s - value / slope if slope != 0.0 else s
+            if abs(newton - s) <= ROOT_TOL or hi - lo <= ROOT_TOL:
+                return min(max(newton, lo), hi)
+            s = newton if lo < newton < hi else 0.5 * (lo + hi)
+        return s
+
+    def band(self, lo: float, hi: float, s_lo: float = 0.0, s_hi: float = 1.0) -> list[Interval]:
+        """{s in [s_lo, s_hi] : lo <= g(s) <= hi} as sorted intervals."""
+        knots = [s_lo, *self.critical_points(s_lo, s_hi), s_hi]
+        intervals: list[Interval] = []
+        g_a = self.value(s_lo)
+        for s_a, s_b in zip(knots[:-1], knots[1:], strict=True):
+            g_b = self.value(s_b)
+            piece = self._monotone_band(s_a, s_b, g_a, g_b, lo, hi)
+            if piece is not None:
+                if intervals and piece[0] - intervals[-1][1] <= ROOT_TOL:
+                    intervals[-1] = (intervals[-1][0], piece[1])
+                else:
+                    intervals.append(piece)
+            g_a = g_b
+        return intervals
+
+    def _monotone_band(
+        self, s_a: float, s_b: float, g_a: float, g_b: float, lo: float, hi: float
+    ) -> Interval | None:
+        increasing = g_b >= g_a
+        g_min, g_max = (g_a, g_b) if increasing else (g_b, g_a)
+        if g_max < lo or g_min > hi:
+            return None
+        # enter the band through lo when rising, through hi when falling; leave by the other
+        enter, leave = (lo, hi) if increasing else (hi, lo)
+        inside_at_a = (g_a >= lo) if increasing else (g_a <= hi)
+        inside_at_b = (g_b <= hi) if increasing else (g_b >= lo)
+        start = s_a if inside_at_a else self.crossing(enter, s_a, s_b, g_a - enter)
+        end = s_b if inside_at_b else self.crossing(leave, s_a, s_b, g_a - leave)
+        return (start, end) if start <= end else None
 
 
 def sinusoid_band(
     a: float, b: float, m: float, phase0: float, w: float, lo: float, hi: float
 ) -> list[Interval]:
     """{s in [0, 1] : lo <= a + b s + m cos(phase0 + w s) <= hi} as sorted intervals."""
-
-    def g(s: float) -> float:
-        return a + b * s + m * math.cos(phase0 + w * s)
-
-    def dg(s: float) -> float:
-        return b - m * w * math.sin(phase0 + w * s)
-
-    knots = [0.0, *_critical_points(b, m, phase0, w), 1.0]
-    intervals: list[Interval] = []
-    g_a = g(0.0)
-    for s_a, s_b in zip(knots[:-1], knots[1:], strict=True):
-        g_b = g(s_b)
-        piece = _monotone_band(g, dg, s_a, s_b, g_a, g_b, lo, hi)
-        if piece is not None:
-            if intervals and piece[0] - intervals[-1][1] <= ROOT_TOL:
-                intervals[-1] = (intervals[-1][0], piece[1])
-            else:
-                intervals.append(piece)
-        g_a = g_b
-    return intervals
-
-
-def _monotone_band(
-    g: Callable[[float], float], dg: Callable[[float], float], s_a: float, s_b: float, g_a: float, g_b: float,
-    lo: float, hi: float,
-) -> Interval | None:
-    increasing = g_b >= g_a
-    g_min, g_max = (g_a, g_b) if increasing else (g_b, g_a)
-    if g_max < lo or g_min > hi:
-        return None
-    # where g enters the band (crossing lo if increasing, hi if decreasing) and where it leaves
-    if increasing:
-        start = s_a if g_a >= lo else _bracketed_root(lambda s: g(s) - lo, dg, s_a, s_b, g_a - lo)
-        end = s_b if g_b <= hi else _bracketed_root(lambda s: g(s) - hi, dg, s_a, s_b, g_a - hi)
-    else:
-        start = s_a if g_a <= hi else _bracketed_root(lambda s: g(s) - hi, dg, s_a, s_b, g_a - hi)
-        end = s_b if g_b >= lo else _bracketed_root(lambda s: g(s) - lo, dg, s_a, s_b, g_a - lo)
-    return (start, end) if start <= end else None
+    return Sinusoid(a, b, m, phase0, w).band(lo, hi)
 
 
 def linear_wrapped_band(c: float, w: float, lo: float, hi: float) -> list[Interval]:
@@ -164,53 +170,113 @@ def box_feasible_intervals(
     beta0 = start.theta - support.theta
     px, py = params.p_fc
     # sign * R(beta) p_fc written as m cos(beta + phi): x gets (px, -py), y gets (py, px)
-    mx, phx = math.hypot(px, py), math.atan2(py, px)
-    x_set = sinusoid_band(ux, vx, sign * mx, beta0 + phx, turn, *area.x)
-    if not x_set:
+    theta_set = linear_wrapped_band(sign * beta0 + params.theta_fb, sign * turn, *area.theta)
+    if not theta_set:
+        return []
+    s_lo, s_hi = theta_set[0][0], theta_set[-1][1]  # solve x and y only where yaw may pass
+    # sign * R(beta) p_fc written as m cos(beta + phi): x gets (px, -py), y gets (py, px)
+    amplitude = math.hypot(px, py)
+    x = Sinusoid(ux, vx, sign * amplitude, beta0 + math.atan2(py, px), turn)
+    feasible = intersect(theta_set, x.band(*area.x, s_lo, s_hi))
+    if not feasible:
         return []
     # mirrored y: sign * (uy + s vy) + (py cos beta + px sin beta)
-    y_set = sinusoid_band(sign * uy, sign * vy, mx, beta0 - math.atan2(px, py), turn, *area.y)
-    xy_set = intersect(x_set, y_set)
-    if not xy_set:
-        return []
-    theta_set = linear_wrapped_band(sign * beta0 + params.theta_fb, sign * turn, *area.theta)
-    return intersect(xy_set, theta_set)
+    y = Sinusoid(sign * uy, sign * vy, amplitude, beta0 - math.atan2(px, py), turn)
+    return intersect(feasible, y.band(*area.y, feasible[0][0], feasible[-1][1]))
 
 
 def largest_feasible_s(
-    rail: VirtualRail, side: str, support: Pose2, params: NavigatorParams,
+    rail: VirtualRail,
+    side: str,
+    support: Pose2,
+    params: NavigatorParams,
     overlap: FootOverlap | None,
 ) -> float | None:
     """Eq. (22): the largest s whose rail foot is feasible w.r.t. the support foot, or None."""
     area = params.landing_area
-    intervals = [(0.0, 1.0)] if area is None else box_feasible_intervals(
-        rail, side, support, area, params
-    )
-    if overlap is None:
+    search = None if overlap is None else _OverlapSearch(rail, side, support, params, overlap)
+    if area is None:
+        intervals = [(0.0, 1.0)]
+    else:
+        if _rail_end_in_box(rail, side, support, area, params) and (
+            search is None or search.depth(1.0) == 0.0
+        ):
+            return 1.0  # the common last steps: the target's own canonical foot is reachable
+        intervals = box_feasible_intervals(rail, side, support, area, params)
+    if search is None:
         return intervals[-1][1] if intervals else None
-
-    def clear(s: float) -> bool:
-        foot = rail.foot(side, s, params.p_fc, params.theta_fb)
-        return not overlap.overlaps_relative(relative_pose(foot, support))
-
     for lo, hi in reversed(intervals):
-        if clear(hi):
-            return hi
-        s_bad = hi
-        n = max(1, math.ceil((hi - lo) * OVERLAP_SAMPLES))
-        for k in range(n - 1, -1, -1):
-            s = lo + (hi - lo) * k / n
-            if clear(s):
-                return _bisect_boundary(clear, s, s_bad)
-            s_bad = s
+        s = search.largest_clear(lo, hi)
+        if s is not None:
+            return s
     return None
 
 
-def _bisect_boundary(clear: Callable[[float], bool], s_ok: float, s_bad: float) -> float:
-    while s_bad - s_ok > OVERLAP_TOL:
-        mid = 0.5 * (s_ok + s_bad)
-        if clear(mid):
-            s_ok = mid
-        else:
-            s_bad = mid
-    return s_ok
+def _rail_end_in_box(
+    rail: VirtualRail, side: str, support: Pose2, area: LandingArea, params: NavigatorParams
+) -> bool:
+    foot = rail.foot(side, 1.0, params.p_fc, params.theta_fb)
+    seen = relative_pose(foot, support)
+    if side == "right":
+        seen = Pose2(seen.x, -seen.y, -seen.theta)
+    return area.contains(seen, 0.0)
+
+
+class _OverlapSearch:
+    """The largest s of an interval whose rail foot clears the support sole.
+
+    An overlapping sample with penetration depth d proves every s within d / L of it overlaps
+    too, L bounding how fast (m per unit s) any sole point moves along the rail in the support
+    frame; so the scan skips what is proven, steps at most 1 / OVERLAP_SAMPLES otherwise, and
+    bisects the first clear bracket to OVERLAP_TOL.
+    """
+
+    def __init__(
+        self,
+        rail: VirtualRail,
+        side: str,
+        support: Pose2,
+        params: NavigatorParams,
+        overlap: FootOverlap,
+    ) -> None:
+        self.rail, self.side, self.support, self.params, self.overlap = (
+            rail,
+            side,
+            support,
+            params,
+            overlap,
+        )
+        foot = overlap.foot
+        turn = abs(rail.turn)
+        travel = math.hypot(rail.goal.x - rail.start.x, rail.goal.y - rail.start.y)
+        reach = math.hypot(*params.p_fc) + 0.5 * math.hypot(foot.length, foot.width)
+        self.speed = travel + turn * reach
+
+    def depth(self, s: float) -> float:
+        foot = self.rail.foot(self.side, s, self.params.p_fc, self.params.theta_fb)
+        return self.overlap.penetration(relative_pose(foot, self.support))
+
+    def proven_overlap(self, depth: float) -> float:
+        return depth / self.speed if self.speed > 0.0 else math.inf
+
+    def largest_clear(self, lo: float, hi: float) -> float | None:
+        s, s_bad = hi, None
+        while True:
+            depth = self.depth(s)
+            if depth == 0.0:
+                return s if s_bad is None else self._bisect(s, s_bad)
+            proven = self.proven_overlap(depth)  # (s - proven, s] overlaps
+            s_bad = s - proven
+            if s_bad < lo:
+                return None
+            s = max(lo, s - max(proven, 1.0 / OVERLAP_SAMPLES))
+
+    def _bisect(self, s_ok: float, s_bad: float) -> float:
+        while s_bad - s_ok > OVERLAP_TOL:
+            mid = 0.5 * (s_ok + s_bad)
+            depth = self.depth(mid)
+            if depth == 0.0:
+                s_ok = mid
+            else:
+                s_bad = max(s_ok, mid - self.proven_overlap(depth))
+        return s_ok

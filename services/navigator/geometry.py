@@ -59,7 +59,9 @@ def rotate(theta: float, x: float, y: float) -> tuple[float, float]:
 def midpoint(a: Pose2, b: Pose2) -> Pose2:
     """Midpoint of two poses; the yaw is the circular mean, half way along the short arc."""
     return Pose2(
-        0.5 * (a.x + b.x), 0.5 * (a.y + b.y), wrap_angle(b.theta + 0.5 * wrap_angle(a.theta - b.theta))
+        0.5 * (a.x + b.x),
+        0.5 * (a.y + b.y),
+        wrap_angle(b.theta + 0.5 * wrap_angle(a.theta - b.theta)),
     )
 
 
@@ -107,5 +109,7 @@ def pose_distance(a: Pose2, b: Pose2, yaw_radius: float) -> float:
 
 def poses_close(a: Pose2, b: Pose2, tol: float) -> bool:
     return (
-        abs(a.x - b.x) <= tol and abs(a.y - b.y) <= tol and abs(wrap_angle(a.theta - b.theta)) <= tol
+        abs(a.x - b.x) <= tol
+        and abs(a.y - b.y) <= tol
+        and abs(wrap_angle(a.theta - b.theta)) <= tol
     )

@@ -35,21 +35,27 @@ class FootOverlap:
 
     def overlaps_relative(self, foot_in_other: Pose2) -> bool:
         """`foot_in_other`: the foot's pose in the other foot's frame (m, rad)."""
+        return self.penetration(foot_in_other) > 0.0
+
+    def penetration(self, foot_in_other: Pose2) -> float:
+        """0 when the soles are apart or touch; otherwise a lower bound (m) on how far the
+        foot must move to clear the other (exact where pymunk is asked: its SAT depth)."""
         x, y, theta = foot_in_other
         centre_distance = math.hypot(x, y)
         if centre_distance >= self._clear_beyond:
-            return False
+            return 0.0
         if centre_distance < self._overlap_within:
-            return True
+            return self._overlap_within - centre_distance  # the incircles alone overlap this much
         if self._apart_along_support_axes(x, y, theta):
-            return False
+            return 0.0
         self._probe_body.position = (x, y)
         self._probe_body.angle = theta
         self._probe.cache_bb()
+        depth = 0.0
         for hit in self._space.shape_query(self._probe):
-            if any(p.distance < -PENETRATION_TOL for p in hit.contact_point_set.points):
-                return True
-        return False
+            for point in hit.contact_point_set.points:
+                depth = max(depth, -point.distance)
+        return depth if depth > PENETRATION_TOL else 0.0
 
     def _apart_along_support_axes(self, x: float, y: float, theta: float) -> bool:
         """Separating-axis test on the support sole's own two axes only: a sufficient condition

@@ -46,8 +46,12 @@ class LandingArea:
         """Smallest distance to a face of the box (negative outside); m and rad mixed."""
         x, y, theta = left_in_right
         return min(
-            x - self.x[0], self.x[1] - x, y - self.y[0], self.y[1] - y,
-            theta - self.theta[0], self.theta[1] - theta,
+            x - self.x[0],
+            self.x[1] - x,
+            y - self.y[0],
+            self.y[1] - y,
+            theta - self.theta[0],
+            self.theta[1] - theta,
         )
 
 

@@ -47,8 +47,9 @@ class Navigator:
             milestone = self_consistent_step(self.params, stance, self._target, self._overlap)
         else:
             step = neo_step if self.method == "neo" else nishiwaki_step
-            milestone = step(self.params, stance, self._target, self._baseline_swing(stance),
-                             self._overlap)
+            milestone = step(
+                self.params, stance, self._target, self._baseline_swing(stance), self._overlap
+            )
         if milestone.swing is not None:
             self._last_swing = milestone.swing
         return milestone
@@ -62,7 +63,10 @@ class Navigator:
 
 
 def plan(
-    params: NavigatorParams, initial: Stance, targets: Sequence[Pose2], steps: int,
+    params: NavigatorParams,
+    initial: Stance,
+    targets: Sequence[Pose2],
+    steps: int,
     method: Method = "self-consistent",
 ) -> list[tuple[int, Milestone]]:
     """Steps i = 1..steps; targets[k] is the target at step k+1, the last one then held."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 from services.navigator.geometry import Pose2, canonical_foot, wrap_angle
 
@@ -18,7 +19,7 @@ class VirtualRail:
     start: Pose2
     goal: Pose2
 
-    @property
+    @cached_property
     def turn(self) -> float:
         """Yaw swept from start to goal, the short way (rad)."""
         return wrap_angle(self.goal.theta - self.start.theta)

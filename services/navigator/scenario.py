@@ -18,7 +18,9 @@ class PlannedScenario:
     steps: int
 
 
-def navigator_params(spec: ScenarioParams, defaults: NavigatorParams | None = None) -> NavigatorParams:
+def navigator_params(
+    spec: ScenarioParams, defaults: NavigatorParams | None = None
+) -> NavigatorParams:
     """Navigator parameters from a scenario; a missing p_fc / area / foot takes the default's."""
     p_fc = spec.p_fc if spec.p_fc is not None else (defaults.p_fc if defaults else None)
     if p_fc is None:
@@ -36,8 +38,12 @@ def navigator_params(spec: ScenarioParams, defaults: NavigatorParams | None = No
     return NavigatorParams(p_fc=tuple(p_fc), theta_fb=spec.theta_fb, landing_area=area, foot=foot)
 
 
-def planned_scenario(scenario: Scenario, defaults: NavigatorParams | None = None) -> PlannedScenario:
+def planned_scenario(
+    scenario: Scenario, defaults: NavigatorParams | None = None
+) -> PlannedScenario:
     params = navigator_params(scenario.params, defaults)
-    initial = Stance(Pose2(*scenario.initial.left).wrapped(), Pose2(*scenario.initial.right).wrapped())
+    initial = Stance(
+        Pose2(*scenario.initial.left).wrapped(), Pose2(*scenario.initial.right).wrapped()
+    )
     targets = tuple(Pose2(*t).wrapped() for t in scenario.targets)
     return PlannedScenario(params, initial, targets, scenario.steps)

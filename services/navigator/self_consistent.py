@@ -56,20 +56,27 @@ def self_consistent_step(
         return Milestone(None, stance, com, target, None, True)
     rail = VirtualRail(com, target)  # (14)-(15) from the current desired COM
     candidates = [
-        c for side in SIDES
+        c
+        for side in SIDES
         if (c := _candidate(params, rail, side, stance, com, overlap)) is not None
-        and c.s > S_EPS and _moves(c, stance, params)
+        and c.s > S_EPS
+        and _moves(c, stance, params)
     ]
     escape = not candidates
     if escape:  # deadlock: neither foot advances along the rail (Sec. III)
         candidates = _escape_candidates(params, stance, target, com, overlap)
     best = _judge_stepping_foot(candidates, com, target, params)
-    return Milestone(best.side, stance.with_foot(best.side, best.foot), best.com, target, best.s,
-                     True, escape)
+    return Milestone(
+        best.side, stance.with_foot(best.side, best.foot), best.com, target, best.s, True, escape
+    )
 
 
 def _candidate(
-    params: NavigatorParams, rail: VirtualRail, side: str, stance: Stance, com: Pose2,
+    params: NavigatorParams,
+    rail: VirtualRail,
+    side: str,
+    stance: Stance,
+    com: Pose2,
     overlap: FootOverlap | None,
 ) -> Candidate | None:
     support = stance.foot(other_side(side))
@@ -86,7 +93,10 @@ def _moves(candidate: Candidate, stance: Stance, params: NavigatorParams) -> boo
 
 
 def _escape_candidates(
-    params: NavigatorParams, stance: Stance, target: Pose2, com: Pose2,
+    params: NavigatorParams,
+    stance: Stance,
+    target: Pose2,
+    com: Pose2,
     overlap: FootOverlap | None,
 ) -> list[Candidate]:
     """Restart the rail at the canonical COM of each pivot foot, eq. (23)-(26)."""

@@ -28,8 +28,9 @@ def step_is_feasible(
     area = params.landing_area
     if area is not None and not area.contains(mirrored_in_support(stance, swing), AREA_TOL):
         return False
-    return overlap is None or not overlap.overlaps(stance.foot(swing), stance.foot(
-        "right" if swing == "left" else "left"))
+    return overlap is None or not overlap.overlaps(
+        stance.foot(swing), stance.foot("right" if swing == "left" else "left")
+    )
 
 
 def check_finite_stance(stance: Stance) -> None:
@@ -37,7 +38,9 @@ def check_finite_stance(stance: Stance) -> None:
         raise StanceError(f"stance must be finite, got {stance}", stance)
 
 
-def check_initial_stance(params: NavigatorParams, stance: Stance, overlap: FootOverlap | None) -> None:
+def check_initial_stance(
+    params: NavigatorParams, stance: Stance, overlap: FootOverlap | None
+) -> None:
     """A planned scenario must start from a stance the robot could stand in."""
     check_finite_stance(stance)
     for swing in ("left", "right"):  # either foot may be the first to step
