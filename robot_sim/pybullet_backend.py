@@ -5,6 +5,11 @@ with positionGain 0.1, velocityGain 1.0, force 6 N m, friction 1.0, commands eve
 with positionGain >= 0.3 or physics steps of 2 ms or 1/240 s. POSITION_CONTROL ignores the URDF
 effort and velocity limits, so both are passed explicitly. Every call passes this backend's own
 physicsClientId, so several backends can coexist in one process.
+
+Solver: pyramid friction (cone friction made the standing robot creep in yaw) and 30 solver
+iterations instead of PyBullet's 50: contacts dominate the step cost (~45 us/step in the air,
+~110-170 us standing on this machine), 30 iterations cut it by about a third, and the standing
+drift (< 0.1 mm in 10 s) and the pattern generator's walks were as good as with 50.
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ class PyBulletBackend:
         max_velocity: float = model.JOINT_VELOCITY,
         friction: float = 1.0,
         settle_time: float = 0.5,
+        solver_iterations: int = 30,
         urdf_path: Path = model.URDF_PATH,
     ) -> None:
         self.physics_dt = physics_dt
@@ -70,7 +76,9 @@ class PyBulletBackend:
         p.setTimeStep(physics_dt, physicsClientId=cid)
         # Cone friction made the standing robot creep in yaw (~0.01 rad in 10 s, measured); the
         # pyramid approximation holds it to ~2e-4 rad at the same cost.
-        p.setPhysicsEngineParameter(enableConeFriction=0, physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            enableConeFriction=0, numSolverIterations=solver_iterations, physicsClientId=cid
+        )
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
         self.plane_id = p.createMultiBody(0.0, plane_shape, physicsClientId=cid)
         p.changeDynamics(self.plane_id, -1, lateralFriction=friction, physicsClientId=cid)
