@@ -1,0 +1,2 @@
+# Placeholder until the stack issue: services, router and volumes come with it.
+services: {}
