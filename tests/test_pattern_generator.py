@@ -172,15 +172,16 @@ def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
     steps = SCENARIOS["straight"][:4]
     pg = PatternGenerator(START)
     it = iter(steps)
-    offset = Pose2(0.004, -0.003, 0.03)  # measured landing of step 0 = planned one moved by this
+    offset = Pose2(0.004, -0.003, 0.03)  # the support foot of step 0 slipped by this
     checked = False
     prev: PatternSample | None = None
     for _ in range(900):
         a = pg.active
         measured = None
         if a is not None and a.index == 0 and pg.tick_count == a.start + pg.config.n_step:
-            feet = dict(pg.feet)  # touchdown of step 0: its swing foot lands off target
-            feet[a.swing_side] = compose(a.landing, offset)
+            feet = dict(pg.feet)  # touchdown of step 0, measured: the support has slipped
+            feet[a.swing_side] = a.landing
+            feet[a.support_side] = compose(feet[a.support_side], offset)
             measured = Stance(feet["left"], feet["right"])
         s = pg.tick(measured)
         if s.wants_milestone:
@@ -189,18 +190,21 @@ def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
             assert s.touchdown and s.step_started and s.support == a.swing_side
             assert s.anchor_correction is not None
             assert s.anchor_correction[2] == pytest.approx(offset.theta)
-            side = a.swing_side  # support of step 1
+            side = a.support_side  # the anchor: the foot that carried the swing
             sup = getattr(s, f"{side}_sole")
             m = measured.foot(side)
             assert sup == pytest.approx((m.x, m.y, 0.0, m.theta))
+            land = getattr(s, f"{a.swing_side}_sole")
+            assert land == pytest.approx((*a.landing[:2], 0.0, a.landing[2]))
             # The COM seen from the support foot did not jump (joints see no discontinuity).
             assert prev is not None
             psup = getattr(prev, f"{side}_sole")
             before = relative((*prev.com[:2], 0.0), (psup[0], psup[1], psup[3]))
             after = relative((*s.com[:2], 0.0), (sup[0], sup[1], sup[3]))
             assert math.hypot(after.x - before.x, after.y - before.y) < 1.5e-3
-            # The next milestone is asked for from the measured support foot.
-            assert pg.base_stance().foot(side) == pytest.approx(m)
+            # Step 1 swings from the measured foot; its successor is planned from its support.
+            assert tuple(pg.feet[side]) == pytest.approx(tuple(m))
+            assert tuple(pg.base_stance().foot(a.swing_side)) == pytest.approx(tuple(a.landing))
             checked = True
         else:
             assert s.anchor_correction is None
@@ -249,3 +253,30 @@ def test_milestone_adapter_reads_navigator_milestones() -> None:
     assert footstep_from_milestone(None) is None
     with pytest.raises(ValueError):
         Footstep("up", stance.left, stance.right)  # type: ignore[arg-type]
+
+
+def test_swing_feedback_lands_the_foot_on_its_world_target_despite_support_slip() -> None:
+    """The joints realise the swing sole relative to the support sole: with the support foot
+    slipped by `slip`, the command must land at P_sup o (M_sup^-1 o target)."""
+    step = SCENARIOS["straight"][0]
+    slip = Pose2(0.002, 0.001, 0.01)
+    for feedback in (True, False):
+        pg = PatternGenerator(START, PatternConfig(swing_feedback=feedback))
+        pg.submit(step)
+        last = None
+        while True:
+            a = pg.active
+            measured = None
+            if a is not None and pg.tick_count > a.start + pg.config.n_ds:
+                feet = dict(pg.feet)
+                feet[a.support_side] = compose(feet[a.support_side], slip)
+                measured = Stance(feet["left"], feet["right"])
+            s = pg.tick(measured)
+            if s.phase == "single":
+                last = s
+            elif last is not None:
+                break
+        planned_sup = START.right
+        real_sup = compose(planned_sup, slip)
+        want = compose(planned_sup, relative(step.left, real_sup)) if feedback else step.left
+        assert last.left_sole == pytest.approx((want.x, want.y, 0.0, want.theta), abs=1e-9)

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.pattern_generator.geometry import Pose2
+from services.pattern_generator.geometry import Pose2, wrap_angle
 from services.pattern_generator.swing import SwingTrajectory, quintic
 
 coord = st.floats(-1.0, 1.0)
@@ -18,9 +18,8 @@ yaw = st.floats(-math.pi, math.pi)
 @given(coord, coord, yaw, coord, coord, yaw, st.floats(0.0, 0.05))
 def test_swing_starts_and_ends_at_rest_on_its_poses(x0, y0, a0, x1, y1, a1, h) -> None:
     tr = SwingTrajectory(Pose2(x0, y0, a0), Pose2(x1, y1, a1), 0.4, h)
-    assert tr.sample(0.0) == pytest.approx((x0, y0, 0.0, math.remainder(a0, 2 * math.pi)),
-                                           abs=1e-12)  # fmt: skip
-    assert tr.sample(0.4) == (x1, y1, 0.0, math.remainder(a1, 2 * math.pi))
+    assert tr.sample(0.0) == pytest.approx((x0, y0, 0.0, wrap_angle(a0)), abs=1e-12)
+    assert tr.sample(0.4) == (x1, y1, 0.0, wrap_angle(a1))
     assert tr.velocity(0.0) == pytest.approx((0.0, 0.0, 0.0, 0.0), abs=1e-12)
     assert tr.velocity(0.4) == pytest.approx((0.0, 0.0, 0.0, 0.0), abs=1e-9)
 

@@ -25,9 +25,16 @@ from typing import Literal
 import numpy as np
 
 from services.pattern_generator.footstep import Footstep, Side
-from services.pattern_generator.geometry import Pose2, Stance, compose, mean_yaw, relative
+from services.pattern_generator.geometry import (
+    Pose2,
+    Stance,
+    compose,
+    mean_yaw,
+    relative,
+    wrap_angle,
+)
 from services.pattern_generator.preview import PreviewAxes, PreviewGains, preview_gains
-from services.pattern_generator.swing import SwingTrajectory
+from services.pattern_generator.swing import SwingTrajectory, quintic
 from services.pattern_generator.zmp import ZmpReference, support_point
 
 
@@ -45,6 +52,7 @@ class PatternConfig:
     start_delay: float = 0.5  # standing time with the first step known before it starts
     settle_time: float = 0.2  # ZMP shift from the last support foot to the feet midpoint
     landing: Literal["world", "relative"] = "world"
+    swing_feedback: bool = True  # correct the swing for the measured support-foot slip
     qe: float = 1.0
     r: float = 1e-6
     ground_z: float = 0.0
@@ -238,9 +246,10 @@ class PatternGenerator:
             self.feet[a.swing_side] = a.landing
             self.active = None
             touchdown = dirty = True
-            if measured is not None:  # anchor on the next support foot, else the settled one
-                anchor = self.pending[0].support if self.pending else a.support_side
-                correction, moved = self._reanchor(anchor, measured)
+            if measured is not None:
+                # Anchor on the foot that carried the robot through the swing: the COM was
+                # realised relative to it, so the moved COM is where the robot's really is.
+                correction, moved = self._reanchor(a.support_side, measured)
             if not self.pending:
                 sup = self._support_point(self.feet, a.support_side)
                 settle = k + cfg.ticks(cfg.settle_time)
@@ -275,7 +284,7 @@ class PatternGenerator:
         ref_now = self._ref.at(k)
         self.preview.step(ref_now, self._ref.window(k + 1, n))
         self.tick_count = k + 1
-        return self._sample(k, ref_now, started, liftoff, touchdown, correction)
+        return self._sample(k, ref_now, started, liftoff, touchdown, correction, measured)
 
     def _reanchor(
         self, anchor: str, measured: Stance
@@ -297,6 +306,26 @@ class PatternGenerator:
 
         return (m.x - planned.x, m.y - planned.y, rel.theta), moved
 
+    def _corrected_swing(
+        self, a: _Step, t: float, measured: Stance | None
+    ) -> tuple[float, float, float, float]:
+        """Swing sole command at t s after liftoff.
+
+        The joints realise the swing sole RELATIVE to the support sole, so if the support foot
+        has slipped (measured != planned) the foot would land off its world target by the slip.
+        With `swing_feedback` the command is re-expressed from the measured support sole,
+        blended in with the swing's own quintic so it starts at zero and never jumps.
+        """
+        assert a.swing is not None
+        x, y, z, yaw = a.swing.sample(t)
+        if measured is None or not self.config.swing_feedback:
+            return x, y, z, yaw
+        planned = self.feet[a.support_side]
+        real = measured.foot(a.support_side)
+        cx, cy, cyaw = compose(planned, relative((x, y, yaw), real))
+        w, _ = quintic(t / a.swing.duration)
+        return x + w * (cx - x), y + w * (cy - y), z, wrap_angle(yaw + w * wrap_angle(cyaw - yaw))
+
     def _sample(
         self,
         k: int,
@@ -305,6 +334,7 @@ class PatternGenerator:
         liftoff: bool,
         touchdown: bool,
         correction: tuple[float, float, float] | None,
+        measured: Stance | None,
     ) -> PatternSample:
         cfg = self.config
         gz = cfg.ground_z
@@ -316,7 +346,8 @@ class PatternGenerator:
             support = a.support_side
             if a.swing is not None and k >= a.start + cfg.n_ds:
                 phase = "single"
-                soles[a.swing_side] = a.swing.sample((k + 1 - a.start - cfg.n_ds) * cfg.dt)
+                t_sw = (k + 1 - a.start - cfg.n_ds) * cfg.dt
+                soles[a.swing_side] = self._corrected_swing(a, t_sw, measured)
             else:
                 phase = "double"
         idle = self.active is None and not self.pending
