@@ -113,13 +113,13 @@ def rot_z(a: float) -> np.ndarray:
 
 def yaw_of(rotation: np.ndarray) -> float:
     """Yaw (rad, about world z) of a rotation matrix in the z-y-x (yaw-pitch-roll) convention."""
-    return math.atan2(rotation[1, 0], rotation[0, 0])
+    return wrap_angle(math.atan2(rotation[1, 0], rotation[0, 0]))
 
 
 def rpy_of(rotation: np.ndarray) -> tuple[float, float, float]:
     """(roll, pitch, yaw) in rad with R = Rz(yaw) Ry(pitch) Rx(roll), as PyBullet's Euler."""
     pitch = math.asin(max(-1.0, min(1.0, -rotation[2, 0])))
-    return (math.atan2(rotation[2, 1], rotation[2, 2]), pitch, yaw_of(rotation))
+    return (wrap_angle(math.atan2(rotation[2, 1], rotation[2, 2])), pitch, yaw_of(rotation))
 
 
 # Upper body: pelvis plus everything rigidly fixed to it, lumped once.

@@ -22,7 +22,7 @@ import pybullet as p
 
 from robot_sim import model
 from robot_sim.backend import Contacts, Observation, Pose, _frozen, is_fallen
-from robot_sim.kinematics import solve_whole_body, standing_target
+from robot_sim.kinematics import solve_whole_body, standing_target, wrap_angle
 
 
 def _yaw_of_quat(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -187,7 +187,7 @@ class PyBulletBackend:
         cid, rid = self.client, self.robot_id
         pos, quat = p.getBasePositionAndOrientation(rid, physicsClientId=cid)
         roll, pitch, yaw = p.getEulerFromQuaternion(quat, physicsClientId=cid)
-        base = (pos[0], pos[1], pos[2], roll, pitch, yaw)
+        base = (pos[0], pos[1], pos[2], wrap_angle(roll), pitch, wrap_angle(yaw))
         states = p.getJointStates(rid, self.joint_indices, physicsClientId=cid)
         q = [s[0] for s in states]
         dq = [s[1] for s in states]
@@ -196,7 +196,7 @@ class PyBulletBackend:
             rid, self.sole_links, computeForwardKinematics=1, physicsClientId=cid
         ):
             (x, y, z), (qx, qy, qz, qw) = ls[4], ls[5]  # URDF link frame, not the link COM
-            soles.append((x, y, z, _yaw_of_quat(qx, qy, qz, qw)))
+            soles.append((x, y, z, wrap_angle(_yaw_of_quat(qx, qy, qz, qw))))
         left_link, right_link = self.foot_links
         in_contact = [False, False]
         non_foot = False

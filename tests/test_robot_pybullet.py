@@ -189,3 +189,41 @@ def test_wrong_target_shape_rejected(sim) -> None:
     sim.reset(LEFT, RIGHT)
     with pytest.raises(ValueError, match="12"):
         sim.step(np.zeros(6))
+
+
+def test_stands_on_one_foot(sim) -> None:
+    """COM over the left sole, right foot lifted 2 cm and held: single support in the sim."""
+    sim.reset(LEFT, RIGHT)
+    y = model.HIP_Y_OFFSET
+    n_shift, n_lift, n_hold = 200, 100, 200
+    obs = sim.observation()
+    for i in range(n_shift + n_lift + n_hold):
+        s = min(1.0, (i + 1) / n_shift)
+        lift = 0.02 * min(1.0, max(0.0, (i + 1 - n_shift) / n_lift))
+        target = k.TaskSpaceTarget(
+            com=(0.0, y * (s * s * (3 - 2 * s)), model.NOMINAL_COM_HEIGHT),
+            pelvis_yaw=0.0,
+            left_sole=(LEFT.x, LEFT.y, 0.0, 0.0),
+            right_sole=(RIGHT.x, RIGHT.y, lift, 0.0),
+        )
+        obs = sim.step(k.whole_body_ik(target))
+        assert not obs.fallen
+    assert obs.contacts == (True, False)
+    assert obs.right_sole[2] == pytest.approx(0.02, abs=0.003)
+    assert math.dist(obs.left_sole[:2], LEFT[:2]) < 0.002
+    # The centre of pressure is under the left sole.
+    assert obs.cop is not None
+    assert abs(obs.cop[0] - LEFT.x) < model.FOOT_LENGTH / 2
+    assert abs(obs.cop[1] - LEFT.y) < model.FOOT_WIDTH / 2
+
+
+def test_airborne_has_no_contact_and_no_cop(sim) -> None:
+    obs = sim.reset(LEFT, RIGHT)
+    x, y, z = obs.base[:3]
+    p.resetBasePositionAndOrientation(
+        sim.robot_id, [x, y, z + 0.05], [0.0, 0.0, 0.0, 1.0], physicsClientId=sim.client
+    )
+    obs = sim.step(np.array(obs.q), dt=0.001)
+    assert obs.contacts == (False, False)
+    assert obs.cop is None
+    assert not obs.fallen
