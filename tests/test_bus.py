@@ -291,3 +291,27 @@ def test_client_started_before_its_router_connects_when_it_appears():
         finally:
             other.close()
             client.close()
+
+
+def test_clients_come_back_after_their_router_restarts():
+    """`railstep up` restarted: clients reconnect and re-declare subscriptions and tokens."""
+    from services.common.zenoh_config import start_router
+
+    endpoint = free_tcp_endpoint()
+    config = lambda: build_zenoh_config(  # noqa: E731
+        mode="client", connect=[endpoint], multicast_scouting=False
+    )
+    router = start_router(endpoint)
+    try:
+        with ZenohBus(config()) as sender, ZenohBus(config()) as receiver:
+            inbox = Inbox()
+            receiver.subscribe(TARGET_KEY, inbox)
+            sender.declare_liveliness("operator")
+            assert receiver.wait_for_services(["operator"], timeout_s=15)
+            router.close()
+            assert receiver.wait_for_services_gone(["operator"], timeout_s=15)
+            router = start_router(endpoint)
+            assert receiver.wait_for_services(["operator"], timeout_s=15)
+            assert wait_until(lambda: sender.publish(TARGET_KEY, target(4)) or bool(inbox.items))
+    finally:
+        router.close()
