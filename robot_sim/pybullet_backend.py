@@ -46,7 +46,12 @@ def _quat_of_rot(r: np.ndarray) -> tuple[float, float, float, float]:
 
 
 class PyBulletBackend:
-    """PyBullet simulation of the humanoid on a flat floor. DIRECT unless gui=True."""
+    """PyBullet simulation of the humanoid on a flat floor. DIRECT unless gui=True.
+
+    For tests and tools: `client` (physicsClientId), `robot_id`, `plane_id`, `joint_indices`
+    (PyBullet joint index of each of `model.JOINT_NAMES`), `sole_links`, `foot_links` (left,
+    right). `t` is simulated time (s) since the last reset.
+    """
 
     name = "pybullet"
 
@@ -71,6 +76,8 @@ class PyBulletBackend:
         self.settle_time = settle_time
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         cid = self.client
+        if gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         p.resetSimulation(physicsClientId=cid)
         p.setGravity(0.0, 0.0, -model.GRAVITY, physicsClientId=cid)
         p.setTimeStep(physics_dt, physicsClientId=cid)
