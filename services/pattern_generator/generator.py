@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -60,15 +61,15 @@ class PatternConfig:
     def ticks(self, seconds: float) -> int:
         return max(1, int(round(seconds / self.dt)))
 
-    @property
+    @cached_property  # frozen dataclass: computed once per config
     def n_step(self) -> int:
         return self.ticks(self.step_time)
 
-    @property
+    @cached_property  # frozen dataclass: computed once per config
     def n_ds(self) -> int:
         return min(self.n_step - 1, self.ticks(self.step_time * self.double_support_ratio))
 
-    @property
+    @cached_property  # frozen dataclass: computed once per config
     def n_ss(self) -> int:
         return self.n_step - self.n_ds
 
@@ -281,8 +282,9 @@ class PatternGenerator:
             self._ref = self._rebuild()
 
         n = self.gains.horizon
-        ref_now = self._ref.at(k)
-        self.preview.step(ref_now, self._ref.window(k + 1, n))
+        ref = self._ref.window(k, n + 1)
+        ref_now = ref[0]
+        self.preview.step(ref_now, ref[1:])
         self.tick_count = k + 1
         return self._sample(k, ref_now, started, liftoff, touchdown, correction, measured)
 

@@ -122,9 +122,12 @@ class PreviewAxes:
         self.state = np.zeros((3, 2))  # rows c, dc, ddc; columns x, y (world, m)
         self.state[0] = com_xy
         self.err_sum = np.zeros(2)
-        self._gxt = np.asarray(gains.gx)
-        self._at = gains.a
-        self._b = gains.b
+        self._gi = gains.gi
+        self._gx = np.asarray(gains.gx)
+        self._gd = np.asarray(gains.gd)
+        self._a = gains.a
+        self._b = gains.b[:, None]  # (3, 1): broadcasts against the (2,) jerk
+        self._c = gains.c
 
     @property
     def com(self) -> np.ndarray:
@@ -143,9 +146,9 @@ class PreviewAxes:
 
         Returns the jerk applied (2,), m/s^3.
         """
-        self.err_sum += self.zmp() - ref_now
-        u = -self.gains.gi * self.err_sum - self._gxt @ self.state - self.gains.gd @ ref_future
-        self.state = self._at @ self.state + np.outer(self._b, u)
+        self.err_sum += self._c @ self.state - ref_now
+        u = -self._gi * self.err_sum - self._gx @ self.state - self._gd @ ref_future
+        self.state = self._a @ self.state + self._b * u
         return u
 
     def transform(

@@ -34,16 +34,27 @@ class ZmpReference:
             raise ValueError("ticks must be non-decreasing")
         self.ticks = t
         self.points = p
+        self._cache_k0 = 0
+        self._cache = np.empty((0, 2))
 
     def at(self, k: float) -> np.ndarray:
         """Reference at tick k, (2,)."""
         t, p = self.ticks, self.points
         return np.array([np.interp(k, t, p[:, 0]), np.interp(k, t, p[:, 1])])
 
-    def window(self, k0: int, n: int) -> np.ndarray:
-        """References at ticks k0 .. k0+n-1, (n, 2)."""
-        ks = np.arange(k0, k0 + n, dtype=float)
-        out = np.empty((n, 2))
-        out[:, 0] = np.interp(ks, self.ticks, self.points[:, 0])
-        out[:, 1] = np.interp(ks, self.ticks, self.points[:, 1])
-        return out
+    def window(self, k0: int, n: int, ahead: int = 200) -> np.ndarray:
+        """References at ticks k0 .. k0+n-1, (n, 2); a read-only view.
+
+        Sampled `ahead` ticks further than asked and cached: the preview asks for a window
+        sliding by one tick every tick, and the reference is rebuilt only at step events.
+        """
+        lo = k0 - self._cache_k0
+        if lo < 0 or lo + n > self._cache.shape[0]:
+            m = n + ahead
+            ks = np.arange(k0, k0 + m, dtype=float)
+            cache = np.empty((m, 2))
+            cache[:, 0] = np.interp(ks, self.ticks, self.points[:, 0])
+            cache[:, 1] = np.interp(ks, self.ticks, self.points[:, 1])
+            cache.flags.writeable = False
+            self._cache_k0, self._cache, lo = k0, cache, 0
+        return self._cache[lo : lo + n]
