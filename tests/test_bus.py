@@ -315,3 +315,24 @@ def test_clients_come_back_after_their_router_restarts():
             assert wait_until(lambda: sender.publish(TARGET_KEY, target(4)) or bool(inbox.items))
     finally:
         router.close()
+
+
+def test_forked_child_cannot_use_parents_session():
+    """zenoh's runtime does not survive fork: the child is told to open its own bus."""
+    import os
+
+    endpoint = free_tcp_endpoint()
+    config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
+    with ZenohBus(config) as bus:
+        pid = os.fork()
+        if pid == 0:  # the child: report through the exit code, never return into pytest
+            try:
+                bus.publish(TARGET_KEY, target(1))
+            except BusError:
+                os._exit(0)
+            except BaseException:
+                os._exit(2)
+            os._exit(1)
+        _, status = os.waitpid(pid, 0)
+        assert os.waitstatus_to_exitcode(status) == 0
+        bus.publish(TARGET_KEY, target(2))  # the parent's session is untouched

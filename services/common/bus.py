@@ -250,11 +250,12 @@ class ZenohBus(Bus):
         return session
 
     def _publisher(self, wire_key: str) -> zenoh.Publisher:
+        session = self.session  # checked before the lock: a forked child may find it held
         with self._lock:
             publisher = self._publishers.get(wire_key)
             if publisher is None:
                 blocking = keys.canonical_key(wire_key) in _BLOCKING_KEYS
-                publisher = self.session.declare_publisher(
+                publisher = session.declare_publisher(
                     wire_key,
                     encoding=zenoh.Encoding.APPLICATION_JSON,
                     congestion_control=(
