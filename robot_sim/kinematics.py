@@ -55,6 +55,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class TaskSpaceTarget:
+    """What the pattern generator asks of the whole body at one instant (world frame, SI)."""
+
     com: tuple[float, float, float]  # desired whole-body COM in world, m
     pelvis_yaw: float  # rad; pelvis roll = pitch = 0
     left_sole: tuple[float, float, float, float]  # x, y, z, yaw of the left sole frame in world
