@@ -169,15 +169,22 @@ def walk(
     max_time: float = 120.0,
     idle_time: float = 1.0,
     min_step: tuple[float, float] = (0.003, math.radians(1.0)),
+    inbox: Callable[[], Any] | None = None,
     on_tick: Callable[[TickRecord], None] | None = None,
+    keep_records: bool = True,
 ) -> WalkResult:
     """Walk the milestones from `source` on `backend` until it has nothing more to give.
 
     start: reset the backend standing on these soles (None: walk from its current state).
+    source: asked at each step start (and once per step period while standing) for the step
+    after the one in progress; returns a navigator Milestone, a Footstep or None.
+    inbox: polled every tick for milestones arriving asynchronously (e.g. over Zenoh); one that
+    arrives replaces the next step not started (a standing milestone cancels it).
     Stops when the robot falls, after `max_time` s of simulated time, or once it has stood
-    `idle_time` s with the source returning None. A milestone moving its swing foot less than
-    `min_step` (m, rad) from where it is counts as None: with measured feet a navigator never
-    sees its goal stance exactly and would otherwise mark time in millimetre steps.
+    `idle_time` s with nothing more to walk. A milestone moving its swing foot less than
+    `min_step` (m, rad) from where it is counts as standing: with measured feet a navigator
+    never sees its goal stance exactly and would otherwise mark time in millimetre steps.
+    keep_records False keeps only the last record (long-running services).
     """
     cfg = config or default_config()
     if start is not None:
@@ -190,32 +197,42 @@ def walk(
     pg = PatternGenerator(measured_stance(obs), cfg)
     command = JointCommander()
     result = WalkResult()
-    n_idle = cfg.ticks(idle_time)
+    n_idle = cfg.ticks(idle_time) if math.isfinite(idle_time) else None
     idle_ticks = 0
     exhausted = False
-    landed = 0
     check_at: dict[int, int] = {}  # tick -> index of the step whose landing to measure
-    n_max = cfg.ticks(max_time)
-    for _ in range(n_max):
+    landed = 0
+    n_max = cfg.ticks(max_time) if math.isfinite(max_time) else None
+
+    def offer(raw: Any, base: Stance) -> bool:
+        """Submit a milestone as the next step; True if it means standing."""
+        fs = footstep_from_milestone(raw)
+        if fs is not None and _negligible(fs, base, min_step):
+            fs = None
+        pg.submit(fs)
+        return fs is None
+
+    while n_max is None or pg.tick_count < n_max:
         measured = measured_stance(obs)
         sample = pg.tick(measured)
-        if sample.touchdown:  # steps land in order: the n-th touchdown is step n
+        if sample.touchdown:  # steps land in the order they started
             check_at[sample.tick + cfg.n_ds] = landed
             landed += 1
+        if sample.step_started and pg.active is not None:
+            result.footsteps.append(pg.active.footstep)
         if sample.wants_milestone:
             req = StepRequest(obs.t, pg.steps_started + len(pg.pending), measured,
                               pg.base_stance())  # fmt: skip
-            fs = footstep_from_milestone(source(req))
-            if fs is not None and _negligible(fs, req.base, min_step):
-                fs = None
-            exhausted = fs is None
-            pg.submit(fs)
-            if fs is not None:
-                result.footsteps.append(fs)
+            exhausted = offer(source(req), req.base)
+        if inbox is not None and (raw := inbox()) is not None:
+            exhausted = offer(raw, pg.base_stance())
         q = command(sample)
         obs = backend.step(q, cfg.dt)
         rec = TickRecord(sample, q, obs)
-        result.records.append(rec)
+        if keep_records or not result.records:
+            result.records.append(rec)
+        else:
+            result.records[-1] = rec
         if on_tick is not None:
             on_tick(rec)
         j = check_at.pop(sample.tick, None)
@@ -225,7 +242,7 @@ def walk(
             result.fallen = True
             break
         idle_ticks = idle_ticks + 1 if (exhausted and pg.standing) else 0
-        if idle_ticks >= n_idle and not check_at:
+        if n_idle is not None and idle_ticks >= n_idle and not check_at:
             break
     result.ik_failures = command.failures
     return result
