@@ -1,10 +1,11 @@
 """The contract: round trips, every malformed case refused, keys and schemas."""
 
+import contextlib
 import json
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import schemas
@@ -189,6 +190,7 @@ def test_numbers_strict_in_python_construction_too():
     assert Target(t=0, x=1, y=0, source="api").x == 1.0  # ints are numbers
 
 
+@settings(deadline=None)  # noisy machines: no timing in tests
 @given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
 def test_theta_wrapped_to_half_open_interval(theta):
     wrapped = Target(t=0, x=0, y=0, theta=theta, source="api").theta
@@ -206,6 +208,7 @@ def test_theta_boundaries():
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 
+@settings(deadline=None)  # noisy machines: no timing in tests
 @given(
     t=st.floats(min_value=0, max_value=1e9, allow_nan=False),
     left=st.tuples(finite, finite, finite),
@@ -246,3 +249,32 @@ def test_rates_and_periods_agree():
     assert schemas.STEP_PERIOD_S == 0.5
     assert math.isclose(schemas.JOINT_COMMAND_PERIOD_S * schemas.JOINT_COMMAND_RATE_HZ, 1.0)
     assert schemas.ROBOT_STATE_RATE_HZ >= 100
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4)
+    ),
+    max_leaves=12,
+)
+
+
+@settings(deadline=None)  # noisy machines: no timing in tests
+@given(payload=st.binary(max_size=64))
+def test_random_bytes_only_ever_raise_message_error(payload):
+    for key in SAMPLES:
+        with contextlib.suppress(MessageError):
+            decode(key, payload)
+
+
+@settings(deadline=None)  # noisy machines: no timing in tests
+@given(mutation=st.dictionaries(st.sampled_from(["t", "x", "i", "names", "base"]), json_values))
+def test_mutated_messages_only_ever_raise_message_error(mutation):
+    for key in SAMPLES:
+        body = sample_dict(key) | mutation
+        try:
+            decoded = decode(key, json.dumps(body))
+        except MessageError:
+            continue
+        assert encode(decoded)  # whatever got through is a valid, encodable message

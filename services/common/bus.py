@@ -35,7 +35,6 @@ LivelinessCallback = Callable[[str, bool], None]
 
 # Commands that must not be dropped under load, unlike the periodic streams they steer.
 _BLOCKING_KEYS = frozenset({keys.STOP_KEY, keys.TARGET_KEY})
-_WAIT_POLL_S = 0.01
 
 
 class Subscription(ABC):
