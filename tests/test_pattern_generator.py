@@ -280,3 +280,16 @@ def test_swing_feedback_lands_the_foot_on_its_world_target_despite_support_slip(
         real_sup = compose(planned_sup, slip)
         want = compose(planned_sup, relative(step.left, real_sup)) if feedback else step.left
         assert last.left_sole == pytest.approx((want.x, want.y, 0.0, want.theta), abs=1e-9)
+
+
+def test_milestone_adapter_reads_wire_milestones() -> None:
+    from schemas import Milestone as WireMilestone
+
+    m = WireMilestone(
+        t=1.0, i=3, swing="right", left=(0.05, 0.044, 0.0), right=(0.1, -0.044, 0.1),
+        com=(0.075, 0.0, 0.05), target=(1.0, 0.0, 0.0), feasible=True, escape=False,
+    )  # fmt: skip
+    fs = footstep_from_milestone(m)
+    assert fs == Footstep("right", Pose2(0.05, 0.044, 0.0), Pose2(0.1, -0.044, 0.1))
+    standing = m.model_copy(update={"swing": None})
+    assert footstep_from_milestone(standing) is None

@@ -92,3 +92,27 @@ def test_navigator_walk_reaches_its_target() -> None:
     body = plans.body_of(measured_stance(result.final))
     assert math.hypot(body.x - target.x, body.y - target.y) <= 0.015
     assert abs(body.theta - target.theta) <= math.radians(3.0)
+
+
+@pytest.mark.slow
+def test_closed_loop_holds_the_world_target_better_than_open_loop() -> None:
+    """62 steps (30 ahead, 180 deg in place, 10 ahead): re-anchoring keeps the final stance on
+    the world milestone; the open loop of Kajita 2003 drifts (measured: 6.9 mm vs 0.4 mm)."""
+    ahead = plans.straight(START, 29, 0.06)
+    turn = plans.turn_in_place(ahead[-1].stance, math.pi, 0.3)
+    steps = ahead + turn + plans.straight(turn[-1].stance, 9, 0.06)
+    errors = {}
+    for closed in (True, False):
+        backend = pybullet_backend.PyBulletBackend()
+        try:
+            result = walk(backend, footstep_source(steps), start=START, max_time=100.0,
+                          closed_loop=closed)  # fmt: skip
+        finally:
+            backend.close()
+        assert not result.fallen
+        final = measured_stance(result.final)
+        errors[closed] = max(
+            math.hypot(*relative(final.foot(s), steps[-1].foot(s))[:2]) for s in ("left", "right")
+        )
+    assert errors[True] <= 0.002
+    assert errors[True] < errors[False] / 3

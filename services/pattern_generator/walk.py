@@ -172,6 +172,7 @@ def walk(
     inbox: Callable[[], Any] | None = None,
     on_tick: Callable[[TickRecord], None] | None = None,
     keep_records: bool = True,
+    closed_loop: bool = True,
 ) -> WalkResult:
     """Walk the milestones from `source` on `backend` until it has nothing more to give.
 
@@ -185,6 +186,8 @@ def walk(
     `min_step` (m, rad) from where it is counts as standing: with measured feet a navigator
     never sees its goal stance exactly and would otherwise mark time in millimetre steps.
     keep_records False keeps only the last record (long-running services).
+    closed_loop False never shows the generator a measurement (Kajita 2003's open loop; for
+    comparison only -- the milestone source still sees the measured feet).
     """
     cfg = config or default_config()
     if start is not None:
@@ -214,7 +217,7 @@ def walk(
 
     while n_max is None or pg.tick_count < n_max:
         measured = measured_stance(obs)
-        sample = pg.tick(measured)
+        sample = pg.tick(measured if closed_loop else None)
         if sample.touchdown:  # steps land in the order they started
             check_at[sample.tick + cfg.n_ds] = landed
             landed += 1
