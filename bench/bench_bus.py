@@ -8,6 +8,7 @@ are paced (not flooded) so the figure is a hop, not a queue.
 
 import argparse
 import os
+import signal
 import socket
 import statistics
 import struct
@@ -21,7 +22,7 @@ from pathlib import Path
 from schemas import JOINT_COMMAND_KEY, ROBOT_STATE_KEY, Contacts, JointCommand, RobotState
 from services.common.bus import ZenohBus
 from services.common.mcap_log import McapLogWriter, read_recording
-from services.common.zenoh_config import build_zenoh_config
+from services.common.zenoh_config import build_zenoh_config, start_router
 
 REPO = Path(__file__).resolve().parents[1]
 PREFIX = "bench"  # keeps bench traffic away from a live railstep on the same machine
@@ -60,7 +61,7 @@ def run_sender(endpoint: str, count: int, rate_hz: float) -> None:
         time.sleep(0.5)  # let the last samples leave before the session closes
 
 
-def percentiles_us(samples_ns: list[int]) -> dict[str, float]:
+def percentiles_us(samples_ns: list[int]) -> dict[str, float | int]:
     ordered = sorted(samples_ns)
 
     def at(fraction: float) -> float:
@@ -75,7 +76,7 @@ def percentiles_us(samples_ns: list[int]) -> dict[str, float]:
     }
 
 
-def measure_hop(count: int, rate_hz: float, warmup: int) -> dict[str, dict[str, float]]:
+def measure_hop(count: int, rate_hz: float, warmup: int) -> dict[str, dict[str, float | int]]:
     """Latency figures (µs) of one hop, receiver here, sender in a child process."""
     endpoint = free_endpoint()
     bus_latency: list[int] = []
@@ -109,6 +110,64 @@ def measure_hop(count: int, rate_hz: float, warmup: int) -> dict[str, dict[str, 
         "bus (JSON+validation)": percentiles_us(bus_latency[warmup:]) | {"n": len(bus_latency)},
         "raw zenoh bytes": percentiles_us(raw_latency[warmup:]) | {"n": len(raw_latency)},
     }
+
+
+def run_token_holder(endpoint: str) -> None:
+    """The child process of the liveliness figure: declare a token, say when, wait to die."""
+    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+    with ZenohBus(config, prefix=PREFIX) as bus:
+        bus.declare_liveliness("bench-token")
+        print(time.monotonic_ns(), flush=True)
+        time.sleep(120)
+
+
+def measure_liveliness(rounds: int) -> dict[str, dict[str, float | int]]:
+    """How long (ms) a watcher takes to see a service's token appear, and vanish on kill -9,
+    through a router, as ``railstep up`` runs it."""
+    endpoint = free_endpoint()
+    appeared: list[int] = []
+    vanished: list[int] = []
+    events: dict[bool, int] = {}
+    changed = threading.Condition()
+
+    def on_change(service: str, alive: bool) -> None:
+        with changed:
+            events[alive] = time.monotonic_ns()
+            changed.notify_all()
+
+    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+    with start_router(endpoint), ZenohBus(config, prefix=PREFIX) as watcher:
+        watcher.watch_liveliness(on_change)
+        for _ in range(rounds):
+            events.clear()
+            holder = subprocess.Popen(
+                [sys.executable, "-m", "bench.bench_bus", "--role", "token", "--endpoint"]
+                + [endpoint],
+                cwd=REPO,
+                env=os.environ | {"PYTHONPATH": str(REPO)},
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            assert holder.stdout is not None
+            declared = int(holder.stdout.readline())
+            with changed:
+                changed.wait_for(lambda: True in events, timeout=30)
+            appeared.append(events[True] - declared)
+            killed = time.monotonic_ns()
+            holder.send_signal(signal.SIGKILL)
+            holder.wait()
+            with changed:
+                changed.wait_for(lambda: False in events, timeout=30)
+            vanished.append(events[False] - killed)
+
+    def ms(samples: list[int]) -> dict[str, float | int]:
+        return {
+            "median": statistics.median(samples) / 1e6,
+            "max": max(samples) / 1e6,
+            "n": len(samples),
+        }
+
+    return {"token appears": ms(appeared), "gone after kill -9": ms(vanished)}
 
 
 def robot_state(step: int) -> RobotState:
@@ -149,27 +208,36 @@ def measure_mcap(count: int) -> dict[str, dict[str, float]]:
     return figures
 
 
-def print_table(title: str, rows: dict[str, dict[str, float]]) -> None:
+def print_table(title: str, rows: dict[str, dict[str, float | int]]) -> None:
     print(title)
     for name, values in rows.items():
-        cells = "  ".join(f"{key}={value:,.1f}" for key, value in values.items())
+        cells = "  ".join(
+            f"{key}={value:,}" if isinstance(value, int) else f"{key}={value:,.1f}"
+            for key, value in values.items()
+        )
         print(f"  {name:24s} {cells}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--role", choices=("bench", "sender"), default="bench")
+    parser.add_argument("--role", choices=("bench", "sender", "token"), default="bench")
     parser.add_argument("--endpoint", help="sender only: the receiver's endpoint")
     parser.add_argument("--count", type=int, default=3000, help="messages per latency phase")
     parser.add_argument("--rate", type=float, default=500.0, help="send rate, Hz")
     parser.add_argument("--warmup", type=int, default=200, help="first messages not counted")
     parser.add_argument("--mcap-count", type=int, default=20000)
+    parser.add_argument("--liveliness-rounds", type=int, default=5)
     args = parser.parse_args(argv)
     if args.role == "sender":
         run_sender(args.endpoint, args.count, args.rate)
         return 0
+    if args.role == "token":
+        run_token_holder(args.endpoint)
+        return 0
     print(f"one zenoh hop between two processes, {args.count} messages at {args.rate:g} Hz (µs)")
     print_table("latency", measure_hop(args.count, args.rate, args.warmup))
+    print(f"liveliness through a router, {args.liveliness_rounds} rounds (ms)")
+    print_table("liveliness", measure_liveliness(args.liveliness_rounds))
     print(f"MCAP, {args.mcap_count} RobotState messages")
     print_table("recording", measure_mcap(args.mcap_count))
     return 0
