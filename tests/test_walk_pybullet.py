@@ -13,7 +13,7 @@ import pytest
 
 from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep
-from services.pattern_generator.geometry import Pose2, relative
+from services.pattern_generator.geometry import Pose2, compose, relative
 from services.pattern_generator.walk import (
     WalkResult,
     footstep_source,
@@ -33,6 +33,30 @@ def _pivots() -> list[Footstep]:
     return first + plans.pivot_turn(first[-1].stance, math.pi / 2, 3, "left")
 
 
+def _random_landing_area_steps(seed: int, n: int = 12) -> list[Footstep]:
+    """Alternating steps drawn uniformly from the robot's landing area (its extremes included),
+    skipping draws whose soles would overlap."""
+    import random
+
+    from robot_sim import model
+
+    area = model.robot_landing_area()
+    rng = random.Random(seed)
+    feet = {"left": START.left, "right": START.right}
+    side = "left"
+    steps: list[Footstep] = []
+    while len(steps) < n:
+        x, y, th = (rng.uniform(*area[k]) for k in ("x", "y", "theta"))
+        if model.soles_overlap(x, y, th):
+            continue
+        support = feet["right" if side == "left" else "left"]
+        sign = 1.0 if side == "left" else -1.0
+        feet[side] = compose(support, (x, sign * y, sign * th))
+        steps.append(Footstep(side, feet["left"], feet["right"]))  # type: ignore[arg-type]
+        side = "right" if side == "left" else "left"
+    return steps
+
+
 PLANS = {
     "straight_20": plans.straight(START, 20, 0.05),
     "sideways_left": plans.sideways(START, 4, 0.03),
@@ -40,6 +64,7 @@ PLANS = {
     "turn_180_in_place": plans.turn_in_place(START, math.pi, 0.3),
     "backwards": plans.straight(START, 10, -0.04),
     "pivot_turns": _pivots(),
+    "random_landing_area": _random_landing_area_steps(6),
 }
 
 
