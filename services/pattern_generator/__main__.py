@@ -1,0 +1,97 @@
+"""Demo: walk a hand-made plan or a navigator target in PyBullet and print what happened.
+
+    python -m services.pattern_generator --plan straight --steps 20 --stride 0.05
+    python -m services.pattern_generator --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from services.pattern_generator import plans
+from services.pattern_generator.geometry import Pose2
+from services.pattern_generator.walk import (
+    WalkResult,
+    footstep_source,
+    measured_stance,
+    navigator_source,
+    walk,
+)
+
+PLANS = ("straight", "backwards", "sideways", "turn", "pivot")
+
+
+def _plan(name: str, steps: int, stride: float) -> list:
+    start = plans.canonical(Pose2(0.0, 0.0, 0.0))
+    if name == "straight":
+        return plans.straight(start, steps, stride)
+    if name == "backwards":
+        return plans.straight(start, steps, -abs(stride))
+    if name == "sideways":
+        return plans.sideways(start, max(1, steps // 2), stride)
+    if name == "turn":
+        return plans.turn_in_place(start, math.pi, 0.3)
+    return plans.pivot_turn(start, math.pi / 2, 3, "left")
+
+
+def _navigator(target: Pose2):  # type: ignore[no-untyped-def]
+    from robot_sim import model
+    from services.navigator.params import FootShape, LandingArea, NavigatorParams
+    from services.navigator.planner import Navigator
+
+    nav = Navigator(NavigatorParams(
+        p_fc=model.ROBOT_P_FC,
+        landing_area=LandingArea(**model.robot_landing_area()),
+        foot=FootShape(model.FOOT_LENGTH, model.FOOT_WIDTH),
+    ))  # fmt: skip
+    nav.set_target(target)
+    return navigator_source(nav)
+
+
+def summary(result: WalkResult, wall: float) -> str:
+    final = measured_stance(result.final)
+    body = plans.body_of(final)
+    errs = [td.position_error for td in result.touchdowns] or [float("nan")]
+    yaws = [abs(td.error[2]) for td in result.touchdowns] or [float("nan")]
+    return "\n".join([
+        f"fallen: {result.fallen}   steps: {len(result.footsteps)}   touchdowns: "
+        f"{len(result.touchdowns)}   IK failures: {result.ik_failures}",
+        f"sim {result.sim_time:.2f} s in {wall:.2f} s wall ({result.sim_time / wall:.1f}x)",
+        f"worst touchdown error: {1e3 * max(errs):.2f} mm, {math.degrees(max(yaws)):.2f} deg",
+        f"final body: x {body.x:.4f} m  y {body.y:.4f} m  yaw {math.degrees(body.theta):.2f} deg",
+    ])  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m services.pattern_generator", description=__doc__)
+    ap.add_argument("--plan", choices=PLANS, default="straight")
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--stride", type=float, default=0.05, help="m")
+    ap.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "THETA"),
+                    help="walk to this pose with the navigator instead of a plan")  # fmt: skip
+    ap.add_argument("--backend", choices=("pybullet", "kinematic"), default="pybullet")
+    ap.add_argument("--gui", action="store_true")
+    args = ap.parse_args(argv)
+    from robot_sim.backend import make_backend
+
+    kwargs = {"gui": True} if args.gui and args.backend == "pybullet" else {}
+    backend = make_backend(args.backend, **kwargs)
+    if args.target is not None:
+        source = _navigator(Pose2(*args.target))
+    else:
+        source = footstep_source(_plan(args.plan, args.steps, args.stride))
+    try:
+        t0 = time.perf_counter()
+        result = walk(backend, source, start=plans.canonical(Pose2(0.0, 0.0, 0.0)))
+        wall = time.perf_counter() - t0
+    finally:
+        backend.close()
+    print(summary(result, wall))
+    return 1 if result.fallen else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
