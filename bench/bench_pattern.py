@@ -121,16 +121,24 @@ def main(argv: list[str] | None = None) -> int:
     t = bench_ticks(args.steps, args.stride)
     print(f"pattern generator per 5 ms tick over {t['ticks']} ticks:")
     print(f"  PG alone : median {t['pg_median_ms']:.3f} ms  p99 {t['pg_p99_ms']:.3f} ms")
-    print(f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  p99 {t['pg_ik_p99_ms']:.3f} ms"
-          f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK evaluations/tick)")
+    print(
+        f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  p99 {t['pg_ik_p99_ms']:.3f} ms"
+        f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK evaluations/tick)"
+    )
     w = bench_walk(args.steps, args.stride)
     print(f"PyBullet {args.steps}-step walk, stride {args.stride} m:")
-    print(f"  sim {w['sim_s']:.2f} s in {w['wall_s']:.2f} s wall: real-time factor "
-          f"{w['rtf']:.1f}x (goal >= 5x); fallen={bool(w['fallen'])}")
-    print(f"  backend.step alone would run {w['backend_rtf']:.1f}x; the loop (PG + IK + records) "
-          f"adds {w['ours_ms_per_tick']:.3f} ms per tick")
-    print(f"  {w['touchdowns']:.0f} touchdowns, worst {w['max_touchdown_mm']:.2f} mm, "
-          f"{w['max_touchdown_deg']:.2f} deg")
+    print(
+        f"  sim {w['sim_s']:.2f} s in {w['wall_s']:.2f} s wall: real-time factor "
+        f"{w['rtf']:.1f}x (goal >= 5x); fallen={bool(w['fallen'])}"
+    )
+    print(
+        f"  backend.step alone would run {w['backend_rtf']:.1f}x; the loop (PG + IK + records) "
+        f"adds {w['ours_ms_per_tick']:.3f} ms per tick"
+    )
+    print(
+        f"  {w['touchdowns']:.0f} touchdowns, worst {w['max_touchdown_mm']:.2f} mm, "
+        f"{w['max_touchdown_deg']:.2f} deg"
+    )
     return 0
 
 

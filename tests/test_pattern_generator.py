@@ -219,7 +219,8 @@ def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
 @given(
     st.lists(
         st.tuples(st.floats(-0.04, 0.06), st.floats(-0.015, 0.015), st.floats(-0.25, 0.25)),
-        min_size=1, max_size=8,
+        min_size=1,
+        max_size=8,
     )
 )
 def test_random_walks_keep_the_planned_zmp_in_the_support_foot(incs) -> None:

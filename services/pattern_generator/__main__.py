@@ -1,7 +1,7 @@
 """Demo: walk a hand-made plan or a navigator target in PyBullet and print what happened.
 
-    python -m services.pattern_generator --plan straight --steps 20 --stride 0.05
-    python -m services.pattern_generator --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
+python -m services.pattern_generator --plan straight --steps 20 --stride 0.05
+python -m services.pattern_generator --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
 """
 
 from __future__ import annotations

@@ -264,7 +264,10 @@ class PatternGenerator:
             if measured is not None and not touchdown:  # first step from standing
                 correction, moved = self._reanchor(fs.support, measured)
             self.active = _Step(
-                self.steps_started, fs, k, moved(old_ref.at(k)),
+                self.steps_started,
+                fs,
+                k,
+                moved(old_ref.at(k)),
                 self._resolve_landing(fs, self.feet),
             )
             self.steps_started += 1
@@ -274,7 +277,10 @@ class PatternGenerator:
         if a is not None and k == a.start + cfg.n_ds:  # liftoff: plan the swing
             a.landing = self._resolve_landing(a.footstep, self.feet)
             a.swing = SwingTrajectory(
-                self.feet[a.swing_side], a.landing, cfg.n_ss * cfg.dt, cfg.step_height,
+                self.feet[a.swing_side],
+                a.landing,
+                cfg.n_ss * cfg.dt,
+                cfg.step_height,
                 cfg.ground_z,
             )
             liftoff = dirty = True
