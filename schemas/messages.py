@@ -93,6 +93,17 @@ class Milestone(Message):
     escape: Bool = Field(description="true when the step escapes a local minimum")
 
 
+class StepRequest(Message):
+    """The pattern generator asks the navigator for step ``i``, to start from ``left``/``right``:
+    the feet after the step in progress (its support foot as MEASURED, its swing foot at its
+    landing target). The navigator answers with a Milestone of the same ``i``, and answers again
+    whenever the target changes before step ``i`` starts."""
+
+    i: Int = Field(ge=0, description="index of the step asked for")
+    left: Pose2 = Field(description="left sole [x, y, theta] the step starts from")
+    right: Pose2 = Field(description="right sole [x, y, theta] the step starts from")
+
+
 class Contacts(BaseModel):
     """Which soles touch the ground."""
 
@@ -112,6 +123,7 @@ class RobotState(Message):
     cop: Point2 | None = Field(description="centre of pressure [x, y]; null when airborne")
     fallen: Bool
     step: Int = Field(ge=0, description="index of the step being walked")
+    walking: Bool = Field(default=False, description="a step is in progress (from the command)")
 
 
 def _check_joint_vectors(names: tuple[str, ...], **vectors: tuple[float, ...]) -> None:
@@ -130,6 +142,8 @@ class JointCommand(Message):
     names: tuple[str, ...] = Field(description=f"{JOINT_COUNT} joint names")
     positions: tuple[Finite, ...] = Field(description="rad, one per name")
     seq: Int = Field(ge=0, description="increments by one per command")
+    step: Int = Field(default=0, ge=0, description="index of the step being walked")
+    walking: Bool = Field(default=False, description="a step is in progress")
 
     @model_validator(mode="after")
     def _same_lengths(self) -> "JointCommand":

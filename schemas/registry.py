@@ -21,6 +21,7 @@ from schemas.messages import (
     Message,
     Milestone,
     RobotState,
+    StepRequest,
     StopCommand,
     Target,
 )
@@ -42,6 +43,7 @@ TOPICS: tuple[Topic, ...] = (
     Topic(keys.HEARTBEAT_KEY, Heartbeat, rates.HEARTBEAT_RATE_HZ, "operator dead-man"),
     Topic(keys.STOP_KEY, StopCommand, None, "stop walking now"),
     Topic(keys.MILESTONE_KEY, Milestone, rates.MILESTONE_RATE_HZ, "navigator planner steps"),
+    Topic(keys.STEP_REQUEST_KEY, StepRequest, rates.MILESTONE_RATE_HZ, "pattern generator asks"),
     Topic(keys.ROBOT_STATE_KEY, RobotState, rates.ROBOT_STATE_RATE_HZ, "robot measured state"),
     Topic(keys.JOINT_COMMAND_KEY, JointCommand, rates.JOINT_COMMAND_RATE_HZ, "joint targets"),
     Topic(keys.JOINT_STATE_KEY, JointState, rates.JOINT_STATE_RATE_HZ, "joint measurements"),

@@ -44,6 +44,9 @@ SAMPLES: dict[str, schemas.Message] = {
         feasible=True,
         escape=False,
     ),
+    schemas.STEP_REQUEST_KEY: schemas.StepRequest(
+        t=0.5, i=4, left=(0.1, 0.1, 0.0), right=(0.0, -0.1, 0.0)
+    ),
     schemas.ROBOT_STATE_KEY: RobotState(
         t=0.01,
         base=(0.0, 0.0, 0.8, 0.0, 0.01, 0.2),
