@@ -122,3 +122,36 @@ def test_process_with_open_bus_exits(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert "opened" in done.stdout
+
+
+def test_ctrl_c_interrupts_a_client_waiting_for_its_router():
+    import signal
+    import time
+
+    script = textwrap.dedent(
+        """
+        import sys
+        from services.common.bus import ZenohBus
+        from services.common.zenoh_config import build_zenoh_config
+        config = build_zenoh_config(mode="client", connect=["tcp/127.0.0.1:9"],
+                                    multicast_scouting=False)
+        print("opening", flush=True)
+        try:
+            ZenohBus(config)
+        except KeyboardInterrupt:
+            sys.exit(130)
+        sys.exit(1)
+        """
+    )
+    child = subprocess.Popen(
+        [sys.executable, "-c", script], cwd=REPO, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout is not None
+        assert child.stdout.readline().strip() == "opening"
+        time.sleep(0.5)  # into the blocking open; an earlier signal would pass the test too
+        child.send_signal(signal.SIGINT)
+        assert child.wait(timeout=30) == 130
+    finally:
+        child.kill()
+        child.wait()

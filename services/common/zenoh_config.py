@@ -10,6 +10,7 @@ answers instead of failing), ``connect/exit_on_failure`` and ``connect/retry``
 import argparse
 import json
 import os
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,6 +26,10 @@ ZENOH_CONFIG_ENV = "ZENOH_CONFIG"
 CONNECT_TIMEOUT_MS = -1
 # First retry after 100 ms, backing off to 1 s: a router that comes up is found within ~1 s.
 CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+# Where `railstep up` runs its router, and where clients look for it by default.
+DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
+# How often a blocked open looks up for a Ctrl-C; costs nothing measurable.
+_OPEN_POLL_S = 0.05
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -119,12 +124,56 @@ def zenoh_config_from_args(args: argparse.Namespace) -> zenoh.Config:
     )
 
 
+class _SessionOpener:
+    """Runs ``zenoh.open`` on a helper thread so the caller can still be interrupted.
+
+    A client waiting for its router blocks inside zenoh.open, in Rust, where Ctrl-C is not
+    seen until it returns (checked: SIGINT left it waiting). Waiting on the helper thread
+    instead keeps the main thread in Python, where KeyboardInterrupt is raised at once; a
+    session that opens after its caller gave up is closed on the spot.
+    """
+
+    def __init__(self, config: zenoh.Config) -> None:
+        self._config = config
+        self._lock = threading.Lock()
+        self._abandoned = False
+        self.session: zenoh.Session | None = None
+        self.error: zenoh.ZError | None = None
+
+    def run(self) -> None:
+        try:
+            session = zenoh.open(self._config)
+        except zenoh.ZError as error:
+            self.error = error
+            return
+        with self._lock:
+            if not self._abandoned:
+                self.session = session
+                return
+        session.close()
+
+    def abandon(self) -> None:
+        with self._lock:
+            self._abandoned = True
+
+
 def open_session(config: zenoh.Config) -> zenoh.Session:
-    """``zenoh.open`` with its ZError wrapped; blocks while a client waits for its router."""
+    """``zenoh.open`` with its ZError wrapped; blocks while a client waits for its router,
+    interruptibly (Ctrl-C raises KeyboardInterrupt here)."""
+    opener = _SessionOpener(config)
+    thread = threading.Thread(target=opener.run, name="zenoh-open", daemon=True)
+    thread.start()
     try:
-        return zenoh.open(config)
-    except zenoh.ZError as error:
-        raise BusError(f"cannot open zenoh session: {error}") from error
+        while thread.is_alive():
+            thread.join(_OPEN_POLL_S)
+    except BaseException:
+        opener.abandon()
+        raise
+    if opener.error is not None:
+        raise BusError(f"cannot open zenoh session: {opener.error}") from opener.error
+    if opener.session is None:
+        raise BusError("zenoh.open returned no session")
+    return opener.session
 
 
 def start_router(listen_endpoint: str, *, multicast_scouting: bool = False) -> zenoh.Session:
