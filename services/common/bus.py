@@ -4,8 +4,10 @@ Keys handed to and from a bus are canonical (``railstep/...``); a bus opened wit
 ``prefix="replay"`` puts them on the wire as ``replay/railstep/...`` and strips the prefix on
 receipt, so a service is unaware of the prefix it runs under.
 
-Callbacks run on the bus's delivery thread (zenoh's, or the publisher's for InMemoryBus):
-keep them short. A malformed payload is dropped with one log line naming the key and the
+Callbacks run on zenoh's threads (the publisher's thread for InMemoryBus), never the main
+thread, and two callbacks can run at once: messages arriving from two processes were seen
+delivered concurrently on two threads. Guard state shared between callbacks with a lock and
+keep callbacks short. A malformed payload is dropped with one log line naming the key and the
 reason, and an exception raised by a callback is logged, never raised into zenoh.
 """
 
