@@ -34,7 +34,9 @@ _OPEN_POLL_S = 0.05
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the zenoh flags every railstep service accepts to ``parser``."""
-    group = parser.add_argument_group("zenoh", f"ignored where set by ${ZENOH_CONFIG_ENV}")
+    group = parser.add_argument_group(
+        "zenoh", f"applied on top of the file named by ${ZENOH_CONFIG_ENV}, if set"
+    )
     group.add_argument("--mode", choices=MODES, default=None, help=f"default {DEFAULT_MODE}")
     group.add_argument(
         "--connect",
