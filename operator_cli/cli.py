@@ -11,6 +11,7 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("operator_cli.plan_cmd", "plan footstep milestones for a scenario (JSON to stdout)"),
     "figures": ("operator_cli.figures_cmd", "reproduce the paper's Fig. 9, 11, 13/14 as PNG"),
+    "navigator": ("services.navigator.service", "the navigator service (Zenoh)"),
 }
 
 

@@ -1,0 +1,87 @@
+"""What every railstep process shell does the same way: logging, signals, the bus, liveliness.
+
+A service's `run(args)` is then: `with ServiceProcess("navigator", args) as proc:` wire its
+callbacks to `proc.bus`, loop `while proc.running:`; SIGINT/SIGTERM end the loop, the `with`
+closes the bus (a zenoh callback thread left open would hang the exit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from types import FrameType, TracebackType
+from typing import Self
+
+from services.common.bus import Bus, ZenohBus
+from services.common.bus_log import BusLogHandler
+
+
+def configure_logging(service: str, verbose: bool = False) -> logging.Logger:
+    logging.basicConfig(
+        level=logging.DEBUG if verbose else logging.INFO,
+        format=f"%(asctime)s {service} %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+    return logging.getLogger(f"railstep.{service}")
+
+
+class ServiceProcess:
+    """One service process: its one bus, its liveliness token, its stop flag."""
+
+    def __init__(self, service: str, args: argparse.Namespace, bus: Bus | None = None) -> None:
+        self.service = service
+        self.log = configure_logging(service, getattr(args, "verbose", False))
+        self._args = args
+        self._bus = bus
+        self._stop = threading.Event()
+        self._handler: BusLogHandler | None = None
+
+    @property
+    def bus(self) -> Bus:
+        assert self._bus is not None, "use ServiceProcess in a with block"
+        return self._bus
+
+    @property
+    def running(self) -> bool:
+        return not self._stop.is_set()
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep up to `seconds`; True when asked to stop meanwhile."""
+        return self._stop.wait(seconds)
+
+    def stop(self, *_: object) -> None:
+        self._stop.set()
+
+    def __enter__(self) -> Self:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+        self.log.info("starting with %s", _printable(self._args))
+        if self._bus is None:
+            self._bus = ZenohBus.from_args(self._args)
+        self._token = self._bus.declare_liveliness(self.service)
+        self._handler = BusLogHandler(self._bus, self.service, level=logging.WARNING)
+        logging.getLogger("railstep").addHandler(self._handler)
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._handler is not None:
+            logging.getLogger("railstep").removeHandler(self._handler)
+        self._token.close()
+        self.bus.close()
+        self.log.info("stopped")
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        self.log.info("%s: stopping", signal.Signals(signum).name)
+        self._stop.set()
+
+
+def _printable(args: argparse.Namespace) -> str:
+    return ", ".join(f"{k}={v}" for k, v in sorted(vars(args).items()) if not k.startswith("_"))

@@ -1,0 +1,75 @@
+"""`railstep navigator`: the navigator as a Zenoh service (thin shell around NavigatorNode)."""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import time
+
+from schemas import (
+    HEARTBEAT_KEY,
+    MILESTONE_KEY,
+    ROBOT_STATE_KEY,
+    STEP_REQUEST_KEY,
+    STOP_KEY,
+    TARGET_KEY,
+    Heartbeat,
+    Message,
+    RobotState,
+    StepRequest,
+    StopCommand,
+    Target,
+)
+from services.common.process import ServiceProcess
+from services.common.zenoh_config import add_zenoh_arguments
+from services.navigator.node import DeadMan, NavigatorNode, TargetRejected
+from services.navigator.robot_params import robot_navigator_params
+
+TICK_S = 0.02  # dead-man resolution: well under its 0.5 s timeout
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workspace-radius", type=float, default=10.0, help="m from the origin")
+    parser.add_argument("--deadman-timeout", type=float, default=0.5, help="s of operator silence")
+    parser.add_argument("-v", "--verbose", action="store_true")
+    add_zenoh_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    node = NavigatorNode(
+        robot_navigator_params(), args.workspace_radius, DeadMan(args.deadman_timeout)
+    )
+    events: queue.Queue[tuple[str, Message]] = queue.Queue()
+    with ServiceProcess("navigator", args) as proc:
+        for key in (TARGET_KEY, STOP_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
+            proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
+        proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m))
+        while proc.running:
+            try:
+                key, message = events.get(timeout=TICK_S)
+            except queue.Empty:
+                key, message = "", None
+            try:
+                replies = handle(node, message, time.monotonic())
+            except TargetRejected as error:
+                proc.log.warning("target refused: %s", error)
+                continue
+            for reply in replies:
+                proc.bus.publish(MILESTONE_KEY, reply)
+    return 0
+
+
+def handle(node: NavigatorNode, message: Message | None, now: float) -> list:
+    """One event into the node; the milestones to publish."""
+    match message:
+        case Target():
+            return node.on_target(message)
+        case StopCommand():
+            return node.on_stop(message)
+        case Heartbeat():
+            node.on_heartbeat(message, now)
+        case StepRequest():
+            return node.on_step_request(message)
+        case RobotState():
+            node.on_robot_state(message)
+    return node.on_tick(now)
