@@ -1,0 +1,82 @@
+"""Command-line options of `railstep robot` and their checks (no side effects)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+
+from robot_sim.backend import Pose, backend_names
+from services.common.zenoh_config import add_zenoh_arguments
+from services.robot.core import COMMAND_TIMEOUT_S, default_stance
+
+DESCRIPTION = "the simulated robot: executes joint commands, publishes its measured state at 200 Hz"
+
+
+def _speed(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"speed must be a finite number >= 0, got {text}")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The robot's flags, then the zenoh ones."""
+    parser.add_argument("--backend", choices=backend_names(), default="pybullet")
+    parser.add_argument(
+        "--speed",
+        type=_speed,
+        default=1.0,
+        metavar="F",
+        help="simulated time runs F x wall time (default 1 = real time; 0 = as fast as possible)",
+    )
+    parser.add_argument("--gui", action="store_true", help="PyBullet GUI (needs a display)")
+    left, right = default_stance()
+    parser.add_argument(
+        "--initial-stance",
+        type=float,
+        nargs=6,
+        metavar=("X_L", "Y_L", "YAW_L", "X_R", "Y_R", "YAW_R"),
+        default=None,
+        help="soles to stand on at start, world m and rad "
+        f"(default {left.x:g} {left.y:g} {left.yaw:g} {right.x:g} {right.y:g} {right.yaw:g})",
+    )
+    parser.add_argument(
+        "--command-timeout",
+        type=_positive,
+        default=COMMAND_TIMEOUT_S,
+        metavar="S",
+        help=f"robot-time s without a fresh command before the watchdog holds "
+        f"(default {COMMAND_TIMEOUT_S:g})",
+    )
+    add_zenoh_arguments(parser)
+
+
+def stance_of(args: argparse.Namespace) -> tuple[Pose, Pose]:
+    values = getattr(args, "initial_stance", None)
+    if values is None:
+        return default_stance()
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError("--initial-stance: values must be finite")
+    return Pose(*values[:3]), Pose(*values[3:])
+
+
+def gui_problem(args: argparse.Namespace) -> str | None:
+    """Why --gui cannot work here, or None."""
+    if not args.gui:
+        return None
+    if args.backend != "pybullet":
+        return f"--gui needs --backend pybullet (got {args.backend})"
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        return "--gui needs a display but DISPLAY is not set: run without --gui, or under xvfb-run"
+    return None
