@@ -209,3 +209,37 @@ def test_writer_killed_with_sigkill_keeps_flushed_messages(tmp_path):
     steps = [r.message.step for r in read_recording(path)]
     assert len(steps) >= flushed[-1]
     assert steps == list(range(len(steps)))
+
+
+def test_idle_writer_flushes_on_its_own(tmp_path):
+    """One message and silence: the timer, not the next write, puts it on disk."""
+    import time
+
+    path = tmp_path / "idle.mcap"
+    with McapLogWriter(path, flush_period_s=0.05) as writer:
+        writer.write(MILESTONE_KEY, milestone(0))
+        deadline = time.monotonic() + 15  # safety net only
+        while writer.flushed_message_count < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert writer.flushed_message_count == 1
+        assert [r.message for r in read_recording(path)] == [milestone(0)]
+
+
+def test_concurrent_writers_lose_nothing(tmp_path):
+    path = tmp_path / "threads.mcap"
+    with McapLogWriter(path, flush_period_s=0.01) as writer:
+
+        def write_steps(first: int) -> None:
+            for step in range(first, first + 300):
+                writer.write(ROBOT_STATE_KEY, robot_state(step))
+
+        threads = [threading.Thread(target=write_steps, args=(k * 1000,)) for k in range(4)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    steps = [r.message.step for r in read_recording(path)]
+    assert sorted(steps) == [k * 1000 + i for k in range(4) for i in range(300)]
+    for k in range(4):  # each thread's messages stay in its order
+        own = [step for step in steps if step // 1000 == k]
+        assert own == sorted(own)
