@@ -1,0 +1,230 @@
+"""The thin shell around the core: terminal, bus, heartbeat thread, signals.
+
+One thread (the caller's) owns the core: bus callbacks only queue what they received and
+wake the main loop through a pipe, so the core never sees two threads. The heartbeat
+thread beats only while the main loop keeps turning: a hung operator is a lost operator.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import queue
+import select
+import signal
+import threading
+import time
+from collections.abc import Callable
+from types import FrameType
+
+from operator_cli.keyboard.core import Command, KeyDecoder, OperatorCore, Reaction, heartbeat
+from operator_cli.keyboard.terminal import RawTerminal
+from schemas import (
+    HEARTBEAT_KEY,
+    HEARTBEAT_PERIOD_S,
+    HEARTBEAT_TIMEOUT_S,
+    ROBOT_STATE_KEY,
+    STOP_KEY,
+    TARGET_KEY,
+    RobotState,
+    StopCommand,
+    Target,
+)
+from schemas.messages import Message
+from services.common.bus import Bus, Subscription
+from services.common.errors import BusError
+
+logger = logging.getLogger("railstep.operator")
+
+# How long the loop sleeps between repaints when nothing happens (s): keeps the services
+# list and the staleness of the robot state fresh, and bounds the heartbeat watchdog.
+IDLE_TICK_S = 0.1
+# Shortest time between two repaints not caused by a key (s): the robot state comes at 100 Hz.
+REPAINT_PERIOD_S = 0.05
+# After a lone ESC, how long to wait for the rest of an arrow key's sequence (s).
+ESCAPE_WAIT_S = 0.05
+# Signals that end the program; SIGWINCH only repaints.
+QUIT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+Event = tuple[str, object, float]
+
+
+class HeartbeatSender:
+    """Publishes Heartbeats at HEARTBEAT_RATE_HZ on its own thread while ``healthy()``."""
+
+    def __init__(self, bus: Bus, source: str, healthy: Callable[[], bool]) -> None:
+        self._bus = bus
+        self._source = source
+        self._healthy = healthy
+        self._stopped = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="operator-heartbeat", daemon=True)
+        self.seq = 0
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stopped.set()
+        if self._thread.is_alive():
+            self._thread.join()
+
+    def _run(self) -> None:
+        next_beat = time.monotonic()
+        while not self._stopped.wait(max(0.0, next_beat - time.monotonic())):
+            # A stuck main loop no longer reads keys: let the navigator time us out.
+            if self._healthy():
+                try:
+                    self._bus.publish(HEARTBEAT_KEY, heartbeat(self.seq, time.time(), self._source))
+                    self.seq += 1
+                except BusError as error:
+                    logger.warning("heartbeat not sent: %s", error)
+            next_beat += HEARTBEAT_PERIOD_S
+            # After a stall (suspended process, slow bus) resume the rhythm, don't burst.
+            next_beat = max(next_beat, time.monotonic() - HEARTBEAT_PERIOD_S)
+
+
+class _QueueLogHandler(logging.Handler):
+    """Shows warnings on the status line: the terminal itself belongs to the screen."""
+
+    def __init__(self, push: Callable[[str, object], None]) -> None:
+        super().__init__(logging.WARNING)
+        self._push = push
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self._push("log", f"{record.levelname.lower()}: {record.getMessage()}")
+        except Exception:  # a log line must never take the operator down
+            self.handleError(record)
+
+
+class OperatorShell:
+    """Runs the operator on ``bus`` in the terminal on ``in_fd``/``out_fd`` until it quits."""
+
+    def __init__(self, bus: Bus, core: OperatorCore, in_fd: int = 0, out_fd: int = 1) -> None:
+        self.bus = bus
+        self.core = core
+        self.in_fd = in_fd
+        self.out_fd = out_fd
+        self._events: queue.SimpleQueue[Event] = queue.SimpleQueue()
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_w, False)
+        os.set_blocking(self._wake_r, False)
+        self._signal: int | None = None
+        self._resized = False
+        self._loop_turned_at = time.monotonic()
+
+    # -- called from other threads --------------------------------------------------------
+    def _push(self, kind: str, payload: object) -> None:
+        self._events.put((kind, payload, time.monotonic()))
+        self._wake()
+
+    def _wake(self) -> None:
+        # A full pipe means the loop is already due to wake; a closed one, that it has left.
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"x")
+
+    def _on_message(self, key: str, message: Message) -> None:
+        self._push(key, message)
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        if signum == signal.SIGWINCH:
+            self._resized = True
+        else:
+            self._signal = signum
+        self._wake()
+
+    def _healthy(self) -> bool:
+        return time.monotonic() - self._loop_turned_at < HEARTBEAT_TIMEOUT_S
+
+    # -- main thread ----------------------------------------------------------------------
+    def run(self) -> int:
+        """Serve the keyboard until q, Ctrl-C or a signal; the exit status (0, or 128+signal)."""
+        watched = (*QUIT_SIGNALS, signal.SIGWINCH)
+        handlers = {sig: signal.signal(sig, self._on_signal) for sig in watched}
+        log_handler = _QueueLogHandler(self._push)
+        root = logging.getLogger()
+        root.addHandler(log_handler)
+        entities: list[Subscription] = []
+        beat = HeartbeatSender(self.bus, self.core.source, self._healthy)
+        try:
+            entities.append(self.bus.subscribe(ROBOT_STATE_KEY, self._on_message))
+            entities.append(self.bus.subscribe(TARGET_KEY, self._on_message))
+            entities.append(self.bus.subscribe(STOP_KEY, self._on_message))
+            entities.append(self.bus.watch_liveliness(lambda _s, _a: self._wake()))
+            entities.append(self.bus.declare_liveliness(self.core.source))
+            beat.start()
+            with RawTerminal(self.in_fd, self.out_fd) as terminal:
+                status = self._loop(terminal)
+        finally:
+            beat.stop()
+            for entity in reversed(entities):
+                entity.close()
+            root.removeHandler(log_handler)
+            for sig, previous in handlers.items():
+                signal.signal(sig, previous)
+            os.close(self._wake_r)
+            os.close(self._wake_w)
+        os.write(self.out_fd, f"railstep operator: {self.core.notice}\n".encode())
+        return status
+
+    def _loop(self, terminal: RawTerminal) -> int:
+        decoder = KeyDecoder()
+        painted_at = -float("inf")
+        key_pressed = True
+        while True:
+            now = self._loop_turned_at = time.monotonic()
+            self._apply_events()
+            if key_pressed or self._resized or now - painted_at >= REPAINT_PERIOD_S:
+                terminal.show(self.core.screen(now), force=self._resized)
+                painted_at, self._resized = now, False
+            timeout = ESCAPE_WAIT_S if decoder.pending else IDLE_TICK_S
+            ready, _, _ = select.select([self.in_fd, self._wake_r], [], [], timeout)
+            if self._wake_r in ready:
+                self._drain_wake_pipe()
+            if self._signal is not None:
+                self._react(self.core.execute(Command.QUIT, time.time()))
+                self.core.notice = f"quit on {signal.Signals(self._signal).name}"
+                return 128 + self._signal
+            if self.in_fd in ready:
+                data = terminal.read()
+                if not data:  # the terminal is gone: nobody is at the keys any more
+                    self._react(self.core.execute(Command.QUIT, time.time()))
+                    return 0
+                tokens = decoder.feed(data)
+            else:
+                tokens = decoder.flush() if decoder.pending else []
+            key_pressed = bool(tokens)
+            for token in tokens:
+                if self._react(self.core.press(token, time.time())):
+                    return 0
+
+    def _react(self, reaction: Reaction) -> bool:
+        """Publish what the core asked for; True when it asked to quit."""
+        for key, message in reaction.messages:
+            try:
+                self.bus.publish(key, message)
+            except BusError as error:
+                self.core.notice = f"NOT SENT ({error})"
+        return reaction.quit
+
+    def _apply_events(self) -> None:
+        self.core.on_alive(self.bus.alive_services())
+        while True:
+            try:
+                kind, payload, received_at = self._events.get_nowait()
+            except queue.Empty:
+                return
+            if kind == ROBOT_STATE_KEY and isinstance(payload, RobotState):
+                self.core.on_robot_state(payload, received_at)
+            elif kind == TARGET_KEY and isinstance(payload, Target):
+                self.core.on_target(payload)
+            elif kind == STOP_KEY and isinstance(payload, StopCommand):
+                self.core.on_stop(payload)
+            elif kind == "log":
+                self.core.notice = str(payload)
+
+    def _drain_wake_pipe(self) -> None:
+        with contextlib.suppress(BlockingIOError):
+            while os.read(self._wake_r, 4096):
+                pass
