@@ -1,0 +1,204 @@
+"""``create_app(bus, settings)``: the FastAPI application, a Zenoh participant through ``bus``.
+
+Handlers are plain ``def``s: FastAPI runs them in its thread pool, so a publish that blocks
+(targets and stops use zenoh's blocking congestion control) never stalls the event loop.
+"""
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, Depends, FastAPI, HTTPException
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from schemas import STOP_KEY, TARGET_KEY, StopCommand, Target, wrap_angle
+from services.api.errors import (
+    StrictJSONRoute,
+    unexpected_error_handler,
+    validation_error_handler,
+)
+from services.api.frames import distance_from_origin, robot_to_world, within_workspace
+from services.api.guard import command_guard
+from services.api.limits import BodySizeLimit
+from services.api.models import (
+    ErrorReport,
+    HealthReport,
+    StateReport,
+    StopAccepted,
+    TargetRequest,
+    ValidationReport,
+    WorldTarget,
+)
+from services.api.settings import SERVICE_NAME, ApiSettings
+from services.api.state import WATCHED_KEYS, StateCache, body_pose, mode_of
+from services.common.bus import Bus, Subscription
+from services.common.errors import BusError
+
+logger = logging.getLogger("railstep.api")
+
+_ERRORS_422 = {422: {"model": ValidationReport, "description": "invalid request"}}
+_ERROR_413 = {413: {"model": ErrorReport, "description": "body over the size limit"}}
+_ERROR_503 = {503: {"model": ErrorReport, "description": "the bus is unavailable"}}
+
+
+def world_target_or_error(
+    request: TargetRequest, cache: StateCache, settings: ApiSettings
+) -> tuple[float, float, float]:
+    """The world pose (x m, y m, theta rad) of ``request``, or the HTTPException refusing it.
+
+    409 for a robot-frame target before any robot state; 422 outside the workspace.
+    """
+    if request.frame == "robot":
+        state = cache.snapshot().robot_state
+        if state is None:
+            raise HTTPException(
+                status_code=409,
+                detail="no robot state received yet on railstep/robot/state: a 'robot'-frame "
+                "target is relative to the measured body pose; send a 'world'-frame target "
+                "or retry once the robot publishes",
+            )
+        x, y, theta = robot_to_world(body_pose(state), (request.x, request.y, request.theta))
+    else:
+        x, y, theta = request.x, request.y, wrap_angle(request.theta)
+    if not within_workspace(x, y, settings.workspace_radius_m):
+        distance = distance_from_origin(x, y)
+        raise RequestValidationError(
+            [
+                {
+                    "type": "workspace",
+                    "loc": ("body",),
+                    "msg": f"target ({x:.6g}, {y:.6g}) m in the world frame is {distance:.6g} m "
+                    f"from the origin, beyond the workspace radius of "
+                    f"{settings.workspace_radius_m:g} m",
+                    "input": {"x": x, "y": y, "theta": theta, "frame": "world"},
+                }
+            ]
+        )
+    return x, y, theta
+
+
+def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
+    """The api over ``bus``; subscriptions live from startup to shutdown of the server.
+
+    The bus is the caller's: it is neither opened nor closed here, and the api's own
+    liveliness token is the process shell's to declare.
+    """
+    settings = settings if settings is not None else ApiSettings()
+    cache = StateCache(settings.monotonic)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        subscriptions: list[Subscription] = [
+            bus.subscribe(key, cache.on_message) for key in WATCHED_KEYS
+        ]
+        try:
+            yield
+        finally:
+            for subscription in subscriptions:
+                subscription.close()
+
+    app = FastAPI(
+        title="railstep api",
+        summary="Steer the simulated humanoid: pose targets, stop, state, health.",
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_exception_handler(RequestValidationError, validation_error_handler)
+    app.add_exception_handler(Exception, unexpected_error_handler)
+    app.state.cache = cache
+    app.state.settings = settings
+
+    commands = APIRouter(route_class=StrictJSONRoute, dependencies=[Depends(command_guard)])
+
+    def publish(key: str, message: Target | StopCommand) -> None:
+        try:
+            bus.publish(key, message)
+        except BusError as error:
+            logger.error("cannot publish on %s: %s", key, error)
+            raise HTTPException(status_code=503, detail=f"bus unavailable: {error}") from error
+
+    @commands.post(
+        "/target",
+        status_code=202,
+        response_model=WorldTarget,
+        responses={
+            409: {"model": ErrorReport, "description": "no robot state for a robot-frame target"},
+            **_ERRORS_422,
+            **_ERROR_413,
+            **_ERROR_503,
+        },
+    )
+    def post_target(request: TargetRequest) -> WorldTarget:
+        """Send the robot towards a pose; answers with the target in world coordinates."""
+        x, y, theta = world_target_or_error(request, cache, settings)
+        target = Target(t=settings.clock(), x=x, y=y, theta=theta, frame="world", source="api")
+        cache.accept_target(target)
+        publish(TARGET_KEY, target)
+        logger.info("target (%.3f, %.3f, %.3f) accepted", x, y, theta)
+        return WorldTarget(**target.model_dump())
+
+    @commands.post(
+        "/stop",
+        status_code=202,
+        response_model=StopAccepted,
+        responses={**_ERROR_413, **_ERROR_503},
+    )
+    def post_stop() -> StopAccepted:
+        """Stop: the robot finishes its step and stands in the canonical stance where it is."""
+        stop = StopCommand(t=settings.clock(), source=SERVICE_NAME, reason="POST /stop")
+        cache.clear_target()
+        publish(STOP_KEY, stop)
+        logger.info("stop requested")
+        return StopAccepted(**stop.model_dump())
+
+    app.include_router(commands)
+
+    def services_alive() -> dict[str, bool]:
+        alive = bus.alive_services()
+        return {name: name in alive for name in settings.expected_services}
+
+    @app.get("/state", response_model=StateReport)
+    def get_state() -> StateReport:
+        """What the api last heard: mode, target, desired COM, measured feet and base."""
+        snapshot = cache.snapshot()
+        now = settings.monotonic()
+        state, milestone = snapshot.robot_state, snapshot.milestone
+        target = snapshot.target
+        return StateReport(
+            t=settings.clock(),
+            mode=mode_of(snapshot, now, settings.walking_window_s),
+            target=WorldTarget(**target.model_dump()) if target is not None else None,
+            com=milestone.com if milestone is not None else None,
+            left_foot=state.left_foot if state is not None else None,
+            right_foot=state.right_foot if state is not None else None,
+            base=state.base if state is not None else None,
+            step=state.step if state is not None else None,
+            state_age_s=_age(now, snapshot.robot_state_at),
+            milestone_age_s=_age(now, snapshot.milestone_at),
+            services=services_alive(),
+        )
+
+    @app.get(
+        "/health",
+        response_model=HealthReport,
+        responses={503: {"model": HealthReport, "description": "expected services missing"}},
+    )
+    def get_health() -> JSONResponse:
+        """200 when every expected service's liveliness token is seen, else 503 naming them."""
+        services = services_alive()
+        missing = [name for name, alive in services.items() if not alive]
+        report = HealthReport(
+            status="degraded" if missing else "ok",
+            missing=missing,
+            detail=f"missing services: {', '.join(missing)}" if missing else "all services up",
+            services=services,
+        )
+        return JSONResponse(status_code=503 if missing else 200, content=report.model_dump())
+
+    return app
+
+
+def _age(now: float, received: float | None) -> float | None:
+    return None if received is None else max(0.0, now - received)

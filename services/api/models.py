@@ -1,0 +1,105 @@
+"""The HTTP request and response bodies (JSON), with units."""
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+# Strict: a JSON string, bool, NaN or infinity is refused rather than coerced.
+StrictFinite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+
+Mode = Literal["standing", "walking", "fallen"]
+
+
+class TargetRequest(BaseModel):
+    """A pose goal as the client sends it."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"x": 1.0, "y": 0.5, "theta": 0.0, "frame": "world"}]},
+    )
+
+    x: StrictFinite = Field(description="m, forward of the body when frame is 'robot'")
+    y: StrictFinite = Field(description="m, left of the body when frame is 'robot'")
+    theta: StrictFinite = Field(default=0.0, description="rad, wrapped to (-pi, pi]")
+    frame: Literal["world", "robot"] = Field(
+        default="world",
+        description="'robot': relative to the measured body pose (base x, y, yaw) now",
+    )
+
+
+class WorldTarget(BaseModel):
+    """A target as accepted: always in world coordinates."""
+
+    t: float = Field(description="s, api clock when it was accepted")
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+    theta: float = Field(description="rad, in (-pi, pi]")
+    frame: Literal["world"] = "world"
+    source: str = Field(description="who sent it: 'api', 'operator', ...")
+
+
+class StopAccepted(BaseModel):
+    """A stop command as published."""
+
+    t: float = Field(description="s, api clock")
+    source: str
+    reason: str
+
+
+class ServicesReport(BaseModel):
+    """Liveliness of the expected services."""
+
+    services: dict[str, bool] = Field(description="name -> liveliness token seen")
+
+
+class StateReport(ServicesReport):
+    """What the api knows of the robot, from the bus."""
+
+    t: float = Field(description="s, api clock when this report was made")
+    mode: Mode = Field(description="'fallen', 'walking' or 'standing'")
+    target: WorldTarget | None = Field(description="last target, world frame; null after a stop")
+    com: tuple[float, float, float] | None = Field(
+        description="desired COM [x m, y m, heading rad] of the last milestone"
+    )
+    left_foot: tuple[float, float, float, float] | None = Field(
+        description="measured left sole [x, y, z m, yaw rad]"
+    )
+    right_foot: tuple[float, float, float, float] | None = Field(
+        description="measured right sole [x, y, z m, yaw rad]"
+    )
+    base: tuple[float, float, float, float, float, float] | None = Field(
+        description="measured floating base [x, y, z m, roll, pitch, yaw rad]"
+    )
+    step: int | None = Field(description="index of the step being walked (robot state)")
+    state_age_s: float | None = Field(description="s since the last robot state arrived")
+    milestone_age_s: float | None = Field(description="s since the last milestone arrived")
+
+
+class HealthReport(ServicesReport):
+    """/health: every expected service alive, or which are missing."""
+
+    status: Literal["ok", "degraded"]
+    missing: list[str] = Field(description="expected services with no liveliness token")
+    detail: str
+
+
+class ErrorItem(BaseModel):
+    """One problem with a request (FastAPI's validation-error item, made JSON-safe)."""
+
+    type: str
+    loc: list[str | int]
+    msg: str
+    input: object | None = None
+
+
+class ValidationReport(BaseModel):
+    """422: every problem found, and a one-line summary."""
+
+    detail: list[ErrorItem]
+    message: str
+
+
+class ErrorReport(BaseModel):
+    """Any other error: what went wrong, in one sentence."""
+
+    detail: str

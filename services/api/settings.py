@@ -1,0 +1,50 @@
+"""What the api is configured with, independent of how it is served."""
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from schemas import keys
+
+SERVICE_NAME = "api"
+
+DEFAULT_EXPECTED_SERVICES: tuple[str, ...] = (
+    "navigator",
+    "pattern-generator",
+    "robot",
+    "api",
+    "recorder",
+)
+"""Services whose liveliness token ``railstep/alive/<name>`` /health requires."""
+
+DEFAULT_WORKSPACE_RADIUS_M = 10.0
+DEFAULT_MAX_BODY_BYTES = 64 * 1024
+# A milestone with a swing foot means a step in progress for about one step period (0.5 s);
+# one second of silence after it means the navigator stopped stepping.
+DEFAULT_WALKING_WINDOW_S = 1.0
+
+
+@dataclass(frozen=True)
+class ApiSettings:
+    """Settings of one api instance.
+
+    ``clock`` stamps published messages and /state (s, the sender clock of the contract);
+    ``monotonic`` times message ages (s) and is never sent.
+    """
+
+    workspace_radius_m: float = DEFAULT_WORKSPACE_RADIUS_M
+    expected_services: tuple[str, ...] = DEFAULT_EXPECTED_SERVICES
+    max_body_bytes: int = DEFAULT_MAX_BODY_BYTES
+    walking_window_s: float = DEFAULT_WALKING_WINDOW_S
+    clock: Callable[[], float] = field(default=time.time, compare=False)
+    monotonic: Callable[[], float] = field(default=time.monotonic, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.workspace_radius_m > 0 or self.workspace_radius_m == float("inf"):
+            raise ValueError(
+                f"workspace radius must be a positive number of m, not {self.workspace_radius_m!r}"
+            )
+        if self.max_body_bytes < 0:
+            raise ValueError(f"max body size must be >= 0 bytes, not {self.max_body_bytes}")
+        for service in self.expected_services:
+            keys.check_service_name(service)

@@ -1,0 +1,111 @@
+"""The api's view of the robot: the latest messages off the bus, and pure functions of them.
+
+Bus callbacks write from the bus's delivery threads while HTTP handlers read: every access
+holds one lock, and readers get an immutable ``Snapshot``.
+"""
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from schemas import (
+    MILESTONE_KEY,
+    ROBOT_STATE_KEY,
+    STOP_KEY,
+    TARGET_KEY,
+    Message,
+    Milestone,
+    RobotState,
+    StopCommand,
+    Target,
+)
+from services.api.frames import Pose, robot_to_world
+from services.api.models import Mode
+
+WATCHED_KEYS: tuple[str, ...] = (ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The latest of each message, with when it arrived (s, monotonic clock)."""
+
+    robot_state: RobotState | None = None
+    robot_state_at: float | None = None
+    milestone: Milestone | None = None
+    milestone_at: float | None = None
+    target: Target | None = None
+
+
+def body_pose(state: RobotState) -> Pose:
+    """The measured planar body pose (x m, y m, yaw rad) from a RobotState's floating base."""
+    x, y, _z, _roll, _pitch, yaw = state.base
+    return (x, y, yaw)
+
+
+def to_world(target: Target, state: RobotState | None) -> Target | None:
+    """``target`` in the world frame; None for a robot-frame target with no robot state."""
+    if target.frame == "world":
+        return target
+    if state is None:
+        return None
+    x, y, theta = robot_to_world(body_pose(state), (target.x, target.y, target.theta))
+    return target.model_copy(update={"x": x, "y": y, "theta": theta, "frame": "world"})
+
+
+def mode_of(snapshot: Snapshot, now: float, walking_window_s: float) -> Mode:
+    """'fallen', 'walking' or 'standing' at monotonic time ``now`` (s).
+
+    The robot state decides when it says (fallen, and walking when the field exists); with no
+    robot state, a milestone with a swing foot younger than ``walking_window_s`` means walking.
+    """
+    state = snapshot.robot_state
+    if state is not None and state.fallen:
+        return "fallen"
+    walking = getattr(state, "walking", None) if state is not None else None
+    if isinstance(walking, bool):
+        return "walking" if walking else "standing"
+    milestone, received = snapshot.milestone, snapshot.milestone_at
+    if milestone is not None and milestone.swing is not None and received is not None:
+        return "walking" if now - received <= walking_window_s else "standing"
+    return "standing"
+
+
+class StateCache:
+    """Latest robot state, milestone and target, fed by bus callbacks (``on_message``)."""
+
+    def __init__(self, monotonic: Callable[[], float]) -> None:
+        self._monotonic = monotonic
+        self._lock = threading.Lock()
+        self._snapshot = Snapshot()
+
+    def snapshot(self) -> Snapshot:
+        with self._lock:
+            return self._snapshot
+
+    def accept_target(self, target: Target) -> None:
+        """Record a world-frame target this api published (before its echo comes back)."""
+        with self._lock:
+            self._snapshot = replace(self._snapshot, target=target)
+
+    def clear_target(self) -> None:
+        with self._lock:
+            self._snapshot = replace(self._snapshot, target=None)
+
+    def on_message(self, key: str, message: Message) -> None:
+        """Bus callback for every key of ``WATCHED_KEYS``."""
+        now = self._monotonic()
+        with self._lock:
+            current = self._snapshot
+            if isinstance(message, RobotState):
+                self._snapshot = replace(current, robot_state=message, robot_state_at=now)
+            elif isinstance(message, Milestone):
+                self._snapshot = replace(current, milestone=message, milestone_at=now)
+            elif isinstance(message, Target):
+                # Targets of other senders too (operator, replay); a robot-frame one is
+                # resolved against the pose measured now, as the navigator does on receipt.
+                world = to_world(message, current.robot_state)
+                if world is not None:
+                    self._snapshot = replace(current, target=world)
+            elif isinstance(message, StopCommand):
+                # The navigator drops its target on a stop: so does the report.
+                self._snapshot = replace(current, target=None)
