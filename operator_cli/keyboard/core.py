@@ -341,7 +341,7 @@ class OperatorCore:
             "target     " + (_pose_text(self.target) if self.target else NO_TARGET_TEXT),
             "measured   " + self._measured_text(now),
             "mode       " + self.mode(),
-            "step       "
+            "steps      "
             + (str(self.robot.step) if self.robot is not None else "-")
             + f"    targets sent {self.targets_sent}, stops sent {self.stops_sent}",
             f"step size  {self.linear_step_m:.2f} m / {self.angular_step_rad:.1f} rad"

@@ -108,6 +108,7 @@ class OperatorShell:
         self.out_fd = out_fd
         self._events: queue.SimpleQueue[Event] = queue.SimpleQueue()
         self._wake_r, self._wake_w = os.pipe()
+        self._wake_lock = threading.Lock()
         os.set_blocking(self._wake_w, False)
         os.set_blocking(self._wake_r, False)
         self._signal: int | None = None
@@ -120,7 +121,13 @@ class OperatorShell:
         self._wake()
 
     def _wake(self) -> None:
-        # A full pipe means the loop is already due to wake; a closed one, that it has left.
+        # Under the lock: once run() closed the pipe, its fd number may belong to another file.
+        with self._wake_lock:
+            if self._wake_w >= 0:
+                self._write_wake()
+
+    def _write_wake(self) -> None:
+        # A full pipe means the loop is already due to wake.
         with contextlib.suppress(OSError):
             os.write(self._wake_w, b"x")
 
@@ -132,7 +139,10 @@ class OperatorShell:
             self._resized = True
         else:
             self._signal = signum
-        self._wake()
+        # Not _wake(): the handler runs on the main thread, which may hold the lock. The main
+        # thread is also the one that closes the pipe, so it cannot be closed under us.
+        if self._wake_w >= 0:
+            self._write_wake()
 
     def _healthy(self) -> bool:
         return time.monotonic() - self._loop_turned_at < HEARTBEAT_TIMEOUT_S
@@ -163,8 +173,10 @@ class OperatorShell:
             root.removeHandler(log_handler)
             for sig, previous in handlers.items():
                 signal.signal(sig, previous)
-            os.close(self._wake_r)
-            os.close(self._wake_w)
+            with self._wake_lock:
+                os.close(self._wake_r)
+                os.close(self._wake_w)
+                self._wake_r = self._wake_w = -1
         os.write(self.out_fd, f"railstep operator: {self.core.notice}\n".encode())
         return status
 
