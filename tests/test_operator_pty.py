@@ -1,0 +1,307 @@
+"""`python -m operator_cli.keyboard` in a real pseudo-terminal, talking zenoh over loopback.
+
+The test side is a zenoh peer listening on a free loopback port, scouting off; the operator
+is a client of it. Keys go in through the pty's master side, the screen comes out of it.
+"""
+
+import fcntl
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import termios
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from operator_cli.keyboard.terminal import ALT_SCREEN_OFF, ALT_SCREEN_ON, CURSOR_SHOW
+from schemas import (
+    HEARTBEAT_KEY,
+    ROBOT_STATE_KEY,
+    STOP_KEY,
+    TARGET_KEY,
+    Contacts,
+    Heartbeat,
+    RobotState,
+    StopCommand,
+    Target,
+)
+from schemas.messages import Message
+from services.common.bus import ZenohBus
+from services.common.zenoh_config import build_zenoh_config
+from tests.test_bus import free_tcp_endpoint
+
+# Safety net for a broken build, not a performance claim.
+PATIENCE_S = 15.0
+ROWS, COLUMNS = 40, 120
+
+
+class Inbox:
+    """Messages of one key, collected from zenoh's threads."""
+
+    def __init__(self) -> None:
+        self.items: list[Message] = []
+        self._changed = threading.Condition()
+
+    def __call__(self, _key: str, message: Message) -> None:
+        with self._changed:
+            self.items.append(message)
+            self._changed.notify_all()
+
+    def wait_for(self, predicate: Callable[[list[Message]], bool]) -> list[Message]:
+        with self._changed:
+            assert self._changed.wait_for(lambda: predicate(self.items), PATIENCE_S), self.items
+            return list(self.items)
+
+    def snapshot(self) -> list[Message]:
+        with self._changed:
+            return list(self.items)
+
+
+class PtyOperator:
+    """The operator running on the slave side of a pty, its output read continuously."""
+
+    def __init__(self, endpoint: str, *extra: str) -> None:
+        self.master, self.slave = os.openpty()
+        fcntl.ioctl(self.slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, COLUMNS, 0, 0))
+        self.sane = termios.tcgetattr(self.slave)
+        env = dict(os.environ, TERM="xterm-256color")
+        env.pop("ZENOH_CONFIG", None)
+        command = [sys.executable, "-m", "operator_cli.keyboard", "--mode", "client"]
+        command += ["--connect", endpoint, "--no-multicast-scouting", *extra]
+        self.process = subprocess.Popen(
+            command,
+            stdin=self.slave,
+            stdout=self.slave,
+            stderr=self.slave,
+            env=env,
+            start_new_session=True,  # our signals reach it only when the test sends them
+        )
+        self._output = bytearray()
+        self._changed = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        # Read all the time: a full pty buffer would block the operator's screen writes.
+        while True:
+            try:
+                data = os.read(self.master, 65536)
+            except OSError:
+                return
+            if not data:
+                return
+            with self._changed:
+                self._output += data
+                self._changed.notify_all()
+
+    @property
+    def output(self) -> str:
+        with self._changed:
+            return self._output.decode("utf-8", "replace")
+
+    def mark(self) -> int:
+        """A position in the output: what comes later is what a key caused."""
+        with self._changed:
+            return len(self._output)
+
+    def wait_for_text(self, text: str, since: int = 0) -> None:
+        with self._changed:
+            found = self._changed.wait_for(
+                lambda: text.encode() in self._output[since:], PATIENCE_S
+            )
+        assert found, f"{text!r} not on the screen:\n{self.output[since:][-3000:]}"
+
+    def seen(self, text: str, since: int = 0) -> bool:
+        with self._changed:
+            return text.encode() in self._output[since:]
+
+    def send(self, keys: bytes) -> None:
+        os.write(self.master, keys)
+
+    def wait(self) -> int:
+        return self.process.wait(timeout=PATIENCE_S)
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        os.close(self.slave)  # the reader then sees EIO on the master and ends
+        self._reader.join(PATIENCE_S)
+        os.close(self.master)
+
+
+@pytest.fixture
+def zenoh_side() -> Iterator[tuple[ZenohBus, str]]:
+    endpoint = free_tcp_endpoint()
+    config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
+    with ZenohBus(config) as bus:
+        yield bus, endpoint
+
+
+@pytest.fixture
+def start_operator(zenoh_side) -> Iterator[Callable[..., PtyOperator]]:
+    bus, endpoint = zenoh_side
+    started: list[PtyOperator] = []
+
+    def start(*extra: str) -> PtyOperator:
+        operator = PtyOperator(endpoint, *extra)
+        started.append(operator)
+        assert bus.wait_for_services(["operator"], PATIENCE_S), operator.output
+        return operator
+
+    yield start
+    for operator in started:
+        operator.close()
+
+
+def robot_state(x: float, y: float, yaw: float) -> RobotState:
+    return RobotState(
+        t=1.0,
+        base=(x, y, 0.8, 0.0, 0.0, yaw),
+        left_foot=(x, y, 0.0, yaw),
+        right_foot=(x, y, 0.0, yaw),
+        contacts=Contacts(left=True, right=True),
+        cop=(x, y),
+        fallen=False,
+        step=3,
+        walking=True,
+    )
+
+
+def publish_until_seen(bus: ZenohBus, operator: PtyOperator, state: RobotState, text: str) -> None:
+    """Publish ``state`` until the screen shows ``text``: subscriptions propagate lazily."""
+    deadline = time.monotonic() + PATIENCE_S
+    since = operator.mark()
+    while not operator.seen(text, since):
+        assert time.monotonic() < deadline, f"{text!r} never shown:\n{operator.output[-3000:]}"
+        bus.publish(ROBOT_STATE_KEY, state)
+        time.sleep(0.02)
+
+
+def terminal_is_restored(operator: PtyOperator) -> None:
+    assert termios.tcgetattr(operator.slave) == operator.sane
+    tail = operator.output
+    assert tail.rfind(CURSOR_SHOW) > tail.rfind(ALT_SCREEN_ON)
+    assert tail.rfind(ALT_SCREEN_OFF) > tail.rfind(ALT_SCREEN_ON)
+
+
+def poses(targets: list[Message]) -> list[tuple[float, float, float]]:
+    return [(m.x, m.y, m.theta) for m in targets if isinstance(m, Target)]
+
+
+def test_keys_in_a_pty_publish_targets_stop_and_heartbeats_then_q_exits_cleanly(
+    zenoh_side, start_operator
+):
+    bus, _ = zenoh_side
+    targets, stops, beats = Inbox(), Inbox(), Inbox()
+    bus.subscribe(TARGET_KEY, targets)
+    bus.subscribe(STOP_KEY, stops)
+    bus.subscribe(HEARTBEAT_KEY, beats)
+    navigator = bus.declare_liveliness("navigator")  # some other service, shown as alive
+
+    operator = start_operator()
+    yaw = math.pi / 2
+    publish_until_seen(bus, operator, robot_state(1.0, 2.0, yaw), "x=+1.000 m  y=+2.000 m")
+    operator.wait_for_text("services   navigator, operator")
+    operator.wait_for_text("mode       walking")
+    attributes = termios.tcgetattr(operator.slave)
+    assert not attributes[3] & (termios.ECHO | termios.ICANON)  # keyboard mode is on
+
+    expected: list[tuple[float, float, float]] = []
+
+    def press(keys: bytes, pose: tuple[float, float, float], screen: str) -> None:
+        since = operator.mark()
+        operator.send(keys)
+        expected.append(pose)
+        got = poses(targets.wait_for(lambda items: len(items) >= len(expected)))
+        assert len(got) == len(expected)
+        for pose_got, pose_expected in zip(got, expected, strict=True):
+            assert pose_got == pytest.approx(pose_expected, abs=1e-9)
+        operator.wait_for_text("target     " + screen, since)
+
+    # Facing world +y: forward is +y, a left turn adds 0.2 rad, the arrow goes forward again.
+    press(b"i", (1.0, 2.1, yaw), "x=+1.000 m  y=+2.100 m  theta=+1.571 rad")
+    press(b"u", (1.0, 2.1, yaw + 0.2), "x=+1.000 m  y=+2.100 m  theta=+1.771 rad")
+    heading = yaw + 0.2
+    press(
+        b"\x1b[A",
+        (1.0 + 0.1 * math.cos(heading), 2.1 + 0.1 * math.sin(heading), heading),
+        "x=+0.980 m  y=+2.198 m  theta=+1.771 rad",
+    )
+    assert all(m.source == "operator" and m.frame == "world" for m in targets.snapshot())
+
+    since = operator.mark()
+    operator.send(b"+")
+    operator.wait_for_text("step size  0.15 m / 0.3 rad", since)
+
+    operator.send(b" ")
+    (stop,) = stops.wait_for(lambda items: len(items) >= 1)
+    assert isinstance(stop, StopCommand)
+    assert (stop.source, stop.reason) == ("operator", "operator stop key")
+
+    # Heartbeats while it runs: from the operator, seq counting up by one.
+    got = beats.wait_for(lambda items: len(items) >= 5)
+    assert all(isinstance(b, Heartbeat) and b.source == "operator" for b in got)
+    seqs = [b.seq for b in got if isinstance(b, Heartbeat)]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+
+    operator.send(b"q")
+    assert operator.wait() == 0
+    assert [m.reason for m in stops.wait_for(lambda items: len(items) >= 2)] == [
+        "operator stop key",
+        "operator quit",
+    ]
+    assert len(targets.snapshot()) == 3  # '+' and space sent no target
+    terminal_is_restored(operator)
+    assert bus.wait_for_services_gone(["operator"], PATIENCE_S)
+    navigator.close()
+
+
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_stops_the_robot_and_restores_the_terminal(
+    zenoh_side, start_operator, signum, status
+):
+    bus, _ = zenoh_side
+    stops = Inbox()
+    bus.subscribe(STOP_KEY, stops)
+    operator = start_operator()
+    operator.wait_for_text("services   operator")
+    operator.process.send_signal(signum)
+    assert operator.wait() == status
+    (stop,) = stops.wait_for(lambda items: len(items) >= 1)
+    assert isinstance(stop, StopCommand) and stop.reason == "operator quit"
+    terminal_is_restored(operator)
+    assert f"quit on {signal.Signals(signum).name}" in operator.output
+
+
+def test_heartbeats_stop_when_the_process_is_killed(zenoh_side, start_operator):
+    bus, _ = zenoh_side
+    beats = Inbox()
+    bus.subscribe(HEARTBEAT_KEY, beats)
+    operator = start_operator()
+    beats.wait_for(lambda items: len(items) >= 3)
+    operator.process.kill()
+    operator.process.wait()
+    # The token vanishes when zenoh sees the connection close: every beat sent before that
+    # has been delivered by then. None may follow in many heartbeat periods.
+    assert bus.wait_for_services_gone(["operator"], PATIENCE_S)
+    count = len(beats.snapshot())
+    time.sleep(1.0)  # 10 heartbeat periods
+    assert len(beats.snapshot()) == count
+
+
+def test_without_a_terminal_it_says_so_and_exits_2():
+    result = subprocess.run(
+        [sys.executable, "-m", "operator_cli.keyboard", "--no-multicast-scouting"],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=PATIENCE_S,
+    )
+    assert result.returncode == 2
+    assert "stdin is not a terminal" in result.stderr
