@@ -141,3 +141,24 @@ def test_closed_loop_holds_the_world_target_better_than_open_loop() -> None:
         )
     assert errors[True] <= 0.002
     assert errors[True] < errors[False] / 3
+
+
+def test_the_service_cores_walk_the_pybullet_robot_to_a_target() -> None:
+    """Robot core + pattern generator node + navigator node in lockstep, as over Zenoh."""
+    from schemas import Target
+    from services.pattern_generator.node import stance_of
+    from tests.test_pattern_node import run_stack
+
+    backend = pybullet_backend.PyBulletBackend()
+    try:
+        core, pgn, _, states = run_stack(
+            Target(t=0.0, x=0.3, y=-0.2, theta=-0.7, source="t"), backend
+        )
+    finally:
+        backend.close()
+    assert not any(s.fallen for s in states)
+    assert all(s.contacts.left or s.contacts.right for s in states)
+    body = plans.body_of(stance_of(states[-1]))
+    assert math.hypot(body.x - 0.3, body.y + 0.2) <= 0.015
+    assert abs(body.theta + 0.7) <= math.radians(3.0)
+    assert core.counters.holds == 0

@@ -1,7 +1,9 @@
-"""Demo: walk a hand-made plan or a navigator target in PyBullet and print what happened.
+"""Simulate without Zenoh: walk a hand-made plan or a navigator target and print a summary.
 
-python -m services.pattern_generator --plan straight --steps 20 --stride 0.05
-python -m services.pattern_generator --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
+    python -m services.pattern_generator.simulate --plan straight --steps 20 --stride 0.05
+    python -m services.pattern_generator.simulate --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
+
+`add_arguments(parser)` / `run(args)` follow the railstep CLI's subcommand convention.
 """
 
 from __future__ import annotations
@@ -65,16 +67,24 @@ def summary(result: WalkResult, wall: float) -> str:
     ])  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m services.pattern_generator", description=__doc__)
-    ap.add_argument("--plan", choices=PLANS, default="straight")
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--plan", choices=PLANS, default="straight", help="hand-made footsteps")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--stride", type=float, default=0.05, help="m")
-    ap.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "THETA"),
-                    help="walk to this pose with the navigator instead of a plan")  # fmt: skip
+    ap.add_argument(
+        "--target",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "THETA"),
+        help="walk to this COM pose (m, m, rad) with the navigator instead of a plan",
+    )
     ap.add_argument("--backend", choices=("pybullet", "kinematic"), default="pybullet")
     ap.add_argument("--gui", action="store_true")
-    args = ap.parse_args(argv)
+    ap.add_argument("--max-time", type=float, default=120.0, help="s of simulated time")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Walk, print the summary; exit status 1 if the robot fell."""
     from robot_sim.backend import make_backend
 
     kwargs = {"gui": True} if args.gui and args.backend == "pybullet" else {}
@@ -85,12 +95,21 @@ def main(argv: list[str] | None = None) -> int:
         source = footstep_source(_plan(args.plan, args.steps, args.stride))
     try:
         t0 = time.perf_counter()
-        result = walk(backend, source, start=plans.canonical(Pose2(0.0, 0.0, 0.0)))
+        result = walk(
+            backend, source, start=plans.canonical(Pose2(0.0, 0.0, 0.0)), max_time=args.max_time
+        )
         wall = time.perf_counter() - t0
     finally:
         backend.close()
     print(summary(result, wall))
     return 1 if result.fallen else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m services.pattern_generator.simulate",
+                                 description=__doc__)  # fmt: skip
+    add_arguments(ap)
+    return run(ap.parse_args(argv))
 
 
 if __name__ == "__main__":

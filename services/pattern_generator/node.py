@@ -1,0 +1,123 @@
+"""The pattern generator service's core: robot states and milestones in; joint commands and step
+requests out.
+
+No Zenoh and no clock: the robot's measured state drives the ticks (one pattern tick per 5 ms
+of robot time, so the preview model's dt is the robot's), and every message is stamped with
+robot time. At each step start the node asks the navigator for the next step (`StepRequest`
+i, from the feet it will stand on: the support foot as measured, the swing foot at its landing
+target); a `Milestone` for i replaces the next step as long as step i has not started -- the
+step in progress is never rewritten -- and one for a step already started is refused.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+from robot_sim import model
+from schemas import JointCommand, Milestone, RobotState, StepRequest
+from services.pattern_generator.footstep import footstep_from_milestone
+from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
+from services.pattern_generator.geometry import Pose2, Stance, relative, wrap_angle
+from services.pattern_generator.walk import JointCommander, default_config
+
+logger = logging.getLogger("railstep.pattern_generator")
+
+#: A robot-time gap longer than this (s) between two states restarts the pattern (robot reset).
+MAX_GAP_S = 0.1
+
+
+def stance_of(state: RobotState) -> Stance:
+    """Measured soles of a RobotState as a Stance (x, y, yaw; world)."""
+    lf, rf = state.left_foot, state.right_foot
+    return Stance(Pose2(lf[0], lf[1], wrap_angle(lf[3])), Pose2(rf[0], rf[1], wrap_angle(rf[3])))
+
+
+class PatternGeneratorNode:
+    """Owns a PatternGenerator; `on_robot_state` ticks it, `on_milestone` feeds it."""
+
+    def __init__(
+        self,
+        config: PatternConfig | None = None,
+        min_step: tuple[float, float] = (0.003, math.radians(1.0)),
+    ) -> None:
+        self.config = config or default_config()
+        self.min_step = min_step
+        self.pg: PatternGenerator | None = None
+        self.command = JointCommander()
+        self.seq = 0
+        self.last_t: float | None = None
+        self.last_sample: PatternSample | None = None
+        self.refused = 0
+        self.restarts = 0
+
+    @property
+    def next_index(self) -> int | None:
+        """Index of the next step that has not started (what a milestone may still change)."""
+        return None if self.pg is None else self.pg.steps_started
+
+    def on_milestone(self, milestone: Milestone | Any) -> bool:
+        """Take a milestone for the next step not started; False (refused) otherwise."""
+        if self.pg is None or milestone.i != self.pg.steps_started:
+            self.refused += 1
+            logger.debug("milestone %s refused: next step not started is %s", milestone.i,
+                         self.next_index)  # fmt: skip
+            return False
+        fs = footstep_from_milestone(milestone)
+        if fs is not None:
+            base = self.pg.base_stance().foot(fs.swing)
+            d = relative(fs.landing, base)
+            if math.hypot(d.x, d.y) < self.min_step[0] and abs(d.theta) < self.min_step[1]:
+                fs = None  # no step worth taking: stand
+        self.pg.submit(fs)
+        return True
+
+    def on_robot_state(self, state: RobotState) -> list[JointCommand | StepRequest]:
+        """One robot tick measured: advance the pattern to its time; the messages to publish."""
+        dt = self.config.dt
+        measured = stance_of(state)
+        gap = None if self.last_t is None else state.t - self.last_t
+        if self.pg is None or gap is None or gap < 0.0 or gap > MAX_GAP_S:
+            if self.pg is not None:
+                self.restarts += 1
+                logger.warning("robot time jumped by %s s: pattern restarted", gap)
+            self.pg = PatternGenerator(measured, self.config)
+            self.command = JointCommander()
+            ticks = 1
+        else:
+            ticks = max(0, round(gap / dt))  # states may come late or be dropped: catch up
+        self.last_t = state.t
+        out: list[JointCommand | StepRequest] = []
+        pg = self.pg
+        asked = False
+        for _ in range(ticks):
+            sample = pg.tick(measured)
+            self.last_sample = sample
+            asked = asked or sample.wants_milestone
+        if ticks == 0 or self.last_sample is None:
+            return out
+        sample = self.last_sample
+        q = self.command(sample)
+        out.append(
+            JointCommand(
+                t=state.t,
+                names=model.JOINT_NAMES,
+                positions=tuple(float(v) for v in q),
+                seq=self.seq,
+                step=max(0, sample.step_index),
+                walking=pg.active is not None,
+            )
+        )
+        self.seq += 1
+        if asked:
+            base = pg.base_stance()
+            out.append(
+                StepRequest(
+                    t=state.t,
+                    i=pg.steps_started + len(pg.pending),
+                    left=tuple(float(v) for v in base.left),
+                    right=tuple(float(v) for v in base.right),
+                )
+            )
+        return out

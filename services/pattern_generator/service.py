@@ -1,0 +1,75 @@
+"""`railstep pattern-generator`: the pattern generator as a Zenoh service (thin shell around
+PatternGeneratorNode).
+
+Subscribes `railstep/robot/state` (each state is a 5 ms tick of robot time) and
+`railstep/milestone`; publishes `railstep/joint/command` after every state and
+`railstep/navigator/request` at each step start. Liveliness `railstep/alive/pattern_generator`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+
+from schemas import (
+    JOINT_COMMAND_KEY,
+    MILESTONE_KEY,
+    ROBOT_STATE_KEY,
+    STEP_REQUEST_KEY,
+    JointCommand,
+    Message,
+    Milestone,
+    RobotState,
+    StepRequest,
+)
+from services.common.process import ServiceProcess
+from services.common.zenoh_config import add_zenoh_arguments
+from services.pattern_generator.node import PatternGeneratorNode
+
+SERVICE = "pattern_generator"
+POLL_S = 0.05  # how long the loop waits for a message before checking for a stop request
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-v", "--verbose", action="store_true")
+    add_zenoh_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    node = PatternGeneratorNode()
+    events: queue.Queue[Message] = queue.Queue()
+    with ServiceProcess(SERVICE, args) as proc:
+        proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: events.put(m))
+        proc.bus.subscribe(MILESTONE_KEY, lambda _k, m: events.put(m))
+        while proc.running:
+            try:
+                first = events.get(timeout=POLL_S)
+            except queue.Empty:
+                continue
+            for out in handle(node, drain(first, events)):
+                key = JOINT_COMMAND_KEY if isinstance(out, JointCommand) else STEP_REQUEST_KEY
+                proc.bus.publish(key, out)
+    return 0
+
+
+def drain(first: Message, events: queue.Queue[Message]) -> list[Message]:
+    """`first` and whatever else is queued, in arrival order."""
+    batch = [first]
+    while True:
+        try:
+            batch.append(events.get_nowait())
+        except queue.Empty:
+            return batch
+
+
+def handle(node: PatternGeneratorNode, batch: list[Message]) -> list[JointCommand | StepRequest]:
+    """Messages into the node, in order, except that only the newest robot state is ticked on
+    (the node catches up on the robot time in between); the messages to publish."""
+    states = [m for m in batch if isinstance(m, RobotState)]
+    out: list[JointCommand | StepRequest] = []
+    for message in batch:
+        if isinstance(message, Milestone):
+            node.on_milestone(message)
+        elif states and message is states[-1]:
+            out.extend(node.on_robot_state(message))
+    return out
