@@ -30,8 +30,9 @@ HAS_STEP = "step" in JointCommand.model_fields
 
 def command(q, t: float, seq: int = 0, names=model.JOINT_NAMES, **extra) -> JointCommand:
     fields = {k: v for k, v in extra.items() if k in JointCommand.model_fields}
-    return JointCommand(t=t, names=tuple(names), positions=tuple(float(x) for x in q), seq=seq,
-                        **fields)  # fmt: skip
+    return JointCommand(
+        t=t, names=tuple(names), positions=tuple(float(x) for x in q), seq=seq, **fields
+    )
 
 
 def com_shift(dy: float) -> np.ndarray:
@@ -58,8 +59,9 @@ def walk_commands() -> tuple[list[np.ndarray], int]:
     start = plans.canonical(Pose2(0.0, 0.0, 0.0))
     b = PyBulletBackend()
     try:
-        result = walk(b, footstep_source(plans.straight(start, 3, 0.05)), start=start,
-                      max_time=10.0)  # fmt: skip
+        result = walk(
+            b, footstep_source(plans.straight(start, 3, 0.05)), start=start, max_time=10.0
+        )
     finally:
         b.close()
     assert not result.fallen
@@ -125,8 +127,10 @@ def test_watchdog_holds_the_last_double_support_posture(walk_commands, backend_n
     assert matches and matches[-1] < first_single
     assert not np.allclose(hold, qs[cut - 1])
     # ...with both soles commanded on the ground (the IK's upright pelvis frame)...
-    z = [k.leg_fk(np.zeros(3), np.eye(3), hold[6 * j : 6 * j + 6], s)[0][2]
-         for j, s in enumerate(model.SIDES)]  # fmt: skip
+    z = [
+        k.leg_fk(np.zeros(3), np.eye(3), hold[6 * j : 6 * j + 6], s)[0][2]
+        for j, s in enumerate(model.SIDES)
+    ]
     assert abs(z[0] - z[1]) < 5e-4
     # ...reached by a smooth blend from the mid-swing command, then held.
     steps = np.diff(np.array([qs[cut - 1]] + [o.targets for o in outs]), axis=0)
@@ -205,10 +209,12 @@ def test_malformed_commands_are_rejected_counted_and_logged_once(caplog) -> None
     assert lines[0].levelno == logging.WARNING
     # Bypassing the schema's own checks: 11 positions, a NaN, an unknown joint.
     bad = [
-        JointCommand.model_construct(t=core.t, names=model.JOINT_NAMES, positions=(0.0,) * 11,
-                                     seq=2),  # fmt: skip
-        JointCommand.model_construct(t=core.t, names=model.JOINT_NAMES,
-                                     positions=(float("nan"),) * 12, seq=3),  # fmt: skip
+        JointCommand.model_construct(
+            t=core.t, names=model.JOINT_NAMES, positions=(0.0,) * 11, seq=2
+        ),
+        JointCommand.model_construct(
+            t=core.t, names=model.JOINT_NAMES, positions=(float("nan"),) * 12, seq=3
+        ),
         command(q, core.t, seq=4, names=[*model.JOINT_NAMES[:-1], "tail"]),
     ]
     assert all(check_command(cmd) is not None for cmd in bad)

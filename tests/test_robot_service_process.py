@@ -1,0 +1,210 @@
+"""`python -m services.robot` as a real subprocess, seen from a test-side ZenohBus on loopback.
+
+The test bus is a peer listening on a free loopback port with multicast scouting off; the robot
+is a client of it, so no other zenoh on the machine can join.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from robot_sim import kinematics as k
+from robot_sim import model
+from schemas import (
+    JOINT_COMMAND_KEY,
+    ROBOT_STATE_KEY,
+    JointCommand,
+    JointState,
+    LogRecord,
+    RobotState,
+    log_key,
+)
+from schemas.messages import Message
+from services.common.bus import ZenohBus
+from services.common.zenoh_config import build_zenoh_config
+from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
+
+ROOT = Path(__file__).resolve().parents[1]
+HAS_STEP = "step" in JointCommand.model_fields
+
+
+def com_shift(dy: float) -> tuple[float, ...]:
+    """Joint angles standing on the default stance with the COM moved sideways by dy (m)."""
+    px, py = model.ROBOT_P_FC
+    target = k.TaskSpaceTarget(
+        com=(px, dy, model.NOMINAL_COM_HEIGHT),
+        pelvis_yaw=0.0,
+        left_sole=(px, py, 0.0, 0.0),
+        right_sole=(px, -py, 0.0, 0.0),
+    )
+    return tuple(float(a) for a in k.whole_body_ik(target))
+
+
+class Robot:
+    """A running robot process and what the bus heard from it (latest states, all logs)."""
+
+    def __init__(self, proc: subprocess.Popen, bus: ZenohBus) -> None:
+        self.proc, self.bus = proc, bus
+        self._changed = threading.Condition()
+        self.first: dict[type, Message] = {}
+        self.latest: dict[type, Message] = {}
+        self.counts: dict[type, int] = {}
+        self.logs: list[LogRecord] = []
+        bus.subscribe("railstep/**", self._on_message)
+
+    def _on_message(self, _key: str, message: Message) -> None:
+        with self._changed:
+            kind = type(message)
+            self.first.setdefault(kind, message)
+            self.latest[kind] = message
+            self.counts[kind] = self.counts.get(kind, 0) + 1
+            if isinstance(message, LogRecord) and message.service == "robot":
+                self.logs.append(message)
+            self._changed.notify_all()
+
+    def wait_for(self, predicate: Callable[[], bool]) -> bool:
+        with self._changed:
+            return self._changed.wait_for(predicate, PATIENCE_S)
+
+    def logged(self, text: str) -> bool:
+        return any(text in record.message for record in self.logs)
+
+    def stop(self, sig: int = signal.SIGTERM) -> tuple[int, float, str]:
+        """Signal the process; its exit code, seconds until it exited, and its stdout."""
+        start = time.monotonic()
+        self.proc.send_signal(sig)
+        try:
+            out, _ = self.proc.communicate(timeout=PATIENCE_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+            return -9, float("inf"), out
+        return self.proc.returncode, time.monotonic() - start, out
+
+
+@pytest.fixture
+def start_robot() -> Iterator:
+    started: list[Robot] = []
+    endpoint = free_tcp_endpoint()
+    bus = ZenohBus(build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False))
+
+    def start(*extra: str) -> Robot:
+        cmd = [
+            sys.executable,
+            "-m",
+            "services.robot",
+            "--mode",
+            "client",
+            "--connect",
+            endpoint,
+            "--no-multicast-scouting",
+            *extra,
+        ]
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        env.pop("ZENOH_CONFIG", None)
+        proc = subprocess.Popen(
+            cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+        robot = Robot(proc, bus)
+        started.append(robot)
+        return robot
+
+    yield start
+    for robot in started:
+        if robot.proc.poll() is None:
+            robot.proc.kill()
+            robot.proc.communicate()
+    bus.close()
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "pybullet"])
+def test_robot_process_publishes_survives_garbage_and_stops_on_sigterm(start_robot, backend):
+    robot = start_robot("--speed", "0", "--backend", backend, "--command-timeout", "1000")
+    bus = robot.bus
+    assert bus.wait_for_services(["robot"], timeout_s=PATIENCE_S)
+    assert robot.wait_for(lambda: robot.counts.get(RobotState, 0) > 10)
+    assert robot.wait_for(lambda: robot.counts.get(JointState, 0) > 10)
+    first, state = robot.first[RobotState], robot.latest[RobotState]
+    assert not state.fallen and state.contacts.left and state.contacts.right
+    assert state.t > first.t
+    assert robot.latest[JointState].names == model.JOINT_NAMES
+
+    # Garbage and a well-formed command with the joints in the wrong order.
+    bus.publish_raw(JOINT_COMMAND_KEY, b"\xff\x00 not json")
+    bus.publish_raw(JOINT_COMMAND_KEY, b'{"t": 0, "names": [], "positions": [], "seq": 0}')
+    swapped = list(model.JOINT_NAMES)
+    swapped[0], swapped[6] = swapped[6], swapped[0]
+    t_now = robot.latest[RobotState].t
+    bus.publish(
+        JOINT_COMMAND_KEY, JointCommand(t=t_now, names=tuple(swapped), positions=(0.0,) * 12, seq=1)
+    )
+
+    assert robot.wait_for(lambda: robot.logged("rejected joint command seq 1"))
+    assert robot.wait_for(lambda: robot.logged("dropped message on railstep/joint/command"))
+    assert robot.proc.poll() is None
+
+    # Still running, and executing commands: the joints go to a new posture.
+    q = com_shift(0.015)
+    fields = {"step": 7, "walking": True} if HAS_STEP else {}
+
+    def reached() -> bool:
+        t = robot.latest[RobotState].t
+        bus.publish(
+            JOINT_COMMAND_KEY,
+            JointCommand(t=t, names=model.JOINT_NAMES, positions=q, seq=2, **fields),
+        )
+        measured = robot.latest[JointState].positions
+        return max(abs(a - b) for a, b in zip(measured, q, strict=True)) < 0.02
+
+    assert wait_until(reached)
+    if HAS_STEP:
+        assert robot.wait_for(lambda: robot.latest[RobotState].step == 7)
+
+    assert robot.latest[RobotState].t > t_now
+    code, seconds, out = robot.stop(signal.SIGTERM)
+    assert code == 0, out
+    assert seconds < 2.0, out
+    assert "railstep robot: backend=" in out and "stopped at" in out
+    assert bus.wait_for_services_gone(["robot"], timeout_s=PATIENCE_S)
+
+
+def test_robot_process_stops_on_sigint_and_paces_real_time(start_robot):
+    robot = start_robot("--speed", "1", "--backend", "kinematic")
+    arrivals: list[tuple[float, float]] = []  # (wall s, robot s)
+    robot.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: arrivals.append((time.monotonic(), m.t)))
+    assert robot.bus.wait_for_services(["robot"], timeout_s=PATIENCE_S)
+    assert wait_until(lambda: len(arrivals) >= 100)
+    code, _, out = robot.stop(signal.SIGINT)
+    assert code == 0, out
+    # Paced: robot time never runs ahead of wall time (one-sided; a loaded machine is slower).
+    (wall0, t0), (wall1, t1) = arrivals[0], arrivals[-1]
+    assert t1 - t0 > 0.3
+    assert t1 - t0 <= (wall1 - wall0) + 0.1
+    assert "speed=1x" in out and "watchdog holds=0" in out
+
+
+def test_robot_process_refuses_gui_without_display(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "services.robot", "--gui", "--no-multicast-scouting"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert "--gui needs a display" in proc.stderr
+
+
+def test_log_key_is_the_robots() -> None:
+    assert log_key("robot") == "railstep/log/robot"
