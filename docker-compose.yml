@@ -1,2 +1,48 @@
-# Placeholder until the stack issue: services, router and volumes come with it.
-services: {}
+# railstep across containers: one zenoh router, one container per service, all in client mode
+# through the router with multicast scouting off. `docker compose up`, then
+#   curl -X POST localhost:8000/target -H 'content-type: application/json' -d '{"x": 0.3, "y": 0}'
+x-service: &service
+  image: railstep:latest
+  build: .
+  init: true
+  restart: unless-stopped
+  depends_on: [zenoh]
+
+
+services:
+  zenoh:
+    # the router image of the same version as the eclipse-zenoh Python package (1.10.2)
+    image: eclipse/zenoh:1.10.2
+    init: true
+    restart: unless-stopped
+    command: ["--listen", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
+    ports: ["7447:7447"]
+
+  robot:
+    <<: *service
+    command: ["robot", "--mode", "client", "--connect", "tcp/zenoh:7447", "--no-multicast-scouting"]
+
+  pattern-generator:
+    <<: *service
+    command: ["pattern-generator", "--mode", "client", "--connect", "tcp/zenoh:7447",
+              "--no-multicast-scouting"]
+
+  navigator:
+    <<: *service
+    command: ["navigator", "--mode", "client", "--connect", "tcp/zenoh:7447",
+              "--no-multicast-scouting"]
+
+  api:
+    <<: *service
+    command: ["api", "--host", "0.0.0.0", "--port", "8000", "--mode", "client", "--connect",
+              "tcp/zenoh:7447", "--no-multicast-scouting"]
+    ports: ["8000:8000"]
+
+  recorder:
+    <<: *service
+    command: ["recorder", "--log-dir", "/logs", "--mode", "client", "--connect",
+              "tcp/zenoh:7447", "--no-multicast-scouting"]
+    volumes: ["railstep-logs:/logs"]
+
+volumes:
+  railstep-logs:

@@ -1,0 +1,58 @@
+"""docker-compose.yml: valid for compose, and consistent with the CLI and the zenoh package.
+
+CI has no Docker engine: the file is validated with `docker-compose config` (Debian's package,
+installed by .ci/run), and the topology itself is exercised without Docker by the stack tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from importlib.metadata import version
+from pathlib import Path
+
+import pytest
+import yaml
+
+from operator_cli.cli import SUBCOMMANDS
+
+ROOT = Path(__file__).resolve().parent.parent
+COMPOSE = ROOT / "docker-compose.yml"
+
+
+def compose_config() -> dict:
+    tool = shutil.which("docker-compose")
+    if tool is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("docker-compose is missing: .ci/run must install Debian's docker-compose")
+        pytest.skip("docker-compose not installed (apt-get install docker-compose)")
+    result = subprocess.run(
+        [tool, "-f", str(COMPOSE), "config"], capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 0, result.stderr
+    return yaml.safe_load(result.stdout)
+
+
+def test_compose_file_is_valid_and_runs_every_service_through_the_router():
+    config = compose_config()
+    services = config["services"]
+    assert set(services) == {"zenoh", "robot", "pattern-generator", "navigator", "api",
+                             "recorder"}
+    for name, service in services.items():
+        assert service.get("init") is True and service.get("restart"), name
+        if name == "zenoh":
+            continue
+        command = service["command"]
+        assert command[0] in SUBCOMMANDS, f"{name}: railstep has no {command[0]!r} command"
+        joined = " ".join(command)
+        assert "--mode client" in joined and "--connect tcp/zenoh:7447" in joined, name
+        assert "--no-multicast-scouting" in command, name
+    assert any(p["target"] == 8000 for p in services["api"]["ports"])
+    assert services["recorder"]["volumes"], "logs go to a volume"
+
+
+def test_the_router_image_is_pinned_to_the_python_package_version():
+    text = COMPOSE.read_text()
+    assert f"eclipse/zenoh:{version('eclipse-zenoh')}" in text
