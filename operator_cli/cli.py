@@ -11,7 +11,16 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("operator_cli.plan_cmd", "plan footstep milestones for a scenario (JSON to stdout)"),
     "figures": ("operator_cli.figures_cmd", "reproduce the paper's Fig. 9, 11, 13/14 as PNG"),
+    "simulate": ("operator_cli.simulate_cmd", "walk a scenario in PyBullet in one process"),
+    "up": ("operator_cli.up_cmd", "start the whole stack locally (router and every service)"),
     "navigator": ("services.navigator.service", "the navigator service (Zenoh)"),
+    "pattern-generator": ("services.pattern_generator.service", "the pattern generator service"),
+    "robot": ("services.robot.service", "the simulated robot service (PyBullet)"),
+    "api": ("services.api.service", "the REST control endpoint"),
+    "recorder": ("services.recorder.service", "record railstep/** into MCAP files"),
+    "operator": ("operator_cli.keyboard.command", "drive the robot from the keyboard"),
+    "log": ("operator_cli.log_tools.log_cmd", "inspect, recover, export and plot MCAP logs"),
+    "replay": ("operator_cli.log_tools.replay_cmd", "replay an MCAP log onto the bus"),
 }
 
 
