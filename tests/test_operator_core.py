@@ -242,9 +242,7 @@ def test_targets_and_stops_from_other_sources_are_followed_but_our_echoes_ignore
     assert pose_of(sent_target(core, "i")) == pytest.approx((3.0 + STEP, 4.0, 0.0))
     # A robot-frame target is relative to the measured base (1, 2, +90 deg).
     core.on_target(Target(t=7.0, x=1.0, y=0.0, theta=0.5, frame="robot", source="api"))
-    assert (core.target.x, core.target.y, core.target.theta) == pytest.approx(
-        (1.0, 3.0, YAW + 0.5)
-    )
+    assert (core.target.x, core.target.y, core.target.theta) == pytest.approx((1.0, 3.0, YAW + 0.5))
     core.on_stop(StopCommand(t=8.0, source="operator"))  # our own echo: no news
     assert core.target is not None
     core.on_stop(StopCommand(t=8.0, source="api", reason="estop"))

@@ -256,7 +256,7 @@ class OperatorCore:
         if command is Command.QUIT:
             # Leaving must not leave the robot walking to a goal nobody watches any more.
             reaction = self._stop(t, "operator quit")
-            self.notice = "quitting"
+            self.notice = "stop sent, quit"
             return Reaction(reaction.messages, quit=True)
         assert command is Command.HELP
         self.help_visible = not self.help_visible
