@@ -294,3 +294,18 @@ def test_milestone_adapter_reads_wire_milestones() -> None:
     assert fs == Footstep("right", Pose2(0.05, 0.044, 0.0), Pose2(0.1, -0.044, 0.1))
     standing = m.model_copy(update={"swing": None})
     assert footstep_from_milestone(standing) is None
+
+
+def test_tick_takes_an_observation_like_measurement() -> None:
+    class Obs:  # what a backend Observation carries
+        left_sole = (0.0, 0.044, 0.0, 0.0)
+        right_sole = (0.001, -0.044, 0.0, 2 * math.pi + 0.01)  # unwrapped yaw
+
+    step = SCENARIOS["straight"][0]
+    pg = PatternGenerator(START)
+    pg.submit(step)
+    samples = [pg.tick(Obs()) for _ in range(150)]
+    started = next(s for s in samples if s.step_started)
+    assert started.anchor_correction is not None
+    assert started.anchor_correction[2] == pytest.approx(0.01)
+    assert -math.pi < pg.feet["right"].theta <= math.pi

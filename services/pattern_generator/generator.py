@@ -18,10 +18,10 @@ No clocks: time is the tick counter; measurements come in as arguments to `tick`
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -116,6 +116,14 @@ class _Step:
     @property
     def support_side(self) -> Side:
         return self.footstep.support
+
+
+def stance_from_soles(left: Sequence[float], right: Sequence[float]) -> Stance:
+    """Stance from two sole poses (x, y, z, yaw), e.g. an Observation's; yaw wrapped."""
+    return Stance(
+        Pose2(float(left[0]), float(left[1]), wrap_angle(float(left[3]))),
+        Pose2(float(right[0]), float(right[1]), wrap_angle(float(right[3]))),
+    )
 
 
 def _identity(p: np.ndarray) -> tuple[float, float]:
@@ -228,12 +236,16 @@ class PatternGenerator:
 
     # -- run --------------------------------------------------------------------------------
 
-    def tick(self, measured: Stance | None = None) -> PatternSample:
-        """Advance one dt. `measured`: the measured soles (world), used at touchdown (and at the
-        first step from standing) to re-anchor; None runs open loop.
+    def tick(self, measured: Stance | Any | None = None) -> PatternSample:
+        """Advance one dt. `measured`: the measured soles (world) -- a Stance, or anything with
+        `left_sole`/`right_sole` (x, y, z, yaw) such as a backend Observation -- used at
+        touchdown (and at the first step from standing) to re-anchor and during single support
+        for the swing feedback; None runs open loop.
 
         Returns the targets for the end of the tick.
         """
+        if measured is not None and not isinstance(measured, Stance):
+            measured = stance_from_soles(measured.left_sole, measured.right_sole)
         cfg = self.config
         k = self.tick_count
         started = liftoff = touchdown = False

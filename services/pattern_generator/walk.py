@@ -22,8 +22,13 @@ from robot_sim.kinematics import (
     solve_whole_body,
 )
 from services.pattern_generator.footstep import Footstep, footstep_from_milestone, other_side
-from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
-from services.pattern_generator.geometry import Pose2, Stance, relative, wrap_angle
+from services.pattern_generator.generator import (
+    PatternConfig,
+    PatternGenerator,
+    PatternSample,
+    stance_from_soles,
+)
+from services.pattern_generator.geometry import Stance, relative, wrap_angle
 
 
 def default_config(**overrides: Any) -> PatternConfig:
@@ -33,9 +38,7 @@ def default_config(**overrides: Any) -> PatternConfig:
 
 def measured_stance(obs: Observation) -> Stance:
     """The observation's soles as a Stance of Pose2 (x, y, yaw; world)."""
-    lx, ly, _, lyaw = obs.left_sole
-    rx, ry, _, ryaw = obs.right_sole
-    return Stance(Pose2(lx, ly, wrap_angle(lyaw)), Pose2(rx, ry, wrap_angle(ryaw)))
+    return stance_from_soles(obs.left_sole, obs.right_sole)
 
 
 def task_space_target(sample: PatternSample) -> TaskSpaceTarget:
