@@ -18,7 +18,7 @@ import os
 import struct
 import threading
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Literal, NamedTuple, Self
@@ -26,10 +26,11 @@ from typing import IO, Literal, NamedTuple, Self
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Schema
 from mcap.writer import CompressionType, Writer
 
 from schemas.errors import MessageError
-from schemas.messages import Message
+from schemas.messages import SCHEMA_NAMESPACE, Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
 from schemas.registry import check_key_for, decode, encode, json_schema, schema_name
 from services.common.errors import RecordingError
@@ -99,6 +100,7 @@ class McapLogWriter:
             self._writer.add_metadata(LIBRARY, dict(metadata))
         self._schema_ids: dict[type[Message], int] = {}
         self._channel_ids: dict[str, int] = {}
+        self._foreign_schema_ids: dict[str, int] = {}
         self._written = 0
         self._flushed = 0
         self._closed = False
@@ -134,6 +136,53 @@ class McapLogWriter:
                 channel_id=channel_id,
                 log_time=log_time,
                 publish_time=seconds_to_ns(message.t),
+                data=payload,
+                sequence=self._written,
+            )
+            self._written += 1
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the OS so far (complete chunks; the open chunk is in memory)."""
+        with self._lock:
+            return self.path.stat().st_size if self._closed else self._file.tell()
+
+    def write_json(
+        self,
+        topic: str,
+        schema_name: str,
+        schema: Mapping[str, object],
+        payload: bytes,
+        *,
+        log_time_ns: int,
+        publish_time_ns: int,
+    ) -> None:
+        """Record a JSON ``payload`` on ``topic`` under a schema of its own (jsonschema).
+
+        For channels that are not railstep messages, e.g. Foxglove's ``foxglove.SceneUpdate``:
+        the schema is registered once per name, the payload written as given (not validated).
+        """
+        with self._lock:
+            if self._closed:
+                raise RecordingError(f"{self.path}: writer is closed")
+            channel_id = self._channel_ids.get(topic)
+            if channel_id is None:
+                schema_id = self._foreign_schema_ids.get(schema_name)
+                if schema_id is None:
+                    schema_id = self._writer.register_schema(
+                        name=schema_name,
+                        encoding=SCHEMA_ENCODING,
+                        data=json.dumps(schema, separators=(",", ":")).encode(),
+                    )
+                    self._foreign_schema_ids[schema_name] = schema_id
+                channel_id = self._writer.register_channel(
+                    topic=topic, message_encoding=MESSAGE_ENCODING, schema_id=schema_id
+                )
+                self._channel_ids[topic] = channel_id
+            self._writer.add_message(
+                channel_id=channel_id,
+                log_time=log_time_ns,
+                publish_time=publish_time_ns,
                 data=payload,
                 sequence=self._written,
             )
@@ -230,6 +279,10 @@ def _decoded(topic: str, data: bytes, log_time: int, publish_time: int) -> Recor
     return RecordedMessage(topic, message, log_time, publish_time)
 
 
+def _is_railstep(schema: Schema | None) -> bool:
+    return schema is not None and schema.name.startswith(SCHEMA_NAMESPACE + ".")
+
+
 def _open_recording(path: str | Path) -> IO[bytes]:
     try:
         return open(path, "rb")  # noqa: SIM115 (the callers close it)
@@ -252,19 +305,24 @@ def iter_recording(
     """Yield (key, message, log_time_ns, publish_time_ns) for each recorded message.
 
     A finished file is read through its index, in log-time order. A file cut short by a crash
-    is read linearly, in write order, up to its last complete record.
+    is read linearly, in write order, up to its last complete record. Channels whose schema is
+    not a railstep one (the recorder's ``foxglove.*`` channels) are skipped.
     """
     topics = None if keys is None else list(keys)
     if is_complete(path):
         with _open_recording(path) as stream:
-            for _, channel, record in SeekingReader(stream).iter_messages(topics=topics):
+            for schema, channel, record in SeekingReader(stream).iter_messages(topics=topics):
+                if not _is_railstep(schema):
+                    continue
                 yield _decoded(channel.topic, record.data, record.log_time, record.publish_time)
         return
     count = 0
     with _open_recording(path) as stream:
         records = NonSeekingReader(stream).iter_messages(topics=topics, log_time_order=False)
         try:
-            for _, channel, record in records:
+            for schema, channel, record in records:
+                if not _is_railstep(schema):
+                    continue
                 yield _decoded(channel.topic, record.data, record.log_time, record.publish_time)
                 count += 1
         except _TRUNCATION_ERRORS as error:
@@ -274,3 +332,72 @@ def iter_recording(
 def read_recording(path: str | Path, *, keys: Iterable[str] | None = None) -> list[RecordedMessage]:
     """All of ``iter_recording`` as a list."""
     return list(iter_recording(path, keys=keys))
+
+
+# -- raw access, for the log tools and replay: any channel, payloads as recorded -------------
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class RawRecord(NamedTuple):
+    """One recorded message as bytes, with its channel's topic and schema name."""
+
+    topic: str
+    schema_name: str
+    data: bytes
+    log_time_ns: int
+    publish_time_ns: int
+
+
+def check_mcap_file(path: str | Path) -> None:
+    """RecordingError with one clear line unless ``path`` is a readable file starting as MCAP."""
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+    except IsADirectoryError:
+        raise RecordingError(f"{path}: is a directory, not an MCAP file") from None
+    except FileNotFoundError:
+        raise RecordingError(f"{path}: no such file") from None
+    except OSError as error:
+        raise RecordingError(f"cannot read {path}: {error.strerror or error}") from None
+    if head != MCAP_MAGIC:
+        raise RecordingError(f"{path}: not an MCAP file (no MCAP magic at its start)")
+
+
+def iter_raw_records(
+    path: str | Path,
+    *,
+    topics: Iterable[str] | None = None,
+    on_truncated: Callable[[int, BaseException], None] | None = None,
+) -> Iterator[RawRecord]:
+    """Yield every message of ``path`` (optionally only ``topics``) as a RawRecord.
+
+    A finished file is read through its index in log-time order; a file cut short by a crash
+    linearly in write order up to its last complete chunk, then ``on_truncated(count, error)``
+    is called (default: a warning is logged) and the iteration ends without raising.
+    """
+    check_mcap_file(path)
+    wanted = None if topics is None else list(topics)
+    if is_complete(path):
+        with _open_recording(path) as stream:
+            for schema, channel, record in SeekingReader(stream).iter_messages(topics=wanted):
+                name = schema.name if schema is not None else ""
+                yield RawRecord(
+                    channel.topic, name, record.data, record.log_time, record.publish_time
+                )
+        return
+    count = 0
+    with _open_recording(path) as stream:
+        records = NonSeekingReader(stream).iter_messages(topics=wanted, log_time_order=False)
+        try:
+            for schema, channel, record in records:
+                name = schema.name if schema is not None else ""
+                yield RawRecord(
+                    channel.topic, name, record.data, record.log_time, record.publish_time
+                )
+                count += 1
+        except _TRUNCATION_ERRORS as error:
+            if on_truncated is None:
+                logger.warning("%s is truncated after %d messages: %r", path, count, error)
+            else:
+                on_truncated(count, error)
