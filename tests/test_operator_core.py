@@ -8,6 +8,7 @@ from operator_cli.keyboard.core import (
     ANGULAR_STEP_INCREMENT_RAD,
     DEFAULT_STEP_LEVEL,
     LINEAR_STEP_INCREMENT_M,
+    MAX_LEAD_M,
     MAX_STEP_LEVEL,
     MIN_STEP_LEVEL,
     NO_TARGET_TEXT,
@@ -85,7 +86,7 @@ def test_later_moves_are_relative_to_the_current_target_not_the_base():
     core = core_with_robot()
     sent_target(core, "u")  # heading yaw + turn, still at (1, 2)
     # The robot has not moved, but the next step follows the target's heading.
-    core.on_robot_state(robot_state(x=-5.0, y=-5.0, yaw=0.0), received_at=11.0)
+    core.on_robot_state(robot_state(x=1.3, y=1.8, yaw=0.0), received_at=11.0)
     target = sent_target(core, "i")
     heading = YAW + TURN
     assert pose_of(target) == pytest.approx(
@@ -237,9 +238,9 @@ def test_targets_and_stops_from_other_sources_are_followed_but_our_echoes_ignore
     # The echo of the first press arrives late: it must not undo the second.
     core.on_target(Target(t=5.0, x=1.0, y=2.1, theta=YAW, source="operator"))
     assert core.target == Pose(1.0, 2.0 + 2 * STEP, YAW)
-    core.on_target(Target(t=6.0, x=3.0, y=4.0, theta=0.0, source="api"))
-    assert core.target == Pose(3.0, 4.0, 0.0)
-    assert pose_of(sent_target(core, "i")) == pytest.approx((3.0 + STEP, 4.0, 0.0))
+    core.on_target(Target(t=6.0, x=1.5, y=2.5, theta=0.0, source="api"))
+    assert core.target == Pose(1.5, 2.5, 0.0)
+    assert pose_of(sent_target(core, "i")) == pytest.approx((1.5 + STEP, 2.5, 0.0))
     # A robot-frame target is relative to the measured base (1, 2, +90 deg).
     core.on_target(Target(t=7.0, x=1.0, y=0.0, theta=0.5, frame="robot", source="api"))
     assert (core.target.x, core.target.y, core.target.theta) == pytest.approx((1.0, 3.0, YAW + 0.5))
@@ -285,3 +286,23 @@ def test_key_decoder_keeps_a_split_escape_sequence_for_the_next_read():
     assert decoder.feed(b"\x1b") == []
     assert decoder.flush() == []
     assert decoder.feed(b"[A") == ["[", "A"]  # no longer part of a sequence
+
+
+def test_the_target_may_not_run_away_from_the_robot():
+    core = core_with_robot(step=0)
+    for _ in range(30):
+        core.press("+", 1.0)
+    assert core.linear_step_m == pytest.approx(0.5)
+    for i in range(3):  # 0.5, 1.0, 1.5 m ahead: up to the limit
+        assert pose_of(sent_target(core, "i")) == pytest.approx((1.0, 2.5 + 0.5 * i, YAW))
+    assert pytest.approx(1.5) == MAX_LEAD_M
+    for token in ["i", "UP", "j", "l"]:  # a held key: every further move away is refused
+        assert core.press(token, 1.0).messages == ()
+        assert "not sent" in core.notice
+    assert core.target == Pose(1.0, 3.5, YAW)
+    sent_target(core, "u")  # turning in place is fine
+    sent_target(core, "o")
+    assert pose_of(sent_target(core, "k")) == pytest.approx((1.0, 3.0, YAW))  # back: closer
+    # Once the robot catches up, the target may move on.
+    core.on_robot_state(robot_state(y=3.0), received_at=11.0)
+    assert pose_of(sent_target(core, "i")) == pytest.approx((1.0, 3.5, YAW))

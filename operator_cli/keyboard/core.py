@@ -29,6 +29,11 @@ MIN_STEP_LEVEL = 1  # 0.05 m / 0.1 rad: finer than the robot can place a foot an
 MAX_STEP_LEVEL = 10  # 0.5 m / 1.0 rad per key press: a repeating key must not fling the goal
 DEFAULT_STEP_LEVEL = 2  # 0.1 m / 0.2 rad
 
+# How far the target may lead the measured base (m). A held key repeats ~30 times a second
+# and a terminal reports no key release: without a bound, holding `i` for a few seconds
+# would send the goal metres away, and the robot would walk on after the key is let go.
+MAX_LEAD_M = 1.5
+
 # A robot state older than this is shown as stale: the robot publishes at >= 100 Hz.
 STALE_STATE_S = 0.5
 
@@ -274,6 +279,16 @@ class OperatorCore:
         goal = reference.compose(
             forward * self.linear_step_m, left * self.linear_step_m, turn * self.angular_step_rad
         )
+        if self.robot is not None:
+            base = base_pose(self.robot)
+            lead = _distance(goal, base)
+            # Moves that bring the goal back towards the robot are always allowed.
+            if lead > MAX_LEAD_M + 1e-9 and lead > _distance(reference, base) + 1e-9:
+                self.notice = (
+                    f"not sent: the target would lead the robot by {lead:.2f} m "
+                    f"(limit {MAX_LEAD_M} m); wait for it, or stop"
+                )
+                return Reaction()
         self.target = goal
         self.targets_sent += 1
         self.notice = f"sent target: {command.value}"
@@ -385,6 +400,10 @@ def _pose_text(pose: Pose) -> str:
         f"x={pose.x:+.3f} m  y={pose.y:+.3f} m  theta={pose.theta:+.3f} rad "
         f"({math.degrees(pose.theta):+.1f} deg)"
     )
+
+
+def _distance(a: Pose, b: Pose) -> float:
+    return math.hypot(a.x - b.x, a.y - b.y)
 
 
 def _clamp_level(level: int) -> int:

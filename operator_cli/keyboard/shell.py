@@ -33,6 +33,7 @@ from schemas import (
 )
 from schemas.messages import Message
 from services.common.bus import Bus, Subscription
+from services.common.bus_log import BusLogHandler
 from services.common.errors import BusError
 
 logger = logging.getLogger("railstep.operator")
@@ -152,9 +153,12 @@ class OperatorShell:
         """Serve the keyboard until q, Ctrl-C or a signal; the exit status (0, or 128+signal)."""
         watched = (*QUIT_SIGNALS, signal.SIGWINCH)
         handlers = {sig: signal.signal(sig, self._on_signal) for sig in watched}
+        # Warnings go to the status line and to railstep/log/operator, never to the terminal.
         log_handler = _QueueLogHandler(self._push)
+        bus_log_handler = BusLogHandler(self.bus, self.core.source, level=logging.WARNING)
         root = logging.getLogger()
         root.addHandler(log_handler)
+        root.addHandler(bus_log_handler)
         entities: list[Subscription] = []
         beat = HeartbeatSender(self.bus, self.core.source, self._healthy)
         try:
@@ -170,6 +174,7 @@ class OperatorShell:
             beat.stop()
             for entity in reversed(entities):
                 entity.close()
+            root.removeHandler(bus_log_handler)
             root.removeHandler(log_handler)
             for sig, previous in handlers.items():
                 signal.signal(sig, previous)
