@@ -91,7 +91,9 @@ def validation_body(errors: list[Any], content_type: str | None = None) -> dict[
             {
                 "type": "content_type",
                 "loc": ["header", "content-type"],
-                "msg": f"expected application/json, got {_shorten(content_type)!r}",
+                "msg": f"expected application/json, got {_shorten(content_type)!r}"
+                if content_type
+                else "no Content-Type header: send the body as application/json",
             },
         )
     return {"detail": items, "message": summarize(items)}
@@ -107,7 +109,7 @@ def _is_json_type(content_type: str) -> bool:
 async def validation_error_handler(request: Request, exc: Exception) -> Response:
     """422 with a JSON-safe body naming each problem."""
     errors = exc.errors() if isinstance(exc, RequestValidationError) else [{"msg": str(exc)}]
-    content_type = request.headers.get("content-type") if _has_body(request) else None
+    content_type = request.headers.get("content-type", "") if _has_body(request) else None
     try:
         body = validation_body(list(errors), content_type)
     except Exception:  # never let the error report itself become a 500
