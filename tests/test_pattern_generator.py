@@ -309,3 +309,56 @@ def test_tick_takes_an_observation_like_measurement() -> None:
     assert started.anchor_correction is not None
     assert started.anchor_correction[2] == pytest.approx(0.01)
     assert -math.pi < pg.feet["right"].theta <= math.pi
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 99),  # tick within the step period at which it arrives
+            st.sampled_from(["left", "right"]),
+            st.floats(-0.04, 0.06),
+            st.floats(-0.2, 0.2),
+        ),
+        min_size=1,
+        max_size=10,
+    )
+)
+def test_online_milestones_never_rewrite_a_started_step(events) -> None:
+    """Milestones arriving at arbitrary ticks: every step walks the footstep that was next when
+    it started, its swing is the trajectory planned at liftoff, and it lands exactly there."""
+    pg = PatternGenerator(START)
+    n = pg.config.n_step
+    schedule = {}
+    for j, (offset, swing, dx, dyaw) in enumerate(events):
+        schedule[j * n + offset] = (swing, dx, dyaw)
+    started: dict[int, Footstep] = {}
+    swing_paths: dict[int, list] = {}
+    for _ in range((len(events) + 4) * n):
+        k = pg.tick_count
+        if k in schedule:
+            swing, dx, dyaw = schedule[k]
+            base = pg.base_stance()
+            support = base.right if swing == "left" else base.left
+            sign = 1.0 if swing == "left" else -1.0
+            land = compose(support, (dx, sign * 0.088, dyaw))
+            fs = Footstep(swing, *((land, base.right) if swing == "left" else (base.left, land)))
+            pg.submit(fs)
+        s = pg.tick()
+        if s.step_started:
+            assert pg.active is not None
+            started[pg.active.index] = pg.active.footstep
+        if s.phase == "single":
+            sole = s.left_sole if pg.active.swing_side == "left" else s.right_sole
+            swing_paths.setdefault(pg.active.index, []).append((s.tick, sole))
+        if s.touchdown:
+            j = s.step_index if pg.active is None else pg.active.index - 1
+            fs = started[j]
+            assert tuple(pg.feet[fs.swing]) == pytest.approx(tuple(fs.landing), abs=1e-12)
+    # Each swing path is one smooth trajectory ending on its footstep's landing.
+    for j, path in swing_paths.items():
+        fs = started[j]
+        ticks = [t for t, _ in path]
+        assert ticks == list(range(ticks[0], ticks[0] + len(ticks)))
+        end = path[-1][1]
+        assert (end[0], end[1], end[3]) == pytest.approx(tuple(fs.landing), abs=1e-12)
