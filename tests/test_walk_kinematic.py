@@ -81,3 +81,12 @@ def test_negligible_milestones_count_as_standing_and_the_walk_ends() -> None:
     assert result.footsteps == []
     assert len(result.records) == 1
     assert result.sim_time < 2.0
+
+
+def test_a_walk_figure_is_written(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from services.pattern_generator.plot import plot_walk
+
+    steps = plans.straight(START, 2, 0.05)
+    result = walk(kinematic_backend.KinematicBackend(), footstep_source(steps), start=START)
+    out = plot_walk(result, tmp_path / "walk.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -81,6 +81,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--backend", choices=("pybullet", "kinematic"), default="pybullet")
     ap.add_argument("--gui", action="store_true")
     ap.add_argument("--max-time", type=float, default=120.0, help="s of simulated time")
+    ap.add_argument("--plot", metavar="PNG", help="write a figure of the walk here")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -102,6 +103,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         backend.close()
     print(summary(result, wall))
+    if args.plot:
+        from services.pattern_generator.plot import plot_walk
+
+        print(f"figure: {plot_walk(result, args.plot)}")
     return 1 if result.fallen else 0
 
 
