@@ -400,6 +400,12 @@ BAD_TARGETS: list[tuple[str, bytes, dict[str, str], tuple[str, ...]]] = [
     ("far beyond workspace", b'{"x": 1e308, "y": 1e308}', JSON, ("workspace",)),
     ("robot frame beyond", b'{"x": 1e308, "y": 0, "frame": "robot"}', JSON, ("workspace",)),
     (
+        "robot frame overflow",  # cos(yaw) dx - sin(yaw) dy overflows to inf
+        b'{"x": 1.7e308, "y": -1.7e308, "theta": 1.7e308, "frame": "robot"}',
+        JSON,
+        ("workspace", "inf"),
+    ),
+    (
         "form encoded",
         b"x=1&y=2",
         {"content-type": "application/x-www-form-urlencoded"},

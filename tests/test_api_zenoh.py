@@ -1,6 +1,7 @@
 """`python -m services.api` as a real process on zenoh (loopback, no scouting): HTTP in,
 zenoh out, clean exit on SIGTERM/SIGINT."""
 
+import argparse
 import math
 import signal
 import socket
@@ -14,6 +15,8 @@ import httpx
 import pytest
 
 from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
+from services.api import DEFAULT_EXPECTED_SERVICES
+from services.api.service import add_arguments, settings_from_args
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
 from tests.test_api import PATIENCE_S, Inbox, robot_state, wait_until
@@ -108,3 +111,55 @@ def test_api_process_over_zenoh(test_bus, tmp_path, stop_signal):
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def test_api_process_exits_1_when_its_port_is_taken(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        command = [
+            sys.executable, "-m", "services.api", "--port", str(port),
+            "--no-multicast-scouting", "--listen", "tcp/127.0.0.1:0",
+        ]  # fmt: skip
+        result = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1, result.stderr
+    assert "address already in use" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def parse(*argv: str):
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def test_flags_and_their_defaults():
+    args = parse()
+    assert (args.host, args.port) == ("127.0.0.1", 8000)
+    settings = settings_from_args(args)
+    assert settings.workspace_radius_m == 10.0
+    assert settings.expected_services == DEFAULT_EXPECTED_SERVICES
+    assert settings.max_body_bytes == 64 * 1024
+    custom = settings_from_args(parse("--workspace-radius", "2.5", "--expect", "robot", "api"))
+    assert (custom.workspace_radius_m, custom.expected_services) == (2.5, ("robot", "api"))
+    assert settings_from_args(parse("--expect")).expected_services == ()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("--port", "70000"),
+        ("--port", "http"),
+        ("--workspace-radius", "0"),
+        ("--workspace-radius", "nan"),
+        ("--workspace-radius", "inf"),
+        ("--expect", "robot/arm"),
+        ("--expect", "*"),
+    ],
+)
+def test_bad_flags_are_refused(argv, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        parse(*argv)
+    assert exit_.value.code == 2
+    assert "error" in capsys.readouterr().err

@@ -110,9 +110,9 @@ def run(args: argparse.Namespace) -> int:
             server = uvicorn.Server(config)
             try:
                 server.run()
-            except SystemExit as exit_:  # uvicorn exits 1 when it cannot bind the port
-                process.log.error("uvicorn could not serve on %s:%s", args.host, args.port)
-                return int(exit_.code or 1)
+            except SystemExit:  # how uvicorn reports a port it cannot bind
+                process.log.error("cannot serve on %s:%s", args.host, args.port)
+                return 1
             return 0 if server.started else 1
     except BusError as error:
         print(f"railstep api: {error}", file=sys.stderr)
