@@ -362,3 +362,11 @@ def test_online_milestones_never_rewrite_a_started_step(events) -> None:
         assert ticks == list(range(ticks[0], ticks[0] + len(ticks)))
         end = path[-1][1]
         assert (end[0], end[1], end[3]) == pytest.approx(tuple(fs.landing), abs=1e-12)
+
+
+def test_footsteps_wrap_their_yaws_and_refuse_non_finite_poses() -> None:
+    fs = Footstep("left", (0.0, 0.044, 3 * math.pi / 2), (0.0, -0.044, -4.0))  # type: ignore[arg-type]
+    assert fs.left == Pose2(0.0, 0.044, pytest.approx(-math.pi / 2))
+    assert -math.pi < fs.right.theta <= math.pi
+    with pytest.raises(ValueError):
+        Footstep("left", Pose2(math.nan, 0.0, 0.0), START.right)

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from services.pattern_generator.geometry import Pose2, Stance
+from services.pattern_generator.geometry import Pose2, Stance, wrap_angle
 
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")
@@ -26,6 +27,11 @@ class Footstep:
     def __post_init__(self) -> None:
         if self.swing not in SIDES:
             raise ValueError(f"swing must be 'left' or 'right', got {self.swing!r}")
+        for side in SIDES:  # poses as floats, yaw wrapped to (-pi, pi]
+            x, y, theta = (float(v) for v in getattr(self, side))
+            if not all(math.isfinite(v) for v in (x, y, theta)):
+                raise ValueError(f"{side}: non-finite pose {(x, y, theta)}")
+            object.__setattr__(self, side, Pose2(x, y, wrap_angle(theta)))
 
     @property
     def support(self) -> Side:
