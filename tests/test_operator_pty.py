@@ -305,3 +305,30 @@ def test_without_a_terminal_it_says_so_and_exits_2():
     )
     assert result.returncode == 2
     assert "stdin is not a terminal" in result.stderr
+
+
+def test_ctrl_c_is_a_key_that_quits_like_q(zenoh_side, start_operator):
+    bus, _ = zenoh_side
+    stops = Inbox()
+    bus.subscribe(STOP_KEY, stops)
+    operator = start_operator()
+    operator.wait_for_text("services   operator")
+    operator.send(b"\x03")  # keyboard mode: no SIGINT from the terminal, a byte instead
+    assert operator.wait() == 0
+    (stop,) = stops.wait_for(lambda items: len(items) >= 1)
+    assert isinstance(stop, StopCommand) and stop.reason == "operator quit"
+    terminal_is_restored(operator)
+
+
+def test_the_command_module_fits_the_railstep_cli(monkeypatch, capsys):
+    from operator_cli import cli
+
+    monkeypatch.setitem(
+        cli.SUBCOMMANDS, "operator", ("operator_cli.keyboard.command", "keyboard operator")
+    )
+    with open(os.devnull) as devnull:
+        monkeypatch.setattr(sys, "stdin", devnull)
+        assert cli.main(["operator", "--step-level", "3", "--no-multicast-scouting"]) == 2
+    assert "stdin is not a terminal" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["operator", "--step-level", "11"])  # beyond the bounds

@@ -187,18 +187,17 @@ class OperatorShell:
 
     def _loop(self, terminal: RawTerminal) -> int:
         decoder = KeyDecoder()
-        painted_at = -float("inf")
-        key_pressed = True
+        self._apply_events()
+        terminal.show(self.core.screen(time.monotonic()))
+        painted_at = time.monotonic()
         while True:
-            now = self._loop_turned_at = time.monotonic()
-            self._apply_events()
-            if key_pressed or self._resized or now - painted_at >= REPAINT_PERIOD_S:
-                terminal.show(self.core.screen(now), force=self._resized)
-                painted_at, self._resized = now, False
             timeout = ESCAPE_WAIT_S if decoder.pending else IDLE_TICK_S
             ready, _, _ = select.select([self.in_fd, self._wake_r], [], [], timeout)
+            now = self._loop_turned_at = time.monotonic()
             if self._wake_r in ready:
                 self._drain_wake_pipe()
+            # What the bus said first: a key acts on the latest robot state and target.
+            self._apply_events()
             if self._signal is not None:
                 self._react(self.core.execute(Command.QUIT, time.time()))
                 self.core.notice = f"quit on {signal.Signals(self._signal).name}"
@@ -211,10 +210,12 @@ class OperatorShell:
                 tokens = decoder.feed(data)
             else:
                 tokens = decoder.flush() if decoder.pending else []
-            key_pressed = bool(tokens)
             for token in tokens:
                 if self._react(self.core.press(token, time.time())):
                     return 0
+            if tokens or self._resized or now - painted_at >= REPAINT_PERIOD_S:
+                terminal.show(self.core.screen(now), force=self._resized)
+                painted_at, self._resized = now, False
 
     def _react(self, reaction: Reaction) -> bool:
         """Publish what the core asked for; True when it asked to quit."""
