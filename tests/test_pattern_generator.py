@@ -370,3 +370,16 @@ def test_footsteps_wrap_their_yaws_and_refuse_non_finite_poses() -> None:
     assert -math.pi < fs.right.theta <= math.pi
     with pytest.raises(ValueError):
         Footstep("left", Pose2(math.nan, 0.0, 0.0), START.right)
+
+
+def test_a_step_submitted_while_the_zmp_settles_waits_for_it() -> None:
+    cfg = PatternConfig(start_delay=0.05, settle_time=0.4)
+    steps = SCENARIOS["straight"][:2]
+    pg, samples = run(steps[:1], config=cfg, ticks=115)  # step 0 starts at 11, lands at 111
+    td = next(s.tick for s in samples if s.touchdown)
+    assert pg.tick_count + cfg.ticks(0.05) < td + cfg.ticks(0.4)
+    pg.submit(steps[1])
+    assert pg.next_start == td + cfg.ticks(0.4)
+    for _ in range(300):
+        pg.tick()
+    assert pg.feet["right"] == pytest.approx(steps[1].right)

@@ -182,7 +182,10 @@ class PatternGenerator:
     def _queue_changed(self) -> None:
         if self.active is None:
             if self.pending and self.next_start is None:
-                self.next_start = self.tick_count + self.config.ticks(self.config.start_delay)
+                # Not before the standing ZMP has settled: the plan starts from a rest state.
+                settled = int(self._stand_knots[0][-1])
+                delay = self.config.ticks(self.config.start_delay)
+                self.next_start = max(self.tick_count + delay, settled)
             if not self.pending:
                 self.next_start = None
         self._ref = self._rebuild()
@@ -217,7 +220,6 @@ class PatternGenerator:
             ts += list(self._stand_knots[0])
             ps += list(self._stand_knots[1])
             t = self.next_start if self.next_start is not None else self.tick_count
-            t = max(t, int(ts[-1]))
             stand = ZmpReference(ts, ps).at(t)
             prev = (float(stand[0]), float(stand[1]))
             if self.pending:
