@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from services.pattern_generator import plans  # noqa: E402
 from services.pattern_generator.generator import PatternGenerator  # noqa: E402
-from services.pattern_generator.geometry import Pose2  # noqa: E402
+from services.pattern_generator.geometry import Pose2, Stance  # noqa: E402
 from services.pattern_generator.walk import (  # noqa: E402
     JointCommander,
     default_config,
@@ -43,8 +43,10 @@ def bench_ticks(steps: int, stride: float, repeats: int = 3) -> dict[str, float]
         it = iter(footsteps)
         n = (len(footsteps) + 3) * pg.config.n_step
         for _ in range(n):
+            # Closed loop as in the walk: the (here: planned) soles as the measurement.
+            measured = Stance(pg.feet["left"], pg.feet["right"])
             t0 = time.perf_counter()
-            sample = pg.tick(None)
+            sample = pg.tick(measured)
             if sample.wants_milestone:
                 pg.submit(next(it, None))
             t1 = time.perf_counter()
@@ -123,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  PG alone : median {t['pg_median_ms']:.3f} ms  p99 {t['pg_p99_ms']:.3f} ms")
     print(
         f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  p99 {t['pg_ik_p99_ms']:.3f} ms"
-        f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK evaluations/tick)"
+        f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK iterations/tick as solve_whole_body reports them)"
     )
     w = bench_walk(args.steps, args.stride)
     print(f"PyBullet {args.steps}-step walk, stride {args.stride} m:")
