@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  PG alone : median {t['pg_median_ms']:.3f} ms  p99 {t['pg_p99_ms']:.3f} ms")
     print(
         f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  p99 {t['pg_ik_p99_ms']:.3f} ms"
-        f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK iterations/tick as solve_whole_body reports them)"
+        f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK iterations/tick)"
     )
     w = bench_walk(args.steps, args.stride)
     print(f"PyBullet {args.steps}-step walk, stride {args.stride} m:")
