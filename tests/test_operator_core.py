@@ -208,7 +208,6 @@ def test_screen_shows_target_measured_pose_mode_step_size_services():
     assert screen_field(core, "target").startswith("x=+1.000 m  y=+2.100 m  theta=+1.571 rad")
     assert "(+90.0 deg)" in screen_field(core, "target")
     assert screen_field(core, "measured").startswith("x=+1.000 m  y=+2.000 m  theta=+1.571 rad")
-    assert "z=0.800 m" in screen_field(core, "measured")
     assert "STALE" not in screen_field(core, "measured", now=10.1)
     assert screen_field(core, "mode") == "walking"
     assert screen_field(core, "steps").startswith("12 ")
@@ -216,6 +215,8 @@ def test_screen_shows_target_measured_pose_mode_step_size_services():
     assert screen_field(core, "step size").startswith("0.10 m / 0.2 rad")
     assert screen_field(core, "services") == "navigator, operator, robot"
     assert screen_field(core, "last") == "sent target: forward"
+    core.on_robot_state(robot_state(x=-99.999, y=-99.999, yaw=-3.1), received_at=0.0)
+    assert max(len(line) for line in core.screen(now=9.9)) < 80  # stale, far, heading < 0
 
 
 def test_screen_modes_and_missing_data():
@@ -228,7 +229,7 @@ def test_screen_modes_and_missing_data():
     assert screen_field(core, "mode") == "standing"
     core.on_robot_state(robot_state(fallen=True, walking=True), received_at=0.0)
     assert screen_field(core, "mode") == "FALLEN"
-    assert "STALE: 2.0 s old" in screen_field(core, "measured", now=2.0)
+    assert "STALE 2.0 s" in screen_field(core, "measured", now=2.0)
 
 
 def test_targets_and_stops_from_other_sources_are_followed_but_our_echoes_ignored():

@@ -16,7 +16,16 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from schemas import STOP_KEY, TARGET_KEY, Heartbeat, RobotState, StopCommand, Target, wrap_angle
+from schemas import (
+    HEARTBEAT_RATE_HZ,
+    STOP_KEY,
+    TARGET_KEY,
+    Heartbeat,
+    RobotState,
+    StopCommand,
+    Target,
+    wrap_angle,
+)
 from schemas.messages import Message
 
 SOURCE = "operator"
@@ -284,10 +293,7 @@ class OperatorCore:
             lead = _distance(goal, base)
             # Moves that bring the goal back towards the robot are always allowed.
             if lead > MAX_LEAD_M + 1e-9 and lead > _distance(reference, base) + 1e-9:
-                self.notice = (
-                    f"not sent: the target would lead the robot by {lead:.2f} m "
-                    f"(limit {MAX_LEAD_M} m); wait for it, or stop"
-                )
+                self.notice = f"not sent: {lead:.2f} m ahead of the robot (limit {MAX_LEAD_M} m)"
                 return Reaction()
         self.target = goal
         self.targets_sent += 1
@@ -349,7 +355,10 @@ class OperatorCore:
         return "walking" if getattr(self.robot, "walking", False) else "standing"
 
     def screen(self, now: float) -> list[str]:
-        """The status screen's lines at shell time ``now`` (s), without line endings."""
+        """The status screen's lines at shell time ``now`` (s), without line endings.
+
+        Kept within 80 columns for poses under 100 m; the shell crops to the terminal.
+        """
         lines = [
             "railstep operator" + "    (? help, q quit)",
             "",
@@ -365,8 +374,8 @@ class OperatorCore:
             "",
             "last       " + self.notice,
             "",
-            "keys       i/Up fwd  k/Down back  j/Left left  l/Right right  u/o turn  "
-            "space stop  q quit",
+            "keys       i/Up fwd  k/Down back  j/Left left  l/Right right  u/o turn",
+            "           +/- step size  space stop  q quit  ? help",
         ]
         if self.help_visible:
             lines += ["", *HELP_TEXT]
@@ -375,23 +384,24 @@ class OperatorCore:
     def _measured_text(self, now: float) -> str:
         if self.robot is None:
             return "no robot state yet"
-        text = _pose_text(base_pose(self.robot)) + f"  z={self.robot.base[2]:.3f} m"
+        text = _pose_text(base_pose(self.robot))
         if self.robot_received_at is not None and now - self.robot_received_at > STALE_STATE_S:
-            text += f"  STALE: {now - self.robot_received_at:.1f} s old"
+            text += f"  STALE {now - self.robot_received_at:.1f} s"
         return text
 
 
 NO_TARGET_TEXT = "none: moves start from the measured base"
 
 HELP_TEXT = [
-    "Moves are in the robot's frame: from the current target if one is set, else from the",
-    "measured base pose. The new goal is sent as a world-frame Target (source 'operator').",
+    "Moves are in the robot's frame, from the current target if one is set, else",
+    "from the measured base; the goal goes out as a world-frame Target.",
     "  i / Up     forward one step          k / Down   back one step",
     "  j / Left   left one step             l / Right  right one step",
     "  u          turn left (ccw)           o          turn right (cw)",
     "  + / -      step size up / down       space      stop now (clears the target)",
     "  ?          hide this help            q          stop and quit",
-    "A heartbeat goes out 10 times a second: if this program dies, the navigator stops.",
+    f"The target stays within {MAX_LEAD_M} m of the robot. Heartbeats go out at",
+    f"{HEARTBEAT_RATE_HZ} Hz: when this program dies, the navigator stops the robot.",
 ]
 
 
