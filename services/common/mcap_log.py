@@ -350,7 +350,8 @@ class RawRecord(NamedTuple):
 
 
 def check_mcap_file(path: str | Path) -> None:
-    """RecordingError with one clear line unless ``path`` is a readable file starting as MCAP."""
+    """RecordingError with one clear line unless ``path`` is a readable file starting as MCAP
+    (or a start of one: a file cut before its first flush holds no message but is no error)."""
     try:
         with open(path, "rb") as stream:
             head = stream.read(len(MCAP_MAGIC))
@@ -360,7 +361,8 @@ def check_mcap_file(path: str | Path) -> None:
         raise RecordingError(f"{path}: no such file") from None
     except OSError as error:
         raise RecordingError(f"cannot read {path}: {error.strerror or error}") from None
-    if head != MCAP_MAGIC:
+    # Shorter than the magic but a start of it: a recording cut before its first flush.
+    if head != MCAP_MAGIC[: len(head)]:
         raise RecordingError(f"{path}: not an MCAP file (no MCAP magic at its start)")
 
 

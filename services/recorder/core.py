@@ -1,0 +1,312 @@
+"""What the recorder writes and when it starts a new file: no Zenoh, the clock passed in.
+
+Clocks: an MCAP message's ``log_time`` is the recorder's receive time (wall clock,
+``time.time_ns()``); its ``publish_time`` is the message's own stamp ``t`` on the *sender's*
+clock, which for the robot is simulated time (it starts near 0 and runs faster than real time
+when the simulation does). So order and pace by ``log_time`` (what ``railstep replay`` does),
+and compare ``publish_time`` only between messages of one sender. The derived ``foxglove/*``
+channels carry the receive time both as log time, publish time and in their ``timestamp``.
+
+Files: one per run, named by the run's start time (UTC), ``railstep_YYYYmmddTHHMMSSZ_NNN.mcap``,
+the part number ``NNN`` counting rotations (by size and by duration, whichever comes first).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+from schemas.messages import JointState, LogRecord, Message, Milestone, RobotState, Target
+from services.recorder import foxglove
+from services.recorder.foxglove_schemas import FRAME_TRANSFORMS, LOG, SCENE_UPDATE, foxglove_schema
+
+TF_TOPIC = "foxglove/tf"
+SCENE_TOPIC = "foxglove/scene"
+BODY_TOPIC = "foxglove/robot"
+LOG_TOPIC = "foxglove/log"
+FOXGLOVE_TOPICS = {
+    TF_TOPIC: FRAME_TRANSFORMS,
+    SCENE_TOPIC: SCENE_UPDATE,
+    BODY_TOPIC: SCENE_UPDATE,
+    LOG_TOPIC: LOG,
+}
+
+TF_RATE_HZ = 50.0  # the 200 Hz joint stream would triple the file for no visible gain
+SCENE_RATE_HZ = 10.0  # feet and COM from robot states; milestones and targets go out at once
+BODY_PERIOD_S = 1.0  # the static robot body again, so a seek anywhere finds one close by
+PLANNED_STEPS_SHOWN = 40  # planned footsteps kept in the scene, most recent indices
+
+
+class Derived(NamedTuple):
+    """One Foxglove message to record: topic, schema name, JSON payload, time (ns)."""
+
+    topic: str
+    schema_name: str
+    payload: bytes
+    time_ns: int
+
+
+def _json(payload: dict[str, Any]) -> bytes:
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+
+class FoxgloveDeriver:
+    """Turns the railstep stream into Foxglove channels, rate-limited on receive time.
+
+    Not thread-safe: the Recorder calls it under its lock.
+    """
+
+    def __init__(
+        self,
+        *,
+        tf_rate_hz: float = TF_RATE_HZ,
+        scene_rate_hz: float = SCENE_RATE_HZ,
+        body_period_s: float = BODY_PERIOD_S,
+    ) -> None:
+        self._tf_period_ns = round(1e9 / tf_rate_hz)
+        self._scene_period_ns = round(1e9 / scene_rate_hz)
+        self._body_period_ns = round(body_period_s * 1e9)
+        self._state: RobotState | None = None
+        self._joints: JointState | None = None
+        self._milestones: OrderedDict[int, Milestone] = OrderedDict()
+        self._target: tuple[float, float, float] | None = None
+        self._rail: tuple[tuple[float, float], tuple[float, float]] | None = None
+        self._last_tf_ns: int | None = None
+        self._last_scene_ns: int | None = None
+        self._last_body_ns: int | None = None
+
+    def new_file(self) -> None:
+        """A new file starts: its first messages re-send the body and the whole scene."""
+        self._last_tf_ns = self._last_scene_ns = self._last_body_ns = None
+
+    def on_message(self, key: str, message: Message, time_ns: int) -> list[Derived]:
+        """What to record on the Foxglove channels after ``message`` arrived at ``time_ns``."""
+        out = self.tick(time_ns)
+        scene_now = False
+        if isinstance(message, JointState):
+            self._joints = message
+            if self._state is not None and self._due(self._last_tf_ns, self._tf_period_ns, time_ns):
+                self._last_tf_ns = time_ns
+                tf = foxglove.frame_transforms(self._state, message, time_ns)
+                out.append(Derived(TF_TOPIC, FRAME_TRANSFORMS, _json(tf), time_ns))
+        elif isinstance(message, RobotState):
+            self._state = message
+            scene_now = self._due(self._last_scene_ns, self._scene_period_ns, time_ns)
+        elif isinstance(message, Milestone):
+            self._on_milestone(message)
+            scene_now = True
+        elif isinstance(message, Target):
+            target = foxglove.target_in_world(message, self._state)
+            if target is not None:
+                self._target = target
+                scene_now = True
+        elif isinstance(message, LogRecord):
+            out.append(Derived(LOG_TOPIC, LOG, _json(foxglove.log(message, time_ns)), time_ns))
+        if scene_now:
+            self._last_scene_ns = time_ns
+            out.append(Derived(SCENE_TOPIC, SCENE_UPDATE, _json(self._scene(time_ns)), time_ns))
+        return out
+
+    def tick(self, time_ns: int) -> list[Derived]:
+        """The periodic robot body, if due at ``time_ns``."""
+        if not self._due(self._last_body_ns, self._body_period_ns, time_ns):
+            return []
+        self._last_body_ns = time_ns
+        body = _json(foxglove.robot_body(time_ns))
+        return [Derived(BODY_TOPIC, SCENE_UPDATE, body, time_ns)]
+
+    @property
+    def rail(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """((x0, y0), (x1, y1)): from the COM where the current target was first planned for to
+        the target (m, world)."""
+        return self._rail
+
+    def _on_milestone(self, milestone: Milestone) -> None:
+        target_xy = (milestone.target[0], milestone.target[1])
+        if self._rail is None or self._rail[1] != target_xy:
+            self._rail = ((milestone.com[0], milestone.com[1]), target_xy)
+        self._target = milestone.target
+        if milestone.i in self._milestones and milestone.i < next(reversed(self._milestones)):
+            # Replanned from an earlier step: what was planned beyond it no longer holds.
+            for index in [i for i in self._milestones if i > milestone.i]:
+                del self._milestones[index]
+        self._milestones[milestone.i] = milestone
+        self._milestones.move_to_end(milestone.i)
+        while len(self._milestones) > PLANNED_STEPS_SHOWN:
+            self._milestones.popitem(last=False)
+
+    def _scene(self, time_ns: int) -> dict[str, Any]:
+        return foxglove.scene(
+            time_ns,
+            state=self._state,
+            joints=self._joints,
+            milestones=sorted(self._milestones.values(), key=lambda m: m.i),
+            target=self._target,
+            rail=self._rail,
+        )
+
+    @staticmethod
+    def _due(last_ns: int | None, period_ns: int, now_ns: int) -> bool:
+        # A clock stepping back (NTP) counts as due rather than silencing the stream.
+        return last_ns is None or now_ns - last_ns >= period_ns or now_ns < last_ns
+
+
+@dataclass(frozen=True)
+class RotationPolicy:
+    """When to close a file and start the next part: past ``max_bytes`` on disk or
+    ``max_duration_s`` since the part started; None (or 0) disables either."""
+
+    max_bytes: int | None = None
+    max_duration_s: float | None = None
+
+    def due(self, bytes_written: int, elapsed_s: float) -> bool:
+        if self.max_bytes and bytes_written >= self.max_bytes:
+            return True
+        return bool(self.max_duration_s) and elapsed_s >= self.max_duration_s
+
+
+def file_name(run_start_ns: int, part: int) -> str:
+    """``railstep_20261213T100800Z_000.mcap`` for a run started at ``run_start_ns`` (UTC)."""
+    start = datetime.fromtimestamp(run_start_ns / 1e9, tz=UTC)
+    return f"railstep_{start:%Y%m%dT%H%M%S}Z_{part:03d}.mcap"
+
+
+class Writer(Protocol):
+    """What the recorder needs of a file writer (McapLogWriter has it)."""
+
+    path: Path
+
+    @property
+    def bytes_written(self) -> int: ...
+
+    @property
+    def message_count(self) -> int: ...
+
+    def write(self, key: str, message: Message, *, log_time_ns: int | None = None) -> None: ...
+
+    def write_json(
+        self,
+        topic: str,
+        schema_name: str,
+        schema: Any,
+        payload: bytes,
+        *,
+        log_time_ns: int,
+        publish_time_ns: int,
+    ) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class Recorder:
+    """Writes every message it is given to the current file, rotating as the policy says.
+
+    Thread-safe: ``on_message`` is a bus callback (zenoh threads, possibly concurrent).
+    ``open_writer(path)`` makes a writer; the clock gives wall time in ns.
+    """
+
+    def __init__(
+        self,
+        log_dir: Path,
+        open_writer: Callable[[Path], Writer],
+        *,
+        policy: RotationPolicy = RotationPolicy(),
+        clock_ns: Callable[[], int],
+        foxglove_channels: bool = True,
+    ) -> None:
+        self.log_dir = Path(log_dir)
+        self._open_writer = open_writer
+        self._policy = policy
+        self._clock_ns = clock_ns
+        self._lock = threading.Lock()
+        self._deriver = FoxgloveDeriver() if foxglove_channels else None
+        self._run_start_ns = clock_ns()
+        self._part = 0
+        self._files: list[Path] = []
+        self._writer: Writer | None = None
+        self._part_start_ns = self._run_start_ns
+        self._closed = False
+        with self._lock:
+            self._start_part_locked(self._run_start_ns)
+
+    @property
+    def files(self) -> list[Path]:
+        """Every file of this run so far, oldest first."""
+        with self._lock:
+            return list(self._files)
+
+    @property
+    def current_path(self) -> Path | None:
+        with self._lock:
+            return None if self._writer is None else self._writer.path
+
+    def on_message(self, key: str, message: Message) -> None:
+        """Record ``message`` received on canonical ``key`` now (bus callback)."""
+        now = self._clock_ns()
+        with self._lock:
+            if self._closed or self._writer is None:
+                return
+            # Rotate first: a message at or past the limit opens the next part.
+            self._maybe_rotate_locked(now)
+            self._writer.write(key, message, log_time_ns=now)
+            if self._deriver is not None:
+                self._write_derived_locked(self._deriver.on_message(key, message, now))
+
+    def tick(self) -> None:
+        """Periodic work from the shell's loop: duration rotation, the robot body."""
+        now = self._clock_ns()
+        with self._lock:
+            if self._closed or self._writer is None:
+                return
+            self._maybe_rotate_locked(now)
+            if self._deriver is not None:
+                self._write_derived_locked(self._deriver.tick(now))
+
+    def close(self) -> list[Path]:
+        """Finish the current file properly; returns every file of the run. Idempotent."""
+        with self._lock:
+            self._closed = True
+            writer, self._writer = self._writer, None
+            if writer is not None:
+                writer.close()
+            return list(self._files)
+
+    def _write_derived_locked(self, derived: list[Derived]) -> None:
+        assert self._writer is not None
+        for item in derived:
+            self._writer.write_json(
+                item.topic,
+                item.schema_name,
+                foxglove_schema(item.schema_name),
+                item.payload,
+                log_time_ns=item.time_ns,
+                publish_time_ns=item.time_ns,
+            )
+
+    def _maybe_rotate_locked(self, now_ns: int) -> None:
+        assert self._writer is not None
+        elapsed_s = (now_ns - self._part_start_ns) / 1e9
+        if self._policy.due(self._writer.bytes_written, elapsed_s):
+            self._writer.close()
+            self._writer = None
+            self._part += 1
+            self._start_part_locked(now_ns)
+
+    def _start_part_locked(self, now_ns: int) -> None:
+        path = self.log_dir / file_name(self._run_start_ns, self._part)
+        suffix = 1
+        while path.exists() or path in self._files:  # two runs within one second
+            path = self.log_dir / f"{path.stem.rsplit('.', 1)[0]}.{suffix}.mcap"
+            suffix += 1
+        self._writer = self._open_writer(path)
+        self._files.append(path)
+        self._part_start_ns = now_ns
+        if self._deriver is not None:
+            self._deriver.new_file()
+            self._write_derived_locked(self._deriver.tick(now_ns))

@@ -1,0 +1,330 @@
+"""Railstep messages as Foxglove's well-known messages (plain dicts, ready for JSON): pure.
+
+- ``frame_transforms``: ``foxglove.FrameTransforms`` of every URDF link, from the measured base
+  pose and joint angles through the project's FK (``robot_sim.kinematics.leg_link_frames``):
+  world -> pelvis, pelvis -> upper links (fixed), and each leg's chain link to link, so frame ids
+  are the URDF's link names and a URDF layer would line up with them.
+- ``robot_body``: a ``foxglove.SceneUpdate`` drawing each link's shape in its own frame
+  (frame-locked), so the 3D panel shows the robot without loading the URDF.
+- ``scene``: a ``foxglove.SceneUpdate`` in the world frame with the measured feet rectangles
+  (green when in contact), planned footsteps, measured and planned COM, the target and the
+  virtual rail (the straight COM path from the COM where the current target was first planned
+  for to that target).
+- ``log``: a ``foxglove.Log`` from a LogRecord.
+
+Every Foxglove timestamp is the recorder's receive time (the MCAP ``log_time``), not the
+sender's stamp: Foxglove looks transforms and entities up at playback time, which is log time,
+and the robot's own stamps are simulated time (see ``services.recorder.core``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from robot_sim import kinematics, model
+from schemas.messages import JointState, LogRecord, Milestone, RobotState
+from services.recorder.foxglove_schemas import LINE_TYPE, LOG_LEVEL
+
+WORLD_FRAME = "world"
+PELVIS_FRAME = model.PELVIS.name
+SOLE_DRAW_THICKNESS = 0.004  # m: planned footsteps are drawn as thin plates on the ground
+FOOT_COLOURS = {"left": (0.2, 0.45, 0.95), "right": (0.9, 0.3, 0.25)}
+
+Json = dict[str, Any]
+
+_LEVELS = {
+    "debug": LOG_LEVEL["DEBUG"],
+    "info": LOG_LEVEL["INFO"],
+    "warning": LOG_LEVEL["WARNING"],
+    "error": LOG_LEVEL["ERROR"],
+    "critical": LOG_LEVEL["FATAL"],
+}
+
+
+def stamp(time_ns: int) -> Json:
+    """Foxglove's ``time``: ``{"sec", "nsec"}`` from integer nanoseconds (>= 0)."""
+    sec, nsec = divmod(max(0, int(time_ns)), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def vector3(v: Sequence[float]) -> Json:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def colour(r: float, g: float, b: float, a: float = 1.0) -> Json:
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def quaternion(rotation: np.ndarray) -> Json:
+    """Unit quaternion {x, y, z, w} of a proper rotation matrix (Shepperd's method)."""
+    m = np.asarray(rotation, dtype=float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        w, x = 0.25 * s, (m[2, 1] - m[1, 2]) / s
+        y, z = (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        w, x = (m[2, 1] - m[1, 2]) / s, 0.25 * s
+        y, z = (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        w, x = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s
+        y, z = 0.25 * s, (m[1, 2] + m[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        w, x = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s
+        y, z = (m[1, 2] + m[2, 1]) / s, 0.25 * s
+    if w < 0:  # one canonical sign: easier to compare
+        w, x, y, z = -w, -x, -y, -z
+    return {"x": float(x), "y": float(y), "z": float(z), "w": float(w)}
+
+
+def yaw_quaternion(yaw: float) -> Json:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}
+
+
+def pose(position: Sequence[float], orientation: Json | None = None) -> Json:
+    return {
+        "position": vector3(position),
+        "orientation": orientation or {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+    }
+
+
+def base_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), the base pose convention of RobotState."""
+    return kinematics.rot_z(yaw) @ kinematics.rot_y(pitch) @ kinematics.rot_x(roll)
+
+
+def joint_vector(joints: JointState) -> np.ndarray:
+    """The 12 joint angles (rad) in ``model.JOINT_NAMES`` order; a name not sent counts as 0."""
+    by_name = dict(zip(joints.names, joints.positions, strict=True))
+    return np.array([by_name.get(name, 0.0) for name in model.JOINT_NAMES])
+
+
+def _transform(parent: str, child: str, position, rotation, time_ns: int) -> Json:
+    return {
+        "timestamp": stamp(time_ns),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": vector3(position),
+        "rotation": quaternion(rotation),
+    }
+
+
+def frame_transforms(state: RobotState, joints: JointState, time_ns: int) -> Json:
+    """``foxglove.FrameTransforms`` of every link: world -> pelvis -> ... -> each sole."""
+    x, y, z, roll, pitch, yaw = state.base
+    pelvis_pos, pelvis_rot = np.array([x, y, z]), base_rotation(roll, pitch, yaw)
+    q = joint_vector(joints)
+    transforms = [_transform(WORLD_FRAME, PELVIS_FRAME, pelvis_pos, pelvis_rot, time_ns)]
+    for link in model.UPPER_LINKS:
+        xyz = model.UPPER_XYZ[link.name]
+        transforms.append(_transform(PELVIS_FRAME, link.name, xyz, np.eye(3), time_ns))
+    for offset, side in ((0, "left"), (6, "right")):
+        frames = kinematics.leg_link_frames(pelvis_pos, pelvis_rot, q[offset : offset + 6], side)
+        parent, parent_pos, parent_rot = PELVIS_FRAME, pelvis_pos, pelvis_rot
+        for link, (position, rotation) in zip(model.leg_links(side), frames, strict=True):
+            relative_pos = parent_rot.T @ (position - parent_pos)
+            relative_rot = parent_rot.T @ rotation
+            transforms.append(_transform(parent, link.name, relative_pos, relative_rot, time_ns))
+            parent, parent_pos, parent_rot = link.name, position, rotation
+    return {"transforms": transforms}
+
+
+def measured_com(state: RobotState, joints: JointState | None) -> tuple[float, float, float]:
+    """Whole-body COM (m, world) from the base pose and joints; the base point without joints."""
+    x, y, z, roll, pitch, yaw = state.base
+    if joints is None:
+        return (x, y, z)
+    com = kinematics.com_in_world(
+        np.array([x, y, z]), base_rotation(roll, pitch, yaw), joint_vector(joints)
+    )
+    return (float(com[0]), float(com[1]), float(com[2]))
+
+
+def _rgba(text: str) -> Json:
+    r, g, b, a = (float(v) for v in text.split())
+    return colour(r, g, b, a)
+
+
+def _shape_primitive(link: model.Link) -> tuple[str, Json]:
+    shape = link.shape
+    if shape.kind == "box":
+        return "cubes", {
+            "pose": pose(shape.xyz),
+            "size": vector3(shape.size),
+            "color": _rgba(link.rgba),
+        }
+    if shape.kind == "sphere":
+        d = 2 * shape.size[0]
+        return "spheres", {
+            "pose": pose(shape.xyz),
+            "size": vector3((d, d, d)),
+            "color": _rgba(link.rgba),
+        }
+    radius, length = shape.size
+    return "cylinders", {
+        "pose": pose(shape.xyz),
+        "size": vector3((2 * radius, 2 * radius, length)),
+        "bottom_scale": 1.0,
+        "top_scale": 1.0,
+        "color": _rgba(link.rgba),
+    }
+
+
+def _entity(entity_id: str, frame_id: str, time_ns: int, *, frame_locked: bool = False) -> Json:
+    return {
+        "timestamp": stamp(time_ns),
+        "frame_id": frame_id,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": frame_locked,
+        "metadata": [],
+    }
+
+
+def robot_body(time_ns: int) -> Json:
+    """``foxglove.SceneUpdate`` with one frame-locked entity per visible link, in its frame."""
+    entities = []
+    for link in model.all_links():
+        if link.name.endswith("_sole"):
+            continue  # a 5 mm marker sphere, only there for PyBullet
+        field, primitive = _shape_primitive(link)
+        entity = _entity(f"body/{link.name}", link.name, time_ns, frame_locked=True)
+        entity[field] = [primitive]
+        entities.append(entity)
+    return {"deletions": [], "entities": entities}
+
+
+def _sole_cube(x: float, y: float, z: float, yaw: float, thickness: float, rgba: Json) -> Json:
+    return {
+        "pose": pose((x, y, z + thickness / 2), yaw_quaternion(yaw)),
+        "size": vector3((model.FOOT_LENGTH, model.FOOT_WIDTH, thickness)),
+        "color": rgba,
+    }
+
+
+def scene(
+    time_ns: int,
+    *,
+    state: RobotState | None = None,
+    joints: JointState | None = None,
+    milestones: Iterable[Milestone] = (),
+    target: tuple[float, float, float] | None = None,
+    rail: tuple[tuple[float, float], tuple[float, float]] | None = None,
+) -> Json:
+    """``foxglove.SceneUpdate`` of the walk, world frame; entities absent from the input are
+    left out (a missing one keeps what an earlier update showed)."""
+    entities: list[Json] = []
+    milestones = list(milestones)
+    if state is not None:
+        feet = _entity("feet/measured", WORLD_FRAME, time_ns)
+        cubes = []
+        for sole, touching in (
+            (state.left_foot, state.contacts.left),
+            (state.right_foot, state.contacts.right),
+        ):
+            rgba = colour(0.1, 0.75, 0.2, 0.9) if touching else colour(0.6, 0.6, 0.6, 0.6)
+            cubes.append(_sole_cube(*sole, model.FOOT_THICKNESS, rgba))
+        feet["cubes"] = cubes
+        entities.append(feet)
+        com = _entity("com/measured", WORLD_FRAME, time_ns)
+        com["spheres"] = [
+            {
+                "pose": pose(measured_com(state, joints)),
+                "size": vector3((0.03, 0.03, 0.03)),
+                "color": colour(1.0, 0.85, 0.1),
+            }
+        ]
+        entities.append(com)
+    if milestones:
+        steps = _entity("footsteps/planned", WORLD_FRAME, time_ns)
+        planned_colour = {side: colour(*rgb, 0.35) for side, rgb in FOOT_COLOURS.items()}
+        steps["cubes"] = [
+            _sole_cube(sole[0], sole[1], 0.0, sole[2], SOLE_DRAW_THICKNESS, planned_colour[side])
+            for milestone in milestones
+            for side, sole in (("left", milestone.left), ("right", milestone.right))
+        ]
+        steps["lines"] = [
+            {
+                "type": LINE_TYPE["LINE_STRIP"],
+                "pose": pose((0.0, 0.0, 0.0)),
+                "thickness": 0.006,
+                "scale_invariant": False,
+                "points": [vector3((m.com[0], m.com[1], 0.01)) for m in milestones],
+                "color": colour(1.0, 0.55, 0.0, 0.9),
+                "colors": [],
+                "indices": [],
+            }
+        ]
+        entities.append(steps)
+        last = milestones[-1]
+        planned = _entity("com/planned", WORLD_FRAME, time_ns)
+        planned["spheres"] = [
+            {
+                "pose": pose((last.com[0], last.com[1], model.NOMINAL_COM_HEIGHT)),
+                "size": vector3((0.025, 0.025, 0.025)),
+                "color": colour(1.0, 0.55, 0.0, 0.8),
+            }
+        ]
+        entities.append(planned)
+    if target is not None:
+        arrow = _entity("target", WORLD_FRAME, time_ns)
+        arrow["arrows"] = [
+            {
+                "pose": pose((target[0], target[1], 0.01), yaw_quaternion(target[2])),
+                "shaft_length": 0.12,
+                "shaft_diameter": 0.015,
+                "head_length": 0.05,
+                "head_diameter": 0.04,
+                "color": colour(0.85, 0.1, 0.85),
+            }
+        ]
+        entities.append(arrow)
+    if rail is not None:
+        (x0, y0), (x1, y1) = rail
+        line = _entity("rail", WORLD_FRAME, time_ns)
+        line["lines"] = [
+            {
+                "type": LINE_TYPE["LINE_STRIP"],
+                "pose": pose((0.0, 0.0, 0.0)),
+                "thickness": 0.01,
+                "scale_invariant": False,
+                "points": [vector3((x0, y0, 0.002)), vector3((x1, y1, 0.002))],
+                "color": colour(0.55, 0.1, 0.9, 0.8),
+                "colors": [],
+                "indices": [],
+            }
+        ]
+        entities.append(line)
+    return {"deletions": [], "entities": entities}
+
+
+def log(record: LogRecord, time_ns: int) -> Json:
+    """``foxglove.Log`` of a service's LogRecord (``name`` = the service)."""
+    return {
+        "timestamp": stamp(time_ns),
+        "level": _LEVELS.get(record.level, LOG_LEVEL["UNKNOWN"]),
+        "message": record.message,
+        "name": record.service,
+        "file": "",
+        "line": 0,
+    }
+
+
+def target_in_world(
+    target: Mapping[str, Any] | Any, state: RobotState | None
+) -> tuple[float, float, float] | None:
+    """A Target's (x, y, theta) in the world; a robot-frame one needs the base pose (else None)."""
+    if target.frame == "world":
+        return (target.x, target.y, target.theta)
+    if state is None:
+        return None
+    bx, by, _, _, _, byaw = state.base
+    c, s = math.cos(byaw), math.sin(byaw)
+    return (bx + c * target.x - s * target.y, by + s * target.x + c * target.y, byaw + target.theta)

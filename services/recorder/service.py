@@ -1,0 +1,118 @@
+"""``railstep recorder``: subscribe to ``railstep/**`` and write crash-safe MCAP files.
+
+The shell only: flags, the process (signals, bus, liveliness) and the loop; what is written is
+``services.recorder.core``. SIGINT/SIGTERM end the loop and the file is finished properly
+(summary and index); after a kill -9 at most the last flush period is lost and
+``railstep log recover`` makes the file whole again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import sys
+import time
+from pathlib import Path
+
+from schemas.keys import ALL_KEY_EXPR
+from schemas.rates import MCAP_FLUSH_PERIOD_S
+from services.common.errors import RailstepError
+from services.common.mcap_log import McapLogWriter
+from services.common.process import ServiceProcess
+from services.common.zenoh_config import add_zenoh_arguments
+from services.recorder.core import Recorder, RotationPolicy
+
+SERVICE = "recorder"
+TICK_S = 0.1  # duration rotation and the periodic robot body are checked this often
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--log-dir", type=Path, default=Path("logs"), help="default ./logs")
+    parser.add_argument(
+        "--rotate-size-mb",
+        type=float,
+        default=1024.0,
+        metavar="MB",
+        help="start a new file past this size (MiB, 0 = never; default 1024)",
+    )
+    parser.add_argument(
+        "--rotate-duration-s",
+        type=float,
+        default=3600.0,
+        metavar="S",
+        help="start a new file after this long (s, 0 = never; default 3600)",
+    )
+    parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
+    parser.add_argument(
+        "--flush-period-s",
+        type=float,
+        default=MCAP_FLUSH_PERIOD_S,
+        metavar="S",
+        help=f"data on disk is never older than this (default {MCAP_FLUSH_PERIOD_S})",
+    )
+    parser.add_argument(
+        "--no-foxglove",
+        action="store_true",
+        help="record the railstep channels only (no foxglove/* channels for the 3D view)",
+    )
+    parser.add_argument("--verbose", action="store_true")
+    add_zenoh_arguments(parser)
+
+
+def _check(args: argparse.Namespace) -> str | None:
+    if args.rotate_size_mb < 0 or args.rotate_duration_s < 0:
+        return "rotation limits must be >= 0 (0 disables one)"
+    if not 0 < args.flush_period_s <= MCAP_FLUSH_PERIOD_S:
+        return f"--flush-period-s must be in (0, {MCAP_FLUSH_PERIOD_S}]"
+    try:
+        args.log_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        return f"cannot create {args.log_dir}: {error.strerror or error}"
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    problem = _check(args)
+    if problem is not None:
+        print(f"railstep recorder: {problem}", file=sys.stderr)
+        return 2
+    policy = RotationPolicy(
+        max_bytes=round(args.rotate_size_mb * 1024 * 1024) or None,
+        max_duration_s=args.rotate_duration_s or None,
+    )
+    open_writer = functools.partial(
+        McapLogWriter, compression=args.compression, flush_period_s=args.flush_period_s
+    )
+    try:
+        with ServiceProcess(SERVICE, args) as proc:
+            recorder = Recorder(
+                args.log_dir,
+                open_writer,
+                policy=policy,
+                clock_ns=time.time_ns,
+                foxglove_channels=not args.no_foxglove,
+            )
+            proc.log.info("recording %s into %s", ALL_KEY_EXPR, recorder.current_path)
+            subscription = proc.bus.subscribe(ALL_KEY_EXPR, recorder.on_message)
+            try:
+                while not proc.wait(TICK_S):
+                    recorder.tick()
+            finally:
+                subscription.close()
+                files = recorder.close()
+            for path in files:
+                proc.log.info("wrote %s", path)
+    except RailstepError as error:
+        print(f"railstep recorder: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="railstep recorder", description=__doc__)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
