@@ -19,7 +19,17 @@ from operator_cli.keyboard.core import (
     command_for,
     heartbeat,
 )
-from schemas import STOP_KEY, TARGET_KEY, Contacts, RobotState, StopCommand, Target, decode, encode
+from schemas import (
+    STOP_KEY,
+    TARGET_KEY,
+    Contacts,
+    LogRecord,
+    RobotState,
+    StopCommand,
+    Target,
+    decode,
+    encode,
+)
 
 YAW = math.pi / 2  # the robot faces world +y: robot forward = world +y, robot left = world -x
 
@@ -307,3 +317,16 @@ def test_the_target_may_not_run_away_from_the_robot():
     # Once the robot catches up, the target may move on.
     core.on_robot_state(robot_state(y=3.0), received_at=11.0)
     assert pose_of(sent_target(core, "i")) == pytest.approx((1.0, 3.5, YAW))
+
+
+def test_other_services_warnings_reach_the_status_line():
+    core = core_with_robot()
+    record = LogRecord(t=1.0, level="info", service="navigator", message="tick")
+    core.on_log(record)
+    assert core.notice == "ready"
+    own = LogRecord(t=1.0, level="warning", service="operator", message="heartbeat not sent")
+    core.on_log(own)  # already shown by the shell's own handler
+    assert core.notice == "ready"
+    refused = LogRecord(t=1.0, level="warning", service="navigator", message="target refused")
+    core.on_log(refused)
+    assert screen_field(core, "last") == "navigator warning: target refused"

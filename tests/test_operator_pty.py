@@ -26,9 +26,11 @@ from schemas import (
     TARGET_KEY,
     Contacts,
     Heartbeat,
+    LogRecord,
     RobotState,
     StopCommand,
     Target,
+    log_key,
 )
 from schemas.messages import Message
 from services.common.bus import ZenohBus
@@ -173,13 +175,15 @@ def robot_state(x: float, y: float, yaw: float) -> RobotState:
     )
 
 
-def publish_until_seen(bus: ZenohBus, operator: PtyOperator, state: RobotState, text: str) -> None:
-    """Publish ``state`` until the screen shows ``text``: subscriptions propagate lazily."""
+def publish_until_seen(
+    bus: ZenohBus, operator: PtyOperator, message: Message, text: str, key: str = ROBOT_STATE_KEY
+) -> None:
+    """Publish ``message`` until the screen shows ``text``: subscriptions propagate lazily."""
     deadline = time.monotonic() + PATIENCE_S
     since = operator.mark()
     while not operator.seen(text, since):
         assert time.monotonic() < deadline, f"{text!r} never shown:\n{operator.output[-3000:]}"
-        bus.publish(ROBOT_STATE_KEY, state)
+        bus.publish(key, message)
         time.sleep(0.02)
 
 
@@ -234,6 +238,11 @@ def test_keys_in_a_pty_publish_targets_stop_and_heartbeats_then_q_exits_cleanly(
         "x=+0.980 m  y=+2.198 m  theta=+1.771 rad",
     )
     assert all(m.source == "operator" and m.frame == "world" for m in targets.snapshot())
+
+    refused = LogRecord(t=1.0, level="warning", service="navigator", message="target refused")
+    publish_until_seen(
+        bus, operator, refused, "last       navigator warning: target refused", log_key("navigator")
+    )
 
     since = operator.mark()
     operator.send(b"+")

@@ -21,6 +21,7 @@ from schemas import (
     STOP_KEY,
     TARGET_KEY,
     Heartbeat,
+    LogRecord,
     RobotState,
     StopCommand,
     Target,
@@ -282,7 +283,7 @@ class OperatorCore:
         if reference is None and self.robot is not None:
             reference = base_pose(self.robot)
         if reference is None:
-            self.notice = "no target and no robot state yet: cannot move relative to the robot"
+            self.notice = "no robot state yet: nothing to move relative to"
             return Reaction()
         forward, left, turn = MOVES[command]
         goal = reference.compose(
@@ -336,6 +337,11 @@ class OperatorCore:
             self.notice = f"ignored a robot-frame target from {target.source}: no robot state"
             return
         self.notice = f"target set by {target.source}"
+
+    def on_log(self, record: LogRecord) -> None:
+        """Another service's warning (the navigator refusing a target...) on the status line."""
+        if record.service != self.source and record.level in _SHOWN_LOG_LEVELS:
+            self.notice = f"{record.service} {record.level}: {record.message}"
 
     def on_stop(self, stop: StopCommand) -> None:
         """A StopCommand seen on the bus: whoever sent it, the navigator has no target now."""
@@ -410,6 +416,9 @@ def _pose_text(pose: Pose) -> str:
         f"x={pose.x:+.3f} m  y={pose.y:+.3f} m  theta={pose.theta:+.3f} rad "
         f"({math.degrees(pose.theta):+.1f} deg)"
     )
+
+
+_SHOWN_LOG_LEVELS = frozenset({"warning", "error", "critical"})
 
 
 def _distance(a: Pose, b: Pose) -> float:

@@ -24,9 +24,11 @@ from schemas import (
     HEARTBEAT_KEY,
     HEARTBEAT_PERIOD_S,
     HEARTBEAT_TIMEOUT_S,
+    LOG_KEY_EXPR,
     ROBOT_STATE_KEY,
     STOP_KEY,
     TARGET_KEY,
+    LogRecord,
     RobotState,
     StopCommand,
     Target,
@@ -165,6 +167,7 @@ class OperatorShell:
             entities.append(self.bus.subscribe(ROBOT_STATE_KEY, self._on_message))
             entities.append(self.bus.subscribe(TARGET_KEY, self._on_message))
             entities.append(self.bus.subscribe(STOP_KEY, self._on_message))
+            entities.append(self.bus.subscribe(LOG_KEY_EXPR, self._on_message))
             entities.append(self.bus.watch_liveliness(lambda _s, _a: self._wake()))
             entities.append(self.bus.declare_liveliness(self.core.source))
             beat.start()
@@ -239,6 +242,8 @@ class OperatorShell:
                 self.core.on_target(payload)
             elif kind == STOP_KEY and isinstance(payload, StopCommand):
                 self.core.on_stop(payload)
+            elif isinstance(payload, LogRecord):
+                self.core.on_log(payload)
             elif kind == "log":
                 self.core.notice = str(payload)
 
