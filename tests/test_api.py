@@ -242,6 +242,14 @@ def test_stop_is_published_and_clears_the_target(api):
     assert api.client.get("/state").json()["target"] is None
 
 
+def test_a_late_echo_of_our_own_target_does_not_undo_a_stop(api):
+    api.post("/target", {"x": 1, "y": 1})
+    api.post("/stop")
+    [own] = api.inbox.of(Target)
+    api.bus.publish(TARGET_KEY, own)  # zenoh may deliver our own put back after the stop
+    assert api.client.get("/state").json()["target"] is None
+
+
 def test_publishing_on_a_closed_bus_is_a_503_not_a_500():
     network = InMemoryNetwork()
     api_bus = InMemoryBus(network)

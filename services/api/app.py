@@ -134,8 +134,8 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         """Send the robot towards a pose; answers with the target in world coordinates."""
         x, y, theta = world_target_or_error(request, cache, settings)
         target = Target(t=settings.clock(), x=x, y=y, theta=theta, frame="world", source="api")
-        cache.accept_target(target)
         publish(TARGET_KEY, target)
+        cache.accept_target(target)
         logger.info("target (%.3f, %.3f, %.3f) accepted", x, y, theta)
         return WorldTarget(**target.model_dump())
 
@@ -148,8 +148,8 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
     def post_stop() -> StopAccepted:
         """Stop: the robot finishes its step and stands in the canonical stance where it is."""
         stop = StopCommand(t=settings.clock(), source=SERVICE_NAME, reason="POST /stop")
-        cache.clear_target()
         publish(STOP_KEY, stop)
+        cache.clear_target()
         logger.info("stop requested")
         return StopAccepted(**stop.model_dump())
 

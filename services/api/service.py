@@ -28,6 +28,7 @@ from services.common.zenoh_config import add_zenoh_arguments
 DESCRIPTION = "REST control endpoint: POST /target, POST /stop, GET /state, GET /health"
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
+LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 # Requests still running when a stop is asked get this long (s) before their connection is cut.
 GRACEFUL_SHUTDOWN_S = 1.0
 
@@ -99,6 +100,12 @@ def run(args: argparse.Namespace) -> int:
         with ServiceProcess(SERVICE_NAME, args) as process:
             if not process.running:  # a signal came while the bus was opening
                 return 0
+            if args.host not in LOOPBACK_HOSTS:
+                process.log.warning(
+                    "serving on %s without authentication: anyone who reaches it can steer "
+                    "the robot",
+                    args.host,
+                )
             config = uvicorn.Config(
                 create_app(process.bus, settings),
                 host=args.host,

@@ -77,14 +77,18 @@ class StateCache:
         self._monotonic = monotonic
         self._lock = threading.Lock()
         self._snapshot = Snapshot()
+        # The last target this api published: its echo off the bus may come after a stop
+        # that followed it, and must not bring it back.
+        self._own_target: Target | None = None
 
     def snapshot(self) -> Snapshot:
         with self._lock:
             return self._snapshot
 
     def accept_target(self, target: Target) -> None:
-        """Record a world-frame target this api published (before its echo comes back)."""
+        """Record a world-frame target this api published; its echo is then ignored."""
         with self._lock:
+            self._own_target = target
             self._snapshot = replace(self._snapshot, target=target)
 
     def clear_target(self) -> None:
@@ -100,7 +104,7 @@ class StateCache:
                 self._snapshot = replace(current, robot_state=message, robot_state_at=now)
             elif isinstance(message, Milestone):
                 self._snapshot = replace(current, milestone=message, milestone_at=now)
-            elif isinstance(message, Target):
+            elif isinstance(message, Target) and message != self._own_target:
                 # Targets of other senders too (operator, replay); a robot-frame one is
                 # resolved against the pose measured now, as the navigator does on receipt.
                 world = to_world(message, current.robot_state)
