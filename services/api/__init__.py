@@ -1,9 +1,15 @@
-"""The REST control endpoint: ``railstep api``.
+"""The REST control endpoint: ``railstep api`` (or ``python -m services.api``).
 
 A Zenoh participant like the other services: it publishes targets and stop commands and
 reads the robot's state and the navigator's milestones; it holds no robot logic. The app is
 built by ``create_app(bus, settings)`` so that tests can hand it an ``InMemoryBus``; the process
-shell is ``services.api.service``.
+shell is ``services.api.service``. Endpoints (OpenAPI docs at ``/docs``)::
+
+    curl -X POST localhost:8000/target -H 'content-type: application/json' \\
+         -d '{"x": 1.0, "y": 0.5, "theta": 0.0, "frame": "world"}'     # 202, world target
+    curl -X POST localhost:8000/stop                                    # 202
+    curl localhost:8000/state                                           # mode, feet, COM...
+    curl localhost:8000/health                                          # 200 or 503 + missing
 """
 
 from services.api.app import create_app
