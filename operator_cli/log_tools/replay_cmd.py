@@ -1,0 +1,247 @@
+"""``railstep replay RUN.mcap``: put a recording back on the bus, as ``ros2 bag play`` does.
+
+The shell: flags, reading the file (a file cut short is read linearly, with a note), the bus
+(under ``--prefix``, default ``replay``, so old joint commands never reach a live robot), keys
+from the terminal and the progress line. When to send what is ``replay_core``.
+
+Keys (stdin a terminal): space pause/resume, right arrow one message while paused, up/down
+rate x2 / /2, q quit. SIGINT/SIGTERM stop it cleanly (exit 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import sys
+import termios
+import time
+import tty
+from contextlib import AbstractContextManager
+from pathlib import Path
+from types import TracebackType
+
+from operator_cli.log_tools.reading import EXIT_BAD_INPUT, LogToolError, Reading
+from operator_cli.log_tools.replay_core import (
+    QUIT,
+    Done,
+    Item,
+    Player,
+    Send,
+    Wait,
+    apply_key,
+    is_replayable,
+    parse_keys,
+)
+from operator_cli.log_tools.replay_core import select as select_items
+from schemas.errors import RailstepError
+from schemas.keys import check_prefix
+from services.common.errors import RecordingError
+from services.common.zenoh_config import add_zenoh_arguments
+
+DEFAULT_PREFIX = "replay"
+PROGRESS_PERIOD_S = 0.1  # on a terminal; a pipe gets a line per second
+PIPE_PROGRESS_PERIOD_S = 1.0
+IDLE_POLL_S = 0.05  # longest sleep: keys and signals are seen this fast
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, metavar="RUN.mcap")
+    parser.add_argument("--rate", type=float, default=1.0, help="x recorded speed; 0 = max")
+    parser.add_argument("--loop", action="store_true", help="start again at the end, forever")
+    parser.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                        help="skip the first S seconds of the recording")  # fmt: skip
+    parser.add_argument("--duration", type=float, default=None, metavar="D",
+                        help="play D seconds of the recording (from the offset)")  # fmt: skip
+    parser.add_argument("--topics", nargs="+", default=[], metavar="KEYEXPR",
+                        help="only these key expressions, e.g. 'railstep/robot/**'")  # fmt: skip
+    parser.add_argument("--exclude", nargs="+", default=[], metavar="KEYEXPR",
+                        help="never these key expressions (wins over --topics)")  # fmt: skip
+    parser.add_argument("--start-paused", action="store_true")
+    parser.add_argument(
+        "--prefix",
+        default=DEFAULT_PREFIX,
+        help=f"publish under PREFIX/railstep/... (default {DEFAULT_PREFIX!r}; '' = live root)",
+    )
+    parser.add_argument("--delay", type=float, default=0.3, metavar="S",
+                        help="wait before playing, for subscriptions to propagate")  # fmt: skip
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument("--verbose", action="store_true")
+    add_zenoh_arguments(parser)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if not args.rate >= 0:
+        raise LogToolError(f"--rate must be >= 0, got {args.rate}")
+    if args.start_offset < 0 or (args.duration is not None and args.duration < 0):
+        raise LogToolError("--start-offset and --duration must be >= 0")
+    if args.delay < 0:
+        raise LogToolError("--delay must be >= 0")
+    check_prefix(args.prefix)
+
+
+def load(reading: Reading) -> list[Item]:
+    """Every message of the recording as a replay Item (Foxglove channels included; the
+    selection drops what is not a railstep key)."""
+    return [Item(r.topic, r.data, r.log_time_ns) for r in reading.records()]
+
+
+class KeyReader(AbstractContextManager):
+    """Single keys from a terminal stdin (cbreak: signals still work); nothing otherwise."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.active = False
+        self._saved: list | None = None
+
+    def __enter__(self) -> KeyReader:
+        try:
+            if os.isatty(self.fd):
+                self._saved = termios.tcgetattr(self.fd)
+                tty.setcbreak(self.fd)
+                self.active = True
+        except (OSError, termios.error):
+            self.active = False
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        if self._saved is not None:
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+
+    def read(self, timeout_s: float) -> bytes:
+        """What was typed within ``timeout_s`` (b'' if nothing); sleeps when inactive."""
+        if not self.active:
+            time.sleep(max(0.0, timeout_s))
+            return b""
+        ready, _, _ = select.select([self.fd], [], [], max(0.0, timeout_s))
+        return os.read(self.fd, 64) if ready else b""
+
+
+class ProgressLine:
+    """One self-overwriting line on a terminal, a line per second on a pipe."""
+
+    def __init__(self, stream, enabled: bool) -> None:
+        self.stream = stream
+        self.enabled = enabled
+        self.tty = enabled and stream.isatty()
+        self._period = PROGRESS_PERIOD_S if self.tty else PIPE_PROGRESS_PERIOD_S
+        self._last = -1e9
+
+    def show(self, text: str, now_s: float, *, force: bool = False) -> None:
+        if not self.enabled or (not force and now_s - self._last < self._period):
+            return
+        self._last = now_s
+        if self.tty:
+            self.stream.write("\r" + text + "\x1b[K")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def play(player: Player, bus, proc, keys: KeyReader, progress: ProgressLine) -> None:
+    """The loop: send what is due, sleep until the next one, read keys, show progress."""
+    clock = time.monotonic
+    while proc.running:
+        now = clock()
+        action = player.poll(now)
+        if isinstance(action, Send):
+            bus.publish_raw(action.item.topic, action.item.data)
+            progress.show(player.progress(now).line(), now)
+            continue
+        if isinstance(action, Done):
+            break
+        assert isinstance(action, Wait)
+        timeout = IDLE_POLL_S if action.seconds is None else min(action.seconds, IDLE_POLL_S)
+        if keys.active:
+            typed = keys.read(timeout)
+        else:
+            proc.wait(timeout)
+            typed = b""
+        now = clock()
+        for command in parse_keys(typed):
+            if command == QUIT:
+                proc.stop()
+                break
+            stepped = apply_key(player, command, now)
+            if stepped is not None:
+                bus.publish_raw(stepped.topic, stepped.data)
+        progress.show(player.progress(now).line(), now, force=bool(typed))
+
+
+def run(args: argparse.Namespace) -> int:
+    from services.common.bus import ZenohBus
+    from services.common.process import ServiceProcess
+
+    try:
+        _check(args)
+        reading = Reading(args.recording)
+        items = load(reading)
+    except (RecordingError, LogToolError, RailstepError) as error:
+        print(f"railstep replay: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    note = reading.truncation_note()
+    if note is not None:
+        print(note, file=sys.stderr)
+    selection = select_items(
+        items,
+        topics=args.topics,
+        exclude=args.exclude,
+        start_offset_s=args.start_offset,
+        duration_s=args.duration,
+    )
+    skipped = sum(1 for item in items if not is_replayable(item.topic))
+    print(
+        f"replaying {len(selection.items)} of {len(items)} messages "
+        f"({selection.duration_s:.3f} s, {skipped} derived foxglove/* left out) "
+        f"under {(args.prefix + '/') if args.prefix else ''}railstep/",
+        file=sys.stderr,
+    )
+    if not args.prefix:
+        print("warning: --prefix '' replays onto the live railstep root", file=sys.stderr)
+    try:
+        bus = ZenohBus.from_args(args, prefix=args.prefix)
+    except RailstepError as error:
+        print(f"railstep replay: {error}", file=sys.stderr)
+        return 1
+    started = time.monotonic()
+    with ServiceProcess("replay", args, bus=bus) as proc:
+        if args.delay and proc.wait(args.delay):
+            return 0
+        player = Player(
+            selection,
+            rate=args.rate,
+            loop=args.loop,
+            paused=args.start_paused,
+            now_s=time.monotonic(),
+        )
+        progress = ProgressLine(sys.stderr, enabled=not args.quiet)
+        with KeyReader(sys.stdin.fileno() if sys.stdin else -1) as keys:
+            play(player, proc.bus, proc, keys, progress)
+        progress.show(player.progress(time.monotonic()).line(), time.monotonic(), force=True)
+        progress.end()
+        wall = time.monotonic() - started - args.delay
+        print(
+            f"replayed {player.total_sent} messages in {wall:.3f} s wall, {player.loops} loops",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="railstep replay", description=__doc__)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
