@@ -111,7 +111,7 @@ def test_touchdowns_and_liftoffs_follow_the_step_timing() -> None:
 
 def test_a_milestone_arriving_mid_swing_never_alters_the_current_swing() -> None:
     steps = SCENARIOS["straight"]
-    other = Footstep("left", Pose2(0.30, 0.06, 0.2), steps[2].right)  # a different step 3
+    other = Footstep("right", steps[2].left, Pose2(0.30, -0.06, -0.2))  # a different step 3
     ref_pg, ref = run(steps, ticks=700)
     pg = PatternGenerator(START)
     it = iter(steps)
@@ -122,7 +122,7 @@ def test_a_milestone_arriving_mid_swing_never_alters_the_current_swing() -> None
         if s.wants_milestone:
             pg.submit(next(it, None))
         if changed_at is None and s.phase == "single" and s.step_index == 2 and s.tick % 7 == 0:
-            pg.submit(other)  # mid-swing of step 2: replaces step 3, the next not started
+            assert pg.submit(other)  # mid-swing of step 2: replaces step 3, the next not started
             changed_at = s.tick
         out.append(s)
     assert changed_at is not None
@@ -132,7 +132,48 @@ def test_a_milestone_arriving_mid_swing_never_alters_the_current_swing() -> None
         assert getattr(a, f"{swing_side}_sole") == getattr(b, f"{swing_side}_sole")
     # ... and the step after it is the new one.
     landed_3 = next(s for s in out if s.touchdown and s.tick > end)
-    assert landed_3.left_sole == pytest.approx((0.30, 0.06, 0.0, 0.2), abs=1e-12)
+    assert landed_3.right_sole == pytest.approx((0.30, -0.06, 0.0, -0.2), abs=1e-12)
+
+
+def _walk_to(pg: PatternGenerator, steps: list[Footstep], tick: int) -> None:
+    it = iter(steps)
+    while pg.tick_count < tick:
+        if pg.tick().wants_milestone:
+            pg.submit(next(it, None))
+
+
+def test_a_late_change_of_the_next_support_foot_is_refused_an_early_one_taken() -> None:
+    steps = SCENARIOS["straight"]  # step 1 swings right (support left), 100 ticks from 101
+    same_foot = Footstep("left", compose(steps[0].left, (0.03, 0.0, 0.0)), steps[0].right)
+    pg = PatternGenerator(START)
+    _walk_to(pg, steps, 101 + 5)  # step 0 in double support: 0.45 s before step 1 starts
+    assert pg.active is not None and pg.active.index == 0
+    assert pg.submit(same_foot)  # early enough: step 1 becomes a second left step
+    assert pg.pending == [same_foot]
+    pg = PatternGenerator(START)
+    _walk_to(pg, steps, 101 + 30)  # step 0 in single support: 0.35 s before step 1
+    before = list(pg.pending)
+    assert not pg.submit(same_foot)  # the COM is already heading for the left foot
+    assert pg.pending == before
+    assert pg.submit(replace(steps[1], right=compose(steps[1].right, (0.01, 0.0, 0.0))))
+    assert pg.submit(None)  # a stop is always taken
+
+
+def test_a_late_support_change_while_standing_postpones_the_first_step() -> None:
+    steps = SCENARIOS["straight"]
+    pg = PatternGenerator(START)
+    pg.submit(steps[0])  # left swing, starts at tick 100
+    for _ in range(80):
+        pg.tick()
+    flipped = Footstep("right", START.left, compose(START.right, (0.03, 0.0, 0.0)))
+    assert pg.submit(flipped)
+    assert pg.next_start == 80 + pg.config.ticks(pg.config.start_delay)
+    pg2 = PatternGenerator(START)
+    pg2.submit(steps[0])
+    for _ in range(15):  # 0.425 s before the start, more than lock_time
+        pg2.tick()
+    assert pg2.submit(flipped)
+    assert pg2.next_start == 100  # plenty of notice: no delay
 
 
 def test_without_milestones_the_robot_finishes_its_step_and_stands() -> None:

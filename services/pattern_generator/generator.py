@@ -54,6 +54,8 @@ class PatternConfig:
     settle_time: float = 0.2  # ZMP shift from the last support foot to the feet midpoint
     landing: Literal["world", "relative"] = "world"
     swing_feedback: bool = True  # correct the swing for the measured support-foot slip
+    swing_feedback_limit: tuple[float, float] = (0.01, 0.05)  # largest correction (m, rad)
+    lock_time: float = 0.4  # the next step's support foot is fixed this long before it starts
     qe: float = 1.0
     r: float = 1e-6
     ground_z: float = 0.0
@@ -161,11 +163,38 @@ class PatternGenerator:
         """No step in progress and none queued."""
         return self.active is None and not self.pending
 
-    def submit(self, footstep: Footstep | None) -> None:
+    def submit(self, footstep: Footstep | None) -> bool:
         """The next step that has not started becomes `footstep` (later queued steps, planned
-        on the old one, are dropped). None cancels the queued steps: stop after this step."""
+        on the old one, are dropped). None cancels the queued steps: stop after this step.
+
+        Refused (False, nothing changes) when it comes too late to change the next step's
+        SUPPORT foot: once the step in progress is `lock_time` s or less from its end, the COM
+        is already on its way to that foot, and moving the ZMP to the other one with so little
+        notice would throw the robot over (a preview under ~0.5 s fell in PyBullet). A new
+        landing for the same support foot, or a stop, is always taken.
+        """
+        if footstep is not None and not self._support_may_change(footstep.support):
+            return False
         self.pending = [] if footstep is None else [footstep]
         self._queue_changed()
+        return True
+
+    def _support_may_change(self, support: str) -> bool:
+        a = self.active
+        lock = self.config.ticks(self.config.lock_time)
+        if a is None:
+            # Standing: a queued first step whose support changes late is postponed instead
+            # (the robot just stands a little longer), so the preview sees the new one.
+            soon = self.next_start is not None and self.next_start - self.tick_count <= lock
+            if soon and self.pending and self.pending[0].support != support:
+                self.next_start = None  # re-armed by _queue_changed
+            return True
+        if a.start + self.config.n_step - self.tick_count > lock:
+            return True
+        # The support the plan is already heading for: the queued step's, else (standing plan,
+        # or the usual alternation) the foot now swinging.
+        committed = self.pending[0].support if self.pending else a.swing_side
+        return support == committed
 
     def extend(self, footsteps: Iterable[Footstep]) -> None:
         """Queue several steps after those already queued (a preview over a known plan)."""
@@ -337,6 +366,10 @@ class PatternGenerator:
         has slipped (measured != planned) the foot would land off its world target by the slip.
         With `swing_feedback` the command is re-expressed from the measured support sole,
         blended in with the swing's own quintic so it starts at zero and never jumps.
+
+        The correction is clamped to `swing_feedback_limit` (m, rad): it is meant for the
+        millimetre slips that decide the landing accuracy. A large slip (a support foot
+        spinning) must not be chased: twisting the legs further apart would spin it more.
         """
         assert a.swing is not None
         x, y, z, yaw = a.swing.sample(t)
@@ -345,8 +378,14 @@ class PatternGenerator:
         planned = self.feet[a.support_side]
         real = measured.foot(a.support_side)
         cx, cy, cyaw = compose(planned, relative((x, y, yaw), real))
+        dx, dy, dyaw = cx - x, cy - y, wrap_angle(cyaw - yaw)
+        lim_xy, lim_yaw = self.config.swing_feedback_limit
+        norm = math.hypot(dx, dy)
+        if norm > lim_xy:
+            dx, dy = dx * lim_xy / norm, dy * lim_xy / norm
+        dyaw = max(-lim_yaw, min(lim_yaw, dyaw))
         w, _ = quintic(t / a.swing.duration)
-        return x + w * (cx - x), y + w * (cy - y), z, wrap_angle(yaw + w * wrap_angle(cyaw - yaw))
+        return x + w * dx, y + w * dy, z, wrap_angle(yaw + w * dyaw)
 
     def _sample(
         self,

@@ -70,7 +70,10 @@ class PatternGeneratorNode:
             d = relative(fs.landing, base)
             if math.hypot(d.x, d.y) < self.min_step[0] and abs(d.theta) < self.min_step[1]:
                 fs = None  # no step worth taking: stand
-        self.pg.submit(fs)
+        if not self.pg.submit(fs):
+            self.refused += 1
+            logger.info("milestone %s refused: too late to change its support foot", milestone.i)
+            return False
         return True
 
     def on_robot_state(self, state: RobotState) -> list[JointCommand | StepRequest]:

@@ -133,6 +133,7 @@ class WalkResult:
     footsteps: list[Footstep] = field(default_factory=list)
     fallen: bool = False
     ik_failures: int = 0
+    refused: int = 0  # milestones that came too late to change their support foot
 
     @property
     def final(self) -> Observation:
@@ -210,12 +211,14 @@ def walk(
     landed = 0
     n_max = cfg.ticks(max_time) if math.isfinite(max_time) else None
 
-    def offer(raw: Any, base: Stance) -> bool:
-        """Submit a milestone as the next step; True if it means standing."""
+    def offer(raw: Any, base: Stance, exhausted: bool) -> bool:
+        """Submit a milestone as the next step; whether the plan now ends in standing."""
         fs = footstep_from_milestone(raw)
         if fs is not None and _negligible(fs, base, min_step):
             fs = None
-        pg.submit(fs)
+        if not pg.submit(fs):  # too late to change the support foot: the old plan stands
+            result.refused += 1
+            return exhausted
         return fs is None
 
     while n_max is None or pg.tick_count < n_max:
@@ -229,9 +232,9 @@ def walk(
         if sample.wants_milestone:
             req = StepRequest(obs.t, pg.steps_started + len(pg.pending), measured,
                               pg.base_stance())  # fmt: skip
-            exhausted = offer(source(req), req.base)
+            exhausted = offer(source(req), req.base, exhausted)
         if inbox is not None and (raw := inbox()) is not None:
-            exhausted = offer(raw, pg.base_stance())
+            exhausted = offer(raw, pg.base_stance(), exhausted)
         q = command(sample)
         obs = backend.step(q, cfg.dt)
         rec = TickRecord(sample, q, obs)
