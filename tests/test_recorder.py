@@ -222,7 +222,12 @@ def stream(scale: int = 1) -> list[tuple[str, Message]]:
         if step % 20 == 0:
             out.append((HEARTBEAT_KEY, Heartbeat(t=step * 0.005, source="test", seq=step)))
             index = step // 20
-            out.append((STEP_REQUEST_KEY, StepRequest(t=step * 0.005, i=index, left=(0, 0.044, 0), right=(0, -0.044, 0))))  # noqa: E501
+            out.append(
+                (
+                    STEP_REQUEST_KEY,
+                    StepRequest(t=step * 0.005, i=index, left=(0, 0.044, 0), right=(0, -0.044, 0)),
+                )
+            )  # noqa: E501
             out.append((MILESTONE_KEY, milestone(index)))
         if step % 40 == 0:
             record = LogRecord(t=step * 0.005, level="warning", service="navigator", message="m")
@@ -237,6 +242,12 @@ def stream(scale: int = 1) -> list[tuple[str, Message]]:
 def open_test_bus(endpoint: str, prefix: str = "") -> ZenohBus:
     """The test's peer, listening on ``endpoint``; the processes under test are its clients."""
     config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
+    return ZenohBus(config, prefix=prefix)
+
+
+def open_client_bus(endpoint: str, prefix: str = "") -> ZenohBus:
+    """Another test-side bus: a client of the test's peer."""
+    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
     return ZenohBus(config, prefix=prefix)
 
 
@@ -453,7 +464,10 @@ def test_frame_transforms_follow_the_projects_fk():
         t=1.0, names=model.JOINT_NAMES, positions=tuple(angles), velocities=(0.0,) * 12
     )
     transforms = foxglove.frame_transforms(state, joints, 5)["transforms"]
-    assert schema_errors({"transforms": transforms}, foxglove_schema(FRAME_TRANSFORMS, strict=True)) == []  # noqa: E501
+    assert (
+        schema_errors({"transforms": transforms}, foxglove_schema(FRAME_TRANSFORMS, strict=True))
+        == []
+    )  # noqa: E501
     pelvis_pos, pelvis_rot = np.array(state.base[:3]), foxglove.base_rotation(*state.base[3:])
     for side, q in (("left", angles[:6]), ("right", angles[6:])):
         expected_pos, expected_rot = kinematics.leg_fk(pelvis_pos, pelvis_rot, np.array(q), side)
