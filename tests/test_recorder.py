@@ -522,3 +522,38 @@ def test_recorder_rejects_bad_flags(tmp_path):
     result = railstep("recorder", "--log-dir", str(tmp_path), "--rotate-size-mb", "-1")
     assert result.returncode == 2 and "rotation" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_foxglove_layout_names_only_recorded_topics_and_fields():
+    import re
+
+    from schemas import TOPICS
+
+    layout = json.loads((REPO / "docs/foxglove/railstep-layout.json").read_text())
+    panels = layout["configById"]
+    known = {topic.key_expr for topic in TOPICS} | set(core.FOXGLOVE_TOPICS)
+
+    def panel_ids(node):
+        if isinstance(node, str):
+            return {node}
+        return panel_ids(node["first"]) | panel_ids(node["second"])
+
+    assert panel_ids(layout["layout"]) == set(panels)  # every panel placed, none missing
+    three_d = next(config for name, config in panels.items() if name.startswith("3D!"))
+    assert set(three_d["topics"]) <= known and core.SCENE_TOPIC in three_d["topics"]
+    assert three_d["followTf"] in {link.name for link in model.all_links()}
+    paths = [p["value"] for c in panels.values() for p in c.get("paths", [])]
+    assert paths
+    for path in paths:
+        match = re.fullmatch(r'"([^"]+)"\.(\w+)(?:\[(\d+)\])?', path)
+        assert match, path
+        topic, field, index = match.groups()
+        model_ = model_for_key(topic)
+        assert field in model_.model_fields, path
+        if index is not None:
+            sample = {ROBOT_STATE_KEY: robot_state(0), JOINT_STATE_KEY: joint_state(0)}.get(
+                topic, JointCommand(t=0, names=model.JOINT_NAMES, positions=STANDING, seq=0)
+            )
+            assert int(index) < len(getattr(sample, field)), path
+    logs = next(config for name, config in panels.items() if name.startswith("RosOut!"))
+    assert logs["topicToRender"] == core.LOG_TOPIC
