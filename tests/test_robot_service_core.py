@@ -263,3 +263,19 @@ def test_pacer() -> None:
     assert Pacer(0.0).delay(5.0, 0.0) == 0.0
     with pytest.raises(ValueError):
         Pacer(-1.0)
+
+
+def test_a_fall_is_reported_once(caplog) -> None:
+    caplog.set_level(logging.ERROR, logger="railstep.robot")
+    core = RobotCore(PyBulletBackend())
+    try:
+        # Knees straight and hips pitched far forward: it topples.
+        q = np.zeros(model.NUM_JOINTS)
+        q[[2, 8]] = -1.5
+        for i in range(400):
+            out = core.tick(command(q, core.t, seq=i))
+    finally:
+        core.backend.close()
+    assert out.robot_state.fallen
+    falls = [r for r in caplog.records if "fell" in r.getMessage()]
+    assert len(falls) == 1

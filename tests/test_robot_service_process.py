@@ -21,6 +21,7 @@ from robot_sim import kinematics as k
 from robot_sim import model
 from schemas import (
     JOINT_COMMAND_KEY,
+    JOINT_STATE_KEY,
     ROBOT_STATE_KEY,
     JointCommand,
     JointState,
@@ -52,14 +53,16 @@ def com_shift(dy: float) -> tuple[float, ...]:
 class Robot:
     """A running robot process and what the bus heard from it (latest states, all logs)."""
 
-    def __init__(self, proc: subprocess.Popen, bus: ZenohBus) -> None:
-        self.proc, self.bus = proc, bus
+    def __init__(self, proc: subprocess.Popen, bus: ZenohBus, output: Path) -> None:
+        self.proc, self.bus, self.output = proc, bus, output
+        self.started = time.monotonic()  # just after Popen: before the robot's time began
         self._changed = threading.Condition()
         self.first: dict[type, Message] = {}
         self.latest: dict[type, Message] = {}
         self.counts: dict[type, int] = {}
         self.logs: list[LogRecord] = []
-        bus.subscribe("railstep/**", self._on_message)
+        for key in (ROBOT_STATE_KEY, JOINT_STATE_KEY, log_key("robot")):
+            bus.subscribe(key, self._on_message)
 
     def _on_message(self, _key: str, message: Message) -> None:
         with self._changed:
@@ -71,9 +74,9 @@ class Robot:
                 self.logs.append(message)
             self._changed.notify_all()
 
-    def wait_for(self, predicate: Callable[[], bool]) -> bool:
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float = PATIENCE_S) -> bool:
         with self._changed:
-            return self._changed.wait_for(predicate, PATIENCE_S)
+            return self._changed.wait_for(predicate, timeout_s)
 
     def logged(self, text: str) -> bool:
         return any(text in record.message for record in self.logs)
@@ -83,16 +86,16 @@ class Robot:
         start = time.monotonic()
         self.proc.send_signal(sig)
         try:
-            out, _ = self.proc.communicate(timeout=PATIENCE_S)
+            self.proc.wait(timeout=PATIENCE_S)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            out, _ = self.proc.communicate()
-            return -9, float("inf"), out
-        return self.proc.returncode, time.monotonic() - start, out
+            self.proc.wait()
+            return -9, float("inf"), self.output.read_text()
+        return self.proc.returncode, time.monotonic() - start, self.output.read_text()
 
 
 @pytest.fixture
-def start_robot() -> Iterator:
+def start_robot(tmp_path: Path) -> Iterator:
     started: list[Robot] = []
     endpoint = free_tcp_endpoint()
     bus = ZenohBus(build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False))
@@ -111,10 +114,11 @@ def start_robot() -> Iterator:
         ]
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         env.pop("ZENOH_CONFIG", None)
-        proc = subprocess.Popen(
-            cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-        )
-        robot = Robot(proc, bus)
+        # A file, not a pipe: nobody reads while it runs, and a full pipe would block its logging.
+        output = tmp_path / f"robot{len(started)}.out"
+        with output.open("w") as sink:
+            proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=sink, stderr=subprocess.STDOUT)
+        robot = Robot(proc, bus, output)
         started.append(robot)
         return robot
 
@@ -122,7 +126,7 @@ def start_robot() -> Iterator:
     for robot in started:
         if robot.proc.poll() is None:
             robot.proc.kill()
-            robot.proc.communicate()
+            robot.proc.wait()
     bus.close()
 
 
@@ -138,18 +142,27 @@ def test_robot_process_publishes_survives_garbage_and_stops_on_sigterm(start_rob
     assert state.t > first.t
     assert robot.latest[JointState].names == model.JOINT_NAMES
 
-    # Garbage and a well-formed command with the joints in the wrong order.
-    bus.publish_raw(JOINT_COMMAND_KEY, b"\xff\x00 not json")
-    bus.publish_raw(JOINT_COMMAND_KEY, b'{"t": 0, "names": [], "positions": [], "seq": 0}')
+    # Garbage, then a well-formed command with the joints in the wrong order. Sent again until
+    # the LogRecord is heard: periodic streams drop messages under congestion (at --speed 0).
+    def send_garbage() -> bool:
+        bus.publish_raw(JOINT_COMMAND_KEY, b"\xff\x00 not json")
+        bus.publish_raw(JOINT_COMMAND_KEY, b'{"t": 0, "names": [], "positions": [], "seq": 0}')
+        return robot.wait_for(
+            lambda: robot.logged("dropped message on railstep/joint/command"), 0.5
+        )
+
     swapped = list(model.JOINT_NAMES)
     swapped[0], swapped[6] = swapped[6], swapped[0]
-    t_now = robot.latest[RobotState].t
-    bus.publish(
-        JOINT_COMMAND_KEY, JointCommand(t=t_now, names=tuple(swapped), positions=(0.0,) * 12, seq=1)
-    )
 
-    assert robot.wait_for(lambda: robot.logged("rejected joint command seq 1"))
-    assert robot.wait_for(lambda: robot.logged("dropped message on railstep/joint/command"))
+    def send_swapped() -> bool:
+        t = robot.latest[RobotState].t
+        cmd = JointCommand(t=t, names=tuple(swapped), positions=(0.0,) * 12, seq=1)
+        bus.publish(JOINT_COMMAND_KEY, cmd)
+        return robot.wait_for(lambda: robot.logged("rejected joint command seq 1"), 0.5)
+
+    t_now = robot.latest[RobotState].t
+    assert wait_until(send_garbage)
+    assert wait_until(send_swapped)
     assert robot.proc.poll() is None
 
     # Still running, and executing commands: the joints go to a new posture.
@@ -185,10 +198,10 @@ def test_robot_process_stops_on_sigint_and_paces_real_time(start_robot):
     assert wait_until(lambda: len(arrivals) >= 100)
     code, _, out = robot.stop(signal.SIGINT)
     assert code == 0, out
-    # Paced: robot time never runs ahead of wall time (one-sided; a loaded machine is slower).
-    (wall0, t0), (wall1, t1) = arrivals[0], arrivals[-1]
-    assert t1 - t0 > 0.3
-    assert t1 - t0 <= (wall1 - wall0) + 0.1
+    # Paced: robot time (s since its reset) never runs ahead of the wall time since the process
+    # started, whatever the latency (a message arrives after it was sent) or the load.
+    assert arrivals[-1][1] - arrivals[0][1] > 0.3
+    assert all(t <= wall - robot.started + 0.01 for wall, t in arrivals)
     assert "speed=1x" in out and "watchdog holds=0" in out
 
 
@@ -208,3 +221,22 @@ def test_robot_process_refuses_gui_without_display(tmp_path):
 
 def test_log_key_is_the_robots() -> None:
     assert log_key("robot") == "railstep/log/robot"
+
+
+def test_robot_process_waiting_for_its_router_still_stops_on_sigterm() -> None:
+    # Nobody listens there: the client's session keeps trying to connect (timeout -1).
+    cmd = [sys.executable, "-m", "services.robot", "--backend", "kinematic", "--mode", "client"]
+    cmd += ["--connect", free_tcp_endpoint(), "--no-multicast-scouting"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env.pop("ZENOH_CONFIG", None)
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert "railstep robot: backend=kinematic" in proc.stdout.readline()
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=PATIENCE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0
+    assert "stopped before the bus opened" in out

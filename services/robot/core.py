@@ -183,7 +183,10 @@ class RobotCore:
             self.counters.hold_ticks += 1
         else:
             targets = self._standing if self._last is None else np.array(self._last.positions)
+        was_fallen = self.obs.fallen
         self.obs = self.backend.step(targets, dt)
+        if self.obs.fallen and not was_fallen:
+            logger.error("robot fell at %.3f s (base %s)", self.obs.t, _fmt(self.obs.base))
         self._targets = targets
         self.counters.ticks += 1
         if not self._holding and self._last is not None and self._double_support(targets):
@@ -230,6 +233,10 @@ class RobotCore:
             positions=tuple(self.obs.q.tolist()),
             velocities=tuple(self.obs.dq.tolist()),
         )
+
+
+def _fmt(values: tuple[float, ...]) -> str:
+    return "[" + ", ".join(f"{v:.3f}" for v in values) + "]"
 
 
 def _sole(s: tuple[float, float, float, float]) -> tuple[float, float, float, float]:

@@ -21,6 +21,7 @@ from services.common.bus_log import BusLogHandler
 from services.robot.core import TICK_S, RobotCore
 from services.robot.options import DESCRIPTION, add_arguments, gui_problem, stance_of
 from services.robot.pacing import LatestSlot, Pacer
+from services.robot.startup import open_bus
 
 __all__ = ["DESCRIPTION", "add_arguments", "run"]
 SERVICE = "robot"
@@ -57,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
             f"listen={args.listen}",
             flush=True,
         )
-        with ZenohBus.from_args(args) as bus:
+        opened = open_bus(args, stop)
+        if opened is None:
+            print("railstep robot: stopped before the bus opened", flush=True)
+            return 0
+        with opened as bus:
             handler = BusLogHandler(bus, SERVICE, clock=lambda: core.t, level=logging.INFO)
             logging.getLogger("railstep").addHandler(handler)
             try:
