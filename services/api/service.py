@@ -112,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
                 port=args.port,
                 lifespan="on",
                 log_level="debug" if args.verbose else "info",
+                access_log=args.verbose,  # a monitor polling /state must not flood the log
                 timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
             )
             server = uvicorn.Server(config)

@@ -1,0 +1,94 @@
+"""`railstep up`: the embedded default. A zenoh router on loopback and every service as its own
+process connected to it (robot headless unless --gui, recorder writing into logs/); Ctrl-C
+stops everything in order, leaving a complete MCAP file."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+from services.common.process import configure_logging
+from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT
+from services.supervisor.supervisor import ProcessSpec, Supervisor
+
+POLL_S = 0.05
+HEALTH_POLL_S = 0.5
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--router", default=DEFAULT_ROUTER_ENDPOINT, help="zenoh router endpoint")
+    parser.add_argument("--port", type=int, default=8000, help="REST port on 127.0.0.1")
+    parser.add_argument("--speed", type=float, default=1.0, help="robot speed x real time")
+    parser.add_argument("--gui", action="store_true", help="PyBullet window (needs a display)")
+    parser.add_argument("--log-dir", default="logs", help="where the recorder writes MCAP files")
+    parser.add_argument("--no-recorder", action="store_true")
+
+
+def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
+    client = ["--mode", "client", "--connect", args.router, "--no-multicast-scouting"]
+
+    def service(name: str, *extra: str, stop_last: bool = False) -> ProcessSpec:
+        argv = [sys.executable, "-m", "operator_cli.cli", name, *extra, *client]
+        return ProcessSpec(name, argv, stop_last)
+
+    robot = ["--speed", str(args.speed), *(["--gui"] if args.gui else [])]
+    specs = [ProcessSpec("router", [sys.executable, "-m", "services.router", "--listen",
+                                    args.router], stop_last=True)]
+    if not args.no_recorder:
+        specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True))
+    specs += [
+        service("robot", *robot),
+        service("pattern-generator"),
+        service("navigator"),
+        service("api", "--host", "127.0.0.1", "--port", str(args.port)),
+    ]
+    return specs
+
+
+def run(args: argparse.Namespace) -> int:
+    log = configure_logging("up")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    supervisor = Supervisor(process_specs(args))
+    supervisor.start()
+    url = f"http://127.0.0.1:{args.port}"
+    announced, next_health = False, 0.0
+    try:
+        while not stop.wait(POLL_S):
+            now = time.monotonic()
+            supervisor.poll(now)
+            if not announced and now >= next_health:
+                next_health = now + HEALTH_POLL_S
+                if healthy(url):
+                    announced = True
+                    print(banner(url, args), flush=True)
+    finally:
+        started = time.monotonic()
+        supervisor.stop()
+        log.info("stopped in %.2f s", time.monotonic() - started)
+    return 0
+
+
+def healthy(url: str) -> bool:
+    try:
+        with urllib.request.urlopen(f"{url}/health", timeout=0.2) as response:
+            return response.status == 200
+    except (urllib.error.URLError, OSError):
+        return False
+
+
+def banner(url: str, args: argparse.Namespace) -> str:
+    return f"""
+railstep is up (robot at {args.speed:g}x real time{', GUI' if args.gui else ''}).
+  REST:     {url}   (API docs: {url}/docs, state: {url}/state)
+  walk:     curl -X POST {url}/target -H 'content-type: application/json' \\
+                 -d '{{"x": 0.3, "y": 0.0, "theta": 1.57}}'
+  keyboard: railstep operator --mode client --connect {args.router} --no-multicast-scouting
+  logs:     {args.log_dir}/ (MCAP)        Ctrl-C stops everything.
+"""

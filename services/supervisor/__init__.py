@@ -1,0 +1,1 @@
+"""Starting, watching and restarting the stack's processes (`railstep up`)."""

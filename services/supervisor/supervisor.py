@@ -1,0 +1,88 @@
+"""The process supervisor of `railstep up`: each service its own OS process, restarted with
+back-off when it dies, stopped in order (the recorder last, so the log holds the end)."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from services.supervisor.policy import RestartPolicy
+
+log = logging.getLogger("railstep.up")
+
+
+@dataclass
+class ProcessSpec:
+    name: str
+    argv: Sequence[str]
+    stop_last: bool = False  # the router and the recorder outlive the others
+
+
+@dataclass
+class Supervised:
+    spec: ProcessSpec
+    process: subprocess.Popen | None = None
+    started_at: float = 0.0
+    restart_at: float | None = None
+    restarts: int = 0
+    policy: RestartPolicy = field(default_factory=RestartPolicy)
+
+
+class Supervisor:
+    def __init__(self, specs: Sequence[ProcessSpec], env: dict[str, str] | None = None) -> None:
+        self.children = [Supervised(spec) for spec in specs]
+        self._env = {**os.environ, **(env or {}), "PYTHONUNBUFFERED": "1"}
+
+    def start(self) -> None:
+        for child in self.children:
+            self._spawn(child)
+
+    def pids(self) -> dict[str, int]:
+        return {c.spec.name: c.process.pid for c in self.children if c.process is not None}
+
+    def poll(self, now: float) -> None:
+        """Notice deaths, restart what is due."""
+        for child in self.children:
+            if child.process is not None and child.process.poll() is not None:
+                code = child.process.returncode
+                delay = child.policy.delay_after_exit(now - child.started_at)
+                log.warning("%s exited with %s; restarting in %.1f s", child.spec.name, code,
+                            delay)
+                child.process, child.restart_at = None, now + delay
+            if child.process is None and child.restart_at is not None and now >= child.restart_at:
+                child.restarts += 1
+                self._spawn(child)
+
+    def stop(self, grace_s: float = 1.0) -> None:
+        """SIGTERM the services together, then each stop-last one in reverse start order (the
+        recorder, then the router); SIGKILL what lingers past `grace_s`."""
+        self._terminate([c for c in self.children if not c.spec.stop_last], grace_s)
+        for child in reversed([c for c in self.children if c.spec.stop_last]):
+            self._terminate([child], grace_s)
+
+    def _terminate(self, children: list[Supervised], grace_s: float) -> None:
+        for child in children:
+            child.restart_at = None
+            if child.process is not None and child.process.poll() is None:
+                child.process.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for child in children:
+            if child.process is None:
+                continue
+            try:
+                child.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("%s did not stop within %.1f s: killed", child.spec.name, grace_s)
+                child.process.kill()
+                child.process.wait()
+
+    def _spawn(self, child: Supervised) -> None:
+        # A new session: the terminal's Ctrl-C reaches `up` alone, which stops them in order.
+        child.process = subprocess.Popen(child.spec.argv, env=self._env, start_new_session=True)
+        child.started_at, child.restart_at = time.monotonic(), None
+        log.info("%s started (pid %d)", child.spec.name, child.process.pid)
