@@ -230,6 +230,12 @@ def test_malformed_commands_are_rejected_counted_and_logged_once(caplog) -> None
     last = [r for r in caplog.records if r.name == "railstep.robot"][-1].getMessage()
     assert "rejected" in last and "3 more" in last
     assert check_command(command(q, 0.0)) is None
+    # Stamped on another clock (here: the wall clock's epoch seconds): rejected, not executed,
+    # and later commands on the robot's clock still run.
+    out = core.tick(command(com_shift(0.0), 1.7e9, seq=7))
+    assert core.counters.rejected == 6 and np.array_equal(out.targets, q)
+    out = core.tick(command(com_shift(-0.01), core.t, seq=8))
+    assert np.array_equal(out.targets, com_shift(-0.01))
 
 
 def test_custom_initial_stance() -> None:

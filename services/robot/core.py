@@ -8,7 +8,9 @@ robot ramps to the last command it executed in double support (both soles measur
 ground and commanded at the same height) and holds it -- never the mid-swing posture it was
 in. Before any such command it holds the standing posture it was reset into. Commands stamped
 earlier than robot time minus the timeout (or earlier than the one executing) are stale and
-never executed, so nothing queued during a network cut runs after it.
+never executed, so nothing queued during a network cut runs after it. Commands are stamped on
+the robot's clock (the RobotState.t they answer); one stamped more than the timeout ahead of it
+is rejected like one with wrong joint names.
 """
 
 from __future__ import annotations
@@ -141,6 +143,9 @@ class RobotCore:
         """Accept `cmd` as the one to execute now (True), or count it stale/rejected (False)."""
         t = self.obs.t
         reason = check_command(cmd)
+        if reason is None and cmd.t > t + self.command_timeout:
+            # Stamped on another clock: accepting it would make every later command look stale.
+            reason = f"stamped {cmd.t:.3f} s, ahead of robot time {t:.3f} s: not the robot's clock"
         if reason is not None:
             self.counters.rejected += 1
             self._rejects.log(t, logging.WARNING, f"rejected joint command seq {cmd.seq}: {reason}")

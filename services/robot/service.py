@@ -66,14 +66,16 @@ def run(args: argparse.Namespace) -> int:
             handler = BusLogHandler(bus, SERVICE, clock=lambda: core.t, level=logging.INFO)
             logging.getLogger("railstep").addHandler(handler)
             try:
-                wall = _loop(bus, core, Pacer(args.speed), stop)
+                pacer = Pacer(args.speed)
+                wall = _loop(bus, core, pacer, stop)
             finally:
                 logging.getLogger("railstep").removeHandler(handler)
         c = core.counters
         print(
             f"railstep robot: stopped at t={core.t:.3f} s after {c.ticks} ticks in {wall:.2f} s "
             f"({c.ticks / max(wall, 1e-9):.0f} ticks/s); commands accepted={c.accepted} "
-            f"stale={c.stale} rejected={c.rejected}; watchdog holds={c.holds}",
+            f"stale={c.stale} rejected={c.rejected}; watchdog holds={c.holds}; "
+            f"fell behind the pace {pacer.overruns} times",
             flush=True,
         )
         return 0
