@@ -205,8 +205,14 @@ def test_robot_process_stops_on_sigint_and_paces_real_time(start_robot):
     assert "speed=1x" in out and "watchdog holds=0" in out
 
 
-def test_robot_process_refuses_gui_without_display(tmp_path):
+@pytest.mark.parametrize(
+    ("display", "expected"),
+    [(None, "--gui needs a display"), (":987654", "cannot connect to the X server")],
+)
+def test_robot_process_refuses_gui_without_display(display, expected):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    if display is not None:
+        env["DISPLAY"] = display
     proc = subprocess.run(
         [sys.executable, "-m", "services.robot", "--gui", "--no-multicast-scouting"],
         cwd=ROOT,
@@ -215,8 +221,31 @@ def test_robot_process_refuses_gui_without_display(tmp_path):
         text=True,
         timeout=60,
     )
-    assert proc.returncode == 2
-    assert "--gui needs a display" in proc.stderr
+    assert proc.returncode == 2, proc.stderr
+    assert expected in proc.stderr
+
+
+def test_arguments_as_a_railstep_subcommand(monkeypatch) -> None:
+    from operator_cli import cli
+
+    monkeypatch.setitem(cli.SUBCOMMANDS, "robot", ("services.robot.service", "the robot"))
+    argv = ["robot", "--backend", "kinematic", "--speed", "0", "--initial-stance"]
+    argv += ["0.1", "0.2", "0.3", "0.1", "0.1", "0.3", "--connect", "tcp/127.0.0.1:7447"]
+    args = cli.build_parser("robot").parse_args(argv)
+    assert (args.backend, args.speed, args.gui, args.command_timeout) == (
+        "kinematic",
+        0,
+        False,
+        0.1,
+    )
+    assert args.initial_stance == [0.1, 0.2, 0.3, 0.1, 0.1, 0.3]
+    assert args.connect == ["tcp/127.0.0.1:7447"]
+    assert args._run.__module__ == "services.robot.service"
+    defaults = cli.build_parser("robot").parse_args(["robot"])
+    assert (defaults.backend, defaults.speed, defaults.initial_stance) == ("pybullet", 1.0, None)
+    for bad in (["--speed", "-1"], ["--speed", "nan"], ["--command-timeout", "0"]):
+        with pytest.raises(SystemExit):
+            cli.build_parser("robot").parse_args(["robot", *bad])
 
 
 def test_log_key_is_the_robots() -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import ctypes
+import ctypes.util
 import math
 import os
 import sys
@@ -75,8 +77,27 @@ def gui_problem(args: argparse.Namespace) -> str | None:
         return None
     if args.backend != "pybullet":
         return f"--gui needs --backend pybullet (got {args.backend})"
-    if sys.platform.startswith("linux") and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-    ):
+    if not sys.platform.startswith("linux"):
+        return None
+    display = os.environ.get("DISPLAY")
+    if not display:
         return "--gui needs a display but DISPLAY is not set: run without --gui, or under xvfb-run"
+    if not x_display_opens():
+        return f"--gui: cannot connect to the X server at DISPLAY={display}: run without --gui"
     return None
+
+
+def x_display_opens() -> bool:
+    """Whether libX11 opens $DISPLAY. PyBullet's GUI calls exit(1) when it cannot, so ask first."""
+    name = ctypes.util.find_library("X11")
+    if name is None:
+        return False  # PyBullet loads the same library: it could not open a window either
+    x11 = ctypes.CDLL(name)
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    display = x11.XOpenDisplay(None)
+    if not display:
+        return False
+    x11.XCloseDisplay(display)
+    return True
