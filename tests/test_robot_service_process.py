@@ -269,3 +269,32 @@ def test_robot_process_waiting_for_its_router_still_stops_on_sigterm() -> None:
             proc.communicate()
     assert proc.returncode == 0
     assert "stopped before the bus opened" in out
+
+
+def test_run_in_a_thread_until_stop_is_set() -> None:
+    import argparse
+
+    from services.robot.service import add_arguments, run
+
+    endpoint = free_tcp_endpoint()
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(
+        ["--backend", "kinematic", "--speed", "0", "--mode", "peer"]
+        + ["--listen", endpoint, "--no-multicast-scouting"]
+    )
+    stop = threading.Event()
+    result: list[int] = []
+    worker = threading.Thread(target=lambda: result.append(run(args, stop)))
+    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+    worker.start()
+    try:
+        with ZenohBus(config) as bus:
+            assert bus.wait_for_services(["robot"], timeout_s=PATIENCE_S)
+            stop.set()
+            worker.join(PATIENCE_S)
+            assert bus.wait_for_services_gone(["robot"], timeout_s=PATIENCE_S)
+    finally:
+        stop.set()
+        worker.join(PATIENCE_S)
+    assert result == [0]

@@ -27,8 +27,9 @@ __all__ = ["DESCRIPTION", "add_arguments", "run"]
 SERVICE = "robot"
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the robot until SIGINT/SIGTERM; 0 on a clean stop, 2 on a configuration error."""
+def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    """Run the robot until SIGINT/SIGTERM (or `stop` is set); 0 on a clean stop, 2 on a bad
+    configuration. Signals are trapped only when called from the main thread."""
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="robot %(levelname)s %(name)s: %(message)s")
     try:
@@ -39,14 +40,16 @@ def run(args: argparse.Namespace) -> int:
     if (problem := gui_problem(args)) is not None:
         print(f"railstep robot: {problem}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
-    kwargs = {"gui": True} if args.gui else {}
     try:
-        backend = make_backend(args.backend, **kwargs)
+        backend = make_backend(args.backend, **({"gui": True} if args.gui else {}))
     except Exception as error:  # pybullet.error when the GUI cannot connect
         print(f"railstep robot: cannot start the {args.backend} backend: {error}", file=sys.stderr)
         return 2
+    stop = stop or threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():  # only there can Python trap them
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
     try:
         core = RobotCore(backend, stance, command_timeout=args.command_timeout)
         left, right = core.stance
