@@ -239,20 +239,37 @@ def stream(scale: int = 1) -> list[tuple[str, Message]]:
 # -- processes -----------------------------------------------------------------------------------
 
 
+# The bus sends periodic streams with congestion control DROP, and zenoh's defaults drop after
+# 1 ms with 2 batches queued: on a loaded 2-core machine a sender's TX thread descheduled for a
+# millisecond lost 1-7 of 500 messages at 2 kHz (a plain subscriber process too). Exact counts
+# need a sender that waits longer; every test-side session and process under test gets this.
+SENDER_CFG = (
+    "transport/link/tx/queue/congestion_control/drop/wait_before_drop:500000",
+    "transport/link/tx/queue/size/data:16",
+)
+
+
 def open_test_bus(endpoint: str, prefix: str = "") -> ZenohBus:
     """The test's peer, listening on ``endpoint``; the processes under test are its clients."""
-    config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
+    config = build_zenoh_config(
+        mode="peer", listen=[endpoint], multicast_scouting=False, cfg=SENDER_CFG
+    )
     return ZenohBus(config, prefix=prefix)
 
 
 def open_client_bus(endpoint: str, prefix: str = "") -> ZenohBus:
     """Another test-side bus: a client of the test's peer."""
-    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+    config = build_zenoh_config(
+        mode="client", connect=[endpoint], multicast_scouting=False, cfg=SENDER_CFG
+    )
     return ZenohBus(config, prefix=prefix)
 
 
 def client_flags(endpoint: str) -> list[str]:
-    return ["--mode", "client", "--connect", endpoint, "--no-multicast-scouting"]
+    flags = ["--mode", "client", "--connect", endpoint, "--no-multicast-scouting"]
+    for cfg in SENDER_CFG:
+        flags += ["--cfg", cfg]
+    return flags
 
 
 def railstep(*args: str, **kwargs: Any) -> subprocess.CompletedProcess:
@@ -386,7 +403,10 @@ def test_recorder_writes_every_channel_with_its_schema(tmp_path, endpoint, bus):
             assert record.publish_time == round(message.t * 1e9)
             if not (key == HEARTBEAT_KEY and message.source == "probe"):
                 kept.append(message)
-        assert kept == [m for k, m in messages if k == key], key  # all of them, in order
+        sent = [m for k, m in messages if k == key]
+        missing = [m.t for m in sent if m not in kept]
+        assert not missing, f"{key}: lost {len(missing)} of {len(sent)}: t={missing[:10]}"
+        assert kept == sent, f"{key}: reordered"  # all of them, in order
         assert len(kept) == count
     # log_time is the receive time: wall clock, increasing within a channel
     for key in published:
@@ -557,3 +577,32 @@ def test_foxglove_layout_names_only_recorded_topics_and_fields():
             assert int(index) < len(getattr(sample, field)), path
     logs = next(config for name, config in panels.items() if name.startswith("RosOut!"))
     assert logs["topicToRender"] == core.LOG_TOPIC
+
+
+def test_recorder_rotates_by_duration_and_finishes_on_sigint(tmp_path, endpoint, bus):
+    log_dir = tmp_path / "logs"
+    recorder = start_recorder(log_dir, endpoint, "--rotate-duration-s", "0.4", "--no-foxglove")
+    try:
+        handshake(bus, log_dir)
+        deadline = time.monotonic() + 1.0
+        step = 0
+        while time.monotonic() < deadline:
+            bus.publish(ROBOT_STATE_KEY, robot_state(step))
+            step += 1
+            time.sleep(0.005)
+
+        def all_on_disk() -> bool:
+            files = sorted(log_dir.glob("*.mcap"))
+            return sum(len(recorded(f, ROBOT_STATE_KEY)) for f in files) >= step
+
+        wait_until(all_on_disk)
+    finally:
+        code = stop(recorder, signal.SIGINT)
+    assert code == 0, recorder.stderr.read() if recorder.stderr else ""
+    files = sorted(log_dir.glob("*.mcap"))
+    assert len(files) >= 3, files  # 1 s of stream plus the handshake, 0.4 s per part
+    assert len({f.name[:-9] for f in files}) == 1  # one run: one start time, parts 000, 001...
+    assert all(is_complete(f) for f in files)  # the last one finished by SIGINT
+    states = [r for f in files for r in recorded(f, ROBOT_STATE_KEY)]
+    assert len(states) == step
+    assert all(not recorded(f, core.SCENE_TOPIC) for f in files)  # --no-foxglove

@@ -31,14 +31,12 @@ from operator_cli.log_tools.replay_core import (
     select,
 )
 from schemas import HEARTBEAT_KEY, ROBOT_STATE_KEY, Heartbeat
-from services.common.bus import ZenohBus
 from services.common.mcap_log import McapLogWriter
-from services.common.zenoh_config import build_zenoh_config
 from services.recorder.core import BODY_TOPIC
 from services.recorder.foxglove import robot_body
 from services.recorder.foxglove_schemas import SCENE_UPDATE, foxglove_schema
 from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
-from tests.test_recorder import REPO, client_flags, open_test_bus, robot_state
+from tests.test_recorder import REPO, client_flags, open_client_bus, open_test_bus, robot_state
 
 T0 = 1_800_000_000 * 10**9  # ns: log times of the synthetic recordings start here
 MS = 1_000_000
@@ -211,8 +209,7 @@ def buses():
     """(live, replayed): a peer without prefix and a client of it under 'replay'."""
     endpoint = free_tcp_endpoint()
     live = open_test_bus(endpoint)
-    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
-    replayed = ZenohBus(config, prefix="replay")
+    replayed = open_client_bus(endpoint, prefix="replay")
     live_inbox, replay_inbox = TimedInbox(), TimedInbox()
     live.subscribe("railstep/**", live_inbox)
     replayed.subscribe("railstep/**", replay_inbox)

@@ -247,8 +247,11 @@ class Recorder:
             return None if self._writer is None else self._writer.path
 
     def on_message(self, key: str, message: Message) -> None:
-        """Record ``message`` received on canonical ``key`` now (bus callback)."""
-        now = self._clock_ns()
+        """Record ``message`` received on canonical ``key`` now."""
+        self.record(key, message, self._clock_ns())
+
+    def record(self, key: str, message: Message, now: int) -> None:
+        """Record ``message`` received on canonical ``key`` at ``now`` (wall clock, ns)."""
         with self._lock:
             if self._closed or self._writer is None:
                 return

@@ -10,11 +10,15 @@ from __future__ import annotations
 
 import argparse
 import functools
+import logging
+import queue
 import sys
+import threading
 import time
 from pathlib import Path
 
 from schemas.keys import ALL_KEY_EXPR
+from schemas.messages import Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
 from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
@@ -23,6 +27,7 @@ from services.common.zenoh_config import add_zenoh_arguments
 from services.recorder.core import Recorder, RotationPolicy
 
 SERVICE = "recorder"
+logger = logging.getLogger("railstep.recorder")
 TICK_S = 0.1  # duration rotation and the periodic robot body are checked this often
 
 
@@ -71,6 +76,36 @@ def _check(args: argparse.Namespace) -> str | None:
     return None
 
 
+class Inbox:
+    """Hands messages from zenoh's callback threads to one writing thread.
+
+    Why: the writer blocks while it compresses and flushes a chunk (every 0.25 s) and the
+    Foxglove derivation runs the FK (~0.4 ms); in the callback that would hold up zenoh's
+    receive path. The callback only stamps the receive time and enqueues.
+    """
+
+    def __init__(self, recorder: Recorder) -> None:
+        self._recorder = recorder
+        self._queue: queue.SimpleQueue[tuple[str, Message, int] | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._drain, name="recorder-writer", daemon=True)
+        self._thread.start()
+
+    def __call__(self, key: str, message: Message) -> None:
+        self._queue.put((key, message, time.time_ns()))  # receive time, before any wait
+
+    def close(self) -> None:
+        """Write everything already received, then stop the writing thread."""
+        self._queue.put(None)
+        self._thread.join()
+
+    def _drain(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self._recorder.record(*item)
+            except Exception:  # one bad message must not end the recording
+                logger.exception("cannot record a message on %s", item[0])
+
+
 def run(args: argparse.Namespace) -> int:
     problem = _check(args)
     if problem is not None:
@@ -93,12 +128,14 @@ def run(args: argparse.Namespace) -> int:
                 foxglove_channels=not args.no_foxglove,
             )
             proc.log.info("recording %s into %s", ALL_KEY_EXPR, recorder.current_path)
-            subscription = proc.bus.subscribe(ALL_KEY_EXPR, recorder.on_message)
+            inbox = Inbox(recorder)
+            subscription = proc.bus.subscribe(ALL_KEY_EXPR, inbox)
             try:
                 while not proc.wait(TICK_S):
                     recorder.tick()
             finally:
                 subscription.close()
+                inbox.close()
                 files = recorder.close()
             for path in files:
                 proc.log.info("wrote %s", path)
