@@ -282,3 +282,36 @@ def test_bad_input_exits_2_with_one_line(tmp_path):
         )  # fmt: skip
         assert result.returncode == 2
         assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+def test_keys_on_a_terminal_pause_step_and_resume(tmp_path, buses):
+    """stdin a real pseudo-terminal: start paused, right arrow sends one message, space plays."""
+    import os
+    import pty
+
+    endpoint, _, replay_inbox = buses
+    path = write_recording(tmp_path / "run.mcap", seconds=0.2)
+    master, slave = pty.openpty()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "operator_cli.cli", "replay", str(path), "--start-paused",
+         "--topics", ROBOT_STATE_KEY, "--rate", "4", *client_flags(endpoint)],
+        cwd=REPO, stdin=slave, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    os.close(slave)
+    try:
+        assert not wait_until(lambda: replay_inbox.of(ROBOT_STATE_KEY), 1.0)  # paused
+        os.write(master, b"\x1b[C")  # right arrow: one message
+        assert wait_until(lambda: len(replay_inbox.of(ROBOT_STATE_KEY)) >= 1)
+        os.write(master, b"\x1b[C")
+        assert wait_until(lambda: len(replay_inbox.of(ROBOT_STATE_KEY)) >= 2)
+        time.sleep(0.3)
+        assert [round(m.t * 100) for _, m in replay_inbox.of(ROBOT_STATE_KEY)] == [0, 1]
+        os.write(master, b" ")  # resume: the rest follows
+        assert wait_until(lambda: len(replay_inbox.of(ROBOT_STATE_KEY)) >= 21)
+        _, stderr = process.communicate(timeout=PATIENCE_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        os.close(master)
+    assert process.returncode == 0, stderr
+    assert [round(m.t * 100) for _, m in replay_inbox.of(ROBOT_STATE_KEY)] == list(range(21))
