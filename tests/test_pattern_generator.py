@@ -122,7 +122,7 @@ def test_a_milestone_arriving_mid_swing_never_alters_the_current_swing() -> None
         if s.wants_milestone:
             pg.submit(next(it, None))
         if changed_at is None and s.phase == "single" and s.step_index == 2 and s.tick % 7 == 0:
-            assert pg.submit(other)  # mid-swing of step 2: replaces step 3, the next not started
+            assert pg.submit(other) == "taken"  # mid-swing of step 2: replaces step 3
             changed_at = s.tick
         out.append(s)
     assert changed_at is not None
@@ -142,21 +142,37 @@ def _walk_to(pg: PatternGenerator, steps: list[Footstep], tick: int) -> None:
             pg.submit(next(it, None))
 
 
-def test_a_late_change_of_the_next_support_foot_is_refused_an_early_one_taken() -> None:
-    steps = SCENARIOS["straight"]  # step 1 swings right (support left), 100 ticks from 101
-    same_foot = Footstep("left", compose(steps[0].left, (0.03, 0.0, 0.0)), steps[0].right)
-    pg = PatternGenerator(START)
-    _walk_to(pg, steps, 101 + 5)  # step 0 in double support: 0.45 s before step 1 starts
-    assert pg.active is not None and pg.active.index == 0
-    assert pg.submit(same_foot)  # early enough: step 1 becomes a second left step
-    assert pg.pending == [same_foot]
-    pg = PatternGenerator(START)
-    _walk_to(pg, steps, 101 + 30)  # step 0 in single support: 0.35 s before step 1
-    before = list(pg.pending)
-    assert not pg.submit(same_foot)  # the COM is already heading for the left foot
-    assert pg.pending == before
-    assert pg.submit(replace(steps[1], right=compose(steps[1].right, (0.01, 0.0, 0.0))))
-    assert pg.submit(None)  # a stop is always taken
+def test_changes_to_the_next_step_follow_the_lock_rules() -> None:
+    steps = SCENARIOS["straight"]  # step 0 (left swing) runs ticks 101-200, step 1 swings right
+    moved = replace(steps[1], right=compose(steps[1].right, (0.01, 0.0, 0.0)))
+    swapped = Footstep("left", compose(steps[0].left, (0.03, 0.0, 0.0)), steps[0].right)
+
+    def at(tick: int) -> PatternGenerator:
+        pg = PatternGenerator(START)
+        _walk_to(pg, steps, tick)
+        assert pg.active is not None and pg.active.index == 0 and len(pg.pending) == 1
+        return pg
+
+    pg = at(101 + 5)  # 0.45 s left in step 0
+    assert pg.submit(swapped) == "refused"  # never swap the support foot of the queued step
+    assert pg.pending == [steps[1]]
+    assert pg.submit(None) == "taken" and pg.pending == []  # an early stop
+    pg = at(101 + 30)  # 0.35 s left
+    assert pg.submit(moved) == "taken"  # same support foot, new landing
+    assert pg.submit(None) == "refused"  # too late to stop: the queued step stays
+    assert pg.pending == [moved]
+    # A stop was planned and a step comes late: the robot stops, stands, then steps.
+    pg = at(101 + 5)
+    assert pg.submit(None) == "taken"
+    for _ in range(30):
+        pg.tick()
+    assert pg.submit(moved) == "deferred"
+    samples = [pg.tick() for _ in range(400)]
+    start = next(s for s in samples if s.step_started)
+    assert start.tick == 201 + pg.config.ticks(pg.config.start_delay)
+    assert all(s.phase == "stand" for s in samples if 201 <= s.tick < start.tick)
+    ref_m, plan_m = single_support_margins(samples)
+    assert min(ref_m, plan_m) >= 0.015
 
 
 def test_a_late_support_change_while_standing_postpones_the_first_step() -> None:
@@ -166,14 +182,14 @@ def test_a_late_support_change_while_standing_postpones_the_first_step() -> None
     for _ in range(80):
         pg.tick()
     flipped = Footstep("right", START.left, compose(START.right, (0.03, 0.0, 0.0)))
-    assert pg.submit(flipped)
+    assert pg.submit(flipped) == "deferred"
     assert pg.next_start == 80 + pg.config.ticks(pg.config.start_delay)
     pg2 = PatternGenerator(START)
     pg2.submit(steps[0])
-    for _ in range(15):  # 0.425 s before the start, more than lock_time
+    for _ in range(5):  # 0.475 s before the start, more than lock_time
         pg2.tick()
-    assert pg2.submit(flipped)
-    assert pg2.next_start == 100  # plenty of notice: no delay
+    assert pg2.submit(flipped) == "taken"
+    assert pg2.next_start == 100  # enough notice: no delay
 
 
 def test_without_milestones_the_robot_finishes_its_step_and_stands() -> None:

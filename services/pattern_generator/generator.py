@@ -55,7 +55,7 @@ class PatternConfig:
     landing: Literal["world", "relative"] = "world"
     swing_feedback: bool = True  # correct the swing for the measured support-foot slip
     swing_feedback_limit: tuple[float, float] = (0.01, 0.05)  # largest correction (m, rad)
-    lock_time: float = 0.4  # the next step's support foot is fixed this long before it starts
+    lock_time: float = 0.45  # the ZMP path into the next step is fixed this long before it
     qe: float = 1.0
     r: float = 1e-6
     ground_z: float = 0.0
@@ -77,6 +77,7 @@ class PatternConfig:
 
 
 Phase = Literal["stand", "double", "single"]
+Submission = Literal["taken", "deferred", "refused"]
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,7 @@ class PatternGenerator:
         self.active: _Step | None = None
         self.pending: list[Footstep] = []
         self.next_start: int | None = None
+        self._defer_until: int | None = None  # a deferred next step starts no earlier
         self.steps_started = 0
         self._stand_knots: tuple[list[float], list[tuple[float, float]]] = ([0.0], [mid])
         self._ref = self._rebuild()
@@ -163,38 +165,61 @@ class PatternGenerator:
         """No step in progress and none queued."""
         return self.active is None and not self.pending
 
-    def submit(self, footstep: Footstep | None) -> bool:
-        """The next step that has not started becomes `footstep` (later queued steps, planned
-        on the old one, are dropped). None cancels the queued steps: stop after this step.
+    def submit(self, footstep: Footstep | None) -> Submission:
+        """Make `footstep` the next step that has not started (later queued steps, planned on
+        the old one, are dropped); None cancels the queued steps: stop after this step.
 
-        Refused (False, nothing changes) when it comes too late to change the next step's
-        SUPPORT foot: once the step in progress is `lock_time` s or less from its end, the COM
-        is already on its way to that foot, and moving the ZMP to the other one with so little
-        notice would throw the robot over (a preview under ~0.5 s fell in PyBullet). A new
-        landing for the same support foot, or a stop, is always taken.
+        The step in progress is never changed, and neither is, late in it, the path of the
+        ZMP it leads into: the COM is on its way to the next support foot (or to the feet
+        midpoint for a stop), and the preview controller's answer to a new destination close
+        ahead is a ZMP far outside the foot (measured: a 15 mm margin left with 0.44 s of
+        notice, none with 0.40 s; swapping the support foot threw the PyBullet robot even with
+        0.48 s). So while a step is in progress:
+
+        - "taken": a new landing on the same support foot (its ZMP comes a step later), a first
+          step or a stop more than `lock_time` (0.45 s) before the step in progress ends;
+        - "refused" (the queued step stays): a step on the other support foot than the one
+          queued, or a stop within `lock_time` of the end;
+        - "deferred": a step within `lock_time` of the end where a stop was planned -- the
+          robot stops, stands `start_delay` s, then takes it.
+
+        Standing, a first step whose support changes within `lock_time` of its start is
+        postponed by `start_delay` ("deferred").
         """
-        if footstep is not None and not self._support_may_change(footstep.support):
-            return False
-        self.pending = [] if footstep is None else [footstep]
-        self._queue_changed()
-        return True
-
-    def _support_may_change(self, support: str) -> bool:
         a = self.active
         lock = self.config.ticks(self.config.lock_time)
+        result: Submission = "taken"
         if a is None:
-            # Standing: a queued first step whose support changes late is postponed instead
-            # (the robot just stands a little longer), so the preview sees the new one.
             soon = self.next_start is not None and self.next_start - self.tick_count <= lock
-            if soon and self.pending and self.pending[0].support != support:
-                self.next_start = None  # re-armed by _queue_changed
-            return True
-        if a.start + self.config.n_step - self.tick_count > lock:
-            return True
-        # The support the plan is already heading for: the queued step's, else (standing plan,
-        # or the usual alternation) the foot now swinging.
-        committed = self.pending[0].support if self.pending else a.swing_side
-        return support == committed
+            flips = (
+                footstep is not None
+                and self.pending
+                and self.pending[0].support != footstep.support
+            )
+            if soon and flips:
+                self.next_start = None  # re-armed by _queue_changed: stand start_delay first
+                result = "deferred"
+        else:
+            late = a.start + self.config.n_step - self.tick_count <= lock
+            if self._defer_until is not None or not self.pending:  # a stop is planned
+                if footstep is None:
+                    self._defer_until = None
+                elif late or self._defer_until is not None:
+                    if self._defer_until is None:
+                        self._defer_until = a.start + self.config.n_step + self._n_start()
+                    result = "deferred"
+            elif footstep is None:
+                if late:
+                    return "refused"
+            elif footstep.support != self.pending[0].support:
+                return "refused"  # the COM already heads for that foot: never swap it
+        self.pending = [] if footstep is None else [footstep]
+        self._queue_changed()
+        return result
+
+    def _n_start(self) -> int:
+        cfg = self.config
+        return max(cfg.ticks(cfg.start_delay), cfg.ticks(cfg.settle_time))
 
     def extend(self, footsteps: Iterable[Footstep]) -> None:
         """Queue several steps after those already queued (a preview over a known plan)."""
@@ -245,6 +270,11 @@ class PatternGenerator:
             ps += [a.zmp_from, sup, sup]
             feet[a.swing_side] = a.landing
             t, prev = a.start + cfg.n_step, sup
+            if self._defer_until is not None and self.pending:  # stand first, then step
+                mid = self._mid(feet)
+                ts += [t, t + cfg.ticks(cfg.settle_time)]
+                ps += [prev, mid]
+                t, prev = max(self._defer_until, int(ts[-1])), mid
         else:
             ts += list(self._stand_knots[0])
             ps += list(self._stand_knots[1])
@@ -294,11 +324,12 @@ class PatternGenerator:
                 # Anchor on the foot that carried the robot through the swing: the COM was
                 # realised relative to it, so the moved COM is where the robot's really is.
                 correction, moved = self._reanchor(a.support_side, measured)
-            if not self.pending:
+            defer, self._defer_until = self._defer_until, None
+            if not self.pending or (defer is not None and defer > k):
                 sup = self._support_point(self.feet, a.support_side)
                 settle = k + cfg.ticks(cfg.settle_time)
                 self._stand_knots = ([k, settle], [sup, self._mid(self.feet)])
-                self.next_start = None
+                self.next_start = defer if self.pending else None
             else:
                 self.next_start = k
         due = self.next_start is not None and k >= self.next_start

@@ -20,7 +20,7 @@ from schemas import JointCommand, Milestone, RobotState, StepRequest
 from services.pattern_generator.footstep import footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
 from services.pattern_generator.geometry import Pose2, Stance, relative, wrap_angle
-from services.pattern_generator.walk import JointCommander, default_config
+from services.pattern_generator.walk import PELVIS_GAIN, JointCommander, default_config
 
 logger = logging.getLogger("railstep.pattern_generator")
 
@@ -41,15 +41,18 @@ class PatternGeneratorNode:
         self,
         config: PatternConfig | None = None,
         min_step: tuple[float, float] = (0.003, math.radians(1.0)),
+        pelvis_gain: float = PELVIS_GAIN,
     ) -> None:
         self.config = config or default_config()
+        self.pelvis_gain = pelvis_gain
         self.min_step = min_step
         self.pg: PatternGenerator | None = None
-        self.command = JointCommander()
+        self.command = JointCommander(pelvis_gain=pelvis_gain)
         self.seq = 0
         self.last_t: float | None = None
         self.last_sample: PatternSample | None = None
         self.refused = 0
+        self.deferred = 0
         self.restarts = 0
 
     @property
@@ -70,10 +73,14 @@ class PatternGeneratorNode:
             d = relative(fs.landing, base)
             if math.hypot(d.x, d.y) < self.min_step[0] and abs(d.theta) < self.min_step[1]:
                 fs = None  # no step worth taking: stand
-        if not self.pg.submit(fs):
+        outcome = self.pg.submit(fs)
+        if outcome == "refused":
             self.refused += 1
-            logger.info("milestone %s refused: too late to change its support foot", milestone.i)
+            logger.info("milestone %s refused: too late to change the next step", milestone.i)
             return False
+        if outcome == "deferred":
+            self.deferred += 1
+            logger.info("milestone %s deferred: the robot stops first", milestone.i)
         return True
 
     def on_robot_state(self, state: RobotState) -> list[JointCommand | StepRequest]:
@@ -86,7 +93,7 @@ class PatternGeneratorNode:
                 self.restarts += 1
                 logger.warning("robot time jumped by %s s: pattern restarted", gap)
             self.pg = PatternGenerator(measured, self.config)
-            self.command = JointCommander()
+            self.command = JointCommander(pelvis_gain=self.pelvis_gain)
             ticks = 1
         else:
             ticks = max(0, round(gap / dt))  # states may come late or be dropped: catch up
@@ -101,7 +108,7 @@ class PatternGeneratorNode:
         if ticks == 0 or self.last_sample is None:
             return out
         sample = self.last_sample
-        q = self.command(sample)
+        q = self.command(sample, state.base)
         out.append(
             JointCommand(
                 t=state.t,

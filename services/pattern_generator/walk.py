@@ -30,6 +30,10 @@ from services.pattern_generator.generator import (
 )
 from services.pattern_generator.geometry import Stance, relative, wrap_angle
 
+#: COM-target correction per metre of pelvis tracking error (see JointCommander): 0.5 kept a
+#: PyBullet robot steered by random targets up where 0 let one in six fall within 40 s.
+PELVIS_GAIN = 0.5
+
 
 def default_config(**overrides: Any) -> PatternConfig:
     """PatternConfig for the railstep humanoid (its nominal COM height), with overrides."""
@@ -55,17 +59,35 @@ class JointCommander:
     An unreachable or non-converging target keeps the previous command (counted in `failures`).
     """
 
-    def __init__(self, tol: float = 1e-4, com_per_pelvis: float = 0.8) -> None:
+    def __init__(
+        self, tol: float = 1e-4, com_per_pelvis: float = 0.8, pelvis_gain: float = 0.0
+    ) -> None:
         self.tol = tol
         self.com_per_pelvis = com_per_pelvis
+        self.pelvis_gain = pelvis_gain
         self._pelvis: np.ndarray | None = None
         self._com: np.ndarray | None = None
         self._q: np.ndarray | None = None
+        self._corr = (0.0, 0.0)  # COM correction of the last command (m)
         self.failures = 0
         self.iterations = 0
 
-    def __call__(self, sample: PatternSample) -> np.ndarray:
+    def __call__(self, sample: PatternSample, base: tuple[float, ...] | None = None) -> np.ndarray:
+        """Joint targets (rad) for `sample`. base: the measured pelvis (x, y, z, roll, pitch,
+        yaw); with `pelvis_gain` > 0 the COM target moves by gain x (commanded - measured
+        pelvis, horizontally) so the servos' lag and a body tipping over are pushed back."""
         target = task_space_target(sample)
+        if self.pelvis_gain > 0.0 and base is not None and self._pelvis is not None:
+            # The planned pelvis: the commanded one less what the last correction moved it.
+            px = self._pelvis[0] - self._corr[0] / self.com_per_pelvis
+            py = self._pelvis[1] - self._corr[1] / self.com_per_pelvis
+            k = self.pelvis_gain
+            self._corr = (k * (px - base[0]), k * (py - base[1]))
+            c = target.com
+            target = TaskSpaceTarget(
+                (c[0] + self._corr[0], c[1] + self._corr[1], c[2]), target.pelvis_yaw,
+                target.left_sole, target.right_sole,
+            )  # fmt: skip
         guess = None
         if self._pelvis is not None and self._com is not None:
             guess = self._pelvis + (np.asarray(target.com) - self._com) / self.com_per_pelvis
@@ -133,7 +155,8 @@ class WalkResult:
     footsteps: list[Footstep] = field(default_factory=list)
     fallen: bool = False
     ik_failures: int = 0
-    refused: int = 0  # milestones that came too late to change their support foot
+    deferred: int = 0  # milestones taken after a stop (they came too late to follow directly)
+    refused: int = 0  # milestones too late to change the next step (it stayed as planned)
 
     @property
     def final(self) -> Observation:
@@ -177,6 +200,7 @@ def walk(
     on_tick: Callable[[TickRecord], None] | None = None,
     keep_records: bool = True,
     closed_loop: bool = True,
+    pelvis_gain: float = PELVIS_GAIN,
 ) -> WalkResult:
     """Walk the milestones from `source` on `backend` until it has nothing more to give.
 
@@ -191,7 +215,8 @@ def walk(
     never sees its goal stance exactly and would otherwise mark time in millimetre steps.
     keep_records False keeps only the last record (long-running services).
     closed_loop False never shows the generator a measurement (Kajita 2003's open loop; for
-    comparison only -- the milestone source still sees the measured feet).
+    comparison only -- the milestone source still sees the measured feet) and turns the
+    pelvis feedback off. pelvis_gain: see JointCommander.
     """
     cfg = config or default_config()
     if start is not None:
@@ -202,7 +227,7 @@ def walk(
     else:
         obs = backend.observation()
     pg = PatternGenerator(measured_stance(obs), cfg)
-    command = JointCommander()
+    command = JointCommander(pelvis_gain=pelvis_gain if closed_loop else 0.0)
     result = WalkResult()
     n_idle = cfg.ticks(idle_time) if math.isfinite(idle_time) else None
     idle_ticks = 0
@@ -211,14 +236,17 @@ def walk(
     landed = 0
     n_max = cfg.ticks(max_time) if math.isfinite(max_time) else None
 
-    def offer(raw: Any, base: Stance, exhausted: bool) -> bool:
+    def offer(raw: Any, base: Stance) -> bool:
         """Submit a milestone as the next step; whether the plan now ends in standing."""
         fs = footstep_from_milestone(raw)
         if fs is not None and _negligible(fs, base, min_step):
             fs = None
-        if not pg.submit(fs):  # too late to change the support foot: the old plan stands
+        outcome = pg.submit(fs)
+        if outcome == "refused":  # too late to change the next step: it stays as planned
             result.refused += 1
-            return exhausted
+            return False
+        if outcome == "deferred":
+            result.deferred += 1
         return fs is None
 
     while n_max is None or pg.tick_count < n_max:
@@ -232,10 +260,10 @@ def walk(
         if sample.wants_milestone:
             req = StepRequest(obs.t, pg.steps_started + len(pg.pending), measured,
                               pg.base_stance())  # fmt: skip
-            exhausted = offer(source(req), req.base, exhausted)
+            exhausted = offer(source(req), req.base)
         if inbox is not None and (raw := inbox()) is not None:
-            exhausted = offer(raw, pg.base_stance(), exhausted)
-        q = command(sample)
+            exhausted = offer(raw, pg.base_stance())
+        q = command(sample, obs.base)
         obs = backend.step(q, cfg.dt)
         rec = TickRecord(sample, q, obs)
         if keep_records or not result.records:
