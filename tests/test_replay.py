@@ -275,13 +275,21 @@ def test_loop_until_sigterm_then_exits_cleanly(tmp_path, buses):
 def test_bad_input_exits_2_with_one_line(tmp_path):
     not_mcap = tmp_path / "notes.mcap"
     not_mcap.write_text("hello")
-    for path in (tmp_path / "missing.mcap", not_mcap):
+    recording = write_recording(tmp_path / "run.mcap", seconds=0.1)
+    for args in (
+        [str(tmp_path / "missing.mcap")],
+        [str(not_mcap)],
+        [str(recording), "--topics", "railstep/nothing/**"],
+        [str(recording), "--start-offset", "5"],
+        [str(recording), "--prefix", "bad prefix"],
+        [str(recording), "--rate", "-1"],
+    ):
         result = subprocess.run(
-            [sys.executable, "-m", "operator_cli.cli", "replay", str(path)],
+            [sys.executable, "-m", "operator_cli.cli", "replay", *args],
             cwd=REPO, capture_output=True, text=True, timeout=60,
         )  # fmt: skip
-        assert result.returncode == 2
-        assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+        assert result.returncode == 2, (args, result.stderr)
+        assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, args
 
 
 def test_keys_on_a_terminal_pause_step_and_resume(tmp_path, buses):

@@ -199,6 +199,13 @@ def run(args: argparse.Namespace) -> int:
         start_offset_s=args.start_offset,
         duration_s=args.duration,
     )
+    if not selection.items:
+        print(
+            f"railstep replay: {args.recording}: no railstep message matches the topics and "
+            f"window asked for ({len(items)} messages in the file)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     skipped = sum(1 for item in items if not is_replayable(item.topic))
     print(
         f"replaying {len(selection.items)} of {len(items)} messages "

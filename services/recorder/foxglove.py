@@ -20,13 +20,13 @@ and the robot's own stamps are simulated time (see ``services.recorder.core``).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
 
 from robot_sim import kinematics, model
-from schemas.messages import JointState, LogRecord, Milestone, RobotState
+from schemas.messages import JointState, LogRecord, Milestone, RobotState, Target
 from services.recorder.foxglove_schemas import LINE_TYPE, LOG_LEVEL
 
 WORLD_FRAME = "world"
@@ -317,9 +317,7 @@ def log(record: LogRecord, time_ns: int) -> Json:
     }
 
 
-def target_in_world(
-    target: Mapping[str, Any] | Any, state: RobotState | None
-) -> tuple[float, float, float] | None:
+def target_in_world(target: Target, state: RobotState | None) -> tuple[float, float, float] | None:
     """A Target's (x, y, theta) in the world; a robot-frame one needs the base pose (else None)."""
     if target.frame == "world":
         return (target.x, target.y, target.theta)
