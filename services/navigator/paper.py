@@ -8,7 +8,8 @@ from importlib import resources
 from schemas.scenario import Scenario
 from services.navigator.scenario import PlannedScenario, planned_scenario
 
-PAPER_SCENARIOS = ("fig9_upper", "fig9_lower", "fig11", "fig13")
+# fig13_robot: Fig. 13's targets with the robot's own parameters (`railstep simulate`).
+PAPER_SCENARIOS = ("fig9_upper", "fig9_lower", "fig11", "fig13", "fig13_robot")
 
 
 def paper_scenario_text(name: str) -> str:

@@ -1,0 +1,1 @@
+"""What a simulated walk achieved: the summary of `railstep simulate`."""
