@@ -24,7 +24,8 @@ import numpy as np
 from robot_sim import model
 from robot_sim.backend import Observation, Pose, RobotBackend
 from robot_sim.kinematics import leg_fk, standing_joint_angles
-from schemas import Contacts, JointCommand, JointState, RobotState, wrap_angle
+from schemas import JointCommand, JointState, RobotState
+from services.robot.messages import joint_state_message, robot_state_message
 
 logger = logging.getLogger("railstep.robot")
 
@@ -35,7 +36,6 @@ HOLD_RAMP_S = 0.2  # the watchdog blends to its hold posture over this long (s)
 # lifts its sole smoothly (0.05 mm on its first tick), servo lag keeps it in contact ~6 ticks.
 DOUBLE_SUPPORT_DZ = 5e-4
 LOG_EVERY_S = 1.0  # repeated rejections/stale drops: one summary line per this much robot time
-_HAS_WALKING = "walking" in RobotState.model_fields
 _ORIGIN = np.zeros(3)
 _UPRIGHT = np.eye(3)
 
@@ -213,36 +213,13 @@ class RobotCore:
     # --- messages ---------------------------------------------------------------------------
 
     def _robot_state(self) -> RobotState:
-        o = self.obs
-        x, y, z, roll, pitch, yaw = (float(v) for v in o.base)
         last = self._last
-        kwargs = {}
-        if _HAS_WALKING:
-            kwargs["walking"] = bool(getattr(last, "walking", False)) and not self._holding
-        return RobotState(
-            t=float(o.t),
-            base=(x, y, z, wrap_angle(roll), wrap_angle(pitch), wrap_angle(yaw)),
-            left_foot=_sole(o.left_sole),
-            right_foot=_sole(o.right_sole),
-            contacts=Contacts(left=bool(o.contacts.left), right=bool(o.contacts.right)),
-            cop=None if o.cop is None else (float(o.cop[0]), float(o.cop[1])),
-            fallen=bool(o.fallen),
-            step=int(getattr(last, "step", 0)),
-            **kwargs,
-        )
+        walking = bool(getattr(last, "walking", False)) and not self._holding
+        return robot_state_message(self.obs, step=int(getattr(last, "step", 0)), walking=walking)
 
     def _joint_state(self) -> JointState:
-        return JointState(
-            t=float(self.obs.t),
-            names=model.JOINT_NAMES,
-            positions=tuple(self.obs.q.tolist()),
-            velocities=tuple(self.obs.dq.tolist()),
-        )
+        return joint_state_message(self.obs)
 
 
 def _fmt(values: tuple[float, ...]) -> str:
     return "[" + ", ".join(f"{v:.3f}" for v in values) + "]"
-
-
-def _sole(s: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
-    return (float(s[0]), float(s[1]), float(s[2]), wrap_angle(float(s[3])))
