@@ -50,7 +50,7 @@ from schemas import (
 )
 from schemas.messages import Message
 from services.common.bus import ZenohBus
-from services.common.mcap_log import is_complete, iter_raw_records
+from services.common.mcap_log import is_complete, iter_raw_records, read_recording
 from services.common.zenoh_config import build_zenoh_config
 from services.recorder import core, foxglove
 from services.recorder.foxglove_schemas import (
@@ -441,6 +441,9 @@ def test_recorder_writes_every_channel_with_its_schema(tmp_path, endpoint, bus):
     assert children == {link.name for link in model.all_links()}
     joint_count = published[JOINT_STATE_KEY]
     assert 0 < len(by_topic[core.TF_TOPIC]) <= joint_count
+    # The decoding reader skips the Foxglove channels rather than failing on them.
+    railstep_records = sum(len(v) for k, v in by_topic.items() if k.startswith("railstep/"))
+    assert len(read_recording(path)) == railstep_records
 
 
 def _compose(transforms: list[dict], frame: str) -> tuple[np.ndarray, np.ndarray]:

@@ -36,7 +36,9 @@ from operator_cli.log_tools.replay_core import (
 from operator_cli.log_tools.replay_core import select as select_items
 from schemas.errors import RailstepError
 from schemas.keys import check_prefix
+from services.common.bus import Bus
 from services.common.errors import RecordingError
+from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 
 DEFAULT_PREFIX = "replay"
@@ -148,7 +150,9 @@ class ProgressLine:
             self.stream.flush()
 
 
-def play(player: Player, bus, proc, keys: KeyReader, progress: ProgressLine) -> None:
+def play(
+    player: Player, bus: Bus, proc: ServiceProcess, keys: KeyReader, progress: ProgressLine
+) -> None:
     """The loop: send what is due, sleep until the next one, read keys, show progress."""
     clock = time.monotonic
     while proc.running:
@@ -180,7 +184,6 @@ def play(player: Player, bus, proc, keys: KeyReader, progress: ProgressLine) -> 
 
 def run(args: argparse.Namespace) -> int:
     from services.common.bus import ZenohBus
-    from services.common.process import ServiceProcess
 
     try:
         _check(args)
