@@ -609,3 +609,15 @@ def test_recorder_rotates_by_duration_and_finishes_on_sigint(tmp_path, endpoint,
     states = [r for f in files for r in recorded(f, ROBOT_STATE_KEY)]
     assert len(states) == step
     assert all(not recorded(f, core.SCENE_TOPIC) for f in files)  # --no-foxglove
+
+
+def test_rail_stance_outlines_follow_the_rail():
+    edges = foxglove.rail_stance_edges(((0.0, 0.0), (0.0, 0.5)))  # heading +y
+    assert len(edges) == 6 * 2 * 8  # stances at 0, 0.1, ... 0.5 m; two soles; 4 edges each
+    xs = [x for x, _ in edges]
+    # facing +y, the left sole sits at -x: p_fc's lateral offset turned with the rail
+    assert min(xs) == pytest.approx(-model.ROBOT_P_FC[1] - model.FOOT_WIDTH / 2)
+    assert max(xs) == pytest.approx(model.ROBOT_P_FC[1] + model.FOOT_WIDTH / 2)
+    ys = [y for _, y in edges]
+    assert min(ys) == pytest.approx(-model.FOOT_LENGTH / 2)
+    assert max(ys) == pytest.approx(0.5 + model.FOOT_LENGTH / 2)

@@ -9,7 +9,7 @@
 - ``scene``: a ``foxglove.SceneUpdate`` in the world frame with the measured feet rectangles
   (green when in contact), planned footsteps, measured and planned COM, the target and the
   virtual rail (the straight COM path from the COM where the current target was first planned
-  for to that target).
+  for to that target) with outlines of the canonical stance along it.
 - ``log``: a ``foxglove.Log`` from a LogRecord.
 
 Every Foxglove timestamp is the recorder's receive time (the MCAP ``log_time``), not the
@@ -32,6 +32,8 @@ from services.recorder.foxglove_schemas import LINE_TYPE, LOG_LEVEL
 WORLD_FRAME = "world"
 PELVIS_FRAME = model.PELVIS.name
 SOLE_DRAW_THICKNESS = 0.004  # m: planned footsteps are drawn as thin plates on the ground
+RAIL_STANCE_SPACING_M = 0.1  # canonical stance outlines drawn this far apart along the rail
+RAIL_STANCES_MAX = 60
 FOOT_COLOURS = {"left": (0.2, 0.45, 0.95), "right": (0.9, 0.3, 0.25)}
 
 Json = dict[str, Any]
@@ -299,10 +301,43 @@ def scene(
                 "color": colour(0.55, 0.1, 0.9, 0.8),
                 "colors": [],
                 "indices": [],
-            }
+            },
+            {
+                "type": LINE_TYPE["LINE_LIST"],
+                "pose": pose((0.0, 0.0, 0.0)),
+                "thickness": 0.003,
+                "scale_invariant": False,
+                "points": [vector3((x, y, 0.003)) for x, y in rail_stance_edges(rail)],
+                "color": colour(0.55, 0.1, 0.9, 0.45),
+                "colors": [],
+                "indices": [],
+            },
         ]
         entities.append(line)
     return {"deletions": [], "entities": entities}
+
+
+def rail_stance_edges(
+    rail: tuple[tuple[float, float], tuple[float, float]],
+) -> list[tuple[float, float]]:
+    """Sole outlines of the canonical stance (soles at +-p_fc from the COM, facing along the
+    rail) every RAIL_STANCE_SPACING_M along the rail, as LINE_LIST point pairs (m, world)."""
+    (x0, y0), (x1, y1) = rail
+    length = math.hypot(x1 - x0, y1 - y0)
+    heading = math.atan2(y1 - y0, x1 - x0) if length > 0 else 0.0
+    c, s = math.cos(heading), math.sin(heading)
+    px, py = model.ROBOT_P_FC
+    count = min(RAIL_STANCES_MAX, int(length / RAIL_STANCE_SPACING_M) + 1)
+    points: list[tuple[float, float]] = []
+    for k in range(count):
+        fraction = 0.0 if count == 1 else k / (count - 1)
+        cx, cy = x0 + fraction * (x1 - x0), y0 + fraction * (y1 - y0)
+        for side_y in (py, -py):
+            sole_x, sole_y = cx + c * px - s * side_y, cy + s * px + c * side_y
+            corners = model.sole_corners(sole_x, sole_y, heading)
+            for index in range(4):
+                points += [corners[index], corners[(index + 1) % 4]]
+    return points
 
 
 def log(record: LogRecord, time_ns: int) -> Json:
