@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep, footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
-from services.pattern_generator.geometry import Pose2, Stance, compose, relative
+from services.pattern_generator.geometry import Pose2, Stance, compose, mean_yaw, relative
 
 FOOT_LENGTH, FOOT_WIDTH = 0.100, 0.065
 START = plans.canonical(Pose2(0.0, 0.0, 0.0))
@@ -175,21 +175,22 @@ def test_changes_to_the_next_step_follow_the_lock_rules() -> None:
     assert min(ref_m, plan_m) >= 0.015
 
 
-def test_a_late_support_change_while_standing_postpones_the_first_step() -> None:
+def test_a_late_support_change_while_standing_is_refused() -> None:
     steps = SCENARIOS["straight"]
+    flipped = Footstep("right", START.left, compose(START.right, (0.03, 0.0, 0.0)))
     pg = PatternGenerator(START)
     pg.submit(steps[0])  # left swing, starts at tick 100
     for _ in range(80):
         pg.tick()
-    flipped = Footstep("right", START.left, compose(START.right, (0.03, 0.0, 0.0)))
-    assert pg.submit(flipped) == "deferred"
-    assert pg.next_start == 80 + pg.config.ticks(pg.config.start_delay)
+    assert pg.submit(flipped) == "refused"
+    assert pg.submit(None) == "refused"
+    assert pg.pending == [steps[0]] and pg.next_start == 100
     pg2 = PatternGenerator(START)
     pg2.submit(steps[0])
     for _ in range(5):  # 0.475 s before the start, more than lock_time
         pg2.tick()
     assert pg2.submit(flipped) == "taken"
-    assert pg2.next_start == 100  # enough notice: no delay
+    assert pg2.next_start == 100
 
 
 def test_without_milestones_the_robot_finishes_its_step_and_stands() -> None:
@@ -440,3 +441,19 @@ def test_a_step_submitted_while_the_zmp_settles_waits_for_it() -> None:
     for _ in range(300):
         pg.tick()
     assert pg.feet["right"] == pytest.approx(steps[1].right)
+
+
+def test_the_pelvis_turns_only_in_double_support() -> None:
+    _, samples = run(SCENARIOS["turn_180"])
+    for a, b in zip(samples, samples[1:], strict=False):
+        if a.phase == "single" and b.phase == "single":
+            assert b.pelvis_yaw == a.pelvis_yaw  # held while on one foot
+    turned = [
+        abs(math.remainder(b.pelvis_yaw - a.pelvis_yaw, 2 * math.pi))
+        for a, b in zip(samples, samples[1:], strict=False)
+        if b.phase == "double"
+    ]
+    assert max(turned) > 0.0
+    last = samples[-1]
+    assert last.pelvis_yaw == pytest.approx(mean_yaw(last.left_sole[3], last.right_sole[3]))
+    assert abs(math.remainder(last.pelvis_yaw - math.pi, 2 * math.pi)) < 1e-9

@@ -55,6 +55,7 @@ class PatternConfig:
     landing: Literal["world", "relative"] = "world"
     swing_feedback: bool = True  # correct the swing for the measured support-foot slip
     swing_feedback_limit: tuple[float, float] = (0.01, 0.05)  # largest correction (m, rad)
+    pelvis_turn_in_double_support: bool = True  # see PatternGenerator._pelvis_yaw
     lock_time: float = 0.45  # the ZMP path into the next step is fixed this long before it
     qe: float = 1.0
     r: float = 1e-6
@@ -154,6 +155,9 @@ class PatternGenerator:
         self.pending: list[Footstep] = []
         self.next_start: int | None = None
         self._defer_until: int | None = None  # a deferred next step starts no earlier
+        self._last_pelvis_yaw = mean_yaw(self.feet["left"].theta, self.feet["right"].theta)
+        self._yaw_from: float | None = None  # pelvis yaw at the last touchdown
+        self._yaw_from_tick = 0
         self.steps_started = 0
         self._stand_knots: tuple[list[float], list[tuple[float, float]]] = ([0.0], [mid])
         self._ref = self._rebuild()
@@ -183,22 +187,19 @@ class PatternGenerator:
         - "deferred": a step within `lock_time` of the end where a stop was planned -- the
           robot stops, stands `start_delay` s, then takes it.
 
-        Standing, a first step whose support changes within `lock_time` of its start is
-        postponed by `start_delay` ("deferred").
+        Standing, the same holds for a queued first step within `lock_time` of its start:
+        swapping its support foot or cancelling it is refused.
         """
         a = self.active
         lock = self.config.ticks(self.config.lock_time)
         result: Submission = "taken"
         if a is None:
             soon = self.next_start is not None and self.next_start - self.tick_count <= lock
-            flips = (
-                footstep is not None
-                and self.pending
-                and self.pending[0].support != footstep.support
+            swaps = footstep is None or (
+                bool(self.pending) and footstep.support != self.pending[0].support
             )
-            if soon and flips:
-                self.next_start = None  # re-armed by _queue_changed: stand start_delay first
-                result = "deferred"
+            if soon and self.pending and swaps:  # standing, the first step about to start
+                return "refused"
         else:
             late = a.start + self.config.n_step - self.tick_count <= lock
             if self._defer_until is not None or not self.pending:  # a stop is planned
@@ -320,6 +321,7 @@ class PatternGenerator:
             self.feet[a.swing_side] = a.landing
             self.active = None
             touchdown = dirty = True
+            self._yaw_from, self._yaw_from_tick = self._last_pelvis_yaw, k
             if measured is not None:
                 # Anchor on the foot that carried the robot through the swing: the COM was
                 # realised relative to it, so the moved COM is where the robot's really is.
@@ -418,6 +420,25 @@ class PatternGenerator:
         w, _ = quintic(t / a.swing.duration)
         return x + w * dx, y + w * dy, z, wrap_angle(yaw + w * dyaw)
 
+    def _pelvis_yaw(self, k: int, left_yaw: float, right_yaw: float) -> float:
+        """Pelvis yaw (rad): the mean of the soles' yaws, but turned only while both feet are
+        down (`pelvis_turn_in_double_support`): held through single support, then blended to
+        the new mean over the double support after touchdown -- turning the upper body on one
+        foot twists that foot on the ground."""
+        cfg = self.config
+        target = mean_yaw(left_yaw, right_yaw)
+        a = self.active
+        if cfg.pelvis_turn_in_double_support:
+            if a is not None and a.swing is not None and k >= a.start + cfg.n_ds:
+                target = self._last_pelvis_yaw  # single support: hold
+            elif self._yaw_from is not None:
+                w, _ = quintic((k + 1 - self._yaw_from_tick) / cfg.n_ds)
+                target = wrap_angle(self._yaw_from + w * wrap_angle(target - self._yaw_from))
+                if w >= 1.0:
+                    self._yaw_from = None
+        self._last_pelvis_yaw = target
+        return target
+
     def _sample(
         self,
         k: int,
@@ -457,7 +478,7 @@ class PatternGenerator:
             com_vel=(float(st[1, 0]), float(st[1, 1])),
             zmp_ref=(float(ref_now[0]), float(ref_now[1])),
             zmp=(float(zmp[0]), float(zmp[1])),
-            pelvis_yaw=mean_yaw(left[3], right[3]),
+            pelvis_yaw=self._pelvis_yaw(k, left[3], right[3]),
             left_sole=left,
             right_sole=right,
             step_started=started,
