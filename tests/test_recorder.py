@@ -621,3 +621,21 @@ def test_rail_stance_outlines_follow_the_rail():
     ys = [y for _, y in edges]
     assert min(ys) == pytest.approx(-model.FOOT_LENGTH / 2)
     assert max(ys) == pytest.approx(0.5 + model.FOOT_LENGTH / 2)
+
+
+def test_recorder_under_a_prefix_records_only_that_tree(tmp_path, endpoint, bus):
+    log_dir = tmp_path / "logs"
+    recorder = start_recorder(log_dir, endpoint, "--prefix", "replay", "--no-foxglove")
+    try:
+        with open_client_bus(endpoint, prefix="replay") as replayed:
+            path = handshake(replayed, log_dir)
+            for step in range(20):
+                bus.publish(ROBOT_STATE_KEY, robot_state(step, x=5.0))  # live: not recorded
+                replayed.publish(ROBOT_STATE_KEY, robot_state(step))
+                time.sleep(0.002)
+            assert wait_until(lambda: len(recorded(path, ROBOT_STATE_KEY)) >= 20)
+            time.sleep(0.6)  # a live message recorded by mistake would be on disk by now
+    finally:
+        assert stop(recorder) == 0
+    records = recorded(path, ROBOT_STATE_KEY)  # stored under the canonical key
+    assert [decode(ROBOT_STATE_KEY, r.data) for r in records] == [robot_state(s) for s in range(20)]

@@ -17,9 +17,11 @@ import threading
 import time
 from pathlib import Path
 
-from schemas.keys import ALL_KEY_EXPR
+from schemas.errors import KeyExprError
+from schemas.keys import ALL_KEY_EXPR, check_prefix
 from schemas.messages import Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
+from services.common.bus import ZenohBus
 from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
 from services.common.process import ServiceProcess
@@ -60,11 +62,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="record the railstep channels only (no foxglove/* channels for the 3D view)",
     )
+    parser.add_argument(
+        "--prefix",
+        default="",
+        help="record PREFIX/railstep/** instead (e.g. 'replay'); topics are stored without it",
+    )
     parser.add_argument("--verbose", action="store_true")
     add_zenoh_arguments(parser)
 
 
 def _check(args: argparse.Namespace) -> str | None:
+    try:
+        check_prefix(args.prefix)
+    except KeyExprError as error:
+        return str(error)
     if args.rotate_size_mb < 0 or args.rotate_duration_s < 0:
         return "rotation limits must be >= 0 (0 disables one)"
     if not 0 < args.flush_period_s <= MCAP_FLUSH_PERIOD_S:
@@ -119,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
         McapLogWriter, compression=args.compression, flush_period_s=args.flush_period_s
     )
     try:
-        with ServiceProcess(SERVICE, args) as proc:
+        bus = ZenohBus.from_args(args, prefix=args.prefix)
+        with ServiceProcess(SERVICE, args, bus=bus) as proc:
             recorder = Recorder(
                 args.log_dir,
                 open_writer,
