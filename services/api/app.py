@@ -19,7 +19,7 @@ from services.api.errors import (
     validation_error_handler,
 )
 from services.api.frames import distance_from_origin, robot_to_world, within_workspace
-from services.api.guard import command_guard
+from services.api.guard import GUARD_RESPONSES, command_guard
 from services.api.limits import BodySizeLimit
 from services.api.models import (
     ErrorReport,
@@ -110,7 +110,11 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
     app.state.cache = cache
     app.state.settings = settings
 
-    commands = APIRouter(route_class=StrictJSONRoute, dependencies=[Depends(command_guard)])
+    commands = APIRouter(
+        route_class=StrictJSONRoute,
+        dependencies=[Depends(command_guard)],
+        responses=GUARD_RESPONSES,
+    )
 
     def publish(key: str, message: Target | StopCommand) -> None:
         try:

@@ -1,13 +1,103 @@
 """The hook every command request (POST) goes through before it reaches the bus.
 
-Bearer tokens and rate limiting are a later issue; they go here, as this dependency (or an
-override of it: ``app.dependency_overrides[command_guard] = ...``), raising HTTPException
-401/429. It accepts everything today.
+``command_guard`` rate-limits per client and route (429 with ``Retry-After``), then checks
+the bearer token when one is configured (401 with ``WWW-Authenticate: Bearer``). The rate
+limit comes first so that a client guessing tokens, or flooding without one, is held to the
+same budget as everybody else. Its configuration is the app's ``ApiSettings``
+(``app.state.settings``); its state (the buckets) lives in ``app.state`` beside it.
+
+Clients are told apart by the peer address of their connection: behind a reverse proxy every
+client is the proxy (no ``X-Forwarded-For`` is trusted, since any client can send one).
 """
 
-from fastapi import Request
+import logging
+import math
+import threading
+from typing import Annotated, Any
+
+from fastapi import Depends, HTTPException, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from services.api.auth import BearerToken, bearer_of
+from services.api.models import ErrorReport
+from services.api.ratelimit import RateLimit, RateLimiter
+from services.api.settings import ApiSettings
+
+logger = logging.getLogger("railstep.api")
+
+# Declares the scheme in the OpenAPI (clients and schemathesis see it); the check is ours.
+_bearer_scheme = HTTPBearer(auto_error=False, description="the api token ($RAILSTEP_API_TOKEN)")
+
+GUARD_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorReport, "description": "missing or wrong bearer token"},
+    429: {"model": ErrorReport, "description": "too many commands from this client"},
+}
+"""The answers of ``command_guard``, for the ``responses`` of the routes it guards."""
+
+_setup_lock = threading.Lock()
 
 
-def command_guard(request: Request) -> None:
-    """Let ``request`` through (no authentication or rate limit yet)."""
-    del request  # the future guard reads its headers and client address
+class _GuardState:
+    """What one app's guard holds: its token and its buckets."""
+
+    def __init__(self, settings: ApiSettings) -> None:
+        self.token = BearerToken(settings.api_token) if settings.api_token else None
+        self.limits: dict[str, RateLimit] = {
+            "/target": settings.target_rate,
+            "/stop": settings.stop_rate,
+        }
+        self.default_limit = settings.target_rate
+        self.limiter = RateLimiter(settings.monotonic)
+
+
+def _state_of(request: Request) -> _GuardState:
+    app_state = request.app.state
+    guard = getattr(app_state, "command_guard", None)
+    if guard is None:
+        with _setup_lock:
+            guard = getattr(app_state, "command_guard", None)
+            if guard is None:
+                settings = getattr(app_state, "settings", None) or ApiSettings()
+                guard = app_state.command_guard = _GuardState(settings)
+    return guard
+
+
+def _route_path(request: Request) -> str:
+    route = request.scope.get("route")
+    return getattr(route, "path", None) or request.url.path
+
+
+def _check_rate(guard: _GuardState, client: str, path: str) -> None:
+    wait_s = guard.limiter.acquire((client, path), guard.limits.get(path, guard.default_limit))
+    if wait_s > 0:
+        retry_after = max(1, math.ceil(wait_s))
+        raise HTTPException(
+            status_code=429,
+            detail=f"too many requests to {path} from this client: retry in {retry_after} s",
+            headers={"Retry-After": str(retry_after)},
+        )
+
+
+def _check_token(guard: _GuardState, presented: str | None, client: str, path: str) -> None:
+    if guard.token is None or guard.token.matches(presented):
+        return
+    # Say what was wrong, never what was sent: the presented value may be a real token.
+    reason = "no bearer token" if presented is None else "wrong bearer token"
+    logger.warning("refused POST %s from %s: %s", path, client, reason)
+    raise HTTPException(
+        status_code=401,
+        detail=f"{reason}: send 'Authorization: Bearer <token>'",
+        headers={"WWW-Authenticate": "Bearer"},
+    )
+
+
+def command_guard(
+    request: Request,
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer_scheme)],
+) -> None:
+    """Let ``request`` through, or raise 429 (over its client's rate) or 401 (bad token)."""
+    guard = _state_of(request)
+    client = request.client.host if request.client is not None else "unknown"
+    path = _route_path(request)
+    _check_rate(guard, client, path)
+    _check_token(guard, bearer_of(request.headers.get("authorization")), client, path)

@@ -14,6 +14,14 @@ import uvicorn
 
 from schemas import KeyExprError, check_service_name
 from services.api.app import create_app
+from services.api.auth import (
+    MIN_RECOMMENDED_TOKEN_CHARS,
+    TOKEN_ENV,
+    TokenError,
+    check_token_policy,
+    is_loopback_host,
+    load_token,
+)
 from services.api.settings import (
     DEFAULT_EXPECTED_SERVICES,
     DEFAULT_MAX_BODY_BYTES,
@@ -28,7 +36,6 @@ from services.common.zenoh_config import add_zenoh_arguments
 DESCRIPTION = "REST control endpoint: POST /target, POST /stop, GET /state, GET /health"
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
-LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 # Requests still running when a stop is asked get this long (s) before their connection is cut.
 GRACEFUL_SHUTDOWN_S = 1.0
 
@@ -80,32 +87,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="SERVICE",
         help="services /health requires alive; default: " + " ".join(DEFAULT_EXPECTED_SERVICES),
     )
+    parser.add_argument(
+        "--token-file",
+        metavar="PATH",
+        default=None,
+        help=f"bearer token for POST /target and /stop (first line); else ${TOKEN_ENV}. "
+        "Required when --host is not loopback",
+    )
+    parser.add_argument(
+        "--require-token",
+        action="store_true",
+        help="refuse to start without a token even on loopback",
+    )
     parser.add_argument("--verbose", action="store_true", help="debug logging")
     add_zenoh_arguments(parser)
 
 
-def settings_from_args(args: argparse.Namespace) -> ApiSettings:
-    """ApiSettings from the flags of ``add_arguments``."""
+def settings_from_args(args: argparse.Namespace, api_token: str | None = None) -> ApiSettings:
+    """ApiSettings from the flags of ``add_arguments`` (the token is passed apart: it must
+    never sit in ``args``, which the process logs)."""
     return ApiSettings(
         workspace_radius_m=args.workspace_radius,
         expected_services=tuple(dict.fromkeys(args.expect)),
         max_body_bytes=DEFAULT_MAX_BODY_BYTES,
+        api_token=api_token,
     )
 
 
+def token_from_args(args: argparse.Namespace) -> str | None:
+    """The configured token; TokenError if it is required and missing, or unreadable."""
+    token = load_token(getattr(args, "token_file", None))
+    check_token_policy(args.host, token, getattr(args, "require_token", False))
+    return token
+
+
 def run(args: argparse.Namespace) -> int:
-    """Serve until SIGINT/SIGTERM; 0 then, 1 if the bus or the port cannot be opened."""
-    settings = settings_from_args(args)
+    """Serve until SIGINT/SIGTERM; 0 then, 1 if the bus or the port cannot be opened, 2 if
+    a token is required and missing (checked before anything is opened)."""
+    try:
+        token = token_from_args(args)
+    except TokenError as error:
+        print(f"railstep api: {error}", file=sys.stderr)
+        return 2
+    settings = settings_from_args(args, token)
     try:
         with ServiceProcess(SERVICE_NAME, args) as process:
             if not process.running:  # a signal came while the bus was opening
                 return 0
-            if args.host not in LOOPBACK_HOSTS:
-                process.log.warning(
-                    "serving on %s without authentication: anyone who reaches it can steer "
-                    "the robot",
-                    args.host,
-                )
+            _log_auth(process, args.host, token)
             config = uvicorn.Config(
                 create_app(process.bus, settings),
                 host=args.host,
@@ -125,3 +154,18 @@ def run(args: argparse.Namespace) -> int:
     except BusError as error:
         print(f"railstep api: {error}", file=sys.stderr)
         return 1
+
+
+def _log_auth(process: ServiceProcess, host: str, token: str | None) -> None:
+    """Say whether commands need the token (never the token itself)."""
+    if token is None:
+        process.log.info("commands need no token: serving on loopback %s only", host)
+        return
+    process.log.info("commands need the bearer token")
+    if len(token) < MIN_RECOMMENDED_TOKEN_CHARS:
+        process.log.warning(
+            "the api token is shorter than %d characters: easy to guess",
+            MIN_RECOMMENDED_TOKEN_CHARS,
+        )
+    if not is_loopback_host(host):
+        process.log.info("serving on %s: use TLS in front of it, the token is a password", host)

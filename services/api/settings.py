@@ -5,6 +5,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from schemas import keys
+from services.api.ratelimit import RateLimit
 
 SERVICE_NAME = "api"
 
@@ -22,6 +23,10 @@ DEFAULT_MAX_BODY_BYTES = 64 * 1024
 # A milestone with a swing foot means a step in progress for about one step period (0.5 s);
 # one second of silence after it means the navigator stopped stepping.
 DEFAULT_WALKING_WINDOW_S = 1.0
+# Per client: a steering client re-sending its goal at 10 Hz fits in the target budget with
+# room to spare; stops have a budget of their own so a target flood never blocks a stop.
+DEFAULT_TARGET_RATE = RateLimit(rate_per_s=20.0, burst=40)
+DEFAULT_STOP_RATE = RateLimit(rate_per_s=50.0, burst=100)
 
 
 @dataclass(frozen=True)
@@ -29,13 +34,18 @@ class ApiSettings:
     """Settings of one api instance.
 
     ``clock`` stamps published messages and /state (s, the sender clock of the contract);
-    ``monotonic`` times message ages (s) and is never sent.
+    ``monotonic`` times message ages (s) and rate limits, and is never sent. ``api_token``,
+    when set, is required as a bearer token on every command (kept out of the repr: it
+    must not reach a log).
     """
 
     workspace_radius_m: float = DEFAULT_WORKSPACE_RADIUS_M
     expected_services: tuple[str, ...] = DEFAULT_EXPECTED_SERVICES
     max_body_bytes: int = DEFAULT_MAX_BODY_BYTES
     walking_window_s: float = DEFAULT_WALKING_WINDOW_S
+    api_token: str | None = field(default=None, repr=False)
+    target_rate: RateLimit = DEFAULT_TARGET_RATE
+    stop_rate: RateLimit = DEFAULT_STOP_RATE
     clock: Callable[[], float] = field(default=time.time, compare=False)
     monotonic: Callable[[], float] = field(default=time.monotonic, compare=False)
 
