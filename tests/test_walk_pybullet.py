@@ -162,3 +162,60 @@ def test_the_service_cores_walk_the_pybullet_robot_to_a_target() -> None:
     assert math.hypot(body.x - 0.3, body.y + 0.2) <= 0.015
     assert abs(body.theta + 0.7) <= math.radians(3.0)
     assert core.counters.holds == 0
+
+
+def steer_randomly(seed: int, every: tuple[float, float], seconds: float = 40.0):  # type: ignore[no-untyped-def]
+    """The service cores in lockstep while an 'operator' sends a random robot-frame target
+    every `every` s (uniform): the navigator re-answers, the generator takes what it can."""
+    import random
+
+    from schemas import JointCommand, Target
+    from services.navigator.node import NavigatorNode
+    from services.navigator.robot_params import robot_navigator_params
+    from services.pattern_generator.node import PatternGeneratorNode
+    from services.robot.core import RobotCore
+
+    rng = random.Random(seed)
+    backend = pybullet_backend.PyBulletBackend()
+    try:
+        core = RobotCore(backend)
+        nav = NavigatorNode(robot_navigator_params())
+        pgn = PatternGeneratorNode()
+        cmd, state, t_next = None, None, rng.uniform(*every)
+        for k in range(round(seconds / 0.005)):
+            t = k * 0.005
+            if t >= t_next:
+                t_next = t + rng.uniform(*every)
+                target = Target(
+                    t=t, x=rng.uniform(-0.3, 0.5), y=rng.uniform(-0.3, 0.3),
+                    theta=rng.uniform(-1.5, 1.5), frame="robot", source="test",
+                )  # fmt: skip
+                for milestone in nav.on_target(target):
+                    pgn.on_milestone(milestone)
+            state = core.tick(cmd).robot_state
+            nav.on_robot_state(state)
+            cmd = None
+            for out in pgn.on_robot_state(state):
+                if isinstance(out, JointCommand):
+                    cmd = out
+                else:
+                    for milestone in nav.on_step_request(out):
+                        pgn.on_milestone(milestone)
+            if state.fallen:
+                break
+        return state, pgn
+    finally:
+        backend.close()
+
+
+def test_random_steering_every_one_to_four_seconds_stays_up() -> None:
+    state, pgn = steer_randomly(seed=1, every=(1.0, 4.0))
+    assert not state.fallen, f"fell at {state.t:.2f} s"
+    assert pgn.pg is not None and pgn.pg.steps_started > 50
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(8))
+def test_random_steering_soak(seed: int) -> None:
+    state, _ = steer_randomly(seed=seed, every=(1.0, 4.0))
+    assert not state.fallen, f"fell at {state.t:.2f} s"
