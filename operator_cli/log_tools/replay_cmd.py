@@ -59,7 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="only these key expressions, e.g. 'railstep/robot/**'")  # fmt: skip
     parser.add_argument("--exclude", nargs="+", default=[], metavar="KEYEXPR",
                         help="never these key expressions (wins over --topics)")  # fmt: skip
-    parser.add_argument("--start-paused", action="store_true")
+    parser.add_argument(
+        "--start-paused", action="store_true", help="wait for space (stdin a terminal)"
+    )
     parser.add_argument(
         "--prefix",
         default=DEFAULT_PREFIX,
@@ -236,6 +238,8 @@ def run(args: argparse.Namespace) -> int:
         )
         progress = ProgressLine(sys.stderr, enabled=not args.quiet)
         with KeyReader(sys.stdin.fileno() if sys.stdin else -1) as keys:
+            if args.start_paused and not keys.active:
+                proc.log.warning("--start-paused without a terminal: only a signal ends it")
             play(player, proc.bus, proc, keys, progress)
         progress.show(player.progress(time.monotonic()).line(), time.monotonic(), force=True)
         progress.end()
