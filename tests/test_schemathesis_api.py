@@ -1,0 +1,71 @@
+"""schemathesis against the api's own OpenAPI: a real uvicorn over an InMemoryBus, >= 100
+generated cases per operation, every check (no 5xx, status codes, content types, headers and
+bodies as the spec declares them, authentication enforced)."""
+
+from collections.abc import Iterator
+
+import httpx
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, settings
+from schemathesis.checks import positive_data_acceptance
+
+from schemas import ROBOT_STATE_KEY
+from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app
+from services.api.ratelimit import RateLimit
+from services.common.bus import InMemoryBus, InMemoryNetwork
+from tests.test_api import robot_state, serve
+
+TOKEN = "schemathesis-token-0123456789abcdef"
+# Large enough that the generated cases exercise validation rather than the rate limit
+# (which tests/test_security_api.py covers); 429 is declared all the same.
+GENEROUS = RateLimit(rate_per_s=10_000.0, burst=10_000)
+CASES_PER_OPERATION = 100
+# The one check left out: a target outside the workspace circle (x^2 + y^2 > r^2, a setting)
+# is schema-valid but refused with a declared 422; JSON Schema cannot say "within a circle".
+EXCLUDED = [positive_data_acceptance]
+
+
+def make_app(network: InMemoryNetwork):
+    settings = ApiSettings(api_token=TOKEN, target_rate=GENEROUS, stop_rate=GENEROUS)
+    return create_app(InMemoryBus(network), settings)
+
+
+schema = schemathesis.openapi.from_dict(make_app(InMemoryNetwork()).openapi())
+# Valid and invalid inputs both (bad input is the point): 100 cases of each per operation
+# with a body; GET /state and /health take no input, so one case each is all there is.
+schema.config.generation.update(modes=list(schemathesis.GenerationMode))
+
+
+@pytest.fixture(scope="module")
+def api_url() -> Iterator[str]:
+    network = InMemoryNetwork()
+    with serve(make_app(network)) as url:
+        robot = InMemoryBus(network)
+        # every service up (a 503 /health is declared but counts as a server error) and a
+        # robot state, so robot-frame targets are accepted rather than all 409
+        for service in DEFAULT_EXPECTED_SERVICES:
+            robot.declare_liveliness(service)
+        robot.publish(ROBOT_STATE_KEY, robot_state())
+        yield url
+        robot.close()
+
+
+@schema.parametrize()
+@settings(
+    max_examples=CASES_PER_OPERATION,
+    deadline=None,
+    suppress_health_check=list(HealthCheck),
+    derandomize=True,  # the same cases on every run: a failure is reproducible
+)
+def test_every_operation_conforms(case, api_url):
+    case.call_and_validate(
+        base_url=api_url,
+        headers={"Authorization": f"Bearer {TOKEN}"},
+        excluded_checks=EXCLUDED,
+    )
+
+
+def test_the_schema_covers_every_route(api_url):
+    spec = httpx.get(f"{api_url}/openapi.json").json()
+    assert set(spec["paths"]) == {"/target", "/stop", "/state", "/health"}
