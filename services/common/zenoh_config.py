@@ -26,6 +26,13 @@ ZENOH_CONFIG_ENV = "ZENOH_CONFIG"
 CONNECT_TIMEOUT_MS = -1
 # First retry after 100 ms, backing off to 1 s: a router that comes up is found within ~1 s.
 CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}
+# zenoh drops a DROP-policy sample after 1 ms with 2 batches queued: a busy 2-core machine lost
+# a few 200 Hz samples in 500. A deeper queue and 20 ms of patience lost none (the recorder's
+# tests); `--cfg` or $ZENOH_CONFIG still override these.
+TX_QUEUE_DEFAULTS = {
+    "transport/link/tx/queue/size/data": 16,
+    "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 20_000,  # us
+}
 # Where `railstep up` runs its router, and where clients look for it by default.
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 # How often a blocked open looks up for a Ctrl-C; costs nothing measurable.
@@ -93,6 +100,9 @@ def build_zenoh_config(
         _insert(config, "mode", mode)
     elif base is None:
         _insert(config, "mode", DEFAULT_MODE)
+    if base is None:
+        for key, value in TX_QUEUE_DEFAULTS.items():
+            _insert(config, key, value)
     if connect:
         _insert(config, "connect/endpoints", list(connect))
         _insert(config, "connect/timeout_ms", CONNECT_TIMEOUT_MS)
