@@ -30,6 +30,7 @@ from services.api.models import (
     ValidationReport,
     WorldTarget,
 )
+from services.api.monitor import monitor_router
 from services.api.settings import SERVICE_NAME, ApiSettings
 from services.api.state import WATCHED_KEYS, StateCache, body_pose, mode_of
 from services.common.bus import Bus, Subscription
@@ -183,6 +184,8 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
             milestone_age_s=_age(now, snapshot.milestone_at),
             services=services_alive(),
         )
+
+    app.include_router(monitor_router(bus, get_state))
 
     @app.get(
         "/health",

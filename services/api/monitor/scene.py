@@ -1,0 +1,324 @@
+"""What the monitor draws, as pure functions of the latest messages (world frame, m and rad).
+
+The page only maps world coordinates to the screen: every polygon and path is computed here,
+so the geometry is tested without a browser. Frames are plain JSON-ready dicts; coordinates
+are rounded to 0.1 mm to keep the 30 Hz stream small.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from schemas import LogRecord, Milestone, RobotState, StepRequest
+from schemas.messages import Message
+from services.navigator.geometry import (
+    Pose2,
+    canonical_com_of_pivot,
+    canonical_stance,
+    compose,
+    midpoint,
+    other_side,
+)
+from services.navigator.params import FootShape, LandingArea, NavigatorParams
+from services.navigator.rail import VirtualRail
+
+Point = list[float]
+Polygon = list[Point]
+
+DIGITS = 4  # 0.1 mm, 1e-4 rad: finer than anything the page can show
+MAX_MILESTONES = 64  # steps kept: the desired COM path of the last ~30 s of walking
+MAX_PATH_POINTS = 600  # measured base path points kept
+PATH_SPACING_M = 0.01  # a base point is kept once the base moved this far from the last
+PATH_JUMP_M = 1.0  # a jump this large is a new run (reset, replay loop): the path restarts
+MAX_LOGS = 20  # log lines shown in the side panel
+RAIL_SAMPLES = (0.0, 0.25, 0.5, 0.75, 1.0)  # s of the canonical feet drawn along the rail
+MAX_PLANNED = 4  # planned footsteps drawn ahead of the robot
+
+
+def _r(value: float) -> float:
+    return round(value, DIGITS)
+
+
+def pose_list(pose: Sequence[float]) -> Point:
+    return [_r(v) for v in pose]
+
+
+def rectangle(pose: Pose2, length: float, width: float) -> Polygon:
+    """Corners (counter-clockwise) of a length x width rectangle centred on ``pose``."""
+    half_l, half_w = 0.5 * length, 0.5 * width
+    local = ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w))
+    return [pose_list(compose(pose, Pose2(x, y, 0.0))[:2]) for x, y in local]
+
+
+def sole_polygon(pose: Pose2, foot: FootShape) -> Polygon:
+    return rectangle(pose, foot.length, foot.width)
+
+
+def landing_box(support: Pose2, support_side: str, area: LandingArea) -> tuple[Polygon, Point]:
+    """The swing foot's landing box drawn in the support foot's frame, and its yaw range.
+
+    ``area`` is the LEFT foot's box in the RIGHT foot's frame; a right swing foot's box in the
+    left foot's frame is its mirror (x, -y, -theta). The yaw range is in the world frame.
+    """
+    if support_side == "right":
+        ys, thetas = area.y, area.theta
+    else:
+        ys, thetas = (-area.y[1], -area.y[0]), (-area.theta[1], -area.theta[0])
+    (x0, x1), (y0, y1) = area.x, ys
+    corners = ((x1, y1), (x0, y1), (x0, y0), (x1, y0))
+    polygon = [pose_list(compose(support, Pose2(x, y, 0.0))[:2]) for x, y in corners]
+    return polygon, [_r(support.theta + thetas[0]), _r(support.theta + thetas[1])]
+
+
+def stance_polygons(com: Pose2, params: NavigatorParams, foot: FootShape) -> dict[str, Any]:
+    """The canonical stance of a COM configuration: both soles, eq. (9)-(10)."""
+    stance = canonical_stance(com, params.p_fc, params.theta_fb)
+    return {
+        "left": sole_polygon(stance.left, foot),
+        "right": sole_polygon(stance.right, foot),
+        "left_pose": pose_list(stance.left),
+        "right_pose": pose_list(stance.right),
+    }
+
+
+def _pose2(values: Sequence[float]) -> Pose2:
+    return Pose2(float(values[0]), float(values[1]), float(values[2]))
+
+
+def sole_pose(sole: Sequence[float]) -> Pose2:
+    """A measured sole [x, y, z, yaw] on the ground: (x, y, yaw)."""
+    return Pose2(float(sole[0]), float(sole[1]), float(sole[3]))
+
+
+def rail_start(
+    milestone: Milestone,
+    previous: Milestone | None,
+    request: StepRequest | None,
+    measured: RobotState | None,
+    params: NavigatorParams,
+) -> Pose2 | None:
+    """The COM the navigator started the rail of ``milestone`` from.
+
+    An escape step restarts the rail at the canonical COM of its pivot (support) foot, eq.
+    (23)-(26). Otherwise it is the midpoint of the stance the step starts from: the step
+    request's feet, else the previous milestone's (its desired COM), else the measured soles.
+    """
+    if milestone.swing is None:
+        return None
+    support_side = other_side(milestone.swing)
+    if milestone.escape:
+        support = _pose2(milestone.left if support_side == "left" else milestone.right)
+        return canonical_com_of_pivot(support, support_side, params.p_fc, params.theta_fb)
+    if request is not None:
+        return midpoint(_pose2(request.left), _pose2(request.right))
+    if previous is not None:
+        return _pose2(previous.com)
+    if measured is not None:
+        return midpoint(sole_pose(measured.left_foot), sole_pose(measured.right_foot))
+    return None
+
+
+def rail_drawing(
+    start: Pose2, goal: Pose2, params: NavigatorParams, foot: FootShape, landing_s: float | None
+) -> dict[str, Any]:
+    """The virtual rail: the straight COM path and the canonical feet along it, (14)-(19)."""
+    rail = VirtualRail(start, goal)
+    samples = []
+    for s in RAIL_SAMPLES:
+        for side in ("left", "right"):
+            pose = rail.foot(side, s, params.p_fc, params.theta_fb)
+            samples.append({"s": s, "side": side, "polygon": sole_polygon(pose, foot)})
+    return {
+        "start": pose_list(start),
+        "goal": pose_list(goal),
+        "feet": samples,
+        "s": None if landing_s is None else _r(landing_s),
+        "landing_com": None if landing_s is None else pose_list(rail.com(landing_s)),
+    }
+
+
+@dataclass(frozen=True)
+class History:
+    """What the monitor remembers beyond the latest message (an immutable copy)."""
+
+    milestones: tuple[Milestone, ...] = ()  # by increasing step index
+    requests: Mapping[int, StepRequest] | None = None
+    base_path: tuple[tuple[float, float], ...] = ()
+    logs: tuple[LogRecord, ...] = ()
+    robot_state: RobotState | None = None
+
+
+class MonitorHistory:
+    """Milestones, step requests, base path and log lines, fed by bus callbacks.
+
+    Callbacks come from the bus's threads and frames are built in another: one lock.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._milestones: dict[int, Milestone] = {}
+        self._requests: dict[int, StepRequest] = {}
+        self._path: deque[tuple[float, float]] = deque(maxlen=MAX_PATH_POINTS)
+        self._logs: deque[LogRecord] = deque(maxlen=MAX_LOGS)
+        self._robot_state: RobotState | None = None
+
+    def on_message(self, _key: str, message: Message) -> None:
+        with self._lock:
+            if isinstance(message, RobotState):
+                self._robot_state = message
+                add_path_point(self._path, message.base[0], message.base[1])
+            elif isinstance(message, Milestone):
+                add_milestone(self._milestones, message)
+            elif isinstance(message, StepRequest):
+                _forget_from(self._requests, message.i)
+                self._requests[message.i] = message
+                _keep_last(self._requests)
+            elif isinstance(message, LogRecord):
+                self._logs.append(message)
+
+    def snapshot(self) -> History:
+        with self._lock:
+            return History(
+                milestones=tuple(self._milestones[i] for i in sorted(self._milestones)),
+                requests=dict(self._requests),
+                base_path=tuple(self._path),
+                logs=tuple(self._logs),
+                robot_state=self._robot_state,
+            )
+
+
+def add_path_point(path: deque[tuple[float, float]], x: float, y: float) -> None:
+    """Append the base position when it moved PATH_SPACING_M; restart after a jump."""
+    if path:
+        last_x, last_y = path[-1]
+        distance = math.hypot(x - last_x, y - last_y)
+        if distance > PATH_JUMP_M:
+            path.clear()
+        elif distance < PATH_SPACING_M:
+            return
+    path.append((x, y))
+
+
+def add_milestone(milestones: dict[int, Milestone], milestone: Milestone) -> None:
+    """Keep ``milestone`` as step i's plan; the plans after i were made from the one it
+    replaces (or belong to an earlier run, after a replay loop), so they go."""
+    _forget_from(milestones, milestone.i)
+    milestones[milestone.i] = milestone
+    _keep_last(milestones)
+
+
+def _forget_from(table: dict[int, Any], i: int) -> None:
+    for index in [index for index in table if index >= i]:
+        del table[index]
+
+
+def _keep_last(table: dict[int, Any]) -> None:
+    while len(table) > MAX_MILESTONES:
+        del table[min(table)]
+
+
+def current_step(history: History, state: Mapping[str, Any]) -> int | None:
+    """Index of the step the robot walks (or, standing, the next one it will walk).
+
+    Without a robot (a replay of the navigator alone), the latest milestone's step.
+    """
+    step = state.get("step")
+    if step is None:
+        return history.milestones[-1].i if history.milestones else None
+    if state.get("mode") == "walking":
+        return int(step)
+    return int(step) + 1
+
+
+def build_scene(
+    history: History, state: Mapping[str, Any], params: NavigatorParams, foot: FootShape
+) -> dict[str, Any]:
+    """Everything the page draws, from the /state report and the monitor's history.
+
+    Measured feet, base and target come from ``state`` (the dict of GET /state), so a frame
+    never disagrees with /state; milestones, requests, paths and logs from ``history``.
+    """
+    scene: dict[str, Any] = {"feet": None, "base": None, "target": None, "target_stance": None}
+    if state.get("left_foot") is not None and state.get("right_foot") is not None:
+        left, right = sole_pose(state["left_foot"]), sole_pose(state["right_foot"])
+        scene["feet"] = {
+            "left": sole_polygon(left, foot),
+            "right": sole_polygon(right, foot),
+            "left_pose": pose_list(left),
+            "right_pose": pose_list(right),
+        }
+    if state.get("base") is not None:
+        base = state["base"]
+        scene["base"] = pose_list((base[0], base[1], base[5]))
+    scene["base_path"] = [pose_list(point) for point in history.base_path]
+    scene["com_path"] = [pose_list(m.com[:2]) for m in history.milestones]
+
+    target = state.get("target")
+    milestones = history.milestones
+    if target is not None:
+        goal: Pose2 | None = Pose2(target["x"], target["y"], target["theta"])
+    elif milestones and milestones[-1].swing is not None:
+        goal = _pose2(milestones[-1].target)  # a replay without Target messages
+    else:
+        goal = None
+    if goal is not None:
+        scene["target"] = pose_list(goal)
+        scene["target_stance"] = stance_polygons(goal, params, foot)
+
+    step = current_step(history, state)
+    ahead = [m for m in milestones if step is not None and m.i >= step and m.swing is not None]
+    scene["step"] = step
+    scene["planned"] = [
+        {
+            "i": m.i,
+            "swing": m.swing,
+            "pose": pose_list(m.left if m.swing == "left" else m.right),
+            "polygon": sole_polygon(_pose2(m.left if m.swing == "left" else m.right), foot),
+            "feasible": m.feasible,
+            "escape": m.escape,
+        }
+        for m in ahead[:MAX_PLANNED]
+    ]
+    scene["rail"], scene["landing_area"] = None, None
+    if ahead:
+        current = ahead[0]
+        by_index = {m.i: m for m in milestones}
+        requests = history.requests or {}
+        start = rail_start(
+            current,
+            by_index.get(current.i - 1),
+            requests.get(current.i),
+            history.robot_state,
+            params,
+        )
+        if start is not None:
+            scene["rail"] = {
+                "i": current.i,
+                **rail_drawing(start, _pose2(current.target), params, foot, current.s),
+            }
+        assert current.swing is not None
+        support_side = other_side(current.swing)
+        support = _pose2(current.left if support_side == "left" else current.right)
+        if params.landing_area is not None:
+            polygon, yaw_range = landing_box(support, support_side, params.landing_area)
+            scene["landing_area"] = {
+                "i": current.i,
+                "swing": current.swing,
+                "support": pose_list(support),
+                "polygon": polygon,
+                "yaw_range": yaw_range,
+            }
+    return scene
+
+
+def log_lines(history: History) -> list[dict[str, Any]]:
+    """The latest log records, oldest first."""
+    return [
+        {"t": record.t, "level": record.level, "service": record.service, "msg": record.message}
+        for record in history.logs
+    ]
