@@ -103,6 +103,8 @@ def test_dropped_states_are_caught_up_and_a_reset_restarts_the_pattern() -> None
     pgn.on_robot_state(_state(0.0))
     pgn.on_robot_state(_state(0.05))  # 10 ticks of robot time later
     assert pgn.pg is not None and pgn.pg.tick_count == 11
+    pgn.on_robot_state(_state(0.55))  # this process stalled half a second: caught up
+    assert pgn.restarts == 0 and pgn.pg.tick_count == 111
     pgn.on_robot_state(_state(0.0))  # robot reset: time went back
     assert pgn.restarts == 1 and pgn.pg.tick_count == 1
 

@@ -24,8 +24,10 @@ from services.pattern_generator.walk import PELVIS_GAIN, JointCommander, default
 
 logger = logging.getLogger("railstep.pattern_generator")
 
-#: A robot-time gap longer than this (s) between two states restarts the pattern (robot reset).
-MAX_GAP_S = 0.1
+#: A robot-time gap longer than this (s) between two states restarts the pattern, as does time
+#: going back (a robot reset). Shorter gaps -- this process stalled, states dropped -- are
+#: caught up tick by tick: restarting mid-step would take a lifted foot for a planted one.
+MAX_GAP_S = 1.0
 
 
 def stance_of(state: RobotState) -> Stance:
