@@ -200,7 +200,7 @@ def test_a_target_flood_is_limited_while_stop_and_state_answer():
         assert wait_until(lambda: len(inbox.messages) == 11)
 
 
-def test_a_real_flood_of_1000_targets(caplog):
+def test_a_real_flood_of_1000_targets():
     """1,000 targets as fast as four connections go; only the budget is accepted."""
     limit = RateLimit(rate_per_s=20.0, burst=40)
     with api_with(target_rate=limit, monotonic=time.monotonic, expected_services=()) as (
