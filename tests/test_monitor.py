@@ -19,6 +19,10 @@ import pytest
 from fastapi import FastAPI
 from websockets.sync.client import ClientConnection, connect
 
+from operator_cli.log_tools.reading import Reading
+from operator_cli.log_tools.replay_cmd import load
+from operator_cli.log_tools.replay_core import Player, Send
+from operator_cli.log_tools.replay_core import select as select_items
 from schemas import (
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
@@ -30,6 +34,7 @@ from schemas import (
     Milestone,
     RobotState,
     StepRequest,
+    Target,
     log_key,
 )
 from services.api import ApiSettings, create_app
@@ -44,6 +49,7 @@ from services.api.monitor.scene import (
     rectangle,
 )
 from services.common.bus import InMemoryBus, InMemoryNetwork
+from services.common.mcap_log import McapLogWriter
 from services.navigator.geometry import Pose2, canonical_stance, midpoint, relative_pose
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import PATIENCE_S, FakeClock, Inbox, serve, wait_until
@@ -219,7 +225,7 @@ def test_scene_without_a_robot_uses_milestones_alone():
     assert scene["feet"] is None and scene["base"] is None
     assert scene["step"] == 7
     assert [p["i"] for p in scene["planned"]] == [7]
-    assert scene["target"] == [2.0, 0.0, 0.0]
+    assert scene["target"] is None  # only a Target message (or POST /target) sets one
     assert scene["landing_area"]["swing"] == "right"
     assert scene["rail"] is None  # no stance before step 7 known: no start to draw from
 
@@ -302,7 +308,7 @@ def test_the_page_and_its_assets_are_served(monitor):
     # Nothing from the internet: every src/href is a path of this server.
     for attribute in ("src=", "href="):
         for part in page.text.split(attribute)[1:]:
-            assert part[1] == "/", part[:40]
+            assert part[1] == "/" or part[1:6] == "data:", part[:40]
     script = monitor.client.get("/monitor/monitor.js")
     assert script.status_code == 200 and "javascript" in script.headers["content-type"]
     code = script.text.replace('"http://www.w3.org/2000/svg"', "")  # a name, never fetched
@@ -450,13 +456,35 @@ def test_no_frames_are_built_without_clients(monitor):
     assert monitor.app.state.monitor.frames_built == built
 
 
-def test_replay_without_a_robot_streams_what_the_log_holds(monitor):
-    """No service alive, messages only (as `railstep replay` sends them): it still draws."""
+def test_a_replayed_recording_shows_with_no_robot(monitor, tmp_path):
+    """`railstep replay` of a recording, no service alive: the monitor is a log viewer."""
+    recording = tmp_path / "run.mcap"
+    writer = McapLogWriter(recording)
+    messages: list[tuple[str, Any]] = [
+        (ROBOT_STATE_KEY, robot_state(0.2, 0.1, 0.3, step=5)),
+        (STEP_REQUEST_KEY, StepRequest(t=1.0, i=5, left=(0.2, 0.15, 0.3), right=(0.2, 0.05, 0.3))),
+        (MILESTONE_KEY, milestone(5, "left", (0.3, 0.15, 0.3), (0.2, 0.05, 0.3))),
+        (MILESTONE_KEY, milestone(6, "right", (0.3, 0.15, 0.3), (0.35, 0.05, 0.3))),
+        (TARGET_KEY, Target(t=1.0, x=1.0, y=0.2, theta=0.3, source="operator")),
+        (log_key("navigator"), log("replanned")),
+        (ROBOT_STATE_KEY, robot_state(0.25, 0.1, 0.3, step=5)),
+    ]
+    for k, (key, message) in enumerate(messages):
+        writer.write(key, message, log_time_ns=1_000_000_000 + k * 10_000_000)
+    writer.close()
+    selection = select_items(load(Reading(recording)))
+    player = Player(selection, rate=0.0)  # as fast as it can: the order is what matters
     with connect(monitor.ws_url) as ws:
-        walk(monitor.bus)
-        frame = monitor.frame_where(ws, lambda f: len(f["scene"]["planned"]) == 2)
+        while isinstance(action := player.poll(time.monotonic()), Send):
+            monitor.bus.publish_raw(action.item.topic, action.item.data)
+        frame = monitor.frame_where(ws, lambda f: f["scene"]["base"][0] == 0.25)
     assert not any(frame["state"]["services"].values())
-    assert frame["scene"]["feet"] is not None and frame["scene"]["rail"] is not None
+    scene = frame["scene"]
+    assert [p["i"] for p in scene["planned"]] == [5, 6]
+    assert scene["rail"]["start"] == pytest.approx([0.2, 0.1, 0.3])
+    assert scene["target"] == [1.0, 0.2, 0.3] and scene["target_stance"] is not None
+    assert scene["base_path"] == [[0.2, 0.1], [0.25, 0.1]]
+    assert [line["msg"] for line in frame["logs"]] == ["replanned"]
 
 
 def test_no_thread_is_left_behind():

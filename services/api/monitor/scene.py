@@ -258,15 +258,12 @@ def build_scene(
     scene["base_path"] = [pose_list(point) for point in history.base_path]
     scene["com_path"] = [pose_list(m.com[:2]) for m in history.milestones]
 
+    # The target is /state's: Targets of every source, replayed ones too. A stop clears it,
+    # though the last milestones, which still aim at it, stay on the map.
     target = state.get("target")
     milestones = history.milestones
     if target is not None:
-        goal: Pose2 | None = Pose2(target["x"], target["y"], target["theta"])
-    elif milestones and milestones[-1].swing is not None:
-        goal = _pose2(milestones[-1].target)  # a replay without Target messages
-    else:
-        goal = None
-    if goal is not None:
+        goal = Pose2(target["x"], target["y"], target["theta"])
         scene["target"] = pose_list(goal)
         scene["target_stance"] = stance_polygons(goal, params, foot)
 

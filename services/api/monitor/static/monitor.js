@@ -13,7 +13,7 @@
   const ARROW_TOKENS = { ArrowUp: "UP", ArrowDown: "DOWN", ArrowLeft: "LEFT", ArrowRight: "RIGHT" };
 
   // px per m; the centre is in world metres.
-  const view = { cx: 0, cy: 0, scale: 160, follow: true, placed: false };
+  const view = { cx: 0, cy: 0, scale: 400, follow: true, placed: false };
   const monitor = {
     config: null,
     frame: null,
@@ -70,7 +70,8 @@
 
   function children(group, count, tag) {
     while (group.childElementCount > count) group.lastChild.remove();
-    while (group.childElementCount < count) group.appendChild(document.createElementNS(SVGNS, tag));
+    const make = group instanceof SVGElement ? () => document.createElementNS(SVGNS, tag) : () => document.createElement(tag);
+    while (group.childElementCount < count) group.appendChild(make());
     return Array.from(group.children);
   }
 
@@ -83,7 +84,7 @@
   }
 
   function drawGrid(w, h) {
-    const spacing = view.scale > 120 ? 0.25 : view.scale > 40 ? 1 : 5;
+    const spacing = view.scale > 250 ? 0.1 : view.scale > 60 ? 0.5 : 2;
     const x0 = Math.floor((view.cx - w / 2) / spacing) * spacing;
     const y0 = Math.floor((view.cy - h / 2) / spacing) * spacing;
     const lines = [];
@@ -329,22 +330,25 @@
   }
 
   function nudge(move, name) {
+    // The step size is the one at the key press: a '+' pressed after a move must not
+    // enlarge that move, which may still wait in the queue for the previous answer.
+    const c = monitor.config;
+    const [forward, left, turn] = move;
+    const dx = forward * monitor.stepLevel * c.linear_step_increment_m;
+    const dy = left * monitor.stepLevel * c.linear_step_increment_m;
+    const dtheta = turn * monitor.stepLevel * c.angular_step_increment_rad;
     return command(async () => {
-      const c = monitor.config;
       const from = reference();
       if (!from) {
         notice("no robot state yet: nothing to move relative to");
         return;
       }
-      const [forward, left, turn] = move;
-      const dx = forward * monitor.stepLevel * c.linear_step_increment_m;
-      const dy = left * monitor.stepLevel * c.linear_step_increment_m;
       const cos = Math.cos(from.theta);
       const sin = Math.sin(from.theta);
       const goal = {
         x: from.x + cos * dx - sin * dy,
         y: from.y + sin * dx + cos * dy,
-        theta: from.theta + turn * monitor.stepLevel * c.angular_step_increment_rad,
+        theta: from.theta + dtheta,
       };
       const base = measuredBase();
       if (base) {
