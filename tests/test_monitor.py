@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import json
 import math
@@ -48,6 +49,7 @@ from services.api.monitor.scene import (
     rail_start,
     rectangle,
 )
+from services.api.monitor.stream import Mailbox
 from services.common.bus import InMemoryBus, InMemoryNetwork
 from services.common.mcap_log import McapLogWriter
 from services.navigator.geometry import Pose2, canonical_stance, midpoint, relative_pose
@@ -477,7 +479,7 @@ def test_a_replayed_recording_shows_with_no_robot(monitor, tmp_path):
     with connect(monitor.ws_url) as ws:
         while isinstance(action := player.poll(time.monotonic()), Send):
             monitor.bus.publish_raw(action.item.topic, action.item.data)
-        frame = monitor.frame_where(ws, lambda f: f["scene"]["base"][0] == 0.25)
+        frame = monitor.frame_where(ws, lambda f: (f["scene"]["base"] or [None])[0] == 0.25)
     assert not any(frame["state"]["services"].values())
     scene = frame["scene"]
     assert [p["i"] for p in scene["planned"]] == [5, 6]
@@ -493,3 +495,24 @@ def test_no_thread_is_left_behind():
     with running_monitor() as monitor, connect(monitor.ws_url) as ws:
         monitor.frames(ws, 1)
     assert wait_until(lambda: threading.active_count() <= before), threading.enumerate()
+
+
+def test_the_server_stops_with_a_client_still_connected():
+    started = time.monotonic()
+    with running_monitor() as monitor, connect(monitor.ws_url) as ws:
+        monitor.frames(ws, 2)
+        leaving = time.monotonic()
+        # Leaving the block stops uvicorn first (serve() asserts its thread ends).
+    assert time.monotonic() - leaving < PATIENCE_S, time.monotonic() - started
+
+
+def test_a_mailbox_keeps_only_the_latest_frame():
+    async def scenario() -> tuple[str, int, str]:
+        mailbox = Mailbox()
+        for frame in ("a", "b", "c"):
+            mailbox.put(frame)
+        first = await mailbox.get()
+        mailbox.put("d")
+        return first, mailbox.dropped, await asyncio.wait_for(mailbox.get(), PATIENCE_S)
+
+    assert asyncio.run(scenario()) == ("c", 2, "d")

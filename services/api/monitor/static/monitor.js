@@ -187,6 +187,7 @@
   function panel(frame) {
     const state = frame.state;
     $("mode").textContent = state.mode;
+    $("mode").className = state.mode;
     $("step").textContent = state.step === null ? "-" : String(state.step);
     const t = state.target;
     $("target").textContent = t ? `${poseText(t.x, t.y, t.theta)}\nfrom ${t.source}` : "none";
