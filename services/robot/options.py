@@ -16,6 +16,11 @@ from services.robot.core import COMMAND_TIMEOUT_S, default_stance
 DESCRIPTION = "the simulated robot: executes joint commands, publishes its measured state at 200 Hz"
 
 
+# A simulated robot may wait for its controller: on a busy machine simulated time then slows
+# instead of the watchdog cutting into a swing. Only while commands keep coming (see pacing).
+COMMAND_WAIT_S = 0.05
+
+
 def _speed(text: str) -> float:
     value = float(text)
     if not math.isfinite(value) or value < 0:
@@ -58,6 +63,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help=f"robot-time s without a fresh command before the watchdog holds "
         f"(default {COMMAND_TIMEOUT_S:g})",
+    )
+    parser.add_argument(
+        "--command-wait",
+        type=float,
+        default=COMMAND_WAIT_S,
+        metavar="S",
+        help="wall s a tick waits for the command answering the last state while the pattern "
+        f"generator is live; 0 = never wait, a hard real-time robot (default {COMMAND_WAIT_S:g})",
     )
     add_zenoh_arguments(parser)
 

@@ -14,8 +14,9 @@ class LatestSlot:
     """Keeps only the newest JointCommand from the bus thread until the loop takes it."""
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._cmd: JointCommand | None = None
+        self._newest_t = -1.0
         self.received = 0
         self.superseded = 0  # overwritten before a tick took them
 
@@ -25,6 +26,14 @@ class LatestSlot:
             if self._cmd is not None:
                 self.superseded += 1
             self._cmd = cmd
+            self._newest_t = max(self._newest_t, cmd.t)
+            self._lock.notify_all()
+
+    def wait_for_answer(self, state_t: float, timeout: float) -> bool:
+        """Wait up to `timeout` wall s for a command stamped at or after `state_t` (the robot
+        time of the state it answers); True when one came."""
+        with self._lock:
+            return self._lock.wait_for(lambda: self._newest_t >= state_t - 1e-9, timeout)
 
     def take(self) -> JointCommand | None:
         with self._lock:

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             logging.getLogger("railstep").addHandler(handler)
             try:
                 pacer = Pacer(args.speed)
-                wall = _loop(bus, core, pacer, stop)
+                wall = _loop(bus, core, pacer, stop, args.command_wait)
             finally:
                 logging.getLogger("railstep").removeHandler(handler)
         c = core.counters
@@ -88,11 +88,14 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             signal.signal(sig, handler_)
 
 
-def _loop(bus: ZenohBus, core: RobotCore, pacer: Pacer, stop: threading.Event) -> float:
+def _loop(
+    bus: ZenohBus, core: RobotCore, pacer: Pacer, stop: threading.Event, command_wait: float
+) -> float:
     """Tick until `stop` is set; returns the wall time spent (s)."""
     slot = LatestSlot()
     with bus.declare_liveliness(SERVICE), bus.subscribe(JOINT_COMMAND_KEY, slot.put):
         start = time.monotonic()
+        answered = False  # a controller answers our states: worth waiting for
         while not stop.is_set():
             out = core.tick(slot.take(), TICK_S)
             bus.publish(ROBOT_STATE_KEY, out.robot_state)
@@ -100,4 +103,7 @@ def _loop(bus: ZenohBus, core: RobotCore, pacer: Pacer, stop: threading.Event) -
             delay = pacer.delay(core.t, time.monotonic())
             if delay > 0:
                 stop.wait(delay)
+            if command_wait > 0:
+                timeout = command_wait if answered else 0.0
+                answered = slot.wait_for_answer(out.robot_state.t, timeout)
         return time.monotonic() - start
