@@ -226,7 +226,7 @@ SPECS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
         ("services.robot", "--backend", "kinematic", "--speed", "0"),
         (JOINT_COMMAND_KEY,),
     ),
-    "pattern_generator": (("services.pattern_generator",), (ROBOT_STATE_KEY, MILESTONE_KEY)),
+    "pattern-generator": (("services.pattern_generator",), (ROBOT_STATE_KEY, MILESTONE_KEY)),
     "api": (
         ("services.api", "--expect", "api"),
         (ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY),
@@ -371,7 +371,7 @@ def recorder_answers(service: Service, probe: int) -> bool:
 ANSWERS: dict[str, Callable[[Service, int], bool]] = {
     "navigator": navigator_answers,
     "robot": robot_answers,
-    "pattern_generator": pattern_generator_answers,
+    "pattern-generator": pattern_generator_answers,
     "api": api_answers,
     "recorder": recorder_answers,
 }

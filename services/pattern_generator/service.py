@@ -26,7 +26,7 @@ from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.pattern_generator.node import PatternGeneratorNode
 
-SERVICE = "pattern_generator"
+SERVICE = "pattern-generator"
 POLL_S = 0.05  # how long the loop waits for a message before checking for a stop request
 
 
