@@ -271,13 +271,13 @@ class Monitor:
 
 
 @contextmanager
-def running_monitor() -> Iterator[Monitor]:
+def running_monitor(**settings: Any) -> Iterator[Monitor]:
     network = InMemoryNetwork()
     api_bus, probe = InMemoryBus(network), InMemoryBus(network)
     inbox = Inbox()
     probe.subscribe(TARGET_KEY, inbox)
     probe.subscribe(STOP_KEY, inbox)
-    app = create_app(api_bus, ApiSettings(monotonic=FakeClock()))
+    app = create_app(api_bus, ApiSettings(monotonic=FakeClock(), **settings))
     with serve(app) as url, httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
         ws_url = url.replace("http://", "ws://") + "/ws"
         yield Monitor(url, ws_url, app, client, probe, inbox)

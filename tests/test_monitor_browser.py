@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -33,7 +34,7 @@ from services.navigator.geometry import Pose2, Stance, canonical_stance, midpoin
 from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import PATIENCE_S, wait_until
-from tests.test_monitor import Monitor, log, running_monitor
+from tests.test_monitor import MIN_RATE_HZ, RATE_WINDOW_S, Monitor, log, running_monitor
 
 CHROMIUM = Path(os.environ.get("RAILSTEP_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = [
@@ -84,6 +85,15 @@ def browser() -> Iterator[Browser]:
 @pytest.fixture
 def monitor() -> Iterator[Monitor]:
     with running_monitor() as running:
+        yield running
+
+
+TOKEN = "s3cret-token-of-the-test"
+
+
+@pytest.fixture
+def monitor_with_token() -> Iterator[Monitor]:
+    with running_monitor(api_token=TOKEN) as running:
         yield running
 
 
@@ -186,9 +196,38 @@ def test_feet_move_with_the_robot_state(page, monitor):
     assert drawn_left_foot(page) == pytest.approx((moved.left.x, moved.left.y), abs=1e-4)
     points = page.get_attribute("#foot-left", "points")
     assert points and len(points.split()) == 4
-    rate = page.evaluate("() => window.railstepMonitor.rateHz")
-    print(f"monitor page receives {rate} frames/s")
-    assert rate >= 10
+
+
+def test_the_page_gets_20_frames_a_second_or_more(page, record_property):
+    count = "() => window.railstepMonitor.framesReceived"
+    page.wait_for_function(f"() => ({count})() > 3", timeout=TIMEOUT_MS)
+    before, started = page.evaluate(count), time.monotonic()
+    time.sleep(RATE_WINDOW_S)
+    rate = (page.evaluate(count) - before) / (time.monotonic() - started)
+    record_property("monitor_page_rate_hz", rate)
+    print(f"monitor page: {rate:.1f} frames/s")
+    assert rate >= MIN_RATE_HZ, rate
+
+
+def test_commands_carry_the_token_typed_in_the_page(browser, monitor_with_token):
+    monitor = monitor_with_token
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    try:
+        page.goto(monitor.url + "/")
+        page.wait_for_function("() => window.railstepMonitor.config", timeout=TIMEOUT_MS)
+        drag(page, (0.5, 0.0), (0.8, 0.0))
+        page.wait_for_function("() => window.railstepMonitor.sent.length === 1")
+        assert page.evaluate("() => window.railstepMonitor.sent[0].status") == 401
+        assert "token" in page.text_content("#notice")
+        assert not targets(monitor)
+        page.click("summary")
+        page.fill("#token", TOKEN)
+        drag(page, (0.5, 0.0), (0.8, 0.0))
+        assert wait_until(lambda: len(targets(monitor)) == 1)
+        assert targets(monitor)[0].x == pytest.approx(0.5, abs=0.01)
+    finally:
+        context.close()
 
 
 def drag(page: Page, start: tuple[float, float], end: tuple[float, float]) -> None:

@@ -10,6 +10,7 @@
   const RECONNECT_MS = 1000;
   const LOCAL_TARGET_MS = 300; // how long our own last target beats a frame that lags it
   const DRAG_MIN_PX = 6; // a shorter drag is a click: the yaw is kept
+  const REPEAT_MS = 100; // a held key nudges 10 times a second, within the api's rate limit
   const ARROW_TOKENS = { ArrowUp: "UP", ArrowDown: "DOWN", ArrowLeft: "LEFT", ArrowRight: "RIGHT" };
 
   // px per m; the centre is in world metres.
@@ -365,6 +366,8 @@
     });
   }
 
+  let lastRepeat = 0;
+
   function onKey(event) {
     if (event.target instanceof HTMLInputElement || !monitor.config) return;
     if (event.ctrlKey || event.metaKey || event.altKey) return;
@@ -373,6 +376,10 @@
     const name = c.keys[token] || c.keys[token.toLowerCase()];
     if (!name) return;
     if (c.moves[name]) {
+      event.preventDefault();
+      const now = performance.now();
+      if (event.repeat && now - lastRepeat < REPEAT_MS) return;
+      lastRepeat = now;
       nudge(c.moves[name], name);
     } else if (name === "step size up" || name === "step size down") {
       const level = monitor.stepLevel + (name === "step size up" ? 1 : -1);
