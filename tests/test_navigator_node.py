@@ -146,3 +146,25 @@ def test_the_navigator_process_answers_over_zenoh_and_survives_garbage():
             proc.kill()
         bus.close()
     assert "Traceback" not in proc.stderr.read()
+
+
+def test_a_replanned_step_keeps_the_foot_already_announced():
+    fresh = NavigatorNode(PARAMS)
+    fresh.on_step_request(request(2))
+    [right_first] = fresh.on_target(target(0.3, -0.1))
+    node = NavigatorNode(PARAMS)
+    node.on_step_request(request(2))
+    [left_first] = node.on_target(target(0.3, 0.1))
+    [replanned] = node.on_target(target(0.3, -0.1))
+    assert right_first.swing == "right" and left_first.swing == "left"
+    assert replanned.swing == "left" and replanned.target[:2] == pytest.approx((0.3, -0.1))
+    [next_step] = node.on_step_request(request(3, START))
+    assert next_step.swing == "right"  # a new step chooses its foot afresh
+
+
+def test_measured_feet_within_millimetres_of_the_canonical_stance_stand_still():
+    node = NavigatorNode(PARAMS)
+    nudged = START._replace(left=START.left._replace(x=START.left.x + 0.002))
+    node.on_step_request(request(4, nudged))
+    [milestone] = node.on_target(target(0.0, 0.0))
+    assert milestone.swing is None

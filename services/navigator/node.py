@@ -41,17 +41,23 @@ class DeadMan:
         return True
 
 
+# Measured feet never sit exactly in the canonical stance: closer than this (m, rad) is there.
+MEASURED_ARRIVAL_TOL = 3e-3
+
+
 @dataclass
 class NavigatorNode:
     params: NavigatorParams
     workspace_radius: float = 10.0
     deadman: DeadMan = field(default_factory=lambda: DeadMan(timeout=0.5))
+    arrival_tol: float = MEASURED_ARRIVAL_TOL
     navigator: Navigator = field(init=False)
     pending: StepRequest | None = field(default=None, init=False)
     robot: RobotState | None = field(default=None, init=False)
+    _answered_swing: str | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
-        self.navigator = Navigator(self.params)
+        self.navigator = Navigator(self.params, arrival_tol=self.arrival_tol)
 
     def on_robot_state(self, state: RobotState) -> None:
         self.robot = state
@@ -82,6 +88,8 @@ class NavigatorNode:
         return self.on_stop() if self.deadman.expired(now) else []
 
     def on_step_request(self, request: StepRequest) -> list[MilestoneMessage]:
+        if self.pending is None or request.i != self.pending.i:
+            self._answered_swing = None  # a new step: free to choose its foot
         self.pending = request
         return self._answer_pending()
 
@@ -89,7 +97,9 @@ class NavigatorNode:
         if self.pending is None or self.navigator.target is None:
             return []
         stance = Stance(Pose2(*self.pending.left), Pose2(*self.pending.right))
-        milestone = self.navigator.next_milestone(stance)
+        # A replan keeps the announced foot: the pattern generator may already lean on it.
+        milestone = self.navigator.next_milestone(stance, keep_swing=self._answered_swing)
+        self._answered_swing = milestone.swing or self._answered_swing
         return [milestone_message(self.pending.i, milestone, self.pending.t)]
 
     def _stance_after_current_step(self) -> Stance | None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import replace
+from functools import partial
 from typing import Literal
 
 from services.navigator.baselines import neo_step, nishiwaki_step
@@ -11,7 +12,7 @@ from services.navigator.geometry import Pose2, Stance
 from services.navigator.milestone import Milestone
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams
-from services.navigator.self_consistent import self_consistent_step
+from services.navigator.self_consistent import ARRIVAL_TOL, self_consistent_step
 from services.navigator.stance_check import check_finite_stance, check_initial_stance
 
 Method = Literal["self-consistent", "neo", "nishiwaki"]
@@ -22,11 +23,17 @@ class Navigator:
     """Streaming navigator: the latest target may change at any time; each call to
     `next_milestone` decides one step from the feet it is given (measured or planned)."""
 
-    def __init__(self, params: NavigatorParams, method: Method = "self-consistent") -> None:
+    def __init__(
+        self,
+        params: NavigatorParams,
+        method: Method = "self-consistent",
+        arrival_tol: float = ARRIVAL_TOL,
+    ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}")
         self.params = params
         self.method = method
+        self.arrival_tol = arrival_tol
         self._overlap = FootOverlap(params.foot) if params.foot is not None else None
         self._target: Pose2 | None = None
         self._last_swing: str | None = None
@@ -38,13 +45,14 @@ class Navigator:
     def set_target(self, target: Pose2) -> None:
         self._target = Pose2(*map(float, target)).wrapped()
 
-    def next_milestone(self, stance: Stance) -> Milestone:
-        """The next step from `stance`; stands still when no target was ever set."""
+    def next_milestone(self, stance: Stance, keep_swing: str | None = None) -> Milestone:
+        """The next step from `stance`. keep_swing: replanning a step already announced with
+        this foot, keep it if that foot can still advance (the other may then be refused)."""
         check_finite_stance(stance)
         if self._target is None:
             raise ValueError("no target set: call set_target first")
         if self.method == "self-consistent":
-            milestone = self_consistent_step(self.params, stance, self._target, self._overlap)
+            milestone = self._self_consistent(stance, keep_swing)
         else:
             step = neo_step if self.method == "neo" else nishiwaki_step
             milestone = step(
@@ -53,6 +61,15 @@ class Navigator:
         if milestone.swing is not None:
             self._last_swing = milestone.swing
         return milestone
+
+    def _self_consistent(self, stance: Stance, keep_swing: str | None) -> Milestone:
+        step = partial(self_consistent_step, self.params, stance, self._target, self._overlap,
+                       arrival_tol=self.arrival_tol)  # fmt: skip
+        if keep_swing is not None:
+            kept = step(sides=(keep_swing,))
+            if kept.swing == keep_swing:
+                return kept
+        return step()
 
     def _baseline_swing(self, stance: Stance) -> str:
         """Feet alternate, the first one chosen as the self-consistent method would."""

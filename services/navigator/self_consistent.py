@@ -43,28 +43,39 @@ class Candidate:
 
 
 def self_consistent_step(
-    params: NavigatorParams, stance: Stance, target: Pose2, overlap: FootOverlap | None = None
+    params: NavigatorParams,
+    stance: Stance,
+    target: Pose2,
+    overlap: FootOverlap | None = None,
+    *,
+    arrival_tol: float = ARRIVAL_TOL,
+    sides: tuple[str, ...] = SIDES,
 ) -> Milestone:
-    """One call of Algorithm 1 from any stance (the robot's measured one included)."""
+    """One call of Algorithm 1 from any stance (the robot's measured one included).
+
+    arrival_tol (m, rad): a stance this close to the target's canonical stance is in it; the
+    live service, fed measured feet, uses millimetres. sides: the feet allowed to step (the
+    service keeps the foot it already announced when a new target replans a step).
+    """
     target = target.wrapped()
     com = midpoint(stance.left, stance.right)
     goal = canonical_stance(target, params.p_fc, params.theta_fb)
     # Line 1, as NOTES.md reads it: done when both feet stand in the target's canonical stance.
-    if poses_close(stance.left, goal.left, ARRIVAL_TOL) and poses_close(
-        stance.right, goal.right, ARRIVAL_TOL
+    if poses_close(stance.left, goal.left, arrival_tol) and poses_close(
+        stance.right, goal.right, arrival_tol
     ):
         return Milestone(None, stance, com, target, None, True)
     rail = VirtualRail(com, target)  # (14)-(15) from the current desired COM
     candidates = [
         c
-        for side in SIDES
+        for side in sides
         if (c := _candidate(params, rail, side, stance, com, overlap)) is not None
         and c.s > S_EPS
         and _moves(c, stance, params)
     ]
     escape = not candidates
     if escape:  # deadlock: neither foot advances along the rail (Sec. III)
-        candidates = _escape_candidates(params, stance, target, com, overlap)
+        candidates = _escape_candidates(params, stance, target, com, overlap, sides)
     best = _judge_stepping_foot(candidates, com, target, params)
     return Milestone(
         best.side, stance.with_foot(best.side, best.foot), best.com, target, best.s, True, escape
@@ -98,10 +109,11 @@ def _escape_candidates(
     target: Pose2,
     com: Pose2,
     overlap: FootOverlap | None,
+    sides: tuple[str, ...] = SIDES,
 ) -> list[Candidate]:
     """Restart the rail at the canonical COM of each pivot foot, eq. (23)-(26)."""
     found = []
-    for pivot in SIDES:
+    for pivot in (other_side(side) for side in sides):
         start = canonical_com_of_pivot(stance.foot(pivot), pivot, params.p_fc, params.theta_fb)
         rail = VirtualRail(start, target)
         candidate = _candidate(params, rail, other_side(pivot), stance, com, overlap)
