@@ -1,11 +1,16 @@
-"""zenoh over TLS, as deploy/zenoh/README.md describes it: a CA made here (``cryptography``),
-a router certificate for 127.0.0.1, the shipped router config (auth and ACL) listening on
-``tls/127.0.0.1:<port>``, clients trusting that CA. A client trusting another CA, and a plain
-TCP client, are refused."""
+"""zenoh over TLS, as deploy/zenoh/README.md describes it.
+
+A CA made here (with ``cryptography``, and again with deploy/zenoh/make_tls.sh, the openssl
+CLI), a router certificate for 127.0.0.1, the shipped router config (auth and ACL) listening
+on ``tls/127.0.0.1:<port>``, clients trusting that CA. A client trusting another CA, and a
+plain TCP client, are refused.
+"""
 
 import datetime
 import ipaddress
 import json
+import shutil
+import subprocess
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,6 +27,7 @@ from cryptography.x509.oid import NameOID  # noqa: E402
 from services.common.zenoh_config import open_session  # noqa: E402
 from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until  # noqa: E402
 from tests.test_security_zenoh import (  # noqa: E402
+    DEPLOY,
     client_config,
     insert,
     router_config,
@@ -114,12 +120,40 @@ def make_router_certificate(
     return cert_path, key_path
 
 
-@pytest.fixture(scope="module")
-def tls(tmp_path_factory, secrets_dir) -> Iterator[dict[str, object]]:  # noqa: F811
-    directory = tmp_path_factory.mktemp("tls")
+def certificates_by_cryptography(directory: Path) -> tuple[Path, Path, Path, Path]:
+    """(CA, another CA, router certificate, router key) made with ``cryptography``."""
     ca_path, ca, ca_key = make_ca(directory, "railstep-ca")
     other_ca_path, _, _ = make_ca(directory, "another-ca")
     cert_path, key_path = make_router_certificate(directory, ca, ca_key)
+    return ca_path, other_ca_path, cert_path, key_path
+
+
+def certificates_by_make_tls(directory: Path) -> tuple[Path, Path, Path, Path]:
+    """The same made by deploy/zenoh/make_tls.sh, run twice for two unrelated CAs."""
+    if shutil.which("openssl") is None:
+        pytest.skip("no openssl CLI")
+    for name in ("ours", "other"):
+        done = subprocess.run(
+            ["bash", str(DEPLOY / "make_tls.sh"), str(directory / name), "127.0.0.1"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
+    ours = directory / "ours"
+    return (
+        ours / "ca.pem",
+        directory / "other" / "ca.pem",
+        ours / "router.pem",
+        ours / "router-key.pem",
+    )
+
+
+MAKERS = {"cryptography": certificates_by_cryptography, "make_tls.sh": certificates_by_make_tls}
+
+
+@pytest.fixture(scope="module", params=sorted(MAKERS))
+def tls(request, tmp_path_factory, secrets_dir) -> Iterator[dict[str, object]]:  # noqa: F811
+    directory = tmp_path_factory.mktemp("tls")
+    ca_path, other_ca_path, cert_path, key_path = MAKERS[request.param](directory)
     port = free_tcp_endpoint().rsplit(":", 1)[1]
     endpoint = f"tls/127.0.0.1:{port}"
     config = router_config(secrets_dir, endpoint)
