@@ -112,8 +112,13 @@ class Broadcaster:
         ``closed`` is awaited alongside: it returns (or raises) when the client disconnects,
         which a sender waiting for the next frame would not notice.
         """
+        try:
+            # Sent before joining: in the mailbox, a frame could overwrite it.
+            await asyncio.wait_for(send(hello), self.send_timeout_s)
+        except Exception as error:
+            logger.debug("monitor client gone before its hello: %r", error)
+            return
         mailbox = self.join()
-        mailbox.put(hello)
 
         async def pump() -> None:
             while True:
