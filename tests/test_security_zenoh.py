@@ -223,6 +223,25 @@ def test_a_viewer_may_subscribe_but_not_put(sessions):
             subscriber.undeclare()
 
 
+def test_the_router_drops_oversized_messages_and_keeps_the_link(sessions):
+    samples = Samples()
+    listener = sessions["viewer"].declare_subscriber("railstep/**", samples)
+    api = sessions["api"]
+    try:
+
+        def delivered(marker: bytes) -> bool:
+            api.put(TARGET_KEY, marker)
+            return samples.wait_for(lambda items: (TARGET_KEY, marker) in items, timeout_s=0.2)
+
+        assert wait_until(lambda: delivered(b"before"))
+        api.put(TARGET_KEY, b"x" * (2 << 20))  # 2 MiB, over the router's 1 MiB
+        assert wait_until(lambda: delivered(b"after"))  # same session, same link: in order
+        assert all(len(payload) < 1 << 20 for payload in samples.payloads())
+        assert list(api.info.routers_zid())  # still connected
+    finally:
+        listener.undeclare()
+
+
 def test_liveliness_only_for_ones_own_name(sessions):
     alive: list[tuple[str, bool]] = []
     changed = threading.Condition()
