@@ -364,6 +364,7 @@ def test_frames_agree_with_get_state_and_carry_the_plan_and_logs(monitor):
     assert scene["base"] == pytest.approx([0.2, 0.1, 0.3])
     assert scene["target"] == pytest.approx([1.0, 0.5, 0.2])
     assert [p["i"] for p in scene["planned"]] == [5, 6]
+    assert [Milestone.model_validate(m).i for m in frame["milestones"]] == [5, 6]
     assert scene["rail"]["start"] == pytest.approx([0.2, 0.1, 0.3])  # from the step request
     assert scene["landing_area"]["swing"] == "left"
     assert [(line["service"], line["msg"]) for line in frame["logs"]] == [

@@ -15,6 +15,7 @@ from services.navigator.params import FootShape, NavigatorParams
 
 # The humanoid's sole when the parameters name none (robot_sim's is 0.1 x 0.065 m).
 DEFAULT_FOOT = FootShape(0.1, 0.065)
+RAW_MILESTONES = 5  # the latest milestones sent as they came
 
 
 class FrameBuilder:
@@ -38,6 +39,8 @@ class FrameBuilder:
             "seq": self.seq,
             "state": report,
             "scene": build_scene(history, report, self.params, self.foot),
+            # The raw messages behind the drawing, for other clients of the stream.
+            "milestones": [m.model_dump(mode="json") for m in history.milestones[-RAW_MILESTONES:]],
             "logs": log_lines(history),
         }
 

@@ -414,8 +414,14 @@
     dragLine(start, start);
   });
   map.addEventListener("pointermove", (event) => {
-    if (!monitor.dragging) return;
-    dragLine(monitor.dragging.start, monitor.clientToWorld(event.clientX, event.clientY));
+    const at = monitor.clientToWorld(event.clientX, event.clientY);
+    const drag = monitor.dragging;
+    let text = `x ${fmt(at.x, 2)}  y ${fmt(at.y, 2)} m`;
+    if (drag) {
+      dragLine(drag.start, at);
+      text += `  yaw ${fmt(deg(Math.atan2(at.y - drag.start.y, at.x - drag.start.x)), 0)}°`;
+    }
+    $("pointer").textContent = text;
   });
   map.addEventListener("pointerup", (event) => {
     const drag = monitor.dragging;
