@@ -46,7 +46,7 @@ from schemas import (
 from schemas.errors import MessageError
 from schemas.messages import Message
 from schemas.registry import decode, encode, model_for_key
-from services.common.bus import ZenohBus
+from services.common.bus import InMemoryBus, InMemoryNetwork, ZenohBus
 from services.common.mcap_log import iter_raw_records
 from services.common.zenoh_config import build_zenoh_config
 from tests.test_api import milestone, robot_state
@@ -167,6 +167,22 @@ def test_wrong_schema_is_a_message_error():
     for key, payload in wrong_key_pairs():
         with pytest.raises(MessageError):
             decode(key, payload)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="Bus._deliver has no payload size limit yet: a schema-valid 2 MiB Target is "
+    "delivered (the secured router drops it: deploy/zenoh/router.json5 max_message_size)",
+)
+def test_a_schema_valid_but_oversized_message_is_dropped_by_the_bus():
+    network = InMemoryNetwork()
+    sender, receiver = InMemoryBus(network), InMemoryBus(network)
+    received: list[Message] = []
+    receiver.subscribe(TARGET_KEY, lambda _key, message: received.append(message))
+    huge = Target(t=1.0, x=0.5, y=0.0, source="x" * (2 * MiB))
+    sender.publish_raw(TARGET_KEY, encode(huge))
+    sender.publish(TARGET_KEY, Target(t=2.0, x=0.5, y=0.0, source="fuzz"))
+    assert [message.t for message in received] == [2.0]
 
 
 # -- the services, as processes ------------------------------------------------------------
