@@ -14,6 +14,7 @@ import shutil
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
@@ -63,17 +64,20 @@ def _browser_missing() -> str | None:
 
 
 MISSING = _browser_missing()
-if MISSING is not None:
-    if os.environ.get("CI") == "true":
-        # CI must run this test: a missing browser there is a broken setup, not a skip.
-        pytest.fail(f"CI=true but the monitor's browser test cannot run: {MISSING}")
+if MISSING is not None and os.environ.get("CI") != "true":
     pytest.skip(f"monitor browser test skipped: {MISSING}", allow_module_level=True)
 
-from playwright.sync_api import Browser, Page, sync_playwright  # noqa: E402
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Page
 
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Browser]:
+    if MISSING is not None:
+        # CI must run these tests: a missing browser there is a broken setup, not a skip.
+        pytest.fail(f"CI=true but the monitor's browser test cannot run: {MISSING}")
+    from playwright.sync_api import sync_playwright
+
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(
             executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True
