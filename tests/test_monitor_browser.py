@@ -333,3 +333,28 @@ def test_the_panel_shows_mode_step_services_and_logs(page, monitor):
         assert page.text_content("#services li.up") == "robot"
         assert "navigator warning: target refused" in page.text_content("#logs")
         assert page.text_content("#connection") == "live"
+
+
+def test_the_optional_3d_view_draws_the_same_frame(page, monitor, tmp_path):
+    publish_walk(monitor.bus, Pose2(0.9, 0.3, 0.5), walked=3)
+    monitor.client.post("/target", json={"x": 0.9, "y": 0.3, "theta": 0.5})
+    page.wait_for_function(
+        "() => window.railstepMonitor.frame && window.railstepMonitor.frame.scene.rail",
+        timeout=TIMEOUT_MS,
+    )
+    page.click("#toggle-3d")
+    assert page.is_visible("#view3d") and not page.is_visible("#map")
+    inked = """() => {
+        const c = document.querySelector('#view3d');
+        const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let inked = 0;
+        for (let k = 3; k < data.length; k += 4) if (data[k] > 0) inked += 1;
+        return inked;
+    }"""
+    page.wait_for_function(f"() => ({inked})() > 5000", timeout=TIMEOUT_MS)
+    screenshot = tmp_path / "monitor3d.png"
+    page.screenshot(path=str(screenshot))
+    if (REPO / "out").is_dir():
+        shutil.copy(screenshot, REPO / "out" / "monitor3d.png")
+    page.click("#toggle-3d")  # back to the top view, where clicks set targets
+    assert page.is_visible("#map") and not page.is_visible("#view3d")

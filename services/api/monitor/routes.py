@@ -33,6 +33,7 @@ CLOSE_TIMEOUT_S = 1.0
 # The only files served: a name is looked up here, never joined to a path.
 ASSETS: dict[str, str] = {
     "monitor.js": "text/javascript; charset=utf-8",
+    "monitor3d.js": "text/javascript; charset=utf-8",
     "monitor.css": "text/css; charset=utf-8",
 }
 

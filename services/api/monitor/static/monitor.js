@@ -232,6 +232,7 @@
     monitor.rateHz = frameTimes.length;
     follow(frame.scene.base);
     draw(frame.scene);
+    if (monitor.show3d) monitor.draw3d(frame);
     panel(frame);
   }
 
