@@ -87,6 +87,13 @@ class PatternGeneratorNode:
 
     def on_robot_state(self, state: RobotState) -> list[JointCommand | StepRequest]:
         """One robot tick measured: advance the pattern to its time; the messages to publish."""
+        if state.fallen:
+            # Walking on would only thrash a robot on the ground: stop until it stands again,
+            # then start afresh from where its feet are (the robot's watchdog holds meanwhile).
+            if self.pg is not None:
+                logger.error("robot fallen at %.3f s: no more commands until it stands", state.t)
+            self.pg, self.last_t, self.last_sample = None, None, None
+            return []
         dt = self.config.dt
         measured = stance_of(state)
         gap = None if self.last_t is None else state.t - self.last_t
@@ -110,7 +117,11 @@ class PatternGeneratorNode:
         if ticks == 0 or self.last_sample is None:
             return out
         sample = self.last_sample
-        q = self.command(sample, state.base)
+        try:
+            q = self.command(sample, state.base)
+        except ValueError as error:  # no previous command to keep (UnreachableError included)
+            logger.warning("no joint command at %.3f s: %s", state.t, error)
+            return out
         out.append(
             JointCommand(
                 t=state.t,

@@ -1,11 +1,12 @@
 """Small helpers of the robot shell: the latest-command slot and the real-time pacer.
 
-Neither reads a clock: the shell passes wall time (s, monotonic) in.
+The pacer reads no clock (the shell passes wall time in); the slot notes when commands arrive.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 
 from schemas import JointCommand
 
@@ -17,6 +18,7 @@ class LatestSlot:
         self._lock = threading.Condition()
         self._cmd: JointCommand | None = None
         self._newest_t = -1.0
+        self.last_arrival = -float("inf")  # wall s (monotonic) of the last command
         self.received = 0
         self.superseded = 0  # overwritten before a tick took them
 
@@ -27,7 +29,12 @@ class LatestSlot:
                 self.superseded += 1
             self._cmd = cmd
             self._newest_t = max(self._newest_t, cmd.t)
+            self.last_arrival = time.monotonic()
             self._lock.notify_all()
+
+    def controller_live(self, within: float = 0.5) -> bool:
+        """A command arrived in the last `within` wall s: someone answers our states."""
+        return time.monotonic() - self.last_arrival < within
 
     def wait_for_answer(self, state_t: float, timeout: float) -> bool:
         """Wait up to `timeout` wall s for a command stamped at or after `state_t` (the robot

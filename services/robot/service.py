@@ -95,7 +95,6 @@ def _loop(
     slot = LatestSlot()
     with bus.declare_liveliness(SERVICE), bus.subscribe(JOINT_COMMAND_KEY, slot.put):
         start = time.monotonic()
-        answered = False  # a controller answers our states: worth waiting for
         while not stop.is_set():
             out = core.tick(slot.take(), TICK_S)
             bus.publish(ROBOT_STATE_KEY, out.robot_state)
@@ -103,7 +102,6 @@ def _loop(
             delay = pacer.delay(core.t, time.monotonic())
             if delay > 0:
                 stop.wait(delay)
-            if command_wait > 0:
-                timeout = command_wait if answered else 0.0
-                answered = slot.wait_for_answer(out.robot_state.t, timeout)
+            if command_wait > 0 and slot.controller_live():  # someone answers: wait for it
+                slot.wait_for_answer(out.robot_state.t, command_wait)
         return time.monotonic() - start

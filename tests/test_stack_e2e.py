@@ -1,0 +1,279 @@
+"""The product as users meet it: `railstep up` headless at 4x, real Zenoh on loopback, real
+PyBullet, real uvicorn; driven over REST and watched over Zenoh.
+
+One stack serves the whole module (starting it costs seconds); each test starts from the
+robot standing where the previous test left it.
+"""
+
+from __future__ import annotations
+
+import http.client
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from schemas import HEARTBEAT_KEY, MILESTONE_KEY, ROBOT_STATE_KEY, Heartbeat
+from services.common.bus import ZenohBus
+from services.common.zenoh_config import build_zenoh_config
+from tests.test_api import BAD_TARGETS
+from tests.test_bus import Inbox, free_tcp_endpoint
+
+SPEED = 4.0
+PATIENCE_S = 60.0  # wall s: a safety net, not a performance claim
+SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "api")
+
+
+class Stack:
+    def __init__(self, tmp: Path) -> None:
+        self.router = free_tcp_endpoint()
+        self.port = int(free_tcp_endpoint().rsplit(":", 1)[1])
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log_dir = tmp / "logs"
+        self.process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "operator_cli.cli",
+                "up",
+                "--speed",
+                str(SPEED),
+                "--port",
+                str(self.port),
+                "--router",
+                self.router,
+                "--log-dir",
+                str(self.log_dir),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=(tmp / "up.err").open("w"),
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        self.bus = None
+
+    def request(
+        self,
+        method: str,
+        path: str,
+        body: bytes | None = None,
+        headers: dict[str, str] | None = None,
+    ) -> tuple[int, dict]:
+        request = urllib.request.Request(
+            self.url + path, data=body, method=method, headers=headers or {}
+        )
+        try:
+            with urllib.request.urlopen(request, timeout=5) as response:
+                return response.status, json.loads(response.read() or b"null")
+        except urllib.error.HTTPError as error:
+            return error.code, json.loads(error.read() or b"null")
+
+    def post(self, path: str, payload: dict | None = None) -> tuple[int, dict]:
+        body = json.dumps(payload or {}).encode()
+        return self.request("POST", path, body, {"content-type": "application/json"})
+
+    def state(self) -> dict:
+        return self.request("GET", "/state")[1]
+
+    def wait(self, condition, timeout: float = PATIENCE_S):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = condition()
+            if value:
+                return value
+            time.sleep(0.05)
+        raise AssertionError(f"timed out; last state {self.state()}")
+
+    def wait_healthy(self) -> None:
+        def healthy():
+            try:
+                return self.request("GET", "/health")[0] == 200
+            except (urllib.error.URLError, OSError):
+                return False
+
+        self.wait(healthy)
+
+    def children(self) -> dict[str, int]:
+        """name -> pid of every process `up` started (from /proc, whatever `up` says)."""
+        found = {}
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if int(stat[1]) != self.process.pid:
+                continue
+            words = [w.decode() for w in cmdline if w]
+            if "services.router" in words:
+                found["router"] = int(entry.name)
+            elif "operator_cli.cli" in words:  # not an exiting child with no command line left
+                found[words[words.index("operator_cli.cli") + 1]] = int(entry.name)
+        return found
+
+    def stop(self) -> float:
+        started = time.monotonic()
+        self.process.send_signal(signal.SIGINT)
+        self.process.wait(timeout=20)
+        return time.monotonic() - started
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    stack = Stack(tmp_path_factory.mktemp("stack"))
+    try:
+        stack.wait_healthy()
+        config = build_zenoh_config(mode="client", connect=[stack.router], multicast_scouting=False)
+        stack.bus = ZenohBus(config)
+        yield stack
+    finally:
+        if stack.bus is not None:
+            stack.bus.close()
+        if stack.process.poll() is None:
+            stack.stop()
+
+
+SETTLED_S = 1.0  # wall s standing on the same step: not a pause between two steps
+
+
+def standing_still(stack: Stack):
+    seen: dict = {}
+
+    def check():
+        s = stack.state()
+        if s["mode"] != "standing" or s["step"] != seen.get("step"):
+            seen.update(step=s["step"] if s["mode"] == "standing" else None,
+                        since=time.monotonic())
+            return None
+        return s if time.monotonic() - seen["since"] >= SETTLED_S else None
+
+    return check
+
+
+def pose_error(state: dict, x: float, y: float, theta: float) -> tuple[float, float]:
+    bx, by, _, _, _, yaw = state["base"]
+    dyaw = math.remainder(yaw - theta, math.tau)
+    return math.hypot(bx - x, by - y), abs(dyaw)
+
+
+def test_a_rest_target_is_walked_to_by_separate_processes(stack):
+    pids = stack.children()
+    assert set(pids) == set(SERVICES), pids
+    assert len(set(pids.values())) == len(SERVICES)  # every service its own OS process
+    status, accepted = stack.post("/target", {"x": 0.3, "y": 0.0, "theta": 1.57})
+    assert status == 202 and accepted["frame"] == "world"
+    stack.wait(lambda: stack.state()["mode"] == "walking")
+    final = stack.wait(standing_still(stack))
+    distance, yaw = pose_error(final, 0.3, 0.0, 1.57)
+    assert distance <= 0.03 and yaw <= math.radians(5), final
+    assert stack.request("GET", "/health")[0] == 200
+
+
+def test_a_relative_target_then_stop_mid_walk_stands_within_one_step(stack):
+    start = stack.state()
+    status, accepted = stack.post("/target", {"x": 0.6, "y": 0.0, "theta": 0.0, "frame": "robot"})
+    bx, by, _, _, _, yaw = start["base"]
+    assert status == 202
+    # the api used its own latest state, a few ms after ours: the standing body sways by mm
+    assert accepted["x"] == pytest.approx(bx + 0.6 * math.cos(yaw), abs=5e-3)
+    assert accepted["y"] == pytest.approx(by + 0.6 * math.sin(yaw), abs=5e-3)
+    stack.wait(lambda: stack.state()["step"] >= start["step"] + 2)
+    at_stop = stack.state()["step"]
+    assert stack.post("/stop")[0] == 202
+    final = stack.wait(standing_still(stack))
+    # the step in progress ends, and the next one if it was already locked in (0.4 s before)
+    assert final["step"] - at_stop <= 2, (at_stop, final["step"])
+    assert pose_error(final, accepted["x"], accepted["y"], accepted["theta"])[0] > 0.1
+
+
+def test_a_target_changed_mid_walk_steers_the_next_unstarted_step(stack):
+    milestones = Inbox()
+    stack.bus.subscribe(MILESTONE_KEY, milestones)
+    start = stack.state()
+    bx, by, *_ = start["base"]
+    stack.post("/target", {"x": bx + 0.8, "y": by, "theta": 0.0})
+    stack.wait(lambda: stack.state()["step"] >= start["step"] + 2)
+    changed_at = stack.state()["step"]
+    new = (bx + 0.1, by + 0.3, 0.0)
+    stack.post("/target", {"x": new[0], "y": new[1], "theta": new[2]})
+    steered = milestones.wait_for(
+        lambda items: any(m.target == pytest.approx(new) and m.swing for _, m in items)
+    )
+    assert steered
+    first = next(m for _, m in milestones.items if m.target == pytest.approx(new))
+    assert first.i <= changed_at + 2  # the next step that had not started
+    final = stack.wait(standing_still(stack))
+    assert pose_error(final, *new)[0] <= 0.03, (final, new)
+
+
+def test_bad_input_against_the_running_server_is_never_a_500(stack):
+    for name, body, headers, words in BAD_TARGETS:
+        connection = http.client.HTTPConnection("127.0.0.1", stack.port, timeout=5)
+        connection.request("POST", "/target", body=body, headers=headers)  # no added headers
+        response = connection.getresponse()
+        status, answer = response.status, json.loads(response.read() or b"null")
+        connection.close()
+        assert status in (413, 422), (name, status, answer)
+        text = json.dumps(answer)
+        assert all(word in text for word in words), (name, answer)
+
+
+def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_resumes(stack):
+    start = stack.state()
+    bx, by, *_ = start["base"]
+    goal = (bx - 0.3, by, 0.0)
+    stack.post("/target", {"x": goal[0], "y": goal[1], "theta": goal[2]})
+    stack.wait(lambda: stack.state()["step"] >= start["step"] + 1)
+    old = stack.children()["navigator"]
+    os.kill(old, signal.SIGKILL)
+    stack.wait(lambda: stack.children().get("navigator") not in (None, old))
+    stack.wait(lambda: stack.state()["services"]["navigator"])
+    stack.post(
+        "/target", {"x": goal[0], "y": goal[1], "theta": goal[2]}
+    )  # re-sent, as a client would
+    final = stack.wait(standing_still(stack))
+    assert pose_error(final, *goal)[0] <= 0.03
+    assert final["mode"] != "fallen"
+
+
+def test_losing_the_operator_heartbeat_stands_the_robot_within_one_step(stack):
+    start = stack.state()
+    bx, by, *_ = start["base"]
+    for seq in range(5):
+        stack.bus.publish(HEARTBEAT_KEY, Heartbeat(t=time.time(), source="test", seq=seq))
+        time.sleep(0.1)
+    stack.post("/target", {"x": bx + 1.0, "y": by, "theta": 0.0})
+    seq = 5
+    while stack.state()["step"] < start["step"] + 2:
+        stack.bus.publish(HEARTBEAT_KEY, Heartbeat(t=time.time(), source="test", seq=seq))
+        seq += 1
+        time.sleep(0.1)
+    cut_at = stack.state()["step"]
+    final = stack.wait(standing_still(stack))
+    assert final["step"] - cut_at <= 3, (cut_at, final["step"])  # 0.5 s timeout + one step
+    assert pose_error(final, bx + 1.0, by, 0.0)[0] > 0.3
+
+
+def test_ctrl_c_stops_everything_within_2_s_leaving_a_complete_mcap(stack):
+    states = Inbox()
+    stack.bus.subscribe(ROBOT_STATE_KEY, states)
+    assert states.wait_count(10)
+    stack.bus.close()
+    stack.bus = None
+    elapsed = stack.stop()
+    assert stack.process.returncode == 0
+    assert elapsed < 2.5, elapsed  # 2 s goal, a little slack for a loaded CI machine
+    from services.common.mcap_log import is_complete
+
+    [log] = sorted(stack.log_dir.glob("*.mcap"))
+    assert is_complete(log)
