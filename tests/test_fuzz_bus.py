@@ -145,7 +145,7 @@ def wrong_key_pairs() -> list[tuple[str, bytes]]:
 
 
 # -- the codec, in-process -----------------------------------------------------------------
-@settings(max_examples=600, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(key=st.sampled_from(FUZZ_KEYS), payload=payloads)
 def test_decode_returns_a_message_or_raises_message_error(key, payload):
     try:

@@ -21,7 +21,7 @@ from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 DEPLOY = REPO / "deploy" / "zenoh"
-SERVICES = ("operator", "api", "navigator", "pattern_generator", "robot", "recorder", "viewer")
+SERVICES = ("operator", "api", "navigator", "pattern-generator", "robot", "recorder", "viewer")
 # Who may put what: the ACL of router.json5 as a table (liveliness and logs aside).
 COMMAND_KEYS = ("railstep/target", "railstep/stop", "railstep/operator/heartbeat")
 STREAM_KEYS = (
@@ -35,7 +35,7 @@ MAY_PUT: dict[str, set[str]] = {
     "operator": {"railstep/target", "railstep/stop", "railstep/operator/heartbeat"},
     "api": {"railstep/target", "railstep/stop"},
     "navigator": {"railstep/milestone"},
-    "pattern_generator": {"railstep/joint/command", "railstep/navigator/request"},
+    "pattern-generator": {"railstep/joint/command", "railstep/navigator/request"},
     "robot": {"railstep/robot/state", "railstep/joint/state"},
     "recorder": set(),
     "viewer": set(),
@@ -303,7 +303,7 @@ def test_a_service_runs_through_the_router_with_zenoh_config(router, secrets_dir
     env["PYTHONUNBUFFERED"] = "1"
     command = [sys.executable, "-m", "services.navigator", "--connect", router]
     with (
-        ZenohBus(client_config(secrets_dir, "pattern_generator", router)) as generator,
+        ZenohBus(client_config(secrets_dir, "pattern-generator", router)) as generator,
         ZenohBus(client_config(secrets_dir, "operator", router)) as operator,
         ZenohBus(client_config(secrets_dir, "viewer", router)) as viewer,
     ):
