@@ -17,9 +17,10 @@ $(STAMP): pyproject.toml | $(BIN)/python
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/railstep figures --out out
+	$(BIN)/railstep up
 
-figures: run
+figures: $(STAMP)
+	$(BIN)/railstep figures --out out
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -41,13 +41,10 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
                                     args.router], stop_last=True)]
     if not args.no_recorder:
         specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True))
-    specs += [
-        service("robot", *robot),
-        service("pattern-generator"),
-        service("navigator"),
-        service("api", "--host", "127.0.0.1", "--port", str(args.port)),
-    ]
-    return specs
+    specs += [service("robot", *robot), service("pattern-generator"), service("navigator")]
+    expected = [spec.name for spec in specs if spec.name != "router"] + ["api"]
+    api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
+    return [*specs, service("api", *api)]
 
 
 def run(args: argparse.Namespace) -> int:
