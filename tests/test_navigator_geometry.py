@@ -62,15 +62,16 @@ def test_the_sinusoid_band_is_exact_against_a_dense_scan(a, b, m, phase, w, lo, 
 
 @given(st.floats(-7, 7), st.floats(-math.pi, math.pi), st.floats(-math.pi, 0), st.floats(0, 3))
 def test_the_wrapped_yaw_band_is_exact(c, w, lo, width):
+    """Angles compare modulo 2 pi: a yaw of pi lies in a range that starts at -pi."""
     hi = min(math.pi, lo + width)
     intervals = linear_wrapped_band(c, w, lo, hi)
     for k in range(201):
         s = k / 200
-        yaw = wrap_angle(c + w * s)
+        yaws = [wrap_angle(c + w * s) + turns * math.tau for turns in (-1, 0, 1)]
         inside = any(lo_ - 1e-12 <= s <= h + 1e-12 for lo_, h in intervals)
-        if lo + 1e-9 < yaw < hi - 1e-9:
+        if any(lo + 1e-9 < yaw < hi - 1e-9 for yaw in yaws):
             assert inside
-        elif yaw < lo - 1e-9 or yaw > hi + 1e-9:
+        elif all(yaw < lo - 1e-9 or yaw > hi + 1e-9 for yaw in yaws):
             assert not inside
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 TAU = 2.0 * math.pi
@@ -56,25 +57,26 @@ def rotate(theta: float, x: float, y: float) -> tuple[float, float]:
     return c * x - s * y, s * x + c * y
 
 
-def midpoint(a: Pose2, b: Pose2) -> Pose2:
-    """Midpoint of two poses; the yaw is the circular mean, half way along the short arc."""
-    return Pose2(
-        0.5 * (a.x + b.x),
-        0.5 * (a.y + b.y),
-        wrap_angle(b.theta + 0.5 * wrap_angle(a.theta - b.theta)),
-    )
+def mean_yaw(a: float, b: float) -> float:
+    """Circular mean of two yaws, half way along the short arc from b to a (rad)."""
+    return wrap_angle(b + 0.5 * wrap_angle(a - b))
 
 
-def relative_pose(pose: Pose2, frame: Pose2) -> Pose2:
-    """`pose` expressed in the frame of `frame` (yaw wrapped)."""
-    x, y = rotate(-frame.theta, pose.x - frame.x, pose.y - frame.y)
-    return Pose2(x, y, wrap_angle(pose.theta - frame.theta))
+def midpoint(a: Sequence[float], b: Sequence[float]) -> Pose2:
+    """Midpoint of two (x, y, theta) poses; the yaw is their circular mean."""
+    return Pose2(0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), mean_yaw(a[2], b[2]))
 
 
-def compose(frame: Pose2, local: Pose2) -> Pose2:
+def relative_pose(pose: Sequence[float], frame: Sequence[float]) -> Pose2:
+    """`pose` expressed in the frame of `frame` (yaw wrapped); any (x, y, theta) sequences."""
+    x, y = rotate(-frame[2], pose[0] - frame[0], pose[1] - frame[1])
+    return Pose2(x, y, wrap_angle(pose[2] - frame[2]))
+
+
+def compose(frame: Sequence[float], local: Sequence[float]) -> Pose2:
     """A pose given in `frame`, expressed in the world (inverse of `relative_pose`)."""
-    x, y = rotate(frame.theta, local.x, local.y)
-    return Pose2(frame.x + x, frame.y + y, wrap_angle(frame.theta + local.theta))
+    x, y = rotate(frame[2], local[0], local[1])
+    return Pose2(frame[0] + x, frame[1] + y, wrap_angle(frame[2] + local[2]))
 
 
 def canonical_foot(com: Pose2, side: str, p_fc: tuple[float, float], theta_fb: float) -> Pose2:
