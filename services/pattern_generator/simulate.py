@@ -40,15 +40,10 @@ def _plan(name: str, steps: int, stride: float) -> list:
 
 
 def _navigator(target: Pose2):  # type: ignore[no-untyped-def]
-    from robot_sim import model
-    from services.navigator.params import FootShape, LandingArea, NavigatorParams
     from services.navigator.planner import Navigator
+    from services.navigator.robot_params import robot_navigator_params
 
-    nav = Navigator(NavigatorParams(
-        p_fc=model.ROBOT_P_FC,
-        landing_area=LandingArea(**model.robot_landing_area()),
-        foot=FootShape(model.FOOT_LENGTH, model.FOOT_WIDTH),
-    ))  # fmt: skip
+    nav = Navigator(robot_navigator_params())
     nav.set_target(target)
     return navigator_source(nav)
 
