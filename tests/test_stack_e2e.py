@@ -152,8 +152,7 @@ def standing_still(stack: Stack):
     def check():
         s = stack.state()
         if s["mode"] != "standing" or s["step"] != seen.get("step"):
-            seen.update(step=s["step"] if s["mode"] == "standing" else None,
-                        since=time.monotonic())
+            seen.update(step=s["step"] if s["mode"] == "standing" else None, since=time.monotonic())
             return None
         return s if time.monotonic() - seen["since"] >= SETTLED_S else None
 
@@ -277,3 +276,48 @@ def test_ctrl_c_stops_everything_within_2_s_leaving_a_complete_mcap(stack):
 
     [log] = sorted(stack.log_dir.glob("*.mcap"))
     assert is_complete(log)
+    check_recording(log, stack.process.stdout.read())
+
+
+def check_recording(path: Path, up_stdout: str) -> None:
+    """Every railstep channel carries its JSON Schema; every message validates against it;
+    nothing the robot published was lost (its own tick count, printed when it stops)."""
+    import re
+
+    import jsonschema
+    from mcap.reader import make_reader
+
+    from schemas import TOPICS, json_schema, schema_name
+
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        schemas = {sid: sch for sid, sch in summary.schemas.items()}
+        channels = {c.topic: c for c in summary.channels.values()}
+        for topic in (t.key_expr for t in TOPICS if "*" not in t.key_expr):
+            if topic in channels:  # every stream the stack used
+                schema = schemas[channels[topic].schema_id]
+                assert (
+                    schema.encoding == "jsonschema" and channels[topic].message_encoding == "json"
+                )
+                model = next(t.model for t in TOPICS if t.key_expr == topic)
+                assert schema.name == schema_name(model)
+                assert json.loads(schema.data) == json_schema(model)
+        assert {
+            "railstep/robot/state",
+            "railstep/milestone",
+            "railstep/joint/command",
+            "railstep/target",
+        } <= set(channels)
+        validators = {
+            cid: jsonschema.Draft202012Validator(json.loads(schemas[c.schema_id].data))
+            for cid, c in summary.channels.items()
+            if c.topic.startswith("railstep/")
+        }
+        counts: dict[str, int] = {}
+        for _schema, channel, message in reader.iter_messages():
+            if channel.id in validators:
+                validators[channel.id].validate(json.loads(message.data))
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    ticks = int(re.search(r"after (\d+) ticks", up_stdout).group(1))
+    assert counts["railstep/robot/state"] == ticks, (counts["railstep/robot/state"], ticks)
