@@ -39,7 +39,14 @@ ASSETS: dict[str, str] = {
 
 
 def _static(name: str) -> bytes:
-    return resources.files("services.api.monitor").joinpath("static", name).read_bytes()
+    try:
+        return resources.files("services.api.monitor").joinpath("static", name).read_bytes()
+    except FileNotFoundError:  # an install without the package data
+        raise HTTPException(
+            status_code=500,
+            detail=f"the monitor's {name} is not installed: services/api/monitor/static/ is "
+            "missing from the package (package-data)",
+        ) from None
 
 
 def monitor_router(
