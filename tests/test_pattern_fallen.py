@@ -1,0 +1,23 @@
+"""A fallen robot gets no more steps from the pattern generator, until it stands again."""
+
+from __future__ import annotations
+
+from schemas import Contacts, JointCommand, RobotState
+from services.pattern_generator.node import PatternGeneratorNode
+
+
+def state(t: float, fallen: bool) -> RobotState:
+    return RobotState(
+        t=t, base=(0.0, 0.0, 0.231 if not fallen else 0.05, 0.0, 0.0, 0.0),
+        left_foot=(0.0, 0.044, 0.0, 0.0), right_foot=(0.0, -0.044, 0.0, 0.0),
+        contacts=Contacts(left=True, right=True), cop=None, fallen=fallen, step=0,
+    )
+
+
+def test_a_fallen_robot_gets_no_command_and_a_standing_one_gets_them_again():
+    node = PatternGeneratorNode()
+    upright = [node.on_robot_state(state(0.005 * k, False)) for k in range(1, 5)]
+    assert all(any(isinstance(m, JointCommand) for m in out) for out in upright)
+    assert [node.on_robot_state(state(0.025 + 0.005 * k, True)) for k in range(20)] == [[]] * 20
+    back = node.on_robot_state(state(1.0, False))
+    assert any(isinstance(m, JointCommand) for m in back)
