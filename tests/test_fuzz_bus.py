@@ -61,6 +61,7 @@ FUZZ_KEYS = (
     MILESTONE_KEY,
     JOINT_COMMAND_KEY,
     ROBOT_STATE_KEY,
+    "railstep/log/fuzzer",  # the api's monitor, the recorder and the operator read logs
 )
 VALID_SAMPLES: tuple[Message, ...] = (
     Target(t=1.0, x=0.5, y=0.0, source="fuzz"),
@@ -70,6 +71,7 @@ VALID_SAMPLES: tuple[Message, ...] = (
     milestone(),
     JointCommand(t=1.0, names=model.JOINT_NAMES, positions=(0.0,) * 12, seq=1),
     robot_state(),
+    LogRecord(t=1.0, level="warning", service="fuzzer", message="fuzz"),
 )
 MiB = 1 << 20
 # Payloads too large for any real message (the largest is a few KiB), none of them valid.
