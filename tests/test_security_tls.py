@@ -219,6 +219,60 @@ def test_a_plain_tcp_client_is_refused_on_the_tls_port(tls):
         zenoh.open(config)
 
 
+def make_client_certificate(
+    directory: Path, ca: x509.Certificate, ca_key: ec.EllipticCurvePrivateKey, name: str
+) -> tuple[Path, Path]:
+    """A client certificate (common name ``name``, client auth) signed by ``ca``; its key."""
+    key = ec.generate_private_key(ec.SECP256R1())
+    now = datetime.datetime.now(datetime.UTC)
+    certificate = (
+        x509.CertificateBuilder()
+        .subject_name(_name(name))
+        .issuer_name(ca.subject)
+        .public_key(key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5))
+        .not_valid_after(now + datetime.timedelta(days=1))
+        .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+        .add_extension(
+            x509.ExtendedKeyUsage([x509.oid.ExtendedKeyUsageOID.CLIENT_AUTH]), critical=False
+        )
+        .sign(ca_key, hashes.SHA256())
+    )
+    cert_path, key_path = directory / f"{name}.pem", directory / f"{name}-key.pem"
+    cert_path.write_bytes(certificate.public_bytes(serialization.Encoding.PEM))
+    _write_key(key_path, key)
+    return cert_path, key_path
+
+
+def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, secrets_dir):  # noqa: F811
+    ca_path, ca, ca_key = make_ca(tmp_path, "railstep-ca")
+    cert_path, key_path = make_router_certificate(tmp_path, ca, ca_key)
+    client_cert, client_key = make_client_certificate(tmp_path, ca, ca_key, "api")
+    endpoint = "tls/127.0.0.1:" + free_tcp_endpoint().rsplit(":", 1)[1]
+    config = router_config(secrets_dir, endpoint)
+    for key, value in (
+        ("listen_certificate", str(cert_path)),
+        ("listen_private_key", str(key_path)),
+        ("root_ca_certificate", str(ca_path)),  # the CA client certificates must come from
+        ("enable_mtls", True),
+    ):
+        insert(config, f"transport/link/tls/{key}", value)
+    router = open_session(config)
+    try:
+        tls = {"endpoint": endpoint, "secrets": secrets_dir}
+        with_certificate = tls_client(tls, "api", ca_path, int(PATIENCE_S * 1000))
+        insert(with_certificate, "transport/link/tls/enable_mtls", True)
+        insert(with_certificate, "transport/link/tls/connect_certificate", str(client_cert))
+        insert(with_certificate, "transport/link/tls/connect_private_key", str(client_key))
+        with zenoh.open(with_certificate) as session:
+            assert list(session.info.routers_zid())
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):
+            zenoh.open(tls_client(tls, "api", ca_path, REFUSED_TIMEOUT_MS))
+    finally:
+        router.close()
+
+
 def test_the_router_config_keys_are_zenohs():
     """The TLS keys README.md documents exist in zenoh's config (a typo would be refused)."""
     config = zenoh.Config()
