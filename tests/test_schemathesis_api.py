@@ -6,15 +6,17 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
-import schemathesis
 from hypothesis import HealthCheck, settings
-from schemathesis.checks import positive_data_acceptance
 
-from schemas import ROBOT_STATE_KEY
-from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app
-from services.api.ratelimit import RateLimit
-from services.common.bus import InMemoryBus, InMemoryNetwork
-from tests.test_api import robot_state, serve
+# A dev dependency (pyproject's [dev] extra); skipped, not failed, where it is not installed.
+schemathesis = pytest.importorskip("schemathesis", reason="pip install schemathesis")
+from schemathesis.checks import positive_data_acceptance  # noqa: E402
+
+from schemas import ROBOT_STATE_KEY  # noqa: E402
+from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app  # noqa: E402
+from services.api.ratelimit import RateLimit  # noqa: E402
+from services.common.bus import InMemoryBus, InMemoryNetwork  # noqa: E402
+from tests.test_api import robot_state, serve  # noqa: E402
 
 TOKEN = "schemathesis-token-0123456789abcdef"
 # Large enough that the generated cases exercise validation rather than the rate limit

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-pytest.importorskip("cryptography")
+pytest.importorskip("cryptography", reason="pip install cryptography")
 from cryptography import x509  # noqa: E402
 from cryptography.hazmat.primitives import hashes, serialization  # noqa: E402
 from cryptography.hazmat.primitives.asymmetric import ec  # noqa: E402
