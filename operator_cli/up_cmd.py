@@ -83,6 +83,7 @@ def healthy(url: str) -> bool:
 def banner(url: str, args: argparse.Namespace) -> str:
     return f"""
 railstep is up (robot at {args.speed:g}x real time{', GUI' if args.gui else ''}).
+  monitor:  {url}/   (live top view in a browser: click-drag a target, keys, stop)
   REST:     {url}   (API docs: {url}/docs, state: {url}/state)
   walk:     curl -X POST {url}/target -H 'content-type: application/json' \\
                  -d '{{"x": 0.3, "y": 0.0, "theta": 1.57}}'
