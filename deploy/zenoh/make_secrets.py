@@ -4,7 +4,9 @@ Into ``secrets/`` beside this file (or ``--out DIR``): ``credentials.txt``, the 
 dictionary (``user:password`` per line), and ``<user>.json5``, each client template of
 ``clients/`` with its password filled in. Passwords are 32 random URL-safe characters
 (``secrets.token_urlsafe``); files are created mode 0600, the directory 0700. Existing files
-are kept unless ``--force``: rotating passwords means restarting every client.
+are kept unless ``--force``: rotating passwords means restarting every client. ``--uid``
+hands the files to the user the containers run as (the image's ``railstep`` user is uid 1000):
+mode 0600 files are readable by their owner only.
 
 Only the standard library: it runs before anything is installed.
 """
@@ -32,7 +34,9 @@ def write_private(path: Path, text: str) -> None:
         out.write(text)
 
 
-def make_secrets(out: Path, templates: Path = HERE / "clients", force: bool = False) -> Path:
+def make_secrets(
+    out: Path, templates: Path = HERE / "clients", force: bool = False, uid: int | None = None
+) -> Path:
     """Write credentials.txt and one client config per user into ``out``; its dictionary."""
     dictionary = out / "credentials.txt"
     if dictionary.exists() and not force:
@@ -47,6 +51,9 @@ def make_secrets(out: Path, templates: Path = HERE / "clients", force: bool = Fa
         write_private(out / f"{user}.json5", template.replace(PLACEHOLDER, password))
         lines.append(f"{user}:{password}\n")
     write_private(dictionary, "".join(lines))
+    if uid is not None:
+        for path in (out, *out.iterdir()):
+            os.chown(path, uid, -1)
     return dictionary
 
 
@@ -54,9 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=HERE / "secrets", help="default ./secrets")
     parser.add_argument("--force", action="store_true", help="replace existing passwords")
+    parser.add_argument("--uid", type=int, default=None, help="owner of the files (needs root)")
     args = parser.parse_args(argv)
     try:
-        dictionary = make_secrets(args.out, force=args.force)
+        dictionary = make_secrets(args.out, force=args.force, uid=args.uid)
     except (OSError, ValueError) as error:
         print(f"make_secrets: {error}", file=sys.stderr)
         return 2
