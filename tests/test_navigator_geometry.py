@@ -97,15 +97,25 @@ def test_the_largest_s_is_feasible_and_no_sampled_larger_s_is(case):
         seen = mirrored_in_support(stance.with_foot(side, foot), side)
         return params.landing_area.contains(seen, 0.0) and not overlap.overlaps(foot, support)
 
-    larger = [k / 500 for k in range(501) if feasible(k / 500)]
-    if s_max is None:
-        assert not larger
-        return
-    foot = rail.foot(side, s_max, params.p_fc, params.theta_fb)
-    seen = mirrored_in_support(stance.with_foot(side, foot), side)
-    assert params.landing_area.contains(seen, 1e-9) and not overlap.overlaps(foot, support)
-    if larger:  # a clear island under the overlap search's resolution may be missed: 1/64
-        assert s_max >= larger[-1] - 1 / 64 - 1e-9
+    samples = [k / 500 for k in range(501)]
+    if s_max is not None:
+        foot = rail.foot(side, s_max, params.p_fc, params.theta_fb)
+        seen = mirrored_in_support(stance.with_foot(side, foot), side)
+        assert params.landing_area.contains(seen, 1e-9) and not overlap.overlaps(foot, support)
+    # Above s_max, only clear islands narrower than the overlap search's step (1/64) may hide.
+    above = [s for s in samples if (s_max is None or s > s_max + 1e-6) and feasible(s)]
+    for run in runs_of_consecutive(above, 1 / 500):
+        assert run[-1] - run[0] < 1 / 64, (s_max, run)
+
+
+def runs_of_consecutive(values: list[float], spacing: float) -> list[list[float]]:
+    runs: list[list[float]] = []
+    for value in values:
+        if runs and value - runs[-1][-1] <= spacing * 1.5:
+            runs[-1].append(value)
+        else:
+            runs.append([value])
+    return runs
 
 
 @settings(max_examples=500)

@@ -227,8 +227,8 @@ class _OverlapSearch:
 
     An overlapping sample with penetration depth d proves every s within d / L of it overlaps
     too, L bounding how fast (m per unit s) any sole point moves along the rail in the support
-    frame; so the scan skips what is proven, steps at most 1 / OVERLAP_SAMPLES otherwise, and
-    bisects the first clear bracket to OVERLAP_TOL.
+    frame; so the scan skips what is proven, steps at most 1 / OVERLAP_SAMPLES (and a quarter of
+    a short interval) otherwise, and bisects the first clear bracket to OVERLAP_TOL.
     """
 
     def __init__(
@@ -269,7 +269,7 @@ class _OverlapSearch:
             s_bad = s - proven
             if s_bad < lo:
                 return None
-            s = max(lo, s - max(proven, 1.0 / OVERLAP_SAMPLES))
+            s = max(lo, s - max(proven, min(1.0 / OVERLAP_SAMPLES, 0.25 * (hi - lo))))
 
     def _bisect(self, s_ok: float, s_bad: float) -> float:
         while s_bad - s_ok > OVERLAP_TOL:
