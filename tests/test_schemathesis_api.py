@@ -29,7 +29,9 @@ EXCLUDED = [positive_data_acceptance]
 
 
 def make_app(network: InMemoryNetwork):
-    settings = ApiSettings(api_token=TOKEN, target_rate=GENEROUS, stop_rate=GENEROUS)
+    settings = ApiSettings(
+        api_token=TOKEN, target_rate=GENEROUS, stop_rate=GENEROUS, refusal_rate=GENEROUS
+    )
     return create_app(InMemoryBus(network), settings)
 
 
@@ -71,3 +73,29 @@ def test_every_operation_conforms(case, api_url):
 def test_the_schema_covers_every_route(api_url):
     spec = httpx.get(f"{api_url}/openapi.json").json()
     assert set(spec["paths"]) == {"/target", "/stop", "/state", "/health"}
+
+
+@pytest.mark.parametrize(
+    ("path", "body"), [("/target", {"x": 0.1, "y": 0.0}), ("/stop", None)], ids=["target", "stop"]
+)
+def test_the_guards_answers_conform_too(path, body):
+    """401 and 429 never come up above (a token and a generous budget): made here, and
+    checked by the same schemathesis checks, headers included."""
+    tight = RateLimit(rate_per_s=0.001, burst=1)
+    network = InMemoryNetwork()
+    settings = ApiSettings(api_token=TOKEN, target_rate=tight, stop_rate=tight)
+    kwargs = {} if body is None else {"body": body, "media_type": "application/json"}
+    with serve(create_app(InMemoryBus(network), settings)) as url:
+        operation = schema[path]["POST"]
+        unauthorized = operation.Case(**kwargs).call(base_url=url)
+        assert unauthorized.status_code == 401
+        operation.Case(**kwargs).validate_response(unauthorized, excluded_checks=EXCLUDED)
+        bearer = {"Authorization": f"Bearer {TOKEN}"}
+        statuses = []
+        for _ in range(2):
+            response = operation.Case(headers=bearer, **kwargs).call(base_url=url)
+            operation.Case(headers=bearer, **kwargs).validate_response(
+                response, excluded_checks=EXCLUDED
+            )
+            statuses.append(response.status_code)
+        assert statuses == [202, 429]

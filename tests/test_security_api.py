@@ -237,6 +237,19 @@ def test_a_real_flood_of_1000_targets():
     print(f"1000 targets in {elapsed:.2f} s ({1000 / elapsed:.0f}/s): {dict(codes)}")
 
 
+def test_a_bad_token_flood_neither_fills_the_log_nor_spends_the_real_budget(caplog):
+    caplog.set_level(logging.WARNING, logger="railstep.api")
+    limits = {"refusal_rate": RateLimit(rate_per_s=1.0, burst=3), "target_rate": RateLimit(1, 2)}
+    with api_with(api_token=TOKEN, **limits) as (client, inbox, _):
+        codes = [client.post("/target", json=TARGET, headers=bearer("guess")).status_code
+                 for _ in range(10)]  # fmt: skip
+        assert codes == [401] * 3 + [429] * 7
+        assert caplog.text.count("refused POST /target") == 3  # the rest are not logged
+        assert [client.post("/target", json=TARGET, headers=bearer(TOKEN)).status_code
+                for _ in range(3)] == [202, 202, 429]  # fmt: skip
+        assert wait_until(lambda: len(inbox.messages) == 2)
+
+
 def test_buckets_are_per_client_and_bounded():
     clock = FakeClock()
     limiter = RateLimiter(clock, max_clients=3)
@@ -270,6 +283,8 @@ def test_openapi_declares_auth_and_every_command_answer():
     assert {"202", "401", "409", "413", "422", "429", "503"} <= set(target["responses"])
     assert {"202", "401", "413", "429", "503"} <= set(stop["responses"])
     assert target["security"] == [{"HTTPBearer": []}]
+    assert "WWW-Authenticate" in target["responses"]["401"]["headers"]
+    assert "Retry-After" in stop["responses"]["429"]["headers"]
     assert "security" not in spec["paths"]["/health"]["get"]
 
 

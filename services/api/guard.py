@@ -1,10 +1,12 @@
 """The hook every command request (POST) goes through before it reaches the bus.
 
-``command_guard`` rate-limits per client and route (429 with ``Retry-After``), then checks
-the bearer token when one is configured (401 with ``WWW-Authenticate: Bearer``). The rate
-limit comes first so that a client guessing tokens, or flooding without one, is held to the
-same budget as everybody else. Its configuration is the app's ``ApiSettings``
-(``app.state.settings``); its state (the buckets) lives in ``app.state`` beside it.
+``command_guard`` checks the bearer token when one is configured (401 with
+``WWW-Authenticate: Bearer``), then rate-limits per client and route (429 with
+``Retry-After``). Refusals have a budget of their own per client: past it a client without
+the token gets 429 instead of 401, and is no longer logged, so a flood of bad tokens can
+neither fill the log (and the bus, where warnings go) nor spend a real client's budget.
+Its configuration is the app's ``ApiSettings`` (``app.state.settings``); its state (the
+buckets) lives in ``app.state`` beside it.
 
 Clients are told apart by the peer address of their connection: behind a reverse proxy every
 client is the proxy (no ``X-Forwarded-For`` is trusted, since any client can send one).
@@ -29,12 +31,26 @@ logger = logging.getLogger("railstep.api")
 _bearer_scheme = HTTPBearer(auto_error=False, description="the api token ($RAILSTEP_API_TOKEN)")
 
 GUARD_RESPONSES: dict[int | str, dict[str, Any]] = {
-    401: {"model": ErrorReport, "description": "missing or wrong bearer token"},
-    429: {"model": ErrorReport, "description": "too many commands from this client"},
+    401: {
+        "model": ErrorReport,
+        "description": "missing or wrong bearer token",
+        "headers": {"WWW-Authenticate": {"description": "Bearer", "schema": {"type": "string"}}},
+    },
+    429: {
+        "model": ErrorReport,
+        "description": "too many commands from this client",
+        "headers": {
+            "Retry-After": {
+                "description": "s until the next command would be accepted",
+                "schema": {"type": "string", "pattern": "^[0-9]+$"},
+            }
+        },
+    },
 }
 """The answers of ``command_guard``, for the ``responses`` of the routes it guards."""
 
 _setup_lock = threading.Lock()
+_REFUSALS = "refused"  # the bucket of requests refused for their token
 
 
 class _GuardState:
@@ -45,6 +61,7 @@ class _GuardState:
         self.limits: dict[str, RateLimit] = {
             "/target": settings.target_rate,
             "/stop": settings.stop_rate,
+            _REFUSALS: settings.refusal_rate,
         }
         self.default_limit = settings.target_rate
         self.limiter = RateLimiter(settings.monotonic)
@@ -71,9 +88,10 @@ def _check_rate(guard: _GuardState, client: str, path: str) -> None:
     wait_s = guard.limiter.acquire((client, path), guard.limits.get(path, guard.default_limit))
     if wait_s > 0:
         retry_after = max(1, math.ceil(wait_s))
+        what = "refused requests" if path == _REFUSALS else f"requests to {path}"
         raise HTTPException(
             status_code=429,
-            detail=f"too many requests to {path} from this client: retry in {retry_after} s",
+            detail=f"too many {what} from this client: retry in {retry_after} s",
             headers={"Retry-After": str(retry_after)},
         )
 
@@ -81,6 +99,7 @@ def _check_rate(guard: _GuardState, client: str, path: str) -> None:
 def _check_token(guard: _GuardState, presented: str | None, client: str, path: str) -> None:
     if guard.token is None or guard.token.matches(presented):
         return
+    _check_rate(guard, client, _REFUSALS)  # 429, silently, past the refusal budget
     # Say what was wrong, never what was sent: the presented value may be a real token.
     reason = "no bearer token" if presented is None else "wrong bearer token"
     logger.warning("refused POST %s from %s: %s", path, client, reason)
@@ -95,9 +114,9 @@ def command_guard(
     request: Request,
     _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer_scheme)],
 ) -> None:
-    """Let ``request`` through, or raise 429 (over its client's rate) or 401 (bad token)."""
+    """Let ``request`` through, or raise 401 (bad token) or 429 (over its client's rate)."""
     guard = _state_of(request)
     client = request.client.host if request.client is not None else "unknown"
     path = _route_path(request)
-    _check_rate(guard, client, path)
     _check_token(guard, bearer_of(request.headers.get("authorization")), client, path)
+    _check_rate(guard, client, path)
