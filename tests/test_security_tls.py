@@ -6,6 +6,8 @@ on ``tls/127.0.0.1:<port>``, clients trusting that CA. A client trusting another
 plain TCP client, are refused.
 """
 
+from __future__ import annotations
+
 import datetime
 import ipaddress
 import json
@@ -18,21 +20,29 @@ from pathlib import Path
 import pytest
 import zenoh
 
-pytest.importorskip("cryptography", reason="pip install cryptography")
-from cryptography import x509  # noqa: E402
-from cryptography.hazmat.primitives import hashes, serialization  # noqa: E402
-from cryptography.hazmat.primitives.asymmetric import ec  # noqa: E402
-from cryptography.x509.oid import NameOID  # noqa: E402
-
-from services.common.zenoh_config import open_session  # noqa: E402
-from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until  # noqa: E402
-from tests.test_security_zenoh import (  # noqa: E402
+from services.common.zenoh_config import open_session
+from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
+from tests.test_security_zenoh import (
     DEPLOY,
     client_config,
     insert,
     router_config,
     secrets_dir,  # noqa: F401 (a fixture)
 )
+
+try:  # a dev dependency; without it only the certificates of make_tls.sh are tried
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+except ImportError:
+    x509 = None  # type: ignore[assignment]
+
+
+def need_cryptography() -> None:
+    if x509 is None:
+        pytest.skip("pip install cryptography")
+
 
 REFUSED_TIMEOUT_MS = 500
 
@@ -122,6 +132,7 @@ def make_router_certificate(
 
 def certificates_by_cryptography(directory: Path) -> tuple[Path, Path, Path, Path]:
     """(CA, another CA, router certificate, router key) made with ``cryptography``."""
+    need_cryptography()
     ca_path, ca, ca_key = make_ca(directory, "railstep-ca")
     other_ca_path, _, _ = make_ca(directory, "another-ca")
     cert_path, key_path = make_router_certificate(directory, ca, ca_key)
@@ -246,6 +257,7 @@ def make_client_certificate(
 
 
 def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, secrets_dir):  # noqa: F811
+    need_cryptography()
     ca_path, ca, ca_key = make_ca(tmp_path, "railstep-ca")
     cert_path, key_path = make_router_certificate(tmp_path, ca, ca_key)
     client_cert, client_key = make_client_certificate(tmp_path, ca, ca_key, "api")
