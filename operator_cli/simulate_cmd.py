@@ -12,11 +12,24 @@ from operator_cli.scenario_io import ScenarioInputError, load_scenario
 from robot_sim.backend import make_backend
 from services.common.mcap_log import McapLogWriter
 from services.navigator.errors import NavigatorError
+from services.navigator.params import LandingArea
 from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
 from services.navigator.scenario import planned_scenario
 from services.simulation.run import mcap_recorder, simulate
 from services.simulation.summary import format_summary
+
+
+def beyond_reach(area: LandingArea | None, reach: LandingArea) -> str | None:
+    """The faces of `area` outside the robot's own (None when it fits)."""
+    if area is None:
+        return "(unbounded)"
+    faces = [
+        f"{name} {bounds}" for name, bounds, limit in (
+            ("x", area.x, reach.x), ("y", area.y, reach.y), ("theta", area.theta, reach.theta))
+        if bounds[0] < limit[0] - 1e-9 or bounds[1] > limit[1] + 1e-9
+    ]  # fmt: skip
+    return ", ".join(faces) or None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,12 +43,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    robot = robot_navigator_params()
     try:
-        scenario = planned_scenario(load_scenario(args.scenario), robot_navigator_params())
+        scenario = planned_scenario(load_scenario(args.scenario), robot)
         Navigator(scenario.params)  # refuse bad parameters before starting the physics
     except (ScenarioInputError, NavigatorError) as error:
         print(f"railstep simulate: {error}", file=sys.stderr)
         return 2
+    if (beyond := beyond_reach(scenario.params.landing_area, robot.landing_area)) is not None:
+        print(f"railstep simulate: warning: the scenario's landing area {beyond} reaches past the "
+              f"robot's legs ({robot.landing_area}); such steps may throw it", file=sys.stderr)
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         writer = McapLogWriter(args.out)
