@@ -21,3 +21,14 @@ def test_a_fallen_robot_gets_no_command_and_a_standing_one_gets_them_again():
     assert [node.on_robot_state(state(0.025 + 0.005 * k, True)) for k in range(20)] == [[]] * 20
     back = node.on_robot_state(state(1.0, False))
     assert any(isinstance(m, JointCommand) for m in back)
+
+
+def test_missed_ticks_are_counted_and_the_command_is_stamped_for_the_newest_state(caplog):
+    node = PatternGeneratorNode()
+    for k in range(1, 5):
+        node.on_robot_state(state(0.005 * k, False))
+    late = node.on_robot_state(state(0.005 * 10, False))  # five states never came
+    [command] = [m for m in late if isinstance(m, JointCommand)]
+    assert command.t == 0.05  # answers the newest state, never an old tick as if on time
+    assert node.missed_ticks == 5
+    assert "missed 5 ticks" in caplog.text

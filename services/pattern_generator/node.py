@@ -56,6 +56,8 @@ class PatternGeneratorNode:
         self.refused = 0
         self.deferred = 0
         self.restarts = 0
+        self.missed_ticks = 0  # 5 ms ticks whose state never came (or came too late to answer)
+        self._missed_reported = 0
 
     @property
     def next_index(self) -> int | None:
@@ -106,6 +108,12 @@ class PatternGeneratorNode:
             ticks = 1
         else:
             ticks = max(0, round(gap / dt))  # states may come late or be dropped: catch up
+            if ticks > 1:  # never answered those: the command goes out stamped for now only
+                self.missed_ticks += ticks - 1
+                if self.missed_ticks >= 2 * max(1, self._missed_reported):
+                    self._missed_reported = self.missed_ticks
+                    logger.warning("missed %d ticks of 5 ms so far (overload or lost states)",
+                                   self.missed_ticks)
         self.last_t = state.t
         out: list[JointCommand | StepRequest] = []
         pg = self.pg
