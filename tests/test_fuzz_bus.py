@@ -171,11 +171,6 @@ def test_wrong_schema_is_a_message_error():
             decode(key, payload)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Bus._deliver has no payload size limit yet: a schema-valid 2 MiB Target is "
-    "delivered (the secured router drops it: deploy/zenoh/router.json5 max_message_size)",
-)
 def test_a_schema_valid_but_oversized_message_is_dropped_by_the_bus():
     network = InMemoryNetwork()
     sender, receiver = InMemoryBus(network), InMemoryBus(network)

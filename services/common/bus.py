@@ -35,6 +35,10 @@ logger = logging.getLogger("railstep.bus")
 MessageCallback = Callable[[str, Message], None]
 LivelinessCallback = Callable[[str, bool], None]
 
+# The largest railstep message is a few kB (a JointState); anything past this is an attack or a
+# bug, and parsing it would stall the delivery thread. The secured router caps it too.
+MAX_PAYLOAD_BYTES = 1 << 20
+
 # Commands that must not be dropped under load, unlike the periodic streams they steer.
 _BLOCKING_KEYS = frozenset({keys.STOP_KEY, keys.TARGET_KEY})
 
@@ -177,6 +181,10 @@ class Bus(ABC):
 
     # -- shared machinery ---------------------------------------------------------------
     def _deliver(self, wire_key: str, payload: bytes, callback: MessageCallback) -> None:
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            logger.warning("dropped message on %s: %d bytes, over the %d-byte limit", wire_key,
+                           len(payload), MAX_PAYLOAD_BYTES)
+            return
         try:
             key = keys.canonical_key(wire_key)
             message = decode(key, payload)
