@@ -6,7 +6,6 @@ installed by .ci/run), and the topology itself is exercised without Docker by th
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
