@@ -27,8 +27,12 @@ def free_port() -> int:
 
 
 def post(url: str, payload: dict) -> None:
-    request = urllib.request.Request(url, json.dumps(payload).encode(), method="POST",
-                                     headers={"content-type": "application/json"})
+    request = urllib.request.Request(
+        url,
+        json.dumps(payload).encode(),
+        method="POST",
+        headers={"content-type": "application/json"},
+    )
     urllib.request.urlopen(request, timeout=5).read()
 
 
@@ -46,8 +50,19 @@ def wait_healthy(url: str, timeout: float = 60.0) -> None:
 def main() -> None:
     router, port = f"tcp/127.0.0.1:{free_port()}", free_port()
     up = subprocess.Popen(
-        [sys.executable, "-m", "operator_cli.cli", "up", "--no-recorder", "--port", str(port),
-         "--router", router], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [
+            sys.executable,
+            "-m",
+            "operator_cli.cli",
+            "up",
+            "--no-recorder",
+            "--port",
+            str(port),
+            "--router",
+            router,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     url = f"http://127.0.0.1:{port}"
     arrived: dict[tuple[float, float], float] = {}
@@ -55,14 +70,16 @@ def main() -> None:
 
     def on_milestone(_key, milestone) -> None:
         with seen:
-            arrived.setdefault((round(milestone.target[0], 6), round(milestone.target[1], 6)),
-                               time.perf_counter())
+            arrived.setdefault(
+                (round(milestone.target[0], 6), round(milestone.target[1], 6)), time.perf_counter()
+            )
             seen.notify_all()
 
     try:
         wait_healthy(url)
-        bus = ZenohBus(build_zenoh_config(mode="client", connect=[router],
-                                          multicast_scouting=False))
+        bus = ZenohBus(
+            build_zenoh_config(mode="client", connect=[router], multicast_scouting=False)
+        )
         with bus:
             bus.subscribe(MILESTONE_KEY, on_milestone)
             latencies = []
@@ -80,8 +97,10 @@ def main() -> None:
         up.wait(timeout=20)
     latencies.sort()
     print(f"POST /target -> first milestone with that target ({len(latencies)}/{SAMPLES} seen)")
-    print(f"  median {statistics.median(latencies):.1f} ms   "
-          f"p99 {latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))]:.1f} ms")
+    print(
+        f"  median {statistics.median(latencies):.1f} ms   "
+        f"p99 {latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))]:.1f} ms"
+    )
 
 
 if __name__ == "__main__":

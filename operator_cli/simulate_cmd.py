@@ -33,8 +33,11 @@ def beyond_reach(area: LandingArea | None, reach: LandingArea) -> str | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", help="scenario JSON (the format of `railstep plan`; params "
-                        "may omit p_fc / landing_area / foot: the robot's own)")
+    parser.add_argument(
+        "scenario",
+        help="scenario JSON (the format of `railstep plan`; params "
+        "may omit p_fc / landing_area / foot: the robot's own)",
+    )
     parser.add_argument("--out", required=True, type=Path, help="MCAP file to write")
     parser.add_argument("--summary", type=Path, help="also write the summary here as JSON")
     parser.add_argument("--gui", action="store_true", help="PyBullet window (needs a display)")
@@ -51,8 +54,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"railstep simulate: {error}", file=sys.stderr)
         return 2
     if (beyond := beyond_reach(scenario.params.landing_area, robot.landing_area)) is not None:
-        print(f"railstep simulate: warning: the scenario's landing area {beyond} reaches past the "
-              f"robot's legs ({robot.landing_area}); such steps may throw it", file=sys.stderr)
+        print(
+            f"railstep simulate: warning: the scenario's landing area {beyond} reaches past the "
+            f"robot's legs ({robot.landing_area}); such steps may throw it",
+            file=sys.stderr,
+        )
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         writer = McapLogWriter(args.out)
@@ -62,8 +68,13 @@ def run(args: argparse.Namespace) -> int:
     backend = make_backend("pybullet", gui=args.gui)
     try:
         with writer:
-            summary = simulate(scenario, backend, record=mcap_recorder(writer),
-                               realtime=args.realtime, max_time=args.max_time)
+            summary = simulate(
+                scenario,
+                backend,
+                record=mcap_recorder(writer),
+                realtime=args.realtime,
+                max_time=args.max_time,
+            )
     finally:
         backend.close()
     print(format_summary(summary))

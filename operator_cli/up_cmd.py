@@ -37,8 +37,13 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
         return ProcessSpec(name, argv, stop_last)
 
     robot = ["--speed", str(args.speed), *(["--gui"] if args.gui else [])]
-    specs = [ProcessSpec("router", [sys.executable, "-m", "services.router", "--listen",
-                                    args.router], stop_last=True)]
+    specs = [
+        ProcessSpec(
+            "router",
+            [sys.executable, "-m", "services.router", "--listen", args.router],
+            stop_last=True,
+        )
+    ]
     if not args.no_recorder:
         specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True))
     specs += [service("robot", *robot), service("pattern-generator"), service("navigator")]
@@ -82,7 +87,7 @@ def healthy(url: str) -> bool:
 
 def banner(url: str, args: argparse.Namespace) -> str:
     return f"""
-railstep is up (robot at {args.speed:g}x real time{', GUI' if args.gui else ''}).
+railstep is up (robot at {args.speed:g}x real time{", GUI" if args.gui else ""}).
   monitor:  {url}/   (live top view in a browser: click-drag a target, keys, stop)
   REST:     {url}   (API docs: {url}/docs, state: {url}/state)
   walk:     curl -X POST {url}/target -H 'content-type: application/json' \\

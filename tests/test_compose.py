@@ -37,8 +37,7 @@ def compose_config() -> dict:
 def test_compose_file_is_valid_and_runs_every_service_through_the_router():
     config = compose_config()
     services = config["services"]
-    assert set(services) == {"zenoh", "robot", "pattern-generator", "navigator", "api",
-                             "recorder"}
+    assert set(services) == {"zenoh", "robot", "pattern-generator", "navigator", "api", "recorder"}
     for name, service in services.items():
         assert service.get("init") is True and service.get("restart"), name
         if name == "zenoh":

@@ -18,8 +18,9 @@ PATIENCE_S = 60.0
 
 
 def start(module: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", module, *args],
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *args], env={**os.environ, "PYTHONUNBUFFERED": "1"}
+    )
 
 
 def test_a_killed_robot_is_seen_gone_commands_stop_and_resume_on_its_return(record_property):
@@ -29,8 +30,9 @@ def test_a_killed_robot_is_seen_gone_commands_stop_and_resume_on_its_return(reco
     processes = [start("services.router", "--listen", router)]
     processes += [start(*robot_args), start("services.pattern_generator", *client)]
     try:
-        bus = ZenohBus(build_zenoh_config(mode="client", connect=[router],
-                                          multicast_scouting=False))
+        bus = ZenohBus(
+            build_zenoh_config(mode="client", connect=[router], multicast_scouting=False)
+        )
         with bus:
             commands = Inbox()
             bus.subscribe(JOINT_COMMAND_KEY, commands)

@@ -11,7 +11,9 @@ from operator_cli.figures_cmd import FIGURES
 def test_figures_writes_every_png_and_the_table_of_the_paper(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "operator_cli.cli", "figures", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert result.returncode == 0, result.stderr
     for stem, *_ in FIGURES:

@@ -8,9 +8,14 @@ from services.pattern_generator.node import PatternGeneratorNode
 
 def state(t: float, fallen: bool) -> RobotState:
     return RobotState(
-        t=t, base=(0.0, 0.0, 0.231 if not fallen else 0.05, 0.0, 0.0, 0.0),
-        left_foot=(0.0, 0.044, 0.0, 0.0), right_foot=(0.0, -0.044, 0.0, 0.0),
-        contacts=Contacts(left=True, right=True), cop=None, fallen=fallen, step=0,
+        t=t,
+        base=(0.0, 0.0, 0.231 if not fallen else 0.05, 0.0, 0.0, 0.0),
+        left_foot=(0.0, 0.044, 0.0, 0.0),
+        right_foot=(0.0, -0.044, 0.0, 0.0),
+        contacts=Contacts(left=True, right=True),
+        cop=None,
+        fallen=fallen,
+        step=0,
     )
 
 

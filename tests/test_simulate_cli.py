@@ -24,9 +24,21 @@ def simulate(tmp_path, scenario_text: str, *extra: str) -> subprocess.CompletedP
     path = tmp_path / "scenario.json"
     path.write_text(scenario_text)
     return subprocess.run(
-        [sys.executable, "-m", "operator_cli.cli", "simulate", str(path), "--out",
-         str(tmp_path / "run.mcap"), "--summary", str(tmp_path / "summary.json"), *extra],
-        capture_output=True, text=True, timeout=300,
+        [
+            sys.executable,
+            "-m",
+            "operator_cli.cli",
+            "simulate",
+            str(path),
+            "--out",
+            str(tmp_path / "run.mcap"),
+            "--summary",
+            str(tmp_path / "summary.json"),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
 
 
@@ -71,10 +83,15 @@ def test_the_mcap_holds_every_topic_and_recomputes_the_summary(fig13_run):
     goal = canonical_stance(target, scenario.params.p_fc, scenario.params.theta_fb)
     assert summary["min_base_height_m"] == pytest.approx(min(s.base[2] for s in states))
     assert summary["final_com_error_mm"] == pytest.approx(
-        1e3 * math.hypot(com.x - target.x, com.y - target.y))
-    assert summary["final_stance_error_mm"] == pytest.approx(1e3 * max(
-        math.hypot(final.left.x - goal.left.x, final.left.y - goal.left.y),
-        math.hypot(final.right.x - goal.right.x, final.right.y - goal.right.y)))
+        1e3 * math.hypot(com.x - target.x, com.y - target.y)
+    )
+    assert summary["final_stance_error_mm"] == pytest.approx(
+        1e3
+        * max(
+            math.hypot(final.left.x - goal.left.x, final.left.y - goal.left.y),
+            math.hypot(final.right.x - goal.right.x, final.right.y - goal.right.y),
+        )
+    )
     assert summary["falls"] == int(any(s.fallen for s in states))
 
 

@@ -17,10 +17,17 @@ from tests.navigator_strategies import target_sequences
 ROBOT = robot_navigator_params()
 HOME = canonical_stance(Pose2(0.0, 0.0, 0.0), ROBOT.p_fc, ROBOT.theta_fb)
 HELD_STEPS = 6  # each target but the last is held this long (3 s), then replaced
+
+
 def walks(count: int) -> settings:
     # derandomized: the same 20 walks in every run, so a failure names its target sequence
-    return settings(max_examples=count, deadline=None, derandomize=True, database=None,
-                    suppress_health_check=list(HealthCheck))
+    return settings(
+        max_examples=count,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
 
 
 def walk(targets: list[Pose2]) -> dict:
@@ -28,8 +35,11 @@ def walk(targets: list[Pose2]) -> dict:
     steps = len(per_step) + steps_bound(ROBOT, HOME, targets[-1]) + 10
     backend = make_backend("pybullet")
     try:
-        return simulate(PlannedScenario(ROBOT, HOME, tuple(per_step), steps), backend,
-                        max_time=0.5 * steps + 5.0)
+        return simulate(
+            PlannedScenario(ROBOT, HOME, tuple(per_step), steps),
+            backend,
+            max_time=0.5 * steps + 5.0,
+        )
     finally:
         backend.close()
 

@@ -182,8 +182,12 @@ class Bus(ABC):
     # -- shared machinery ---------------------------------------------------------------
     def _deliver(self, wire_key: str, payload: bytes, callback: MessageCallback) -> None:
         if len(payload) > MAX_PAYLOAD_BYTES:
-            logger.warning("dropped message on %s: %d bytes, over the %d-byte limit", wire_key,
-                           len(payload), MAX_PAYLOAD_BYTES)
+            logger.warning(
+                "dropped message on %s: %d bytes, over the %d-byte limit",
+                wire_key,
+                len(payload),
+                MAX_PAYLOAD_BYTES,
+            )
             return
         try:
             key = keys.canonical_key(wire_key)

@@ -112,8 +112,10 @@ class PatternGeneratorNode:
                 self.missed_ticks += ticks - 1
                 if self.missed_ticks >= 2 * max(1, self._missed_reported):
                     self._missed_reported = self.missed_ticks
-                    logger.warning("missed %d ticks of 5 ms so far (overload or lost states)",
-                                   self.missed_ticks)
+                    logger.warning(
+                        "missed %d ticks of 5 ms so far (overload or lost states)",
+                        self.missed_ticks,
+                    )
         self.last_t = state.t
         out: list[JointCommand | StepRequest] = []
         pg = self.pg

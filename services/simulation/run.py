@@ -24,8 +24,12 @@ Record = Callable[[str, Message], None]  # (key, message) for each message of th
 
 
 def simulate(
-    scenario: PlannedScenario, backend, *, record: Record | None = None,
-    realtime: bool = False, max_time: float = 300.0,
+    scenario: PlannedScenario,
+    backend,
+    *,
+    record: Record | None = None,
+    realtime: bool = False,
+    max_time: float = 300.0,
 ) -> dict[str, Any]:
     """Walk the scenario on `backend`; the summary (see SummaryCollector)."""
     collector = SummaryCollector(scenario)
@@ -71,8 +75,10 @@ def tick_recorder(record: Record, collector: SummaryCollector, wall_start: float
         nonlocal seq
         obs, sample = tick.obs, tick.sample
         walking, step = sample.phase != "stand", max(0, sample.step_index + 1)
-        record(JOINT_COMMAND_KEY,
-               joint_command_message(obs.t, tick.q_cmd, seq, step=step, walking=walking))
+        record(
+            JOINT_COMMAND_KEY,
+            joint_command_message(obs.t, tick.q_cmd, seq, step=step, walking=walking),
+        )
         state = robot_state_message(obs, step=step, walking=walking)
         record(ROBOT_STATE_KEY, state)
         record(JOINT_STATE_KEY, joint_state_message(obs))

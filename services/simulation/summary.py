@@ -57,14 +57,17 @@ class SummaryCollector:
             "touchdown_error_world_deg": _max(math.degrees(e[1]) for e in world),
             "final_com_error_mm": 1e3 * math.hypot(com.x - goal_target.x, com.y - goal_target.y),
             "final_com_error_deg": math.degrees(abs(wrap_angle(com.theta - goal_target.theta))),
-            "final_stance_error_mm": 1e3 * max(
+            "final_stance_error_mm": 1e3
+            * max(
                 math.hypot(final.left.x - goal.left.x, final.left.y - goal.left.y),
                 math.hypot(final.right.x - goal.right.x, final.right.y - goal.right.y),
             ),
-            "final_stance_error_deg": math.degrees(max(
-                abs(wrap_angle(final.left.theta - goal.left.theta)),
-                abs(wrap_angle(final.right.theta - goal.right.theta)),
-            )),  # fmt: skip
+            "final_stance_error_deg": math.degrees(
+                max(
+                    abs(wrap_angle(final.left.theta - goal.left.theta)),
+                    abs(wrap_angle(final.right.theta - goal.right.theta)),
+                )
+            ),  # fmt: skip
             "min_base_height_m": self.min_base_height,
             "ticks_without_contact": self.ticks_without_contact,
             "sim_time_s": sim_s,

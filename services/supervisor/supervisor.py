@@ -51,8 +51,7 @@ class Supervisor:
             if child.process is not None and child.process.poll() is not None:
                 code = child.process.returncode
                 delay = child.policy.delay_after_exit(now - child.started_at)
-                log.warning("%s exited with %s; restarting in %.1f s", child.spec.name, code,
-                            delay)
+                log.warning("%s exited with %s; restarting in %.1f s", child.spec.name, code, delay)
                 child.process, child.restart_at = None, now + delay
             if child.process is None and child.restart_at is not None and now >= child.restart_at:
                 child.restarts += 1
