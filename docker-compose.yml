@@ -1,6 +1,9 @@
 # railstep across containers: one zenoh router, one container per service, all in client mode
-# through the router with multicast scouting off. `docker compose up`, then
-#   curl -X POST localhost:8000/target -H 'content-type: application/json' -d '{"x": 0.3, "y": 0}'
+# through the router with multicast scouting off.
+#   RAILSTEP_API_TOKEN=$(openssl rand -hex 16) docker compose up, then
+#   curl -X POST localhost:8000/target -H "Authorization: Bearer $RAILSTEP_API_TOKEN" \
+#        -H 'content-type: application/json' -d '{"x": 0.3, "y": 0}'
+# deploy/zenoh/docker-compose.secure.yml adds the router's authentication and access control.
 x-service: &service
   image: railstep:latest
   build: .
@@ -37,6 +40,9 @@ services:
     command: ["api", "--host", "0.0.0.0", "--port", "8000", "--mode", "client", "--connect",
               "tcp/zenoh:7447", "--no-multicast-scouting"]
     ports: ["8000:8000"]
+    environment:
+      # off loopback every command needs this bearer token; the api refuses to start without
+      RAILSTEP_API_TOKEN: ${RAILSTEP_API_TOKEN:?set RAILSTEP_API_TOKEN to the API bearer token}
 
   recorder:
     <<: *service

@@ -27,8 +27,9 @@ def compose_config() -> dict:
         if os.environ.get("CI") == "true":
             pytest.fail("docker-compose is missing: .ci/run must install Debian's docker-compose")
         pytest.skip("docker-compose not installed (apt-get install docker-compose)")
+    env = {**os.environ, "RAILSTEP_API_TOKEN": "token-for-the-config-check"}
     result = subprocess.run(
-        [tool, "-f", str(COMPOSE), "config"], capture_output=True, text=True, timeout=60
+        [tool, "-f", str(COMPOSE), "config"], capture_output=True, text=True, timeout=60, env=env
     )
     assert result.returncode == 0, result.stderr
     return yaml.safe_load(result.stdout)
@@ -49,6 +50,8 @@ def test_compose_file_is_valid_and_runs_every_service_through_the_router():
         assert "--no-multicast-scouting" in command, name
     assert any(p["target"] == 8000 for p in services["api"]["ports"])
     assert services["recorder"]["volumes"], "logs go to a volume"
+    # off loopback the api needs its bearer token, or it refuses to start (and would loop)
+    assert services["api"]["environment"]["RAILSTEP_API_TOKEN"]
 
 
 def test_the_router_image_is_pinned_to_the_python_package_version():

@@ -21,7 +21,14 @@ from pathlib import Path
 
 import pytest
 
-from schemas import HEARTBEAT_KEY, MILESTONE_KEY, ROBOT_STATE_KEY, Heartbeat
+from schemas import (
+    HEARTBEAT_KEY,
+    HEARTBEAT_TIMEOUT_S,
+    MILESTONE_KEY,
+    ROBOT_STATE_KEY,
+    STEP_PERIOD_S,
+    Heartbeat,
+)
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
 from tests.test_api import BAD_TARGETS
@@ -245,7 +252,7 @@ def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_resumes(stack):
     assert final["mode"] != "fallen"
 
 
-def test_losing_the_operator_heartbeat_stands_the_robot_within_one_step(stack):
+def test_losing_the_operator_heartbeat_stands_the_robot_within_one_step(stack, record_property):
     start = stack.state()
     bx, by, *_ = start["base"]
     for seq in range(5):
@@ -257,9 +264,15 @@ def test_losing_the_operator_heartbeat_stands_the_robot_within_one_step(stack):
         stack.bus.publish(HEARTBEAT_KEY, Heartbeat(t=time.time(), source="test", seq=seq))
         seq += 1
         time.sleep(0.1)
-    cut_at = stack.state()["step"]
+    cut = stack.state()
     final = stack.wait(standing_still(stack))
-    assert final["step"] - cut_at <= 3, (cut_at, final["step"])  # 0.5 s timeout + one step
+    # The dead-man waits 0.5 s of the operator's (wall) clock: at SPEED x that is this many
+    # steps of the robot; then the step in progress ends (and the next, if already locked in).
+    during_timeout = math.ceil(HEARTBEAT_TIMEOUT_S * SPEED / STEP_PERIOD_S)
+    beyond = math.hypot(final["base"][0] - cut["base"][0], final["base"][1] - cut["base"][1])
+    record_property("deadman_travel_after_cut_m", beyond)
+    print(f"heartbeat cut: {final['step'] - cut['step']} steps, {beyond:.3f} m more")
+    assert final["step"] - cut["step"] <= during_timeout + 2, (cut["step"], final["step"])
     assert pose_error(final, bx + 1.0, by, 0.0)[0] > 0.3
 
 
