@@ -328,9 +328,19 @@ def check_recording(path: Path, up_stdout: str) -> None:
             if c.topic.startswith("railstep/")
         }
         counts: dict[str, int] = {}
+        state_stamps: list[float] = []
         for _schema, channel, message in reader.iter_messages():
             if channel.id in validators:
                 validators[channel.id].validate(json.loads(message.data))
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                if channel.topic == "railstep/robot/state":
+                    state_stamps.append(json.loads(message.data)["t"])
+    # From the first state the recorder heard (its subscription may reach the robot a few
+    # ticks after the robot starts) to the robot's very last: every 5 ms tick is there.
     ticks = int(re.search(r"after (\d+) ticks", up_stdout).group(1))
-    assert counts["railstep/robot/state"] == ticks, (counts["railstep/robot/state"], ticks)
+    state_stamps.sort()
+    tick = 0.005
+    assert round(state_stamps[-1] / tick) == ticks, (state_stamps[-1], ticks)
+    expected = round((state_stamps[-1] - state_stamps[0]) / tick) + 1
+    assert counts["railstep/robot/state"] == expected, (counts["railstep/robot/state"], expected)
+    assert state_stamps[0] < 1.0, "the recorder heard the robot from its first second"
