@@ -93,9 +93,9 @@ def test_cutting_the_robot_host_off_for_1_s_and_15_s_never_drops_it(robot_host, 
 pytestmark = [
     pytest.mark.timeout(240),
     pytest.mark.slow,
-    # Found by this test, not fixed yet: after the first cut the pattern generator catches the
-    # robot's time up tick by tick (its plan ran on while the robot held), so the plan and the
-    # held posture disagree and the robot falls about 1 s after commands resume. Restarting
-    # the pattern after any gap past the robot's watchdog timeout is the likely fix.
-    pytest.mark.xfail(reason="robot falls ~1 s after a 1 s cut mid-walk", strict=False),
+    # Found by this test: the pattern generator used to catch its plan up after a cut while the
+    # robot held its posture, and the robot fell ~1 s after a 1 s cut; it now restarts from the
+    # measured feet when the robot reports its watchdog took over. After the 15 s cut (zenoh's
+    # 10 s lease expires, sessions re-open) it still falls ~1 s later: not fixed yet.
+    pytest.mark.xfail(reason="robot falls ~1 s after the 15 s cut mid-walk", strict=False),
 ]

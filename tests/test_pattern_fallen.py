@@ -37,3 +37,13 @@ def test_missed_ticks_are_counted_and_the_command_is_stamped_for_the_newest_stat
     assert command.t == 0.05  # answers the newest state, never an old tick as if on time
     assert node.missed_ticks == 5
     assert "missed 5 ticks" in caplog.text
+
+
+def test_a_robot_that_held_its_posture_meanwhile_gets_a_fresh_plan(caplog):
+    node = PatternGeneratorNode()
+    for k in range(1, 5):
+        node.on_robot_state(state(0.005 * k, False))
+    node.pg.active = object()  # a step in progress, as far as the plan knows
+    held = state(0.5, False)  # 0.48 s later, the robot says it is not walking: its watchdog
+    node.on_robot_state(held)
+    assert node.restarts == 1 and node.pg.active is None

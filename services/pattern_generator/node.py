@@ -99,7 +99,11 @@ class PatternGeneratorNode:
         dt = self.config.dt
         measured = stance_of(state)
         gap = None if self.last_t is None else state.t - self.last_t
-        if self.pg is None or gap is None or gap < 0.0 or gap > MAX_GAP_S:
+        held = (  # the robot's watchdog took over meanwhile: it no longer follows our plan
+            gap is not None and gap > 1.5 * dt and not state.walking
+            and self.pg is not None and self.pg.active is not None
+        )  # fmt: skip
+        if self.pg is None or gap is None or gap < 0.0 or gap > MAX_GAP_S or held:
             if self.pg is not None:
                 self.restarts += 1
                 logger.warning("robot time jumped by %s s: pattern restarted", gap)
