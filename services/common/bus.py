@@ -107,6 +107,19 @@ class Bus(ABC):
     def _close_transport(self) -> None: ...
 
     # -- public API ---------------------------------------------------------------------
+    def _track(self, undeclare: Callable[[], None]) -> Subscription:
+        """An entity to undeclare at close (subclasses hold `_lock` and `_entities`)."""
+        entity: _Undeclarer
+
+        def forget() -> None:
+            with self._lock:
+                self._entities.discard(entity)
+
+        entity = _Undeclarer(undeclare, forget)
+        with self._lock:
+            self._entities.add(entity)
+        return entity
+
     def publish(self, key: str, message: Message) -> None:
         """Publish ``message`` on canonical ``key``; MessageError if it is not key's model."""
         check_key_for(key, message)
@@ -287,18 +300,6 @@ class ZenohBus(Bus):
         except zenoh.ZError as error:
             raise BusError(f"cannot publish on {wire_key}: {error}") from error
 
-    def _track(self, undeclare: Callable[[], None]) -> Subscription:
-        entity: _Undeclarer
-
-        def forget() -> None:
-            with self._lock:
-                self._entities.discard(entity)
-
-        entity = _Undeclarer(undeclare, forget)
-        with self._lock:
-            self._entities.add(entity)
-        return entity
-
     def _subscribe_raw(
         self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
     ) -> Subscription:
@@ -472,18 +473,6 @@ class InMemoryBus(Bus):
     def publish_raw(self, key: str, payload: bytes) -> None:
         self._check_open()
         self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
-
-    def _track(self, undeclare: Callable[[], None]) -> Subscription:
-        entity: _Undeclarer
-
-        def forget() -> None:
-            with self._lock:
-                self._entities.discard(entity)
-
-        entity = _Undeclarer(undeclare, forget)
-        with self._lock:
-            self._entities.add(entity)
-        return entity
 
     def _subscribe_raw(
         self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
