@@ -4,8 +4,6 @@ give the same milestones: same feet to 1e-9, same order."""
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -15,35 +13,14 @@ import pytest
 from schemas import MILESTONE_KEY, STEP_REQUEST_KEY, TARGET_KEY, StepRequest, Target
 from services.common.bus import ZenohBus
 from services.common.mcap_log import read_recording
-from services.common.zenoh_config import build_zenoh_config
 from services.navigator.geometry import Pose2, canonical_stance
 from services.navigator.robot_params import robot_navigator_params
+from tests.processes import client_bus, client_flags, start, stop
 from tests.test_bus import Inbox, free_tcp_endpoint
 
 PATIENCE_S = 60.0
 ROBOT = robot_navigator_params()
 TARGETS = {1: (0.4, 0.1, 0.5), 5: (0.1, -0.3, -1.0), 9: (0.6, 0.2, 2.5)}  # at request i
-
-
-def start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", *args], env={**os.environ, "PYTHONUNBUFFERED": "1"}
-    )
-
-
-def stop(processes: list[subprocess.Popen]) -> None:
-    for process in reversed(processes):
-        process.send_signal(signal.SIGTERM)
-    for process in processes:
-        process.wait(timeout=15)
-
-
-def client(router: str) -> list[str]:
-    return ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
-
-
-def bus_of(router: str) -> ZenohBus:
-    return ZenohBus(build_zenoh_config(mode="client", connect=[router], multicast_scouting=False))
 
 
 def drive(bus: ZenohBus, milestones: Inbox) -> None:
@@ -82,17 +59,19 @@ def test_replaying_the_navigator_inputs_into_a_fresh_navigator_gives_the_same_mi
     router = free_tcp_endpoint()
     recording = (
         start("services.router", "--listen", router),
-        start("services.navigator", *client(router)),
-        start("services.recorder", "--log-dir", str(tmp_path), "--no-foxglove", *client(router)),
+        start("services.navigator", *client_flags(router)),
+        start(
+            "services.recorder", "--log-dir", str(tmp_path), "--no-foxglove", *client_flags(router)
+        ),
     )
     try:
-        with bus_of(router) as bus:
+        with client_bus(router) as bus:
             assert bus.wait_for_services(["navigator", "recorder"], PATIENCE_S)
             live = Inbox()
             bus.subscribe(MILESTONE_KEY, live)
             drive(bus, live)
     finally:
-        stop(list(recording))
+        stop(recording)
     [log] = list(tmp_path.glob("*.mcap"))
     recorded = [r.message for r in read_recording(log, keys=[MILESTONE_KEY])]
     inputs = [r for r in read_recording(log, keys=[TARGET_KEY, STEP_REQUEST_KEY])]
@@ -101,10 +80,10 @@ def test_replaying_the_navigator_inputs_into_a_fresh_navigator_gives_the_same_mi
     fresh_router = free_tcp_endpoint()
     fresh = [
         start("services.router", "--listen", fresh_router),
-        start("services.navigator", *client(fresh_router)),
+        start("services.navigator", *client_flags(fresh_router)),
     ]
     try:
-        with bus_of(fresh_router) as bus:
+        with client_bus(fresh_router) as bus:
             assert bus.wait_for_services(["navigator"], PATIENCE_S)
             replayed = Inbox()
             bus.subscribe(MILESTONE_KEY, replayed)
@@ -123,17 +102,20 @@ def test_replaying_the_navigator_inputs_into_a_fresh_navigator_gives_the_same_mi
                     "--rate",
                     "1",
                     "--quiet",
-                    *client(fresh_router),
+                    *client_flags(fresh_router),
                 ],
                 capture_output=True,
                 text=True,
                 timeout=120,
             )
             assert replay.returncode == 0, replay.stderr
-            assert replayed.wait_count(len(recorded))
+            assert replayed.wait_for(lambda items: any(m.i == 12 for _, m in items))
     finally:
         stop(fresh)
-    again = replayed.messages()
+    # The handshake (step 1, repeated until heard) may reach either side's subscribers a
+    # different number of times; the driven steps 2-12 were each sent once, after it.
+    recorded = [m for m in recorded if m.i >= 2]
+    again = [m for m in replayed.messages() if m.i >= 2]
     assert [m.i for m in again] == [m.i for m in recorded]
     for ours, theirs in zip(again, recorded, strict=True):
         assert ours.swing == theirs.swing
