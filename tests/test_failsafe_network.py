@@ -5,18 +5,14 @@ on from the measured feet."""
 
 from __future__ import annotations
 
-import os
 import random
-import signal
 import subprocess
-import sys
 import time
 
 import pytest
 
-from schemas import ROBOT_STATE_KEY, TARGET_KEY, Target
-from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
+from schemas import ROBOT_STATE_KEY, Target
+from tests.processes import client_bus, publish_until_walking, stop, walking_stack
 from tests.test_bus import Inbox, wait_until
 from tests.test_stack_netns import robot_host  # noqa: F401 - the fixture
 
@@ -28,37 +24,16 @@ def test_cutting_the_robot_host_off_for_1_s_and_15_s_never_drops_it(robot_host, 
     namespace, host_ip, _ = robot_host
     host_if = "rsh" + namespace.rsplit("-", 1)[1]
     router = f"tcp/{host_ip}:{random.randrange(20000, 40000)}"
-    client = ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    python = [sys.executable, "-m"]
-    processes = [subprocess.Popen([*python, "services.router", "--listen", router], env=env)]
-    robot_log = subprocess.PIPE
+    wrapper = ("ip", "netns", "exec", namespace)
+    processes = walking_stack(router, (), wrapper=wrapper, stdout=subprocess.PIPE, text=True)
     try:
-        processes += [
-            subprocess.Popen(
-                ["ip", "netns", "exec", namespace, *python, "services.robot", *client],
-                env=env,
-                stdout=robot_log,
-                text=True,
-            ),
-            subprocess.Popen([*python, "services.pattern_generator", *client], env=env),
-            subprocess.Popen([*python, "services.navigator", *client], env=env),
-        ]
-        bus = ZenohBus(
-            build_zenoh_config(mode="client", connect=[router], multicast_scouting=False)
-        )
+        bus = client_bus(router)
         with bus:
             assert bus.wait_for_services(["robot", "pattern-generator", "navigator"], PATIENCE_S)
             states = Inbox()
             bus.subscribe(ROBOT_STATE_KEY, states)
             goal = Target(t=0.0, x=1.5, y=0.0, theta=0.0, source="test")
-
-            def walking() -> bool:
-                bus.publish(TARGET_KEY, goal)
-                time.sleep(0.2)
-                return any(s.walking for s in states.messages()[-50:])
-
-            assert wait_until(walking, PATIENCE_S)
+            assert publish_until_walking(bus, states, goal, PATIENCE_S)
             for cut_s in (1.0, 15.0):
                 time.sleep(1.0)  # mid-walk
                 subprocess.run(["ip", "link", "set", host_if, "down"], check=True)
@@ -77,13 +52,7 @@ def test_cutting_the_robot_host_off_for_1_s_and_15_s_never_drops_it(robot_host, 
             assert wait_until(lambda: states.messages()[-1].base[0] > 0.5, PATIENCE_S)
             assert not any(s.fallen for s in states.messages())
     finally:
-        for process in reversed(processes):
-            process.send_signal(signal.SIGTERM)
-        for process in processes:
-            try:
-                process.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        stop(processes)
     report = processes[1].stdout.read()
     assert "watchdog holds=0" not in report, report  # the robot held on its own meanwhile
     with capsys.disabled():

@@ -3,37 +3,24 @@ on its return the stack resumes."""
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import time
 
 from schemas import JOINT_COMMAND_KEY
-from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
+from tests.processes import client_bus, client_flags, start, stop
 from tests.test_bus import Inbox, free_tcp_endpoint, wait_until
 
 PATIENCE_S = 60.0
 
 
-def start(module: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", module, *args], env={**os.environ, "PYTHONUNBUFFERED": "1"}
-    )
-
-
 def test_a_killed_robot_is_seen_gone_commands_stop_and_resume_on_its_return(record_property):
     router = free_tcp_endpoint()
-    client = ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
+    client = client_flags(router)
     robot_args = ("services.robot", "--backend", "kinematic", *client)
     processes = [start("services.router", "--listen", router)]
     processes += [start(*robot_args), start("services.pattern_generator", *client)]
     try:
-        bus = ZenohBus(
-            build_zenoh_config(mode="client", connect=[router], multicast_scouting=False)
-        )
-        with bus:
+        with client_bus(router) as bus:
             commands = Inbox()
             bus.subscribe(JOINT_COMMAND_KEY, commands)
             assert bus.wait_for_services(["robot", "pattern-generator"], PATIENCE_S)
@@ -53,11 +40,4 @@ def test_a_killed_robot_is_seen_gone_commands_stop_and_resume_on_its_return(reco
             assert wait_until(lambda: len(commands.items) > after_gone + 20, PATIENCE_S)
             assert seen_gone_s < 5.0  # a safety net; the figure is printed (ms on loopback)
     finally:
-        for process in reversed(processes):
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
-        for process in processes:
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        stop(processes)

@@ -7,17 +7,13 @@ from __future__ import annotations
 import os
 import random
 import shutil
-import signal
 import subprocess
-import sys
-import time
 from collections.abc import Iterator
 
 import pytest
 
-from schemas import ROBOT_STATE_KEY, TARGET_KEY, Target
-from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
+from schemas import ROBOT_STATE_KEY, Target
+from tests.processes import client_bus, publish_until_walking, stop, walking_stack
 from tests.test_bus import Inbox, wait_until
 
 PATIENCE_S = 60.0
@@ -68,34 +64,10 @@ def robot_host() -> Iterator[tuple[str, str, str]]:
 def test_the_robot_on_its_own_host_walks_through_the_router(robot_host):
     namespace, host_ip, robot_ip = robot_host
     router = f"tcp/{host_ip}:{random.randrange(20000, 40000)}"
-    client = ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
-    python = [sys.executable, "-m"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    processes = [subprocess.Popen([*python, "services.router", "--listen", router], env=env)]
+    robot = ("--backend", "kinematic", "--speed", "2")
+    processes = walking_stack(router, robot, wrapper=("ip", "netns", "exec", namespace))
     try:
-        processes += [
-            subprocess.Popen(
-                [
-                    "ip",
-                    "netns",
-                    "exec",
-                    namespace,
-                    *python,
-                    "services.robot",
-                    "--backend",
-                    "kinematic",
-                    "--speed",
-                    "2",
-                    *client,
-                ],
-                env=env,
-            ),
-            subprocess.Popen([*python, "services.pattern_generator", *client], env=env),
-            subprocess.Popen([*python, "services.navigator", *client], env=env),
-        ]
-        bus = ZenohBus(
-            build_zenoh_config(mode="client", connect=[router], multicast_scouting=False)
-        )
+        bus = client_bus(router)
         with bus:
             assert bus.wait_for_services(["robot", "pattern-generator", "navigator"], PATIENCE_S)
             states = Inbox()
@@ -107,13 +79,7 @@ def test_the_robot_on_its_own_host_walks_through_the_router(robot_host):
             )
             assert host_ip.rsplit(".", 1)[0] in probe.stdout and "default" not in probe.stdout
             goal = Target(t=0.0, x=0.3, y=0.1, theta=0.5, source="test")
-
-            def walking() -> bool:  # re-sent until heard: subscriptions propagate lazily
-                bus.publish(TARGET_KEY, goal)
-                time.sleep(0.2)
-                return any(s.walking for s in states.messages()[-50:])
-
-            assert wait_until(walking, PATIENCE_S)
+            assert publish_until_walking(bus, states, goal, PATIENCE_S)
 
             def arrived() -> bool:
                 last = states.messages()[-1]
@@ -126,10 +92,4 @@ def test_the_robot_on_its_own_host_walks_through_the_router(robot_host):
             assert wait_until(arrived, PATIENCE_S), states.messages()[-1]
             assert not any(s.fallen for s in states.messages())
     finally:
-        for process in reversed(processes):
-            process.send_signal(signal.SIGTERM)
-        for process in processes:
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        stop(processes)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 from functools import partial
 from typing import Literal
 
@@ -37,6 +36,11 @@ class Navigator:
         self._overlap = FootOverlap(params.foot) if params.foot is not None else None
         self._target: Pose2 | None = None
         self._last_swing: str | None = None
+
+    @property
+    def overlap(self) -> FootOverlap | None:
+        """The sole-overlap test of these parameters (None without a foot shape)."""
+        return self._overlap
 
     @property
     def target(self) -> Pose2 | None:
@@ -90,7 +94,7 @@ def plan(
     if not targets:
         raise ValueError("targets: at least one target is needed")
     navigator = Navigator(params, method)
-    check_initial_stance(params, initial, navigator._overlap)
+    check_initial_stance(params, initial, navigator.overlap)
     stance, result = initial, []
     for i in range(1, steps + 1):
         navigator.set_target(targets[min(i, len(targets)) - 1])
@@ -98,7 +102,3 @@ def plan(
         result.append((i, milestone))
         stance = milestone.stance
     return result
-
-
-def milestone_with_target(milestone: Milestone, target: Pose2) -> Milestone:
-    return replace(milestone, target=target)

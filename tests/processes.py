@@ -1,0 +1,72 @@
+"""Real railstep processes for the multi-process tests: start, connect a client bus, stop."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Sequence
+
+from services.common.bus import ZenohBus
+from services.common.zenoh_config import build_zenoh_config
+
+
+def client_flags(router: str) -> list[str]:
+    """The zenoh flags of a service that reaches others only through `router`."""
+    return ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
+
+
+def client_bus(router: str) -> ZenohBus:
+    """A test-side bus, a client of `router` with scouting off."""
+    return ZenohBus(build_zenoh_config(mode="client", connect=[router], multicast_scouting=False))
+
+
+def start(module: str, *args: str, wrapper: Sequence[str] = (), **popen) -> subprocess.Popen:
+    """`python -m module args...`, optionally behind `wrapper` (e.g. `ip netns exec NS`)."""
+    return subprocess.Popen(
+        [*wrapper, sys.executable, "-m", module, *args],
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        **popen,
+    )
+
+
+def stop(processes: Sequence[subprocess.Popen], timeout: float = 15.0) -> None:
+    """SIGTERM in reverse start order; SIGKILL what has not stopped within `timeout` s."""
+    for process in reversed(processes):
+        if process.poll() is None:
+            process.send_signal(signal.SIGTERM)
+    for process in processes:
+        try:
+            process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def walking_stack(router: str, robot: Sequence[str], **robot_popen) -> list[subprocess.Popen]:
+    """Router, robot (its flags, e.g. a netns `wrapper` in robot_popen), pattern generator and
+    navigator, each its own process, all clients of `router`."""
+    client = client_flags(router)
+    return [
+        start("services.router", "--listen", router),
+        start("services.robot", *robot, *client, **robot_popen),
+        start("services.pattern_generator", *client),
+        start("services.navigator", *client),
+    ]
+
+
+def publish_until_walking(bus: ZenohBus, states, target, patience_s: float) -> bool:
+    """Re-send `target` until a RobotState in `states` (an Inbox) says the robot walks:
+    subscriptions propagate through the router lazily, a first put may find no one."""
+    import time
+
+    from schemas import TARGET_KEY
+    from tests.test_bus import wait_until
+
+    def walking() -> bool:
+        bus.publish(TARGET_KEY, target)
+        time.sleep(0.2)
+        return any(s.walking for s in states.messages()[-50:])
+
+    return wait_until(walking, patience_s)
