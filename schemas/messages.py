@@ -124,6 +124,11 @@ class RobotState(Message):
     fallen: Bool
     step: Int = Field(ge=0, description="index of the step being walked")
     walking: Bool = Field(default=False, description="a step is in progress (from the command)")
+    holding: Bool = Field(
+        default=False,
+        description="the robot's watchdog is in control: joint commands stopped coming, so it "
+        "sets its feet down and stands; it takes commands again only once it stands",
+    )
 
 
 def _check_joint_vectors(names: tuple[str, ...], **vectors: tuple[float, ...]) -> None:

@@ -1,6 +1,9 @@
-"""Each of navigator, pattern generator, api and recorder killed with -9 mid-walk, 20 times in
-turn (slow suite; RAILSTEP_KILLS sets the count): the robot never falls, `railstep up`
-restarts the service, and the walk resumes from the measured robot state."""
+"""Each of navigator, pattern generator, api, recorder and the zenoh router killed with -9
+mid-walk, 20 times in turn (slow suite; RAILSTEP_KILLS sets the count): the robot never falls,
+`railstep up` restarts the service, and the walk resumes from the measured robot state.
+
+A dead pattern generator or router stops the joint commands: the robot's watchdog sets its
+feet down and stands, and the pattern that takes over once it stands walks on."""
 
 from __future__ import annotations
 
@@ -18,15 +21,7 @@ RESTART_BOUND_S = 10.0  # a safety net; each restart time is printed (the issue'
 pytestmark = pytest.mark.slow
 
 
-PATTERN_GENERATOR_KILL = pytest.param(
-    "pattern-generator",
-    # Found by this test, not fixed: the robot holds on its own, but falls once the restarted
-    # pattern generator starts commanding it again (first seen with 2 kills).
-    marks=pytest.mark.xfail(reason="falls after a pattern-generator restart", strict=False),
-)
-
-
-@pytest.mark.parametrize("victim", ["navigator", PATTERN_GENERATOR_KILL, "api", "recorder"])
+@pytest.mark.parametrize("victim", ["navigator", "pattern-generator", "api", "recorder", "router"])
 def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim, tmp_path):
     stack = Stack(tmp_path)
     try:

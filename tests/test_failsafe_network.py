@@ -1,7 +1,7 @@
 """The robot's host cut off the network mid-walk (its veth link down) for 1 s and for 15 s:
-on its own it holds a stable double-support posture (the robot-side watchdog; zenoh's 10 s
-lease is no watchdog), traffic resumes within seconds of the link returning, and the walk goes
-on from the measured feet."""
+on its own it sets its feet down and stands (the robot-side watchdog; zenoh's 10 s lease is no
+watchdog), traffic resumes within seconds of the link returning, and the walk goes on from the
+measured feet. The same cuts in every phase of a step, in lockstep: test_watchdog_takeover.py."""
 
 from __future__ import annotations
 
@@ -59,12 +59,4 @@ def test_cutting_the_robot_host_off_for_1_s_and_15_s_never_drops_it(robot_host, 
         print(report.strip().splitlines()[-1] if report.strip() else "(no robot report)")
 
 
-pytestmark = [
-    pytest.mark.timeout(240),
-    pytest.mark.slow,
-    # Found by this test: the pattern generator used to catch its plan up after a cut while the
-    # robot held its posture, and the robot fell ~1 s after a 1 s cut; it now restarts from the
-    # measured feet when the robot reports its watchdog took over. After the 15 s cut (zenoh's
-    # 10 s lease expires, sessions re-open) it still falls ~1 s later: not fixed yet.
-    pytest.mark.xfail(reason="robot falls ~1 s after the 15 s cut mid-walk", strict=False),
-]
+pytestmark = [pytest.mark.timeout(240), pytest.mark.slow]

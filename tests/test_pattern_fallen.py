@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from schemas import Contacts, JointCommand, RobotState
+import pytest
+
+from schemas import Contacts, JointCommand, RobotState, StepRequest
+from services.pattern_generator.measured_com import measured_com_xy
 from services.pattern_generator.node import PatternGeneratorNode
 
 
@@ -39,11 +42,23 @@ def test_missed_ticks_are_counted_and_the_command_is_stamped_for_the_newest_stat
     assert "missed 5 ticks" in caplog.text
 
 
-def test_a_robot_that_held_its_posture_meanwhile_gets_a_fresh_plan(caplog):
+def test_while_the_robot_holds_the_plan_restarts_from_where_it_stands_and_asks_after():
     node = PatternGeneratorNode()
     for k in range(1, 5):
         node.on_robot_state(state(0.005 * k, False))
-    node.pg.active = object()  # a step in progress, as far as the plan knows
-    held = state(0.5, False)  # 0.48 s later, the robot says it is not walking: its watchdog
-    node.on_robot_state(held)
-    assert node.restarts == 1 and node.pg.active is None
+    walking_plan = node.pg
+    # The robot's watchdog took over, its COM left of the feet midpoint (pelvis 2 cm left).
+    leaning = {"base": (0.0, 0.02, 0.231, 0.0, 0.0, 0.0), "holding": True}
+    outs = [
+        node.on_robot_state(state(0.5 + 0.005 * k, False).model_copy(update=leaning))
+        for k in range(10)
+    ]
+    assert node.pg is not walking_plan and node.restarts == 1  # one restart per hold
+    assert all(not any(isinstance(m, StepRequest) for m in out) for out in outs)
+    com = measured_com_xy(state(0.5, False).model_copy(update=leaning))
+    assert com is not None and com[1] > 0.01
+    assert node.last_sample.com[:2] == pytest.approx(com, abs=1e-3)  # not the feet midpoint
+    # Handed back: a fresh plan from the robot as it stands, which asks for its first step.
+    back = node.on_robot_state(state(0.55, False).model_copy(update={"base": leaning["base"]}))
+    assert [m.i for m in back if isinstance(m, StepRequest)] == [0]
+    assert node.restarts == 1

@@ -7,11 +7,10 @@ import math
 import pytest
 
 from schemas import JointCommand, Milestone, RobotState, StepRequest, Target
-from services.navigator.node import NavigatorNode
-from services.navigator.robot_params import robot_navigator_params
 from services.pattern_generator.node import PatternGeneratorNode, stance_of
 from services.pattern_generator.plans import body_of
 from services.pattern_generator.service import handle
+from tests.lockstep import Lockstep
 
 kinematic_backend = pytest.importorskip("robot_sim.kinematic_backend")
 robot_core = pytest.importorskip("services.robot.core")
@@ -19,28 +18,11 @@ robot_core = pytest.importorskip("services.robot.core")
 
 def run_stack(target: Target, backend, seconds: float = 12.0):  # type: ignore[no-untyped-def]
     """Robot core, pattern generator node and navigator node, messages passed in lockstep."""
-    core = robot_core.RobotCore(backend)
-    nav = NavigatorNode(robot_navigator_params())
-    pgn = PatternGeneratorNode()
-    nav.on_target(target)
-    cmd = None
-    requests: list[StepRequest] = []
-    states: list[RobotState] = []
-    for _ in range(round(seconds / 0.005)):
-        state = core.tick(cmd).robot_state
-        states.append(state)
-        nav.on_robot_state(state)
-        cmd = None
-        for out in pgn.on_robot_state(state):
-            if isinstance(out, JointCommand):
-                cmd = out
-            else:
-                requests.append(out)
-                for milestone in nav.on_step_request(out):
-                    assert pgn.on_milestone(milestone)
-        if state.fallen:
-            break
-    return core, pgn, requests, states
+    stack = Lockstep(backend)
+    stack.send_target(target)
+    stack.run(seconds)
+    assert stack.refused == 0
+    return stack.core, stack.pgn, stack.requests, stack.states
 
 
 def test_the_stack_walks_to_the_target_on_the_kinematic_robot() -> None:

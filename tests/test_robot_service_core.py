@@ -21,7 +21,14 @@ from schemas.keys import JOINT_STATE_KEY, ROBOT_STATE_KEY
 from services.pattern_generator import plans
 from services.pattern_generator.geometry import Pose2
 from services.pattern_generator.walk import footstep_source, walk
-from services.robot.core import RobotCore, check_command, default_stance
+from services.robot.core import (
+    COMMAND_TIMEOUT_S,
+    LAND_S,
+    SETTLE_S,
+    RobotCore,
+    check_command,
+    default_stance,
+)
 from services.robot.pacing import LatestSlot, Pacer
 
 LEFT, RIGHT = default_stance()
@@ -106,8 +113,18 @@ def test_messages_validate_against_the_schema(backend) -> None:
         assert rs.walking is True
 
 
+def pelvis_frame_soles(q: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Each sole's position and yaw in the upright pelvis frame the whole-body IK solves in."""
+    soles = [
+        k.leg_fk(np.zeros(3), np.eye(3), q[6 * j : 6 * j + 6], s) for j, s in enumerate(model.SIDES)
+    ]
+    return [(p, k.yaw_of(r)) for p, r in soles]
+
+
 @pytest.mark.parametrize("backend_name", ["kinematic", "pybullet"])
-def test_watchdog_holds_the_last_double_support_posture(walk_commands, backend_name) -> None:
+def test_watchdog_sets_a_lifted_sole_down_where_it_is_then_stands_on_both(
+    walk_commands, backend_name
+) -> None:
     qs, first_single = walk_commands
     cut = first_single + 40  # 0.2 s into the swing: the left sole is well off the ground
     b = KinematicBackend() if backend_name == "kinematic" else PyBulletBackend()
@@ -117,37 +134,71 @@ def test_watchdog_holds_the_last_double_support_posture(walk_commands, backend_n
         assert not (core.obs.contacts.left and core.obs.contacts.right)
         swing_z = core.obs.left_sole[2]
         assert swing_z > 0.01
+        swing_at_cut = np.array(core.obs.left_sole[:2])
         outs = [core.tick(None) for _ in range(400)]  # 2 s without a command
     finally:
         b.close()
     assert core.counters.holds == 1 and core.counters.accepted == cut
+    last = qs[cut - 1]
+    (left_cut, left_yaw), (right_cut, right_yaw) = pelvis_frame_soles(last)
+    first = next(i for i, o in enumerate(outs) if o.holding)
+    assert abs(first - COMMAND_TIMEOUT_S / 0.005) <= 1  # the timeout, to a tick
+    land_ticks = first + round(LAND_S / 0.005)
+    # First the lifted (left) sole goes straight down where it is; the support leg stays.
+    landed = outs[land_ticks].targets
+    (left_down, yaw_down), (right_down, _) = pelvis_frame_soles(landed)
+    assert np.array_equal(landed[6:], last[6:])
+    assert np.allclose(left_down[:2], left_cut[:2], atol=1e-9) and yaw_down == pytest.approx(
+        left_yaw
+    )
+    assert left_down[2] == pytest.approx(right_down[2], abs=1e-9)
+    # Then the COM moves over the midpoint of the soles as they are, and the robot holds that.
     hold = outs[-1].targets
-    # Held: a command executed in double support, before the swing began -- not the last one.
-    matches = [i for i in range(cut) if np.array_equal(qs[i], hold)]
-    assert matches and matches[-1] < first_single
-    assert not np.allclose(hold, qs[cut - 1])
-    # ...with both soles commanded on the ground (the IK's upright pelvis frame)...
-    z = [
-        k.leg_fk(np.zeros(3), np.eye(3), hold[6 * j : 6 * j + 6], s)[0][2]
-        for j, s in enumerate(model.SIDES)
-    ]
-    assert abs(z[0] - z[1]) < 5e-4
-    # ...reached by a smooth blend from the mid-swing command, then held.
-    steps = np.diff(np.array([qs[cut - 1]] + [o.targets for o in outs]), axis=0)
+    (left_h, left_yaw_h), (right_h, right_yaw_h) = pelvis_frame_soles(hold)
+    assert abs(left_h[2] - right_h[2]) < 5e-4
+    assert left_yaw_h - right_yaw_h == pytest.approx(left_yaw - right_yaw, abs=1e-6)
+    assert np.linalg.norm((left_h - right_h)[:2]) == pytest.approx(
+        np.linalg.norm((left_cut - right_cut)[:2]), abs=1e-6
+    )
+    com = k.com_in_world(np.zeros(3), np.eye(3), hold)
+    assert np.allclose(com[:2], ((left_h + right_h) / 2)[:2], atol=1e-4)
+    # ...reached smoothly from the mid-swing command, then held without a change.
+    steps = np.diff(np.array([last] + [o.targets for o in outs]), axis=0)
     assert np.max(np.abs(steps)) < 0.02
-    assert np.max(np.abs(hold - qs[cut - 1])) > 0.1
-    assert all(np.array_equal(o.targets, hold) for o in outs[100:])
-    for o in outs[-200:]:  # standing: never fallen, both soles down for the last second
-        assert not o.robot_state.fallen
+    settled = land_ticks + round(SETTLE_S / 0.005)
+    assert all(np.array_equal(o.targets, hold) for o in outs[settled:])
+    for o in outs[-100:]:  # standing: never fallen, both soles down for the last 0.5 s
+        assert not o.robot_state.fallen and o.robot_state.holding
         assert o.robot_state.contacts.left and o.robot_state.contacts.right
     final = outs[-1].robot_state
     assert final.left_foot[2] < 2e-3 and final.right_foot[2] < 2e-3
-    assert final.base[2] > 0.2
-    if "walking" in RobotState.model_fields:
-        assert final.walking is False
+    assert final.base[2] > 0.2 and final.walking is False
+    # The swing sole came down close to where it was in the air.
+    assert np.linalg.norm(np.array(final.left_foot[:2]) - swing_at_cut) < 0.01
 
 
-def test_watchdog_before_any_double_support_command_holds_the_standing_posture() -> None:
+def test_commands_wait_until_the_watchdog_has_stood_the_robot_up() -> None:
+    core = RobotCore(KinematicBackend())
+    a, b = com_shift(0.02), com_shift(-0.01)
+    for i in range(40):
+        core.tick(command(a, core.t, seq=i))
+    while not core.tick(None).holding:
+        pass
+    hold_start = core.t
+    seq = 40
+    while core.t - hold_start < SETTLE_S - 0.01:  # fresh commands, but the robot is still moving
+        out = core.tick(command(b, core.t, seq=seq))
+        seq += 1
+        assert out.holding and out.robot_state.holding and not np.array_equal(out.targets, b)
+    assert core.counters.deferred == seq - 40 and core.counters.accepted == 40
+    for _ in range(4):  # standing: the next fresh command takes over
+        out = core.tick(command(b, core.t, seq=seq))
+        seq += 1
+    assert np.array_equal(out.targets, b) and not out.robot_state.holding
+    assert core.counters.holds == 1
+
+
+def test_watchdog_after_a_first_command_that_lifts_a_sole_stands_on_both_again() -> None:
     # A first command that lifts the left sole 2 cm: never double support.
     lifted = k.TaskSpaceTarget(
         com=(RIGHT.x, RIGHT.y, model.NOMINAL_COM_HEIGHT),
@@ -160,10 +211,10 @@ def test_watchdog_before_any_double_support_command_holds_the_standing_posture()
     for i in range(10):
         core.tick(command(q, core.t, seq=i))
     assert core.obs.left_sole[2] > 0.015
-    for _ in range(100):
+    for _ in range(round((COMMAND_TIMEOUT_S + LAND_S + SETTLE_S) / 0.005) + 2):
         out = core.tick(None)
     standing = k.standing_joint_angles(tuple(LEFT), tuple(RIGHT))
-    assert np.array_equal(out.targets, standing)
+    assert np.allclose(out.targets, standing, atol=1e-9)
     assert out.holding and out.robot_state.contacts.left and out.robot_state.contacts.right
 
 
@@ -175,9 +226,10 @@ def test_stale_commands_are_never_executed() -> None:
     # Stamped more than the timeout ago: dropped, the robot keeps doing what it did.
     out = core.tick(command(b, core.t - 0.15, seq=40))
     assert np.array_equal(out.targets, a) and core.counters.stale == 1
-    # A network cut: 0.5 s of nothing, then what was queued during it arrives late.
+    # A network cut: 1.2 s of nothing (the watchdog stands the robot up), then what was queued
+    # during it arrives late.
     cut_start = core.t
-    for _ in range(100):
+    for _ in range(240):
         core.tick(None)
     assert core.counters.holds == 1
     queued = [command(b, cut_start + 0.005 * j, seq=41 + j) for j in range(60)]

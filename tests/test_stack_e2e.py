@@ -40,7 +40,7 @@ SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "ap
 
 
 class Stack:
-    def __init__(self, tmp: Path) -> None:
+    def __init__(self, tmp: Path, speed: float = SPEED) -> None:
         self.router = free_tcp_endpoint()
         self.port = int(free_tcp_endpoint().rsplit(":", 1)[1])
         self.url = f"http://127.0.0.1:{self.port}"
@@ -52,7 +52,7 @@ class Stack:
                 "operator_cli.cli",
                 "up",
                 "--speed",
-                str(SPEED),
+                str(speed),
                 "--port",
                 str(self.port),
                 "--router",

@@ -169,41 +169,23 @@ def steer_randomly(seed: int, every: tuple[float, float], seconds: float = 40.0)
     every `every` s (uniform): the navigator re-answers, the generator takes what it can."""
     import random
 
-    from schemas import JointCommand, Target
-    from services.navigator.node import NavigatorNode
-    from services.navigator.robot_params import robot_navigator_params
-    from services.pattern_generator.node import PatternGeneratorNode
-    from services.robot.core import RobotCore
+    from schemas import Target
+    from tests.lockstep import Lockstep
 
     rng = random.Random(seed)
     backend = pybullet_backend.PyBulletBackend()
     try:
-        core = RobotCore(backend)
-        nav = NavigatorNode(robot_navigator_params())
-        pgn = PatternGeneratorNode()
-        cmd, state, t_next = None, None, rng.uniform(*every)
-        for k in range(round(seconds / 0.005)):
-            t = k * 0.005
-            if t >= t_next:
-                t_next = t + rng.uniform(*every)
-                target = Target(
-                    t=t, x=rng.uniform(-0.3, 0.5), y=rng.uniform(-0.3, 0.3),
-                    theta=rng.uniform(-1.5, 1.5), frame="robot", source="test",
-                )  # fmt: skip
-                for milestone in nav.on_target(target):
-                    pgn.on_milestone(milestone)
-            state = core.tick(cmd).robot_state
-            nav.on_robot_state(state)
-            cmd = None
-            for out in pgn.on_robot_state(state):
-                if isinstance(out, JointCommand):
-                    cmd = out
-                else:
-                    for milestone in nav.on_step_request(out):
-                        pgn.on_milestone(milestone)
-            if state.fallen:
-                break
-        return state, pgn
+        stack = Lockstep(backend)
+        state, wait = stack.tick(), rng.uniform(*every)
+        while stack.t < seconds and not state.fallen:
+            state = stack.run(min(wait, seconds - stack.t))
+            wait = rng.uniform(*every)
+            target = Target(
+                t=stack.t, x=rng.uniform(-0.3, 0.5), y=rng.uniform(-0.3, 0.3),
+                theta=rng.uniform(-1.5, 1.5), frame="robot", source="test",
+            )  # fmt: skip
+            stack.send_target(target)
+        return state, stack.pgn
     finally:
         backend.close()
 

@@ -20,6 +20,7 @@ from schemas import JointCommand, Milestone, RobotState, StepRequest
 from services.pattern_generator.footstep import footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
 from services.pattern_generator.geometry import Pose2, Stance, relative, wrap_angle
+from services.pattern_generator.measured_com import measured_com_xy
 from services.pattern_generator.walk import PELVIS_GAIN, JointCommander, default_config
 
 logger = logging.getLogger("railstep.pattern_generator")
@@ -58,6 +59,7 @@ class PatternGeneratorNode:
         self.restarts = 0
         self.missed_ticks = 0  # 5 ms ticks whose state never came (or came too late to answer)
         self._missed_reported = 0
+        self._robot_held = False  # the last state said the robot's watchdog was in control
 
     @property
     def next_index(self) -> int | None:
@@ -99,15 +101,16 @@ class PatternGeneratorNode:
         dt = self.config.dt
         measured = stance_of(state)
         gap = None if self.last_t is None else state.t - self.last_t
-        held = (  # the robot's watchdog took over meanwhile: it no longer follows our plan
-            gap is not None and gap > 1.5 * dt and not state.walking
-            and self.pg is not None and self.pg.active is not None
-        )  # fmt: skip
+        # While the robot's watchdog is in control (and on the tick it hands back) the plan no
+        # longer drives it: start afresh from the measured state, so the pattern that takes
+        # over starts from where the robot stands. Its steps are asked for once it has.
+        held = state.holding or self._robot_held
         if self.pg is None or gap is None or gap < 0.0 or gap > MAX_GAP_S or held:
-            if self.pg is not None:
+            if self.pg is not None and not self._robot_held:
                 self.restarts += 1
-                logger.warning("robot time jumped by %s s: pattern restarted", gap)
-            self.pg = PatternGenerator(measured, self.config)
+                reason = "the robot's watchdog took over" if state.holding else "robot time jumped"
+                logger.warning("%s (gap %s s): pattern restarted", reason, gap)
+            self.pg = PatternGenerator(measured, self.config, com_xy=measured_com_xy(state))
             self.command = JointCommander(pelvis_gain=self.pelvis_gain)
             ticks = 1
         else:
@@ -120,7 +123,7 @@ class PatternGeneratorNode:
                         "missed %d ticks of 5 ms so far (overload or lost states)",
                         self.missed_ticks,
                     )
-        self.last_t = state.t
+        self.last_t, self._robot_held = state.t, state.holding
         out: list[JointCommand | StepRequest] = []
         pg = self.pg
         asked = False
@@ -147,7 +150,7 @@ class PatternGeneratorNode:
             )
         )
         self.seq += 1
-        if asked:
+        if asked and not state.holding:
             base = pg.base_stance()
             out.append(
                 StepRequest(

@@ -4,13 +4,19 @@ No Zenoh, no clock, no sleeping: the shell hands `RobotCore.tick` the command th
 the previous tick (or None) and dt; time is the backend's simulated time (s since reset).
 
 Watchdog: when no fresh command has been accepted for `command_timeout` s of robot time, the
-robot ramps to the last command it executed in double support (both soles measured on the
-ground and commanded at the same height) and holds it -- never the mid-swing posture it was
-in. Before any such command it holds the standing posture it was reset into. Commands stamped
-earlier than robot time minus the timeout (or earlier than the one executing) are stale and
-never executed, so nothing queued during a network cut runs after it. Commands are stamped on
-the robot's clock (the RobotState.t they answer); one stamped more than the timeout ahead of it
-is rejected like one with wrong joint names.
+robot stands on its own, never freezing mid-swing: it sets a lifted sole straight down where it
+is (support leg unchanged, `land_time`), then shifts its COM over the feet midpoint
+(`settle_time`) into the double-support standing posture on the soles where they now are, and
+holds that. Commands that come back meanwhile wait until it stands (counted `deferred`): a
+pattern must take over a robot at rest, not one still moving. Putting the foot back where it
+lifted off instead (the last double-support command) dragged a sole landing late in a long step
+and set the robot rocking; a pattern restarted on a rocking robot threw it. Before any command
+the robot holds the standing posture it was reset into.
+
+Commands stamped earlier than robot time minus the timeout (or earlier than the one executing)
+are stale and never executed, so nothing queued during a network cut runs after it. Commands
+are stamped on the robot's clock (the RobotState.t they answer); one stamped more than the
+timeout ahead of it is rejected like one with wrong joint names.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import numpy as np
 
 from robot_sim import model
 from robot_sim.backend import Observation, Pose, RobotBackend
-from robot_sim.kinematics import leg_fk, standing_joint_angles
+from robot_sim.kinematics import leg_fk, leg_ik, rot_z, standing_joint_angles, yaw_of
 from schemas import JointCommand, JointState, RobotState
 from services.robot.messages import joint_state_message, robot_state_message
 
@@ -31,7 +37,10 @@ logger = logging.getLogger("railstep.robot")
 
 TICK_S = 0.005  # control period (s): one backend step per tick
 COMMAND_TIMEOUT_S = 0.1
-HOLD_RAMP_S = 0.2  # the watchdog blends to its hold posture over this long (s)
+LAND_S = 0.15  # the watchdog sets a lifted sole down over this long (s)
+# ...then moves the COM to the feet midpoint over this long (s): a smoothstep over 1 s moves the
+# cart-table ZMP at most ~5 mm from the COM for a 3 cm shift, well inside the sole.
+SETTLE_S = 1.0
 # Commanded soles closer than this in height (m) count as both planted (double support); a swing
 # lifts its sole smoothly (0.05 mm on its first tick), servo lag keeps it in contact ~6 ticks.
 DOUBLE_SUPPORT_DZ = 5e-4
@@ -42,11 +51,13 @@ _UPRIGHT = np.eye(3)
 
 @dataclass
 class Counters:
-    """accepted / stale / rejected commands, watchdog engagements (holds) and ticks in hold."""
+    """Commands accepted / stale / rejected / deferred (while the watchdog stands the robot up);
+    watchdog engagements (holds) and ticks in hold."""
 
     accepted: int = 0
     stale: int = 0
     rejected: int = 0
+    deferred: int = 0
     holds: int = 0
     hold_ticks: int = 0
     ticks: int = 0
@@ -107,12 +118,14 @@ class RobotCore:
         backend: RobotBackend,
         stance: tuple[Pose, Pose] | None = None,
         command_timeout: float = COMMAND_TIMEOUT_S,
-        hold_ramp: float = HOLD_RAMP_S,
+        land_time: float = LAND_S,
+        settle_time: float = SETTLE_S,
     ) -> None:
         self.backend = backend
         self.stance = stance or default_stance()
         self.command_timeout = command_timeout
-        self.hold_ramp = hold_ramp
+        self.land_time = land_time
+        self.settle_time = settle_time
         self.counters = Counters()
         self._rejects = _Throttle(LOG_EVERY_S)
         self._stales = _Throttle(LOG_EVERY_S)
@@ -129,7 +142,9 @@ class RobotCore:
         self.obs = self.backend.reset(left, right)
         self._standing = standing_joint_angles(tuple(left), tuple(right))
         self._targets = self._standing.copy()  # what the servos were last given
-        self._hold = self._standing.copy()  # last double-support command
+        self._landed = self._standing  # hold, first: the lifted sole set down
+        self._hold = self._standing  # hold, then: standing on both soles
+        self._land_s = 0.0  # how long setting the sole down takes in this hold (s)
         self._last: JointCommand | None = None  # last accepted command
         self._last_fresh_t = self.obs.t  # robot time of the last accepted command
         self._holding = False
@@ -156,6 +171,9 @@ class RobotCore:
             text = f"dropped stale joint command stamped {cmd.t:.3f} s at robot time {t:.3f} s"
             self._stales.log(t, logging.WARNING, text)
             return False
+        if self._holding and not self._settled(t):
+            self.counters.deferred += 1
+            return False
         self.counters.accepted += 1
         self._last, self._last_fresh_t = cmd, t
         if self._holding:
@@ -176,15 +194,14 @@ class RobotCore:
             self._holding = True
             self.counters.holds += 1
             self._ramp_from, self._ramp_t0 = self._targets, t
+            self._plan_hold(self._targets)
             logger.warning(
-                "no joint command for %.3f s at %.3f s: holding the last double-support posture",
+                "no joint command for %.3f s at %.3f s: setting both feet down and standing",
                 t - self._last_fresh_t,
                 t,
             )
         if self._holding:
-            s = min(1.0, (t - self._ramp_t0) / self.hold_ramp) if self.hold_ramp > 0 else 1.0
-            s = s * s * (3.0 - 2.0 * s)  # smoothstep: no velocity jump at either end
-            targets = self._ramp_from + s * (self._hold - self._ramp_from)
+            targets = self._hold_targets(t - self._ramp_t0)
             self.counters.hold_ticks += 1
         else:
             targets = self._standing if self._last is None else np.array(self._last.positions)
@@ -194,31 +211,61 @@ class RobotCore:
             logger.error("robot fell at %.3f s (base %s)", self.obs.t, _fmt(self.obs.base))
         self._targets = targets
         self.counters.ticks += 1
-        if not self._holding and self._last is not None and self._double_support(targets):
-            self._hold = targets
         return TickResult(self._robot_state(), self._joint_state(), self._holding, targets)
 
-    def _double_support(self, targets: np.ndarray) -> bool:
-        """Both soles measured on the ground and commanded at the same height, not fallen."""
-        obs = self.obs
-        if obs.fallen or not (obs.contacts.left and obs.contacts.right):
-            return False
-        # In the upright pelvis frame the whole-body IK solves in: the sole heights it meant.
-        z = [
-            leg_fk(_ORIGIN, _UPRIGHT, targets[6 * k : 6 * k + 6], side)[0][2]
-            for k, side in enumerate(model.SIDES)
-        ]
-        return abs(z[0] - z[1]) < DOUBLE_SUPPORT_DZ
+    def _plan_hold(self, targets: np.ndarray) -> None:
+        """The hold's two postures from the last executed targets, in the upright pelvis frame
+        the whole-body IK solves in (joint angles do not depend on where that frame is)."""
+        soles = [leg_fk(_ORIGIN, _UPRIGHT, _leg(targets, k), s) for k, s in enumerate(model.SIDES)]
+        flat = [(float(p[0]), float(p[1]), yaw_of(r)) for p, r in soles]
+        heights = [float(p[2]) for p, _ in soles]
+        swing = int(np.argmax(heights))
+        landed = targets.copy()
+        self._land_s = 0.0
+        try:
+            if heights[swing] - min(heights) >= DOUBLE_SUPPORT_DZ:
+                x, y, yaw = flat[swing]
+                sole = np.array([x, y, min(heights)])
+                q = leg_ik(_ORIGIN, _UPRIGHT, sole, rot_z(yaw), model.SIDES[swing], False)
+                landed[6 * swing : 6 * swing + 6] = q
+                self._land_s = self.land_time
+            standing = standing_joint_angles(flat[0], flat[1])
+        except ValueError as error:  # UnreachableError: legs cannot stand on these soles
+            logger.error("cannot stand on the soles where they are (%s): holding as is", error)
+            landed = standing = targets
+        self._landed, self._hold = landed, standing
+
+    def _settled(self, t: float) -> bool:
+        """The hold has set the feet down and the COM over their midpoint."""
+        return t - self._ramp_t0 >= self._land_s + self.settle_time
+
+    def _hold_targets(self, elapsed: float) -> np.ndarray:
+        """Joint targets `elapsed` s into the hold: sole down, then COM over the midpoint."""
+        if elapsed < self._land_s:
+            return _blend(self._ramp_from, self._landed, elapsed / self._land_s)
+        settled = (elapsed - self._land_s) / self.settle_time if self.settle_time > 0 else 1.0
+        return _blend(self._landed, self._hold, settled)
 
     # --- messages ---------------------------------------------------------------------------
 
     def _robot_state(self) -> RobotState:
         last = self._last
         walking = bool(getattr(last, "walking", False)) and not self._holding
-        return robot_state_message(self.obs, step=int(getattr(last, "step", 0)), walking=walking)
+        step = int(getattr(last, "step", 0))
+        return robot_state_message(self.obs, step=step, walking=walking, holding=self._holding)
 
     def _joint_state(self) -> JointState:
         return joint_state_message(self.obs)
+
+
+def _leg(q: np.ndarray, k: int) -> np.ndarray:
+    return q[6 * k : 6 * k + 6]
+
+
+def _blend(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    """a to b by smoothstep: no velocity jump at either end."""
+    s = min(1.0, max(0.0, s))
+    return a + s * s * (3.0 - 2.0 * s) * (b - a)
 
 
 def _fmt(values: tuple[float, ...]) -> str:

@@ -7,7 +7,9 @@ from robot_sim.backend import Observation
 from schemas import Contacts, JointCommand, JointState, RobotState, wrap_angle
 
 
-def robot_state_message(obs: Observation, *, step: int = 0, walking: bool = False) -> RobotState:
+def robot_state_message(
+    obs: Observation, *, step: int = 0, walking: bool = False, holding: bool = False
+) -> RobotState:
     """The MEASURED state: base pose, sole frames, contacts, centre of pressure, fall flag."""
     x, y, z, roll, pitch, yaw = (float(v) for v in obs.base)
     return RobotState(
@@ -20,6 +22,7 @@ def robot_state_message(obs: Observation, *, step: int = 0, walking: bool = Fals
         fallen=bool(obs.fallen),
         step=int(step),
         walking=bool(walking),
+        holding=bool(holding),
     )
 
 

@@ -77,7 +77,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         print(
             f"railstep robot: stopped at t={core.t:.3f} s after {c.ticks} ticks in {wall:.2f} s "
             f"({c.ticks / max(wall, 1e-9):.0f} ticks/s); commands accepted={c.accepted} "
-            f"stale={c.stale} rejected={c.rejected}; watchdog holds={c.holds}; "
+            f"stale={c.stale} rejected={c.rejected} deferred={c.deferred}; "
+            f"watchdog holds={c.holds}; "
             f"fell behind the pace {pacer.overruns} times",
             flush=True,
         )

@@ -1,0 +1,69 @@
+"""The service cores in one process, passing their messages tick by tick as over Zenoh: the
+robot core, the pattern generator node and the navigator node. Faults are switches: the
+pattern generator down (killed; `restart_pattern_generator` brings a fresh one) or the robot's
+link down (no state out, no command in; both nodes live on the far side)."""
+
+from __future__ import annotations
+
+from schemas import JointCommand, RobotState, StepRequest, Target
+from services.navigator.node import NavigatorNode
+from services.navigator.robot_params import robot_navigator_params
+from services.pattern_generator.node import PatternGeneratorNode
+from services.robot.core import RobotCore
+
+TICK_S = 0.005
+
+
+class Lockstep:
+    def __init__(self, backend) -> None:  # type: ignore[no-untyped-def]
+        self.core = RobotCore(backend)
+        self.nav = NavigatorNode(robot_navigator_params())
+        self.pgn: PatternGeneratorNode | None = PatternGeneratorNode()
+        self.link_up = True
+        self.command: JointCommand | None = None
+        self.states: list[RobotState] = []
+        self.requests: list[StepRequest] = []
+        self.refused = 0  # milestones the pattern generator did not take
+
+    @property
+    def t(self) -> float:
+        return self.core.t
+
+    def send_target(self, target: Target) -> None:
+        self._deliver(self.nav.on_target(target))
+
+    def kill_pattern_generator(self) -> None:
+        self.pgn, self.command = None, None
+
+    def restart_pattern_generator(self) -> None:
+        self.pgn = PatternGeneratorNode()
+
+    def tick(self) -> RobotState:
+        state = self.core.tick(self.command if self.link_up else None).robot_state
+        self.command = None
+        self.states.append(state)
+        if not self.link_up:
+            return state
+        self.nav.on_robot_state(state)
+        if self.pgn is not None:
+            for out in self.pgn.on_robot_state(state):
+                if isinstance(out, JointCommand):
+                    self.command = out
+                else:
+                    self.requests.append(out)
+                    self._deliver(self.nav.on_step_request(out))
+        return state
+
+    def run(self, seconds: float) -> RobotState:
+        """Tick for `seconds` of robot time or until the robot falls; the last state."""
+        state = self.states[-1] if self.states else self.tick()
+        for _ in range(round(seconds / TICK_S)):
+            state = self.tick()
+            if state.fallen:
+                break
+        return state
+
+    def _deliver(self, milestones) -> None:  # type: ignore[no-untyped-def]
+        for milestone in milestones:
+            if self.pgn is None or not self.pgn.on_milestone(milestone):
+                self.refused += 1

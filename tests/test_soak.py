@@ -1,0 +1,138 @@
+"""Soak (slow suite, `make soak`): `railstep up` for an hour of simulated time at 5x real time
+with a random world target every 2-6 s, watched over Zenoh and REST: the robot never falls, no
+service is restarted, every service's resident memory stays flat (< 5% growth after warm-up),
+and the MCAP recording is complete -- every 5 ms robot state from the first the recorder heard
+to the robot's last. RAILSTEP_SOAK_S (simulated s) and RAILSTEP_SOAK_SPEED shorten or speed it.
+
+The figures (speed reached, memory per service, message counts) are printed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import re
+import time
+from pathlib import Path
+
+import pytest
+
+from schemas import ROBOT_STATE_KEY
+from services.common.bus import ZenohBus
+from services.common.mcap_log import is_complete
+from services.common.zenoh_config import build_zenoh_config
+from tests.test_stack_e2e import Stack
+
+SOAK_S = float(os.environ.get("RAILSTEP_SOAK_S", "3600"))
+SOAK_SPEED = float(os.environ.get("RAILSTEP_SOAK_SPEED", "5"))
+WARM_UP_S = max(60.0, 0.1 * SOAK_S)  # simulated s before the memory baseline
+TARGET_EVERY_S = (2.0, 6.0)  # simulated s between two targets
+TARGET_RADIUS_M = 0.8  # world targets drawn uniformly in this disc, yaw uniform
+MEMORY_GROWTH = 0.05
+TICK_S = 0.005
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(int(3 * SOAK_S / SOAK_SPEED) + 600)]
+
+
+class LatestState:
+    """Robot time and fall flag of the newest robot state (keeps nothing else)."""
+
+    def __init__(self) -> None:
+        self.t = -1.0
+        self.fallen_at: float | None = None
+
+    def __call__(self, _key: str, state) -> None:  # type: ignore[no-untyped-def]
+        self.t = max(self.t, state.t)
+        if state.fallen and self.fallen_at is None:
+            self.fallen_at = state.t
+
+
+def rss_kib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError(f"no VmRSS for pid {pid}")
+
+
+def random_target(rng: random.Random) -> dict:
+    r, a = TARGET_RADIUS_M * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+    return {"x": r * math.cos(a), "y": r * math.sin(a), "theta": rng.uniform(-3.1, 3.1)}
+
+
+def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete_mcap(
+    tmp_path, record_property
+):
+    stack = Stack(tmp_path, speed=SOAK_SPEED)
+    latest = LatestState()
+    try:
+        stack.wait_healthy()
+        pids = stack.children()
+        config = build_zenoh_config(mode="client", connect=[stack.router], multicast_scouting=False)
+        with ZenohBus(config) as bus:
+            bus.subscribe(ROBOT_STATE_KEY, latest)
+            stack.wait(lambda: latest.t >= 0.0)
+            rng = random.Random(20261213)
+            wall0, sim0 = time.monotonic(), latest.t
+            baseline: dict[str, int] | None = None
+            peak: dict[str, int] = {}
+            next_target, next_check, targets = latest.t, time.monotonic(), 0
+            while latest.t < SOAK_S:
+                assert latest.fallen_at is None, f"fell at {latest.fallen_at:.2f} s"
+                if latest.t >= next_target:
+                    status, body = stack.post("/target", random_target(rng))
+                    assert status == 202, body
+                    targets += 1
+                    next_target = latest.t + rng.uniform(*TARGET_EVERY_S)
+                if time.monotonic() >= next_check:
+                    assert stack.children() == pids, "a service was restarted"
+                    rss = {name: rss_kib(pid) for name, pid in pids.items()}
+                    if baseline is None and latest.t >= WARM_UP_S:
+                        baseline = rss
+                    peak = {n: max(peak.get(n, 0), v) for n, v in rss.items()}
+                    next_check = time.monotonic() + 10.0
+                time.sleep(0.05)
+            wall, sim = time.monotonic() - wall0, latest.t - sim0
+            final = {name: rss_kib(pid) for name, pid in pids.items()}
+            assert stack.children() == pids, "a service was restarted"
+    finally:
+        if stack.process.poll() is None:
+            stack.stop()
+    assert latest.fallen_at is None, f"fell at {latest.fallen_at:.2f} s"
+    assert baseline is not None
+    up_stdout = stack.process.stdout.read()
+    print(f"\nsoak: {sim:.0f} s simulated in {wall:.0f} s wall = {sim / wall:.2f}x, "
+          f"{targets} targets, 0 falls, 0 restarts")  # fmt: skip
+    growth = {n: final[n] / baseline[n] - 1.0 for n in pids}
+    for name in sorted(pids):
+        print(f"  {name:18s} RSS {baseline[name] / 1024:7.1f} MiB after warm-up -> "
+              f"{final[name] / 1024:7.1f} MiB at the end ({100 * growth[name]:+.1f}%), "
+              f"peak {peak[name] / 1024:.1f} MiB")  # fmt: skip
+    record_property("soak_speed", sim / wall)
+    record_property("soak_rss_growth", json.dumps(growth))
+    check_recording_complete(stack.log_dir, up_stdout)
+    assert max(growth.values()) < MEMORY_GROWTH, growth
+
+
+def check_recording_complete(log_dir: Path, up_stdout: str) -> None:
+    """Every file finished; every robot tick from the first recorded to the robot's last."""
+    from mcap.reader import make_reader
+
+    paths = sorted(log_dir.glob("*.mcap"))
+    assert paths and all(is_complete(p) for p in paths), paths
+    ticks: set[int] = set()
+    counts: dict[str, int] = {}
+    for path in paths:
+        with path.open("rb") as stream:
+            for _schema, channel, message in make_reader(stream).iter_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                if channel.topic == "railstep/robot/state":
+                    ticks.add(round(json.loads(message.data)["t"] / TICK_S))
+    last = int(re.search(r"after (\d+) ticks", up_stdout).group(1))
+    states = counts["railstep/robot/state"]
+    print(f"  MCAP: {len(paths)} file(s), {sum(counts.values())} messages; "
+          f"robot states {states} for ticks {min(ticks)}-{max(ticks)}")  # fmt: skip
+    assert max(ticks) == last
+    assert len(ticks) == max(ticks) - min(ticks) + 1, "robot states missing from the recording"
+    assert min(ticks) * TICK_S < 1.0, "the recorder heard the robot from its first second"
