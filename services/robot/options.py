@@ -19,6 +19,10 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 # A simulated robot may wait for its controller: on a busy machine simulated time then slows
 # instead of the watchdog cutting into a swing. Only while commands keep coming (see pacing).
 COMMAND_WAIT_S = 0.05
+# Lockstep (lag 0) capped the stack at ~2.7x real time on a 2-core machine: each tick waited
+# 0.9 ms for the answer on top of 0.7 ms of physics. One tick of lag lets the two overlap; a
+# real robot sees the same (its 5 ms tick does not wait for the network).
+COMMAND_LAG_TICKS = 1
 
 
 def _speed(text: str) -> float:
@@ -69,8 +73,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=COMMAND_WAIT_S,
         metavar="S",
-        help="wall s a tick waits for the command answering the last state while the pattern "
+        help="wall s a tick waits for the command answering a recent state while the pattern "
         f"generator is live; 0 = never wait, a hard real-time robot (default {COMMAND_WAIT_S:g})",
+    )
+    parser.add_argument(
+        "--command-lag",
+        type=int,
+        choices=range(0, 5),
+        default=COMMAND_LAG_TICKS,
+        metavar="TICKS",
+        help="how many ticks the answering command may lag behind: a tick waits for the answer "
+        "to the state this many ticks before the last, so the physics step overlaps the pattern "
+        f"generator's work; 0 = strict lockstep (default {COMMAND_LAG_TICKS})",
     )
     add_zenoh_arguments(parser)
 

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             logging.getLogger("railstep").addHandler(handler)
             try:
                 pacer = Pacer(args.speed)
-                wall = _loop(bus, core, pacer, stop, args.command_wait)
+                wall = _loop(bus, core, pacer, stop, args.command_wait, args.command_lag)
             finally:
                 logging.getLogger("railstep").removeHandler(handler)
         c = core.counters
@@ -90,7 +90,12 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
 
 
 def _loop(
-    bus: ZenohBus, core: RobotCore, pacer: Pacer, stop: threading.Event, command_wait: float
+    bus: ZenohBus,
+    core: RobotCore,
+    pacer: Pacer,
+    stop: threading.Event,
+    command_wait: float,
+    command_lag: int = 0,
 ) -> float:
     """Tick until `stop` is set; returns the wall time spent (s)."""
     slot = LatestSlot()
@@ -104,5 +109,5 @@ def _loop(
             if delay > 0:
                 stop.wait(delay)
             if command_wait > 0 and slot.controller_live():  # someone answers: wait for it
-                slot.wait_for_answer(out.robot_state.t, command_wait)
+                slot.wait_for_answer(out.robot_state.t - command_lag * TICK_S, command_wait)
         return time.monotonic() - start

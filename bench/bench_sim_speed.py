@@ -1,0 +1,90 @@
+"""How fast simulated time runs when the robot and its pattern generator talk over Zenoh.
+
+1. Router + pattern generator + PyBullet robot unpaced (`--speed 0`), strict lockstep
+   (`--command-lag 0`: each tick waits for the answer to the state it just published) and one
+   tick of lag (the default: the physics step overlaps the pattern generator's work), one
+   after the other in one run.
+2. The whole `railstep up --speed 5` (recorder included) walking to a new target every 5 s.
+
+Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x).
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from bench.bench_stack import free_port, post, wait_healthy
+
+SECONDS = 20.0
+TICKS_PER_S = 200.0
+REPORT = re.compile(r"after (\d+) ticks in ([\d.]+) s")
+
+
+def robot_rate(report: str) -> float:
+    ticks, wall = REPORT.search(report).groups()
+    return int(ticks) / float(wall)
+
+
+def client(router: str) -> list[str]:
+    return ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
+
+
+def unpaced_pair(lag: int) -> float:
+    router = f"tcp/127.0.0.1:{free_port()}"
+    cli = [sys.executable, "-m", "operator_cli.cli"]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    helpers = [
+        subprocess.Popen([sys.executable, "-m", "services.router", "--listen", router], **quiet)
+    ]
+    try:
+        time.sleep(1.0)
+        helpers.append(subprocess.Popen([*cli, "pattern-generator", *client(router)], **quiet))
+        time.sleep(2.0)
+        robot = subprocess.Popen(
+            [*cli, "robot", "--speed", "0", "--command-lag", str(lag), *client(router)],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        )  # fmt: skip
+        time.sleep(SECONDS)
+        robot.send_signal(signal.SIGINT)
+        return robot_rate(robot.communicate(timeout=20)[0])
+    finally:
+        for process in reversed(helpers):
+            process.send_signal(signal.SIGINT)
+            process.wait(timeout=20)
+
+
+def whole_stack(speed: float) -> float:
+    router, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    up = subprocess.Popen(
+        [sys.executable, "-m", "operator_cli.cli", "up", "--speed", str(speed), "--port",
+         str(port), "--router", router, "--log-dir", "/tmp/railstep-bench-logs"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_healthy(url)
+        for k in range(int(SECONDS / 5)):
+            post(url + "/target", {"x": 0.4 * (k % 2), "y": 0.1 * k, "theta": 0.8 * k})
+            time.sleep(5.0)
+    finally:
+        up.send_signal(signal.SIGINT)
+        out = up.communicate(timeout=30)[0]
+    return robot_rate(out)
+
+
+def main() -> None:
+    print("simulated robot + pattern generator over zenoh, unpaced (ticks/s, x real time)")
+    rates = {lag: unpaced_pair(lag) for lag in (0, 1)}
+    for lag, rate in rates.items():
+        print(f"  command lag {lag} tick: {rate:6.0f} ticks/s = {rate / TICKS_PER_S:.2f}x")
+    print(f"  lag 1 / lag 0: {rates[1] / rates[0]:.2f}")
+    rate = whole_stack(5.0)
+    print(f"railstep up --speed 5, walking: {rate:.0f} ticks/s = {rate / TICKS_PER_S:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
