@@ -33,7 +33,8 @@ TARGET_RADIUS_M = 0.8  # world targets drawn uniformly in this disc, yaw uniform
 MEMORY_GROWTH = 0.05
 TICK_S = 0.005
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(int(3 * SOAK_S / SOAK_SPEED) + 600)]
+# A safety net only: this 2-core machine reaches 1.6-3x, not the 5x asked for (see README).
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(int(SOAK_S) + 900)]
 
 
 class LatestState:

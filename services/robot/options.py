@@ -19,10 +19,12 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 # A simulated robot may wait for its controller: on a busy machine simulated time then slows
 # instead of the watchdog cutting into a swing. Only while commands keep coming (see pacing).
 COMMAND_WAIT_S = 0.05
-# Lockstep (lag 0) capped the stack at ~2.7x real time on a 2-core machine: each tick waited
-# 0.9 ms for the answer on top of 0.7 ms of physics. One tick of lag lets the two overlap; a
-# real robot sees the same (its 5 ms tick does not wait for the network).
-COMMAND_LAG_TICKS = 1
+# Lag 0 is strict lockstep: each tick waits for the answer to the state it just published,
+# which capped robot + pattern generator at ~3x real time on a 2-core machine (0.9 ms waiting on
+# top of 0.7 ms of physics). One tick of lag overlaps the two (~4.8x), but with every core busy
+# the pattern generator then skips states (answering only the newest), and a soak at 3.8x fell
+# after 46 s; lockstep did not. So lockstep by default; lag for fast runs on a quiet machine.
+COMMAND_LAG_TICKS = 0
 
 
 def _speed(text: str) -> float:
