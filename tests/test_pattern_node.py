@@ -104,3 +104,28 @@ def test_the_shell_ticks_on_the_newest_state_and_applies_milestones_in_order() -
     assert [type(m) for m in out] == [JointCommand]
     assert out[0].t == 0.010
     assert pgn.pg is not None and pgn.pg.tick_count == 3 and len(pgn.pg.pending) == 1
+
+
+def test_a_late_answer_to_stay_put_replaces_the_queued_step_with_one_in_place() -> None:
+    # Found by the soak: the navigator re-answered "leave that foot where it is" 0.14 s before
+    # the queued 7 cm step started; turned into a stop, that was too late and refused, so the
+    # robot took the step nobody wanted any more, then had to step back on the same foot.
+    pgn = PatternGeneratorNode()
+    t = 0.0
+    pgn.on_robot_state(_state(t))
+    assert pgn.on_milestone(_milestone(0, "left", (0.03, 0.044, 0.0), (0.0, -0.044, 0.0)))
+    while pgn.pg.steps_started == 0:
+        t += 0.005
+        pgn.on_robot_state(_state(t))
+    # Step 0 under way; step 1, a long right step, is queued.
+    assert pgn.on_milestone(_milestone(1, "right", (0.03, 0.044, 0.0), (0.08, -0.06, 0.0)))
+    step = pgn.pg.active
+    while step.start + pgn.config.n_step - pgn.pg.tick_count > pgn.config.ticks(0.2):
+        t += 0.005
+        pgn.on_robot_state(_state(t))
+    # 0.2 s before step 1: "keep the right foot where it is" (within 3 mm and 1 deg of it).
+    stay = _milestone(1, "right", (0.03, 0.044, 0.0), (0.002, -0.044, 0.01))
+    assert pgn.on_milestone(stay)
+    [queued] = pgn.pg.pending
+    assert queued.right == (0.002, -0.044, 0.01)
+    assert pgn.refused == 0

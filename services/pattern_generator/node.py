@@ -19,9 +19,14 @@ from robot_sim import model
 from schemas import JointCommand, Milestone, RobotState, StepRequest
 from services.pattern_generator.footstep import footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
-from services.pattern_generator.geometry import Pose2, Stance, relative, wrap_angle
+from services.pattern_generator.geometry import Pose2, Stance, wrap_angle
 from services.pattern_generator.measured_com import measured_com_xy
-from services.pattern_generator.walk import PELVIS_GAIN, JointCommander, default_config
+from services.pattern_generator.walk import (
+    PELVIS_GAIN,
+    JointCommander,
+    default_config,
+    negligible_step,
+)
 
 logger = logging.getLogger("railstep.pattern_generator")
 
@@ -74,12 +79,12 @@ class PatternGeneratorNode:
                          self.next_index)  # fmt: skip
             return False
         fs = footstep_from_milestone(milestone)
-        if fs is not None:
-            base = self.pg.base_stance().foot(fs.swing)
-            d = relative(fs.landing, base)
-            if math.hypot(d.x, d.y) < self.min_step[0] and abs(d.theta) < self.min_step[1]:
-                fs = None  # no step worth taking: stand
-        outcome = self.pg.submit(fs)
+        negligible = fs is not None and negligible_step(fs, self.pg.base_stance(), self.min_step)
+        outcome = self.pg.submit(None if negligible else fs)  # no step worth taking: stand
+        if outcome == "refused" and negligible:
+            # Too late to stop: step in place rather than keep a step the navigator no longer
+            # wants (kept, it walked a 7 cm toed-out step and back on one foot, and fell).
+            outcome = self.pg.submit(fs)
         if outcome == "refused":
             self.refused += 1
             logger.info("milestone %s refused: too late to change the next step", milestone.i)

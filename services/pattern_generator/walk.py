@@ -239,15 +239,16 @@ def walk(
     def offer(raw: Any, base: Stance) -> bool:
         """Submit a milestone as the next step; whether the plan now ends in standing."""
         fs = footstep_from_milestone(raw)
-        if fs is not None and _negligible(fs, base, min_step):
-            fs = None
-        outcome = pg.submit(fs)
+        negligible = fs is not None and negligible_step(fs, base, min_step)
+        outcome = pg.submit(None if negligible else fs)
+        if outcome == "refused" and negligible:  # too late to stop: step in place instead
+            outcome, negligible = pg.submit(fs), False
         if outcome == "refused":  # too late to change the next step: it stays as planned
             result.refused += 1
             return False
         if outcome == "deferred":
             result.deferred += 1
-        return fs is None
+        return fs is None or negligible
 
     while n_max is None or pg.tick_count < n_max:
         measured = measured_stance(obs)
@@ -285,7 +286,8 @@ def walk(
     return result
 
 
-def _negligible(fs: Footstep, base: Stance, min_step: tuple[float, float]) -> bool:
+def negligible_step(fs: Footstep, base: Stance, min_step: tuple[float, float]) -> bool:
+    """`fs` moves its foot less than `min_step` (m, rad) from where `base` has it."""
     d = relative(fs.landing, base.foot(fs.swing))
     return math.hypot(d.x, d.y) < min_step[0] and abs(d.theta) < min_step[1]
 
