@@ -41,8 +41,8 @@ LAND_S = 0.15  # the watchdog sets a lifted sole down over this long (s)
 # ...then moves the COM to the feet midpoint over this long (s): a smoothstep over 1 s moves the
 # cart-table ZMP at most ~5 mm from the COM for a 3 cm shift, well inside the sole.
 SETTLE_S = 1.0
-# Commanded soles closer than this in height (m) count as both planted (double support); a swing
-# lifts its sole smoothly (0.05 mm on its first tick), servo lag keeps it in contact ~6 ticks.
+# Commanded soles closer than this in height (m) count as both planted: no sole to set down (a
+# swing lifts its sole smoothly, 0.05 mm on its first tick).
 DOUBLE_SUPPORT_DZ = 5e-4
 LOG_EVERY_S = 1.0  # repeated rejections/stale drops: one summary line per this much robot time
 _ORIGIN = np.zeros(3)
