@@ -62,3 +62,15 @@ def test_while_the_robot_holds_the_plan_restarts_from_where_it_stands_and_asks_a
     back = node.on_robot_state(state(0.55, False).model_copy(update={"base": leaning["base"]}))
     assert [m.i for m in back if isinstance(m, StepRequest)] == [0]
     assert node.restarts == 1
+
+
+def test_started_while_the_robot_walks_another_patterns_step_it_waits_for_the_hold(caplog):
+    # Found by the kill test: a pattern generator restarted within the robot's 0.1 s timeout
+    # planned from a sole still in the air, set it down at once, and the robot fell.
+    node = PatternGeneratorNode()
+    mid_step = {"walking": True, "contacts": Contacts(left=False, right=True)}
+    for k in range(5):
+        assert node.on_robot_state(state(3.0 + 0.005 * k, False).model_copy(update=mid_step)) == []
+    assert node.pg is None and "waiting until it stands" in caplog.text
+    held = state(3.2, False).model_copy(update={"holding": True})
+    assert any(isinstance(m, JointCommand) for m in node.on_robot_state(held))

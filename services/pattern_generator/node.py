@@ -65,6 +65,7 @@ class PatternGeneratorNode:
         self.missed_ticks = 0  # 5 ms ticks whose state never came (or came too late to answer)
         self._missed_reported = 0
         self._robot_held = False  # the last state said the robot's watchdog was in control
+        self._waiting_for_hold = False  # started while the robot walks someone else's step
 
     @property
     def next_index(self) -> int | None:
@@ -103,6 +104,15 @@ class PatternGeneratorNode:
                 logger.error("robot fallen at %.3f s: no more commands until it stands", state.t)
             self.pg, self.last_t, self.last_sample = None, None, None
             return []
+        if self.pg is None and state.walking and not state.holding:
+            # A step of a pattern not ours (this process restarted) is under way, perhaps a
+            # sole in the air: planning from that would slam it down. The robot's watchdog
+            # stands it up once our silence lasts; the plan starts then.
+            if not self._waiting_for_hold:
+                logger.warning("robot mid-step under another pattern: waiting until it stands")
+            self._waiting_for_hold = True
+            return []
+        self._waiting_for_hold = False
         dt = self.config.dt
         measured = stance_of(state)
         gap = None if self.last_t is None else state.t - self.last_t
