@@ -9,9 +9,7 @@ from schemas import JointCommand, RobotState, StepRequest, Target
 from services.navigator.node import NavigatorNode
 from services.navigator.robot_params import robot_navigator_params
 from services.pattern_generator.node import PatternGeneratorNode
-from services.robot.core import RobotCore
-
-TICK_S = 0.005
+from services.robot.core import TICK_S, RobotCore
 
 
 class Lockstep:

@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from robot_sim import model
 from robot_sim.kinematics import UnreachableError, com_in_world, leg_ik, rot_x, rot_y, rot_z
 from schemas import RobotState
-
-_SIDES = ("left", "right")
 
 
 def measured_com_xy(state: RobotState) -> tuple[float, float] | None:
@@ -22,7 +21,7 @@ def measured_com_xy(state: RobotState) -> tuple[float, float] | None:
     pelvis = np.array([x, y, z])
     rotation = rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
     legs = []
-    for side, sole in zip(_SIDES, (state.left_foot, state.right_foot), strict=True):
+    for side, sole in zip(model.SIDES, (state.left_foot, state.right_foot), strict=True):
         try:
             legs.append(leg_ik(pelvis, rotation, np.array(sole[:3]), rot_z(sole[3]), side, False))
         except UnreachableError:
