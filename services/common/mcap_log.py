@@ -10,6 +10,7 @@ Why a flush timer: mcap's Writer keeps the open chunk in memory until it reaches
 -9 leaves a file with no complete chunk: nothing readable. ``Writer.flush()`` (mcap >= 1.3)
 closes the chunk in progress and writes it out; calling it every ``flush_period_s / 2``
 keeps every message older than that on disk, in complete chunks a linear reader can read.
+So many chunks make many chunk indexes; ``mcap_chunk_index_spill`` keeps them out of memory.
 """
 
 import json
@@ -34,6 +35,7 @@ from schemas.messages import SCHEMA_NAMESPACE, Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
 from schemas.registry import check_key_for, decode, encode, json_schema, schema_name
 from services.common.errors import RecordingError
+from services.common.mcap_chunk_index_spill import spill_chunk_indexes
 
 logger = logging.getLogger("railstep.mcap")
 
@@ -95,6 +97,7 @@ class McapLogWriter:
         self._writer = Writer(
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
         )
+        self._chunk_indexes = spill_chunk_indexes(self._writer, self.path.parent)
         self._writer.start(profile="", library=LIBRARY)
         if metadata:
             self._writer.add_metadata(LIBRARY, dict(metadata))
@@ -212,6 +215,8 @@ class McapLogWriter:
                 raise RecordingError(f"cannot finish {self.path}: {error}") from error
             finally:
                 self._file.close()
+                if self._chunk_indexes is not None:
+                    self._chunk_indexes.close()
             self._flushed = self._written
 
     def __enter__(self) -> Self:
