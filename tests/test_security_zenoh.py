@@ -14,14 +14,25 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from schemas import MILESTONE_KEY, STEP_REQUEST_KEY, TARGET_KEY, Milestone, StepRequest, Target
+from schemas import (
+    MILESTONE_KEY,
+    ROBOT_STATE_KEY,
+    STEP_REQUEST_KEY,
+    TARGET_KEY,
+    Milestone,
+    StepRequest,
+    Target,
+)
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import open_session
 from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
+from tests.test_replay import write_recording
 
 REPO = Path(__file__).resolve().parents[1]
 DEPLOY = REPO / "deploy" / "zenoh"
-SERVICES = ("operator", "api", "navigator", "pattern-generator", "robot", "recorder", "viewer")
+SERVICES = (
+    "operator", "api", "navigator", "pattern-generator", "robot", "recorder", "viewer", "replay"
+)  # fmt: skip
 # Who may put what: the ACL of router.json5 as a table (liveliness and logs aside).
 COMMAND_KEYS = ("railstep/target", "railstep/stop", "railstep/operator/heartbeat")
 STREAM_KEYS = (
@@ -31,6 +42,8 @@ STREAM_KEYS = (
     "railstep/robot/state",
     "railstep/joint/state",
 )
+REPLAYED_TARGET_KEY = "replay/" + TARGET_KEY  # what `railstep replay` puts, under its prefix
+ALL_KEYS = COMMAND_KEYS + STREAM_KEYS + (REPLAYED_TARGET_KEY,)
 MAY_PUT: dict[str, set[str]] = {
     "operator": {"railstep/target", "railstep/stop", "railstep/operator/heartbeat"},
     "api": {"railstep/target", "railstep/stop"},
@@ -39,6 +52,7 @@ MAY_PUT: dict[str, set[str]] = {
     "robot": {"railstep/robot/state", "railstep/joint/state"},
     "recorder": set(),
     "viewer": set(),
+    "replay": {REPLAYED_TARGET_KEY},
 }
 REFUSED_TIMEOUT_MS = 500  # how long a refused client retries before zenoh.open gives up
 
@@ -162,15 +176,19 @@ def test_each_user_puts_only_its_own_keys(sessions):
     samples = Samples()
     # the viewer listens: a session hears its own puts without the router, so the listener
     # must not be one of the putters
-    listener = sessions["viewer"].declare_subscriber("railstep/**", samples)
+    listeners = [
+        sessions["viewer"].declare_subscriber(tree, samples)
+        for tree in ("railstep/**", "replay/railstep/**")
+    ]
     try:
         users = [user for user in SERVICES if user != "viewer"]
         marker_of = {user: f"railstep/log/{user}" for user in users}
+        marker_of["replay"] = "replay/railstep/log/replay"
 
         def round_trip(n: int) -> bool:
             for user in users:
                 session = sessions[user]
-                for key in COMMAND_KEYS + STREAM_KEYS:
+                for key in ALL_KEYS:
                     session.put(key, f"{user} {key} {n}".encode())
                 session.put(marker_of[user], f"{user} marker {n}".encode())
             return samples.wait_for(
@@ -191,11 +209,12 @@ def test_each_user_puts_only_its_own_keys(sessions):
         n = done[-1]
         received = samples.payloads()
         for user in users:
-            for key in COMMAND_KEYS + STREAM_KEYS:
+            for key in ALL_KEYS:
                 heard = f"{user} {key} {n}".encode() in received
                 assert heard == (key in MAY_PUT[user]), f"{user} on {key}: heard={heard}"
     finally:
-        listener.undeclare()
+        for listener in listeners:
+            listener.undeclare()
 
 
 def test_a_viewer_may_subscribe_but_not_put(sessions):
@@ -203,6 +222,7 @@ def test_a_viewer_may_subscribe_but_not_put(sessions):
     subscribers = [
         sessions["viewer"].declare_subscriber("railstep/**", viewer_heard),
         sessions["recorder"].declare_subscriber("railstep/**", recorder_heard),
+        sessions["recorder"].declare_subscriber("replay/railstep/**", recorder_heard),
     ]
     try:
 
@@ -211,7 +231,7 @@ def test_a_viewer_may_subscribe_but_not_put(sessions):
             return viewer_heard.wait_for(lambda items: (TARGET_KEY, b"api target") in items)
 
         assert wait_until(viewer_hears)
-        for key in COMMAND_KEYS + STREAM_KEYS + ("railstep/log/viewer", "railstep/alive/x"):
+        for key in ALL_KEYS + ("railstep/log/viewer", "railstep/alive/x"):
             sessions["viewer"].put(key, b"from the viewer")
         # the viewer can put nothing to order a marker after; the api's put, sent after
         # the viewer's, stands in for one
@@ -327,3 +347,27 @@ def test_a_service_runs_through_the_router_with_zenoh_config(router, secrets_dir
             process.terminate()
             output, _ = process.communicate(timeout=PATIENCE_S)
         assert process.returncode == 0, output
+
+
+def test_a_replay_reaches_the_replay_tree_and_never_the_live_one(router, secrets_dir, tmp_path):
+    """`railstep replay` as the `replay` user: with ``--prefix ''`` (onto the live keys) the
+    router drops all of it; run again with the default prefix right after, all of it
+    arrives. The router forwards in order of arrival, so the first run's samples, had any
+    passed, would have come before the second's."""
+    recording = write_recording(tmp_path / "run.mcap", seconds=0.5)
+    env = {**os.environ, "ZENOH_CONFIG": str(secrets_dir / "replay.json5")}
+    command = [sys.executable, "-m", "operator_cli.cli", "replay", str(recording),
+               "--rate", "0", "--quiet", "--connect", router]  # fmt: skip
+    heard = Samples()
+    with zenoh.open(client_config(secrets_dir, "viewer", router)) as viewer:
+        for tree in ("railstep/**", "replay/railstep/**"):
+            viewer.declare_subscriber(tree, heard)
+        for prefix in ("", "replay"):
+            done = subprocess.run(
+                [*command, "--prefix", prefix], cwd=REPO, env=env, stdin=subprocess.DEVNULL,
+                capture_output=True, text=True, timeout=60,
+            )  # fmt: skip
+            assert done.returncode == 0, done.stderr
+        replayed_states = "replay/" + ROBOT_STATE_KEY
+        assert heard.wait_for(lambda items: sum(k == replayed_states for k, _ in items) == 51)
+    assert {key.split("/")[0] for key, _ in heard.items} == {"replay"}
