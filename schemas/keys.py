@@ -26,6 +26,8 @@ ALIVE_KEY_ROOT = "railstep/alive"
 LOG_KEY_EXPR = "railstep/log/*"
 ALIVE_KEY_EXPR = "railstep/alive/*"
 ALL_KEY_EXPR = "railstep/**"
+# The navigator's liveliness name: the api tells a navigator that (re)appears the goal.
+NAVIGATOR_SERVICE = "navigator"
 
 # A service name is one key chunk: no '/', no wildcard or selector characters.
 _SERVICE_NAME = re.compile(r"[A-Za-z0-9_\-]+")

@@ -234,21 +234,20 @@ def test_bad_input_against_the_running_server_is_never_a_500(stack):
         assert all(word in text for word in words), (name, answer)
 
 
-def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_resumes(stack):
+def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_goes_on_unasked(stack):
+    """The target is posted once: the api tells the new navigator the goal."""
     start = stack.state()
     bx, by, *_ = start["base"]
-    goal = (bx - 0.3, by, 0.0)
+    goal = (bx - 0.5, by + 0.2, 0.3)
     stack.post("/target", {"x": goal[0], "y": goal[1], "theta": goal[2]})
     stack.wait(lambda: stack.state()["step"] >= start["step"] + 1)
     old = stack.children()["navigator"]
     os.kill(old, signal.SIGKILL)
     stack.wait(lambda: stack.children().get("navigator") not in (None, old))
     stack.wait(lambda: stack.state()["services"]["navigator"])
-    stack.post(
-        "/target", {"x": goal[0], "y": goal[1], "theta": goal[2]}
-    )  # re-sent, as a client would
     final = stack.wait(standing_still(stack))
-    assert pose_error(final, *goal)[0] <= 0.03
+    distance, yaw_error = pose_error(final, *goal)
+    assert distance <= 0.03 and yaw_error <= 0.05, final
     assert final["mode"] != "fallen"
 
 

@@ -13,6 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from schemas import STOP_KEY, TARGET_KEY, StopCommand, Target, wrap_angle
+from schemas.keys import NAVIGATOR_SERVICE
 from services.api.errors import (
     StrictJSONRoute,
     unexpected_error_handler,
@@ -32,7 +33,13 @@ from services.api.models import (
 )
 from services.api.monitor import monitor_router
 from services.api.settings import SERVICE_NAME, ApiSettings
-from services.api.state import WATCHED_KEYS, StateCache, body_pose, mode_of
+from services.api.state import (
+    WATCHED_KEYS,
+    StateCache,
+    body_pose,
+    command_to_resume,
+    mode_of,
+)
 from services.common.bus import Bus, Subscription
 from services.common.errors import BusError
 
@@ -93,6 +100,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         subscriptions: list[Subscription] = [
             bus.subscribe(key, cache.on_message) for key in WATCHED_KEYS
         ]
+        subscriptions.append(bus.watch_liveliness(on_liveliness))
         try:
             yield
         finally:
@@ -116,6 +124,26 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         dependencies=[Depends(command_guard)],
         responses=GUARD_RESPONSES,
     )
+
+    def on_liveliness(service: str, alive: bool) -> None:
+        # A navigator that (re)starts knows no goal: tell it the one the walk was going to,
+        # so a crash of the navigator costs a pause, not the operator's command.
+        if service != NAVIGATOR_SERVICE or not alive:
+            return
+        command = command_to_resume(cache.snapshot(), settings.clock())
+        if command is None:
+            return
+        try:
+            if isinstance(command, Target):
+                bus.publish(TARGET_KEY, command)
+                cache.accept_target(command)
+            else:
+                bus.publish(STOP_KEY, command)
+                cache.clear_target()
+        except BusError as error:
+            logger.error("cannot resume the navigator: %s", error)
+            return
+        logger.warning("navigator (re)started: resumed with %s", command)
 
     def publish(key: str, message: Target | StopCommand) -> None:
         try:

@@ -10,7 +10,7 @@ from services.api.ratelimit import RateLimit
 SERVICE_NAME = "api"
 
 DEFAULT_EXPECTED_SERVICES: tuple[str, ...] = (
-    "navigator",
+    keys.NAVIGATOR_SERVICE,
     "pattern-generator",
     "robot",
     "api",

@@ -34,6 +34,8 @@ class Snapshot:
     milestone: Milestone | None = None
     milestone_at: float | None = None
     target: Target | None = None
+    target_at: float | None = None
+    stopped_at: float | None = None
 
 
 def body_pose(state: RobotState) -> Pose:
@@ -87,13 +89,15 @@ class StateCache:
 
     def accept_target(self, target: Target) -> None:
         """Record a world-frame target this api published; its echo is then ignored."""
+        now = self._monotonic()
         with self._lock:
             self._own_target = target
-            self._snapshot = replace(self._snapshot, target=target)
+            self._snapshot = replace(self._snapshot, target=target, target_at=now)
 
     def clear_target(self) -> None:
+        now = self._monotonic()
         with self._lock:
-            self._snapshot = replace(self._snapshot, target=None)
+            self._snapshot = replace(self._snapshot, target=None, stopped_at=now)
 
     def on_message(self, key: str, message: Message) -> None:
         """Bus callback for every key of ``WATCHED_KEYS``."""
@@ -109,7 +113,39 @@ class StateCache:
                 # resolved against the pose measured now, as the navigator does on receipt.
                 world = to_world(message, current.robot_state)
                 if world is not None:
-                    self._snapshot = replace(current, target=world)
+                    self._snapshot = replace(current, target=world, target_at=now)
             elif isinstance(message, StopCommand):
                 # The navigator drops its target on a stop: so does the report.
-                self._snapshot = replace(current, target=None)
+                self._snapshot = replace(current, target=None, stopped_at=now)
+
+
+def command_to_resume(snapshot: Snapshot, stamp: float) -> Target | StopCommand | None:
+    """What to tell a navigator that has just (re)started, so the walk goes on where the old
+    one left it: the newest of what was last heard, stamped ``stamp``.
+
+    - a target heard after the last milestone: the old navigator may never have seen it;
+    - a stop heard after it: stop (stand in the canonical stance where the feet are);
+    - else the last milestone's own goal (its ``target``): what the navigator was steering to,
+      including a stop it decided itself (the operator's dead-man) or a robot-frame target it
+      resolved. None when nothing was heard: the new navigator waits for an operator.
+    """
+    heard = [
+        (at, kind)
+        for at, kind in (
+            (snapshot.target_at, "target"),
+            (snapshot.stopped_at, "stop"),
+            (snapshot.milestone_at, "milestone"),
+        )
+        if at is not None
+    ]
+    if not heard:
+        return None
+    _, newest = max(heard)
+    if newest == "target" and snapshot.target is not None:
+        return snapshot.target.model_copy(update={"t": stamp})
+    if newest == "stop":
+        return StopCommand(t=stamp, source="api", reason="navigator restarted after a stop")
+    if snapshot.milestone is None:
+        return None
+    x, y, theta = snapshot.milestone.target
+    return Target(t=stamp, x=x, y=y, theta=theta, frame="world", source="api")

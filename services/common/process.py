@@ -15,7 +15,7 @@ import threading
 from types import FrameType, TracebackType
 from typing import Self
 
-from services.common.bus import Bus, ZenohBus
+from services.common.bus import Bus, Subscription, ZenohBus
 from services.common.bus_log import BusLogHandler
 
 
@@ -31,8 +31,19 @@ def configure_logging(service: str, verbose: bool = False) -> logging.Logger:
 class ServiceProcess:
     """One service process: its one bus, its liveliness token, its stop flag."""
 
-    def __init__(self, service: str, args: argparse.Namespace, bus: Bus | None = None) -> None:
+    def __init__(
+        self,
+        service: str,
+        args: argparse.Namespace,
+        bus: Bus | None = None,
+        *,
+        announce: bool = True,
+    ) -> None:
+        """``announce=False``: the liveliness token waits for ``announce()``, for a service
+        whose token must mean "subscribed and ready" (others react to its appearing)."""
         self.service = service
+        self._announce_on_enter = announce
+        self._token: Subscription | None = None
         self.log = configure_logging(service, getattr(args, "verbose", False))
         self._args = args
         self._bus = bus
@@ -52,6 +63,11 @@ class ServiceProcess:
         """Sleep up to `seconds`; True when asked to stop meanwhile."""
         return self._stop.wait(seconds)
 
+    def announce(self) -> None:
+        """Declare the liveliness token (once)."""
+        if self._token is None:
+            self._token = self.bus.declare_liveliness(self.service)
+
     def stop(self, *_: object) -> None:
         self._stop.set()
 
@@ -61,7 +77,8 @@ class ServiceProcess:
         self.log.info("starting with %s", _printable(self._args))
         if self._bus is None:
             self._bus = ZenohBus.from_args(self._args)
-        self._token = self._bus.declare_liveliness(self.service)
+        if self._announce_on_enter:
+            self.announce()
         self._handler = BusLogHandler(self._bus, self.service, level=logging.WARNING)
         logging.getLogger("railstep").addHandler(self._handler)
         return self
@@ -74,7 +91,8 @@ class ServiceProcess:
     ) -> None:
         if self._handler is not None:
             logging.getLogger("railstep").removeHandler(self._handler)
-        self._token.close()
+        if self._token is not None:
+            self._token.close()
         self.bus.close()
         self.log.info("stopped")
 

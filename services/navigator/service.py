@@ -20,6 +20,7 @@ from schemas import (
     StopCommand,
     Target,
 )
+from schemas.keys import NAVIGATOR_SERVICE
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.navigator.node import DeadMan, NavigatorNode, TargetRejected
@@ -40,10 +41,11 @@ def run(args: argparse.Namespace) -> int:
         robot_navigator_params(), args.workspace_radius, DeadMan(args.deadman_timeout)
     )
     events: queue.Queue[tuple[str, Message]] = queue.Queue()
-    with ServiceProcess("navigator", args) as proc:
+    with ServiceProcess(NAVIGATOR_SERVICE, args, announce=False) as proc:
         for key in (TARGET_KEY, STOP_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
             proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
         proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m))
+        proc.announce()  # only now: the api answers our token with the goal to resume
         while proc.running:
             try:
                 key, message = events.get(timeout=TICK_S)
