@@ -24,6 +24,7 @@ from services.common.zenoh_config import open_session
 from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
 from tests.test_security_zenoh import (
     DEPLOY,
+    SERVICES,
     client_config,
     insert,
     router_config,
@@ -281,6 +282,86 @@ def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, secrets_dir
             assert list(session.info.routers_zid())
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
             zenoh.open(tls_client(tls, "api", ca_path, REFUSED_TIMEOUT_MS))
+    finally:
+        router.close()
+
+
+def mtls_router(
+    directory: Path, secrets: Path, names: list[str]
+) -> tuple[str, Path, zenoh.Config, dict[str, tuple[Path, Path]]]:
+    """A router as shipped plus mutual TLS, whose ACL subjects need the user name AND a client
+    certificate of the same common name; (endpoint, CA, config, {name: (cert, key)})."""
+    ca_path, ca, ca_key = make_ca(directory, "railstep-ca")
+    cert_path, key_path = make_router_certificate(directory, ca, ca_key)
+    clients = {name: make_client_certificate(directory, ca, ca_key, name) for name in names}
+    endpoint = "tls/127.0.0.1:" + free_tcp_endpoint().rsplit(":", 1)[1]
+    config = router_config(secrets, endpoint)
+    for key, value in (
+        ("listen_certificate", str(cert_path)),
+        ("listen_private_key", str(key_path)),
+        ("root_ca_certificate", str(ca_path)),
+        ("enable_mtls", True),
+    ):
+        insert(config, f"transport/link/tls/{key}", value)
+    subjects = [{"id": user, "usernames": [user], "cert_common_names": [user]} for user in SERVICES]
+    insert(config, "access_control/subjects", subjects)
+    return endpoint, ca_path, config, clients
+
+
+def mtls_client(
+    endpoint: str, secrets: Path, ca: Path, user: str, certificate: tuple[Path, Path]
+) -> zenoh.Config:
+    config = tls_client({"endpoint": endpoint, "secrets": secrets}, user, ca, 2000)
+    insert(config, "transport/link/tls/enable_mtls", True)
+    insert(config, "transport/link/tls/connect_certificate", str(certificate[0]))
+    return insert(config, "transport/link/tls/connect_private_key", str(certificate[1]))
+
+
+def test_acl_subjects_by_certificate_name_bind_a_user_to_its_certificate(
+    tmp_path,
+    secrets_dir,  # noqa: F811
+):
+    """With mutual TLS the ACL can ask for both: the api's password with a certificate made
+    out to "viewer" matches no subject, so its targets are dropped."""
+    need_cryptography()
+    endpoint, ca, config, certificates = mtls_router(tmp_path, secrets_dir, ["api", "viewer"])
+    router = open_session(config)
+    heard: list[bytes] = []
+    changed = threading.Condition()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        with changed:
+            heard.append(sample.payload.to_bytes())
+            changed.notify_all()
+
+    try:
+        with (
+            zenoh.open(
+                mtls_client(endpoint, secrets_dir, ca, "viewer", certificates["viewer"])
+            ) as viewer,
+            zenoh.open(mtls_client(endpoint, secrets_dir, ca, "api", certificates["api"])) as api,
+            zenoh.open(
+                mtls_client(endpoint, secrets_dir, ca, "api", certificates["viewer"])
+            ) as impostor,
+        ):
+            subscriber = viewer.declare_subscriber("railstep/**", on_sample)
+
+            def delivered() -> bool:
+                impostor.put("railstep/target", b"api password, viewer certificate")
+                api.put("railstep/target", b"api password, api certificate")
+                with changed:
+                    return changed.wait_for(lambda: b"api password, api certificate" in heard, 0.2)
+
+            assert wait_until(delivered)
+            # the impostor's puts went first on every round; a last one, then a marker
+            impostor.put("railstep/target", b"api password, viewer certificate")
+            impostor.put("railstep/log/api", b"impostor marker")
+            api.put("railstep/log/api", b"api marker")
+            with changed:
+                assert changed.wait_for(lambda: b"api marker" in heard, PATIENCE_S)
+            assert b"api password, viewer certificate" not in heard
+            assert b"impostor marker" not in heard
+            subscriber.undeclare()
     finally:
         router.close()
 
