@@ -6,16 +6,19 @@
    after the other in one run.
 2. The whole `railstep up --speed 5` (recorder included) walking to a new target every 5 s.
 
-Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x).
+Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x), and for the
+whole stack each service's CPU (from /proc) as a share of one core.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from bench.bench_stack import free_port, post, wait_healthy
 
@@ -57,7 +60,29 @@ def unpaced_pair(lag: int) -> float:
             process.wait(timeout=20)
 
 
-def whole_stack(speed: float) -> float:
+def cpu_seconds_by_service(parent: int) -> dict[str, float]:
+    """User + system CPU time (s) of each process `railstep up` (pid ``parent``) started."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        try:
+            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            words = [w.decode() for w in (entry / "cmdline").read_bytes().split(b"\0") if w]
+        except (OSError, ValueError):
+            continue
+        if int(stat[1]) != parent or not words:
+            continue
+        if "services.router" in words:
+            name = "router"
+        elif "operator_cli.cli" in words:
+            name = words[words.index("operator_cli.cli") + 1]
+        else:
+            continue
+        found[name] = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+    return found
+
+
+def whole_stack(speed: float) -> tuple[float, dict[str, float]]:
+    """Ticks per wall second, and each service's share of one core while walking."""
     router, port = f"tcp/127.0.0.1:{free_port()}", free_port()
     up = subprocess.Popen(
         [sys.executable, "-m", "operator_cli.cli", "up", "--speed", str(speed), "--port",
@@ -67,13 +92,16 @@ def whole_stack(speed: float) -> float:
     url = f"http://127.0.0.1:{port}"
     try:
         wait_healthy(url)
+        before, started = cpu_seconds_by_service(up.pid), time.monotonic()
         for k in range(int(SECONDS / 5)):
             post(url + "/target", {"x": 0.4 * (k % 2), "y": 0.1 * k, "theta": 0.8 * k})
             time.sleep(5.0)
+        after, wall = cpu_seconds_by_service(up.pid), time.monotonic() - started
     finally:
         up.send_signal(signal.SIGINT)
         out = up.communicate(timeout=30)[0]
-    return robot_rate(out)
+    shares = {name: (after[name] - before.get(name, 0.0)) / wall for name in sorted(after)}
+    return robot_rate(out), shares
 
 
 def main() -> None:
@@ -82,8 +110,11 @@ def main() -> None:
     for lag, rate in rates.items():
         print(f"  command lag {lag} tick: {rate:6.0f} ticks/s = {rate / TICKS_PER_S:.2f}x")
     print(f"  lag 1 / lag 0: {rates[1] / rates[0]:.2f}")
-    rate = whole_stack(5.0)
+    rate, shares = whole_stack(5.0)
     print(f"railstep up --speed 5, walking: {rate:.0f} ticks/s = {rate / TICKS_PER_S:.2f}x")
+    print(f"  CPU, share of one core ({sum(shares.values()):.0%} of {os.cpu_count()} cores):")
+    for name, share in shares.items():
+        print(f"    {name:18s} {share:5.0%}")
 
 
 if __name__ == "__main__":
