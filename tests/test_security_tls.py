@@ -25,6 +25,7 @@ from tests.test_bus import PATIENCE_S, free_tcp_endpoint, wait_until
 from tests.test_security_zenoh import (
     DEPLOY,
     SERVICES,
+    Samples,
     client_config,
     insert,
     router_config,
@@ -257,35 +258,6 @@ def make_client_certificate(
     return cert_path, key_path
 
 
-def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, secrets_dir):  # noqa: F811
-    need_cryptography()
-    ca_path, ca, ca_key = make_ca(tmp_path, "railstep-ca")
-    cert_path, key_path = make_router_certificate(tmp_path, ca, ca_key)
-    client_cert, client_key = make_client_certificate(tmp_path, ca, ca_key, "api")
-    endpoint = "tls/127.0.0.1:" + free_tcp_endpoint().rsplit(":", 1)[1]
-    config = router_config(secrets_dir, endpoint)
-    for key, value in (
-        ("listen_certificate", str(cert_path)),
-        ("listen_private_key", str(key_path)),
-        ("root_ca_certificate", str(ca_path)),  # the CA client certificates must come from
-        ("enable_mtls", True),
-    ):
-        insert(config, f"transport/link/tls/{key}", value)
-    router = open_session(config)
-    try:
-        tls = {"endpoint": endpoint, "secrets": secrets_dir}
-        with_certificate = tls_client(tls, "api", ca_path, int(PATIENCE_S * 1000))
-        insert(with_certificate, "transport/link/tls/enable_mtls", True)
-        insert(with_certificate, "transport/link/tls/connect_certificate", str(client_cert))
-        insert(with_certificate, "transport/link/tls/connect_private_key", str(client_key))
-        with zenoh.open(with_certificate) as session:
-            assert list(session.info.routers_zid())
-        with pytest.raises(zenoh.ZError, match="Unable to connect"):
-            zenoh.open(tls_client(tls, "api", ca_path, REFUSED_TIMEOUT_MS))
-    finally:
-        router.close()
-
-
 def mtls_router(
     directory: Path, secrets: Path, names: list[str]
 ) -> tuple[str, Path, zenoh.Config, dict[str, tuple[Path, Path]]]:
@@ -317,6 +289,21 @@ def mtls_client(
     return insert(config, "transport/link/tls/connect_private_key", str(certificate[1]))
 
 
+def test_mutual_tls_refuses_a_client_without_a_certificate(tmp_path, secrets_dir):  # noqa: F811
+    need_cryptography()
+    endpoint, ca, config, certificates = mtls_router(tmp_path, secrets_dir, ["api"])
+    router = open_session(config)
+    try:
+        with_certificate = mtls_client(endpoint, secrets_dir, ca, "api", certificates["api"])
+        with zenoh.open(with_certificate) as session:
+            assert list(session.info.routers_zid())
+        tls = {"endpoint": endpoint, "secrets": secrets_dir}
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):
+            zenoh.open(tls_client(tls, "api", ca, REFUSED_TIMEOUT_MS))
+    finally:
+        router.close()
+
+
 def test_acl_subjects_by_certificate_name_bind_a_user_to_its_certificate(
     tmp_path,
     secrets_dir,  # noqa: F811
@@ -326,14 +313,7 @@ def test_acl_subjects_by_certificate_name_bind_a_user_to_its_certificate(
     need_cryptography()
     endpoint, ca, config, certificates = mtls_router(tmp_path, secrets_dir, ["api", "viewer"])
     router = open_session(config)
-    heard: list[bytes] = []
-    changed = threading.Condition()
-
-    def on_sample(sample: zenoh.Sample) -> None:
-        with changed:
-            heard.append(sample.payload.to_bytes())
-            changed.notify_all()
-
+    heard = Samples()
     try:
         with (
             zenoh.open(
@@ -344,23 +324,22 @@ def test_acl_subjects_by_certificate_name_bind_a_user_to_its_certificate(
                 mtls_client(endpoint, secrets_dir, ca, "api", certificates["viewer"])
             ) as impostor,
         ):
-            subscriber = viewer.declare_subscriber("railstep/**", on_sample)
+            subscriber = viewer.declare_subscriber("railstep/**", heard)
 
             def delivered() -> bool:
                 impostor.put("railstep/target", b"api password, viewer certificate")
                 api.put("railstep/target", b"api password, api certificate")
-                with changed:
-                    return changed.wait_for(lambda: b"api password, api certificate" in heard, 0.2)
+                genuine = ("railstep/target", b"api password, api certificate")
+                return heard.wait_for(lambda items: genuine in items, 0.2)
 
             assert wait_until(delivered)
             # the impostor's puts went first on every round; a last one, then a marker
             impostor.put("railstep/target", b"api password, viewer certificate")
             impostor.put("railstep/log/api", b"impostor marker")
             api.put("railstep/log/api", b"api marker")
-            with changed:
-                assert changed.wait_for(lambda: b"api marker" in heard, PATIENCE_S)
-            assert b"api password, viewer certificate" not in heard
-            assert b"impostor marker" not in heard
+            assert heard.wait_for(lambda items: ("railstep/log/api", b"api marker") in items)
+            assert b"api password, viewer certificate" not in heard.payloads()
+            assert b"impostor marker" not in heard.payloads()
             subscriber.undeclare()
     finally:
         router.close()
