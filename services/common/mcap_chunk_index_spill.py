@@ -10,13 +10,15 @@ end is byte for byte the same.
 
 The list is private to mcap (``Writer.__chunk_indices``, used only by ``append`` when a chunk
 closes and by one loop in ``finish``), so ``spill_chunk_indexes`` checks that it finds it and
-says so when it does not; ``tests/test_mcap.py`` fails if a new mcap version moves it.
+says so when it does not; ``tests/test_mcap_chunk_index_spill.py`` fails if a new mcap
+version moves it.
 """
 
 import logging
 import struct
 import tempfile
 from collections.abc import Iterator
+from importlib.metadata import version
 from io import BytesIO
 from pathlib import Path
 
@@ -71,18 +73,14 @@ def spill_chunk_indexes(writer: Writer, directory: str | Path) -> SpilledChunkIn
     message. None (the writer left as it is, indexes in memory) if this mcap version keeps
     them elsewhere."""
     current = getattr(writer, _PRIVATE_LIST, None)
-    if not isinstance(current, list) or current:
+    if not isinstance(current, list):
         logger.warning(
-            "mcap %s keeps its chunk indexes elsewhere: they stay in memory",
-            _mcap_version(),
+            "mcap %s keeps its chunk indexes elsewhere: they stay in memory", version("mcap")
         )
+        return None
+    if current:
+        logger.warning("the writer has written chunks already: their indexes stay in memory")
         return None
     spilled = SpilledChunkIndexes(directory)
     setattr(writer, _PRIVATE_LIST, spilled)
     return spilled
-
-
-def _mcap_version() -> str:
-    from importlib.metadata import version
-
-    return version("mcap")
