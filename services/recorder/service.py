@@ -87,22 +87,41 @@ def _check(args: argparse.Namespace) -> str | None:
     return None
 
 
+# Messages waiting for the writer before the recorder says it cannot keep up: about a second
+# of a stack's traffic at 1x. Each waiting message is a few KB of Python objects.
+BACKLOG_WARNING = 1000
+
+
 class Inbox:
     """Hands messages from zenoh's callback threads to one writing thread.
 
     Why: the writer blocks while it compresses and flushes a chunk (every 0.25 s) and the
     Foxglove derivation runs the FK (~0.4 ms); in the callback that would hold up zenoh's
-    receive path. The callback only stamps the receive time and enqueues.
+    receive path. The callback only stamps the receive time and enqueues. The queue is not
+    bounded (a bound would drop messages or stall zenoh), so its backlog is watched.
     """
 
     def __init__(self, recorder: Recorder) -> None:
         self._recorder = recorder
         self._queue: queue.SimpleQueue[tuple[str, Message, int] | None] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._drain, name="recorder-writer", daemon=True)
+        self._warn_at = BACKLOG_WARNING
+        self.peak_backlog = 0
         self._thread.start()
 
     def __call__(self, key: str, message: Message) -> None:
         self._queue.put((key, message, time.time_ns()))  # receive time, before any wait
+
+    def watch_backlog(self) -> None:
+        """Log when the writer falls behind: at BACKLOG_WARNING waiting messages, then at each
+        doubling, and afresh once it has caught up."""
+        backlog = self._queue.qsize()
+        self.peak_backlog = max(self.peak_backlog, backlog)
+        if backlog >= self._warn_at:
+            logger.warning("the writer is %d messages behind: it cannot keep up", backlog)
+            self._warn_at = 2 * backlog
+        elif backlog < BACKLOG_WARNING // 2:
+            self._warn_at = BACKLOG_WARNING
 
     def close(self) -> None:
         """Write everything already received, then stop the writing thread."""
@@ -145,12 +164,14 @@ def run(args: argparse.Namespace) -> int:
             try:
                 while not proc.wait(TICK_S):
                     recorder.tick()
+                    inbox.watch_backlog()
             finally:
                 subscription.close()
                 inbox.close()
                 files = recorder.close()
             for path in files:
                 proc.log.info("wrote %s", path)
+            proc.log.info("the writer was at most %d messages behind", inbox.peak_backlog)
     except RailstepError as error:
         print(f"railstep recorder: {error}", file=sys.stderr)
         return 1

@@ -1,0 +1,41 @@
+"""The recorder's inbox says when its writer falls behind, and counts how far."""
+
+import logging
+import threading
+
+from schemas import MILESTONE_KEY
+from services.recorder.service import BACKLOG_WARNING, Inbox
+from tests.test_mcap import milestone
+
+
+class SlowWriter:
+    """Stands for a recorder whose writer is starved of CPU: it records only once released."""
+
+    def __init__(self) -> None:
+        self.released = threading.Event()
+        self.recorded = 0
+
+    def record(self, key: str, message: object, receive_time_ns: int) -> None:
+        self.released.wait()
+        self.recorded += 1
+
+
+def test_a_writer_behind_by_a_second_of_traffic_is_reported_then_the_backlog_drains(caplog):
+    writer = SlowWriter()
+    inbox = Inbox(writer)  # type: ignore[arg-type]
+    message = milestone(1)
+    with caplog.at_level(logging.WARNING, logger="railstep.recorder"):
+        for _ in range(BACKLOG_WARNING // 2):
+            inbox(MILESTONE_KEY, message)
+        inbox.watch_backlog()
+        assert caplog.records == []
+        for _ in range(BACKLOG_WARNING):
+            inbox(MILESTONE_KEY, message)
+        inbox.watch_backlog()
+        inbox.watch_backlog()  # the same backlog is reported once, not every tick
+        [warning] = caplog.records
+        assert "messages behind" in warning.getMessage()
+    writer.released.set()
+    inbox.close()
+    assert writer.recorded == 3 * BACKLOG_WARNING // 2
+    assert inbox.peak_backlog >= 3 * BACKLOG_WARNING // 2 - 1  # one may be in the writer's hands
