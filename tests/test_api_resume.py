@@ -5,7 +5,16 @@ from collections.abc import Iterator
 
 import pytest
 
-from schemas import MILESTONE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
+from schemas import (
+    HEARTBEAT_KEY,
+    HEARTBEAT_TIMEOUT_S,
+    MILESTONE_KEY,
+    STOP_KEY,
+    TARGET_KEY,
+    Heartbeat,
+    StopCommand,
+    Target,
+)
 from tests.test_api import Api, milestone, running_api, wait_until
 
 
@@ -73,3 +82,40 @@ def test_a_navigator_appearing_before_anything_was_heard_is_told_nothing(api):
     api.bus.declare_liveliness("robot")
     assert wait_until(lambda: api.client.get("/state").json()["services"]["robot"])
     assert api.inbox.messages == []
+
+
+def beat(api: Api, seq: int) -> None:
+    api.bus.publish(HEARTBEAT_KEY, Heartbeat(t=float(seq), source="keyboard", seq=seq))
+
+
+def test_heartbeats_that_stopped_while_no_navigator_was_there_mean_stop(api):
+    """The old navigator's dead-man would have fired: the new one is told to stop, not to
+    walk on to the goal of an operator who is gone."""
+    api.bus.publish(MILESTONE_KEY, milestone())
+    api.monotonic.now += 0.1
+    beat(api, 1)
+    api.monotonic.now += HEARTBEAT_TIMEOUT_S + 0.5  # silent past the timeout
+    navigator_restarts(api)
+    assert wait_until(lambda: api.inbox.of(StopCommand))
+    [stop] = api.inbox.of(StopCommand)
+    assert "heartbeats" in stop.reason
+    assert api.inbox.of(Target) == []
+
+
+def test_an_operator_still_beating_gets_its_walk_resumed(api):
+    api.bus.publish(MILESTONE_KEY, milestone())
+    api.monotonic.now += 0.1
+    beat(api, 1)
+    api.monotonic.now += HEARTBEAT_TIMEOUT_S / 2
+    api.bus.declare_liveliness("navigator")
+    assert wait_until(lambda: api.inbox.of(Target))
+    assert api.inbox.of(StopCommand) == []
+
+
+def test_a_target_after_the_dead_man_fired_is_resumed_as_the_dead_man_fires_once(api):
+    beat(api, 1)
+    api.monotonic.now += HEARTBEAT_TIMEOUT_S + 1.0  # the dead-man fired: disarmed
+    assert api.post("/target", {"x": 0.5, "y": 0.5}).status_code == 202
+    navigator_restarts(api)
+    assert wait_until(lambda: len(api.inbox.of(Target)) == 2)
+    assert api.inbox.of(StopCommand) == []

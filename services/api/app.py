@@ -130,7 +130,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         # so a crash of the navigator costs a pause, not the operator's command.
         if service != NAVIGATOR_SERVICE or not alive:
             return
-        command = command_to_resume(cache.snapshot(), settings.clock())
+        command = command_to_resume(cache.snapshot(), settings.clock(), settings.monotonic())
         if command is None:
             return
         try:

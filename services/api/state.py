@@ -9,10 +9,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from schemas import (
+    HEARTBEAT_KEY,
+    HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
     STOP_KEY,
     TARGET_KEY,
+    Heartbeat,
     Message,
     Milestone,
     RobotState,
@@ -22,7 +25,9 @@ from schemas import (
 from services.api.frames import Pose, robot_to_world
 from services.api.models import Mode
 
-WATCHED_KEYS: tuple[str, ...] = (ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY)
+WATCHED_KEYS: tuple[str, ...] = (
+    ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY, HEARTBEAT_KEY
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -36,6 +41,7 @@ class Snapshot:
     target: Target | None = None
     target_at: float | None = None
     stopped_at: float | None = None
+    heartbeat_at: float | None = None  # the operator's last dead-man beat
 
 
 def body_pose(state: RobotState) -> Pose:
@@ -117,24 +123,40 @@ class StateCache:
             elif isinstance(message, StopCommand):
                 # The navigator drops its target on a stop: so does the report.
                 self._snapshot = replace(current, target=None, stopped_at=now)
+            elif isinstance(message, Heartbeat):
+                self._snapshot = replace(current, heartbeat_at=now)
 
 
-def command_to_resume(snapshot: Snapshot, stamp: float) -> Target | StopCommand | None:
-    """What to tell a navigator that has just (re)started, so the walk goes on where the old
-    one left it: the newest of what was last heard, stamped ``stamp``.
+def command_to_resume(
+    snapshot: Snapshot,
+    stamp: float,
+    now: float,
+    deadman_timeout: float = HEARTBEAT_TIMEOUT_S,
+) -> Target | StopCommand | None:
+    """What to tell a navigator that has just (re)started at monotonic ``now``, so the walk goes
+    on where the old one left it: the newest of what was last heard, stamped ``stamp``.
 
     - a target heard after the last milestone: the old navigator may never have seen it;
     - a stop heard after it: stop (stand in the canonical stance where the feet are);
     - else the last milestone's own goal (its ``target``): what the navigator was steering to,
       including a stop it decided itself (the operator's dead-man) or a robot-frame target it
       resolved. None when nothing was heard: the new navigator waits for an operator.
+
+    Except when the operator's heartbeats stopped after all of that, while no navigator was
+    there to see it: the old one's dead-man would have fired, so stop. (A command heard after
+    that moment stands: the dead-man fires once, then waits for the operator, as the
+    navigator's ``DeadMan`` does.)
     """
+    fired_at = None  # when the dead-man would have fired, if it has by now
+    if snapshot.heartbeat_at is not None and snapshot.heartbeat_at + deadman_timeout < now:
+        fired_at = snapshot.heartbeat_at + deadman_timeout
     heard = [
         (at, kind)
         for at, kind in (
             (snapshot.target_at, "target"),
             (snapshot.stopped_at, "stop"),
             (snapshot.milestone_at, "milestone"),
+            (fired_at, "dead-man"),
         )
         if at is not None
     ]
@@ -143,8 +165,9 @@ def command_to_resume(snapshot: Snapshot, stamp: float) -> Target | StopCommand 
     _, newest = max(heard)
     if newest == "target" and snapshot.target is not None:
         return snapshot.target.model_copy(update={"t": stamp})
-    if newest == "stop":
-        return StopCommand(t=stamp, source="api", reason="navigator restarted after a stop")
+    if newest in ("stop", "dead-man"):
+        why = "a stop" if newest == "stop" else "the operator's heartbeats stopped"
+        return StopCommand(t=stamp, source="api", reason=f"navigator restarted after {why}")
     if snapshot.milestone is None:
         return None
     x, y, theta = snapshot.milestone.target
