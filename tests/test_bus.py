@@ -336,3 +336,33 @@ def test_forked_child_cannot_use_parents_session():
         _, status = os.waitpid(pid, 0)
         assert os.waitstatus_to_exitcode(status) == 0
         bus.publish(TARGET_KEY, target(2))  # the parent's session is untouched
+
+
+def test_a_latest_only_subscriber_that_falls_behind_skips_to_the_newest(connect):
+    """A callback slower than the stream: it sees the newest message, not a queue of old ones
+    (memory: `bench/bench_subscriber_backlog.py`); closing it ends its thread cleanly."""
+    sender, receiver = connect(), connect()
+    seen: list[float] = []
+    handshake_inbox = Inbox()
+    receiver.subscribe(HEARTBEAT_KEY, handshake_inbox)
+    handshake(sender, handshake_inbox)
+
+    def slow(_key: str, message: Target) -> None:
+        seen.append(message.t)
+        time.sleep(0.002)
+
+    subscription = receiver.subscribe(TARGET_KEY, slow, latest_only=True)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, target(0.0)) or bool(seen))
+    for step in range(1, 1001):
+        sender.publish(TARGET_KEY, target(float(step)))
+    assert wait_until(lambda: seen[-1] == 1000.0)
+    if isinstance(receiver, ZenohBus):
+        assert len(seen) < 1000  # over zenoh, most were skipped
+    keeper = Inbox()
+    receiver.subscribe(TARGET_KEY, keeper)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, target(1500.0)) or bool(keeper.items))
+    subscription.close()
+    count = len(seen)
+    sender.publish(TARGET_KEY, target(2000.0))
+    assert keeper.wait_for(lambda items: target(2000.0) in [m for _, m in items])
+    assert len(seen) == count

@@ -12,7 +12,7 @@ from fastapi import APIRouter, Depends, FastAPI, HTTPException
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from schemas import STOP_KEY, TARGET_KEY, StopCommand, Target, wrap_angle
+from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target, wrap_angle
 from schemas.keys import NAVIGATOR_SERVICE
 from services.api.errors import (
     StrictJSONRoute,
@@ -97,8 +97,10 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        # Only the newest robot state is reported: a busy api skips states, never queues them.
         subscriptions: list[Subscription] = [
-            bus.subscribe(key, cache.on_message) for key in WATCHED_KEYS
+            bus.subscribe(key, cache.on_message, latest_only=key == ROBOT_STATE_KEY)
+            for key in WATCHED_KEYS
         ]
         subscriptions.append(bus.watch_liveliness(on_liveliness))
         try:

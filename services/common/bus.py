@@ -92,7 +92,7 @@ class Bus(ABC):
 
     @abstractmethod
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], latest_only: bool
     ) -> Subscription: ...
 
     @abstractmethod
@@ -125,18 +125,23 @@ class Bus(ABC):
         check_key_for(key, message)
         self.publish_raw(key, encode(message))
 
-    def subscribe(self, key_expr: str, callback: MessageCallback) -> Subscription:
+    def subscribe(
+        self, key_expr: str, callback: MessageCallback, *, latest_only: bool = False
+    ) -> Subscription:
         """Call ``callback(key, message)`` for every valid message on ``key_expr``.
 
         ``key_expr`` is canonical and may hold wildcards (``railstep/**``); ``key`` is the
-        canonical key of each message.
+        canonical key of each message. ``latest_only``: for a stream of states of which only
+        the newest matters (one key): a callback that falls behind skips to the newest message
+        instead of queueing the ones it missed (zenoh-python queues without bound, see
+        ``bench/bench_subscriber_backlog.py``).
         """
         wire_key_expr = keys.with_prefix(key_expr, self.prefix)
 
         def deliver(wire_key: str, payload: bytes) -> None:
             self._deliver(wire_key, payload, callback)
 
-        return self._subscribe_raw(wire_key_expr, deliver)
+        return self._subscribe_raw(wire_key_expr, deliver, latest_only)
 
     def declare_liveliness(self, service: str) -> Subscription:
         """Announce ``service`` as up until the returned token (or the bus) is closed."""
@@ -301,16 +306,25 @@ class ZenohBus(Bus):
             raise BusError(f"cannot publish on {wire_key}: {error}") from error
 
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], latest_only: bool
     ) -> Subscription:
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind == zenoh.SampleKind.PUT:
                 deliver(str(sample.key_expr), sample.payload.to_bytes())
 
+        # A one-slot ring keeps the newest sample only; one thread of ours hands it over.
+        handler = zenoh.handlers.RingChannel(1) if latest_only else on_sample
         try:
-            subscriber = self.session.declare_subscriber(wire_key_expr, on_sample)
+            subscriber = self.session.declare_subscriber(wire_key_expr, handler)
         except zenoh.ZError as error:
             raise BusError(f"cannot subscribe to {wire_key_expr}: {error}") from error
+        if latest_only:
+            threading.Thread(
+                target=_pump_newest,
+                args=(subscriber.handler, on_sample),
+                name=f"latest {wire_key_expr}",
+                daemon=True,
+            ).start()
         return self._track(subscriber.undeclare)
 
     def _declare_token(self, wire_key: str) -> Subscription:
@@ -367,6 +381,19 @@ def _close_at_exit(bus: "ZenohBus") -> None:
             still_open.close()
 
     threading._register_atexit(close_if_open)  # type: ignore[attr-defined]
+
+
+def _pump_newest(receiver: "zenoh.handlers.Handler", on_sample: Callable) -> None:
+    """Hand each newest sample of a one-slot ring to ``on_sample`` until it is undeclared.
+
+    Receives through the handler, not the subscriber: undeclaring a subscriber that another
+    thread is blocked receiving on aborts the process (zenoh 1.10)."""
+    while True:
+        try:
+            sample = receiver.recv()
+        except zenoh.ZError:  # undeclared: the channel is closed
+            return
+        on_sample(sample)
 
 
 class InMemoryNetwork:
@@ -475,8 +502,9 @@ class InMemoryBus(Bus):
         self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
 
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None]
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], latest_only: bool
     ) -> Subscription:
+        # Delivery is synchronous: nothing ever queues, so latest_only changes nothing.
         self._check_open()
         handle = self.network.add_subscriber(wire_key_expr, deliver)
         return self._track(lambda: self.network.remove_subscriber(handle))

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     with ServiceProcess(NAVIGATOR_SERVICE, args, announce=False) as proc:
         for key in (TARGET_KEY, STOP_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
             proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
-        proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m))
+        proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m), latest_only=True)
         proc.announce()  # only now: the api answers our token with the goal to resume
         while proc.running:
             try:
