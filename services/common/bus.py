@@ -4,11 +4,12 @@ Keys handed to and from a bus are canonical (``railstep/...``); a bus opened wit
 ``prefix="replay"`` puts them on the wire as ``replay/railstep/...`` and strips the prefix on
 receipt, so a service is unaware of the prefix it runs under.
 
-Callbacks run on zenoh's threads (the publisher's thread for InMemoryBus), never the main
-thread, and two callbacks can run at once: messages arriving from two processes were seen
-delivered concurrently on two threads. Guard state shared between callbacks with a lock and
-keep callbacks short. A malformed payload is dropped with one log line naming the key and the
-reason, and an exception raised by a callback is logged, never raised into zenoh.
+Callbacks run on zenoh's threads (a thread of the bus's for a ``latest_only`` subscription;
+the publisher's thread for InMemoryBus), never the main thread, and two callbacks can run at
+once: messages arriving from two processes were seen delivered concurrently on two threads.
+Guard state shared between callbacks with a lock and keep callbacks short. A malformed
+payload is dropped with one log line naming the key and the reason, and an exception raised
+by a callback is logged, never raised into zenoh.
 """
 
 import argparse
