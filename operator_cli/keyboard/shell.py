@@ -164,7 +164,8 @@ class OperatorShell:
         entities: list[Subscription] = []
         beat = HeartbeatSender(self.bus, self.core.source, self._healthy)
         try:
-            entities.append(self.bus.subscribe(ROBOT_STATE_KEY, self._on_message))
+            robot = self.bus.subscribe(ROBOT_STATE_KEY, self._on_message, latest_only=True)
+            entities.append(robot)
             entities.append(self.bus.subscribe(TARGET_KEY, self._on_message))
             entities.append(self.bus.subscribe(STOP_KEY, self._on_message))
             entities.append(self.bus.subscribe(LOG_KEY_EXPR, self._on_message))

@@ -76,7 +76,10 @@ def monitor_router(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.monitor = broadcaster  # for tests and debugging: clients, frames built
         subscriptions: list[Subscription] = [
-            bus.subscribe(key, history.on_message) for key in MONITOR_KEYS
+            # the newest robot state is enough for the scene and the path (a busy api keeps
+            # its points further apart than PATH_SPACING_M)
+            bus.subscribe(key, history.on_message, latest_only=key == ROBOT_STATE_KEY)
+            for key in MONITOR_KEYS
         ]
         broadcaster.start()
         try:
