@@ -10,10 +10,11 @@ callback taking 2 ms (500/s), the two sessions in one process, peer to peer on l
 
 from __future__ import annotations
 
-import socket
 import time
 
 import zenoh
+
+from bench.bench_bus import free_endpoint
 
 SECONDS = 15.0
 PAYLOAD = b"x" * 2000
@@ -37,9 +38,7 @@ def session(role: str, endpoint: str) -> zenoh.Session:
 
 def run(indirect: bool) -> tuple[int, int, float]:
     """(samples sent, samples handled, RSS growth in MiB)."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{probe.getsockname()[1]}"
+    endpoint = free_endpoint()
     handled = [0]
 
     def slow(_sample: zenoh.Sample) -> None:
