@@ -1,5 +1,7 @@
 """How fast simulated time runs when the robot and its pattern generator talk over Zenoh.
 
+0. The PyBullet robot alone, unpaced, standing (no pattern generator): the ceiling of any
+   stack on this machine, since its loop is serial.
 1. Router + pattern generator + PyBullet robot unpaced (`--speed 0`), strict lockstep
    (`--command-lag 0`: each tick waits for the answer to the state it just published) and one
    tick of lag (the default: the physics step overlaps the pattern generator's work), one
@@ -7,7 +9,8 @@
 2. The whole `railstep up --speed 5` (recorder included) walking to a new target every 5 s.
 
 Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x), and for the
-whole stack each service's CPU (from /proc) as a share of one core.
+whole stack each service's CPU (from /proc) as a share of one core, its CPU per tick and the
+cores that 5x (1000 ticks/s) would take at that cost.
 """
 
 from __future__ import annotations
@@ -36,7 +39,9 @@ def client(router: str) -> list[str]:
     return ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
 
 
-def unpaced_pair(lag: int) -> float:
+def unpaced_pair(lag: int | None) -> float:
+    """Ticks/s of an unpaced robot answered with `lag` ticks of command lag; None: no
+    pattern generator at all (the robot stands on its own)."""
     router = f"tcp/127.0.0.1:{free_port()}"
     cli = [sys.executable, "-m", "operator_cli.cli"]
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
@@ -45,10 +50,11 @@ def unpaced_pair(lag: int) -> float:
     ]
     try:
         time.sleep(1.0)
-        helpers.append(subprocess.Popen([*cli, "pattern-generator", *client(router)], **quiet))
-        time.sleep(2.0)
+        if lag is not None:
+            helpers.append(subprocess.Popen([*cli, "pattern-generator", *client(router)], **quiet))
+            time.sleep(2.0)
         robot = subprocess.Popen(
-            [*cli, "robot", "--speed", "0", "--command-lag", str(lag), *client(router)],
+            [*cli, "robot", "--speed", "0", "--command-lag", str(lag or 0), *client(router)],
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
         )  # fmt: skip
         time.sleep(SECONDS)
@@ -105,6 +111,8 @@ def whole_stack(speed: float) -> tuple[float, dict[str, float]]:
 
 
 def main() -> None:
+    alone = unpaced_pair(None)
+    print(f"simulated robot alone, unpaced: {alone:6.0f} ticks/s = {alone / TICKS_PER_S:.2f}x")
     print("simulated robot + pattern generator over zenoh, unpaced (ticks/s, x real time)")
     rates = {lag: unpaced_pair(lag) for lag in (0, 1)}
     for lag, rate in rates.items():
@@ -115,6 +123,15 @@ def main() -> None:
     print(f"  CPU, share of one core ({sum(shares.values()):.0%} of {os.cpu_count()} cores):")
     for name, share in shares.items():
         print(f"    {name:18s} {share:5.0%}")
+    per_tick = sum(shares.values()) / rate
+    cores = per_tick * 5 * TICKS_PER_S
+    print(f"  CPU per tick {per_tick * 1e3:.2f} ms: 5x (1000 ticks/s) would take {cores:.1f} "
+          f"cores, the robot's serial loop {alone_share(alone):.0%} of one")  # fmt: skip
+
+
+def alone_share(alone_rate: float) -> float:
+    """Share of one core the robot's own serial loop takes at 5x (it ran one core flat out)."""
+    return 5 * TICKS_PER_S / alone_rate
 
 
 if __name__ == "__main__":

@@ -18,7 +18,8 @@ from schemas import (
     Target,
 )
 from schemas.messages import Message
-from services.common.bus import Bus, InMemoryBus, InMemoryNetwork, ZenohBus
+from schemas.registry import encode
+from services.common.bus import MAX_PAYLOAD_BYTES, Bus, InMemoryBus, InMemoryNetwork, ZenohBus
 from services.common.errors import BusError
 from services.common.zenoh_config import build_zenoh_config
 
@@ -366,3 +367,32 @@ def test_a_latest_only_subscriber_that_falls_behind_skips_to_the_newest(connect)
     sender.publish(TARGET_KEY, target(2000.0))
     assert keeper.wait_for(lambda items: target(2000.0) in [m for _, m in items])
     assert len(seen) == count
+
+
+def test_subscribe_payloads_hands_over_every_payload_unvalidated_in_order_and_closes(connect):
+    """The recorder's subscription: every payload, in order, even one no model accepts (the
+    subscriber validates it itself), none past the size limit; closing ends delivery."""
+    sender, receiver = connect(), connect()
+    handshake_inbox = Inbox()
+    receiver.subscribe(HEARTBEAT_KEY, handshake_inbox)
+    handshake(sender, handshake_inbox)
+    payloads: list[tuple[str, bytes]] = []
+    subscription = receiver.subscribe_payloads("railstep/**", lambda k, p: payloads.append((k, p)))
+    probe = target(10_000.0)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, probe) or bool(payloads))
+    sender.publish_raw(TARGET_KEY, b"{not json")
+    sender.publish_raw(TARGET_KEY, b"x" * (MAX_PAYLOAD_BYTES + 1))
+    for step in range(500):
+        sender.publish(TARGET_KEY, target(float(step)))
+    assert wait_until(lambda: payloads[-1][1] == encode(target(499.0)))
+    after_probes = [(k, p) for k, p in payloads if p != encode(probe)]
+    assert after_probes[0] == (TARGET_KEY, b"{not json")
+    assert all(len(p) <= MAX_PAYLOAD_BYTES for _, p in payloads)
+    ts = [Target.model_validate_json(p).t for _, p in after_probes[1:]]
+    assert ts == [float(step) for step in range(500)]
+    subscription.close()
+    count = len(payloads)
+    keeper = Inbox()
+    receiver.subscribe(TARGET_KEY, keeper)
+    assert wait_until(lambda: sender.publish(TARGET_KEY, target(2000.0)) or bool(keeper.items))
+    assert len(payloads) == count

@@ -4,12 +4,12 @@ Keys handed to and from a bus are canonical (``railstep/...``); a bus opened wit
 ``prefix="replay"`` puts them on the wire as ``replay/railstep/...`` and strips the prefix on
 receipt, so a service is unaware of the prefix it runs under.
 
-Callbacks run on zenoh's threads (a thread of the bus's for a ``latest_only`` subscription;
-the publisher's thread for InMemoryBus), never the main thread, and two callbacks can run at
-once: messages arriving from two processes were seen delivered concurrently on two threads.
-Guard state shared between callbacks with a lock and keep callbacks short. A malformed
-payload is dropped with one log line naming the key and the reason, and an exception raised
-by a callback is logged, never raised into zenoh.
+Callbacks run on zenoh's threads (a thread of the bus's for a ``latest_only`` subscription and
+for ``subscribe_payloads``; the publisher's thread for InMemoryBus), never the main thread, and
+two callbacks can run at once: messages arriving from two processes were seen delivered
+concurrently on two threads. Guard state shared between callbacks with a lock and keep
+callbacks short. A malformed payload is dropped with one log line naming the key and the
+reason, and an exception raised by a callback is logged, never raised into zenoh.
 """
 
 import argparse
@@ -34,11 +34,16 @@ from services.common.zenoh_config import open_session, zenoh_config_from_args
 logger = logging.getLogger("railstep.bus")
 
 MessageCallback = Callable[[str, Message], None]
+PayloadCallback = Callable[[str, bytes], None]
 LivelinessCallback = Callable[[str, bool], None]
 
 # The largest railstep message is a few kB (a JointState); anything past this is an attack or a
 # bug, and parsing it would stall the delivery thread. The secured router caps it too.
 MAX_PAYLOAD_BYTES = 1 << 20
+
+# Samples a ``subscribe_payloads`` subscriber may hold before zenoh's receive path waits for it
+# (congestion control then applies upstream): ~15 s of a whole stack's traffic at 5x.
+PAYLOAD_QUEUE_SAMPLES = 1 << 16
 
 # Commands that must not be dropped under load, unlike the periodic streams they steer.
 _BLOCKING_KEYS = frozenset({keys.STOP_KEY, keys.TARGET_KEY})
@@ -93,8 +98,10 @@ class Bus(ABC):
 
     @abstractmethod
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], latest_only: bool
-    ) -> Subscription: ...
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: str
+    ) -> Subscription:
+        """``handling``: "callback" (zenoh's own thread per sample), "latest" (newest only)
+        or "batches" (everything, handed over in batches by one thread of the bus's)."""
 
     @abstractmethod
     def _declare_token(self, wire_key: str) -> Subscription: ...
@@ -142,7 +149,26 @@ class Bus(ABC):
         def deliver(wire_key: str, payload: bytes) -> None:
             self._deliver(wire_key, payload, callback)
 
-        return self._subscribe_raw(wire_key_expr, deliver, latest_only)
+        return self._subscribe_raw(wire_key_expr, deliver, "latest" if latest_only else "callback")
+
+    def subscribe_payloads(self, key_expr: str, callback: PayloadCallback) -> Subscription:
+        """Call ``callback(key, payload)`` for every message on ``key_expr``, NOT validated:
+        for a consumer that must take everything and validates off zenoh's threads (the
+        recorder). Oversized payloads are still dropped here. Samples are handed over in
+        batches, so a callback starved of the GIL does not fall behind one sample at a time;
+        past PAYLOAD_QUEUE_SAMPLES waiting, zenoh's receive path waits for it."""
+        wire_key_expr = keys.with_prefix(key_expr, self.prefix)
+
+        def deliver(wire_key: str, payload: bytes) -> None:
+            key = self._checked_key(wire_key, payload)
+            if key is None:
+                return
+            try:
+                callback(key, payload)
+            except Exception:
+                logger.exception("subscriber callback failed on %s", wire_key)
+
+        return self._subscribe_raw(wire_key_expr, deliver, "batches")
 
     def declare_liveliness(self, service: str) -> Subscription:
         """Announce ``service`` as up until the returned token (or the bus) is closed."""
@@ -199,7 +225,9 @@ class Bus(ABC):
         self.close()
 
     # -- shared machinery ---------------------------------------------------------------
-    def _deliver(self, wire_key: str, payload: bytes, callback: MessageCallback) -> None:
+    @staticmethod
+    def _checked_key(wire_key: str, payload: bytes) -> str | None:
+        """The canonical key of a payload worth decoding, or None (logged) if it is not."""
         if len(payload) > MAX_PAYLOAD_BYTES:
             logger.warning(
                 "dropped message on %s: %d bytes, over the %d-byte limit",
@@ -207,9 +235,18 @@ class Bus(ABC):
                 len(payload),
                 MAX_PAYLOAD_BYTES,
             )
+            return None
+        try:
+            return keys.canonical_key(wire_key)
+        except MessageError as error:
+            logger.warning("dropped message on %s: %s", wire_key, error)
+            return None
+
+    def _deliver(self, wire_key: str, payload: bytes, callback: MessageCallback) -> None:
+        key = self._checked_key(wire_key, payload)
+        if key is None:
             return
         try:
-            key = keys.canonical_key(wire_key)
             message = decode(key, payload)
         except MessageError as error:
             logger.warning("dropped message on %s: %s", wire_key, error)
@@ -307,23 +344,28 @@ class ZenohBus(Bus):
             raise BusError(f"cannot publish on {wire_key}: {error}") from error
 
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], latest_only: bool
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: str
     ) -> Subscription:
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind == zenoh.SampleKind.PUT:
                 deliver(str(sample.key_expr), sample.payload.to_bytes())
 
-        # A one-slot ring keeps the newest sample only; one thread of ours hands it over.
-        handler = zenoh.handlers.RingChannel(1) if latest_only else on_sample
+        # A channel is drained by one thread of ours: a one-slot ring keeps the newest sample
+        # only; a FIFO is emptied a batch at a time.
+        handlers = {
+            "latest": lambda: zenoh.handlers.RingChannel(1),
+            "batches": lambda: zenoh.handlers.FifoChannel(PAYLOAD_QUEUE_SAMPLES),
+            "callback": lambda: on_sample,
+        }
         try:
-            subscriber = self.session.declare_subscriber(wire_key_expr, handler)
+            subscriber = self.session.declare_subscriber(wire_key_expr, handlers[handling]())
         except zenoh.ZError as error:
             raise BusError(f"cannot subscribe to {wire_key_expr}: {error}") from error
-        if latest_only:
+        if handling != "callback":
             threading.Thread(
-                target=_pump_newest,
+                target=_pump,
                 args=(subscriber.handler, on_sample),
-                name=f"latest {wire_key_expr}",
+                name=f"{handling} {wire_key_expr}",
                 daemon=True,
             ).start()
         return self._track(subscriber.undeclare)
@@ -384,17 +426,20 @@ def _close_at_exit(bus: "ZenohBus") -> None:
     threading._register_atexit(close_if_open)  # type: ignore[attr-defined]
 
 
-def _pump_newest(receiver: "zenoh.handlers.Handler", on_sample: Callable) -> None:
-    """Hand each newest sample of a one-slot ring to ``on_sample`` until it is undeclared.
+def _pump(receiver: "zenoh.handlers.Handler", on_sample: Callable) -> None:
+    """Hand every sample a channel holds to ``on_sample``, until it is undeclared: wait for
+    one, then take all that are waiting without letting go of the GIL in between.
 
     Receives through the handler, not the subscriber: undeclaring a subscriber that another
     thread is blocked receiving on aborts the process (zenoh 1.10)."""
     while True:
         try:
             sample = receiver.recv()
+            while sample is not None:
+                on_sample(sample)
+                sample = receiver.try_recv()
         except zenoh.ZError:  # undeclared: the channel is closed
             return
-        on_sample(sample)
 
 
 class InMemoryNetwork:
@@ -503,9 +548,9 @@ class InMemoryBus(Bus):
         self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
 
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], latest_only: bool
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: str
     ) -> Subscription:
-        # Delivery is synchronous: nothing ever queues, so latest_only changes nothing.
+        # Delivery is synchronous: nothing ever queues, so the handling changes nothing.
         self._check_open()
         handle = self.network.add_subscriber(wire_key_expr, deliver)
         return self._track(lambda: self.network.remove_subscriber(handle))

@@ -17,10 +17,10 @@ import threading
 import time
 from pathlib import Path
 
-from schemas.errors import KeyExprError
+from schemas.errors import KeyExprError, MessageError
 from schemas.keys import ALL_KEY_EXPR, check_prefix
-from schemas.messages import Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
+from schemas.registry import decode
 from services.common.bus import ZenohBus
 from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
@@ -93,24 +93,25 @@ BACKLOG_WARNING = 1000
 
 
 class Inbox:
-    """Hands messages from zenoh's callback threads to one writing thread.
+    """Hands raw payloads from the bus's receiving thread to one writing thread.
 
     Why: the writer blocks while it compresses and flushes a chunk (every 0.25 s) and the
     Foxglove derivation runs the FK (~0.4 ms); in the callback that would hold up zenoh's
-    receive path. The callback only stamps the receive time and enqueues. The queue is not
-    bounded (a bound would drop messages or stall zenoh), so its backlog is watched.
+    receive path. The callback only stamps the receive time and enqueues; validation happens
+    on the writing thread too, so the one queue that can grow under load is this one, and it
+    is watched. It is not bounded: a bound would drop messages or stall zenoh.
     """
 
     def __init__(self, recorder: Recorder) -> None:
         self._recorder = recorder
-        self._queue: queue.SimpleQueue[tuple[str, Message, int] | None] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple[str, bytes, int] | None] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._drain, name="recorder-writer", daemon=True)
         self._warn_at = BACKLOG_WARNING
         self.peak_backlog = 0
         self._thread.start()
 
-    def __call__(self, key: str, message: Message) -> None:
-        self._queue.put((key, message, time.time_ns()))  # receive time, before any wait
+    def __call__(self, key: str, payload: bytes) -> None:
+        self._queue.put((key, payload, time.time_ns()))  # receive time, before any wait
 
     def watch_backlog(self) -> None:
         """Log when the writer falls behind: at BACKLOG_WARNING waiting messages, then at each
@@ -130,10 +131,16 @@ class Inbox:
 
     def _drain(self) -> None:
         while (item := self._queue.get()) is not None:
+            key, payload, received_ns = item
             try:
-                self._recorder.record(*item)
+                message = decode(key, payload)
+            except MessageError as error:
+                logger.warning("dropped message on %s: %s", key, error)
+                continue
+            try:
+                self._recorder.record(key, message, received_ns)
             except Exception:  # one bad message must not end the recording
-                logger.exception("cannot record a message on %s", item[0])
+                logger.exception("cannot record a message on %s", key)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -160,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
             )
             proc.log.info("recording %s into %s", ALL_KEY_EXPR, recorder.current_path)
             inbox = Inbox(recorder)
-            subscription = proc.bus.subscribe(ALL_KEY_EXPR, inbox)
+            subscription = proc.bus.subscribe_payloads(ALL_KEY_EXPR, inbox)
             try:
                 while not proc.wait(TICK_S):
                     recorder.tick()
