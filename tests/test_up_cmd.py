@@ -1,0 +1,39 @@
+"""`railstep up`'s process table: what each service is started with."""
+
+import argparse
+
+import pytest
+
+from operator_cli import up_cmd
+from services.robot.options import COMMAND_LAG_TICKS
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    up_cmd.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+def robot_argv(args: argparse.Namespace) -> list[str]:
+    [robot] = [spec for spec in up_cmd.process_specs(args) if spec.name == "robot"]
+    return robot.argv
+
+
+def flag(argv: list[str], name: str) -> str:
+    return argv[argv.index(name) + 1]
+
+
+def test_the_robot_gets_the_speed_and_command_lag_asked_for():
+    argv = robot_argv(parse("--speed", "3", "--command-lag", "2"))
+    assert flag(argv, "--speed") == "3.0"
+    assert flag(argv, "--command-lag") == "2"
+
+
+def test_by_default_the_robot_runs_in_its_own_default_lockstep():
+    assert flag(robot_argv(parse()), "--command-lag") == str(COMMAND_LAG_TICKS)
+
+
+def test_a_command_lag_the_robot_would_refuse_is_refused_before_anything_starts(capsys):
+    with pytest.raises(SystemExit):
+        parse("--command-lag", "7")
+    assert "--command-lag" in capsys.readouterr().err
