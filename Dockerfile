@@ -2,6 +2,10 @@
 FROM python:3.11-slim
 
 ENV PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
+# jemalloc for the recorder (compose preloads it there): glibc's malloc fragments under its
+# many-threads pattern and its memory creeps (services/common/allocator.py)
+RUN apt-get update && apt-get install -y --no-install-recommends libjemalloc2 \
+    && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/railstep
 COPY pyproject.toml README.md ./
 COPY schemas ./schemas

@@ -49,6 +49,8 @@ services:
     command: ["recorder", "--log-dir", "/logs", "--mode", "client", "--connect",
               "tcp/zenoh:7447", "--no-multicast-scouting"]
     volumes: ["railstep-logs:/logs"]
+    environment:
+      LD_PRELOAD: libjemalloc.so.2  # installed in the image; see services/common/allocator.py
 
 volumes:
   railstep-logs:

@@ -5,6 +5,7 @@ stops everything in order, leaving a complete MCAP file."""
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -12,6 +13,7 @@ import time
 import urllib.error
 import urllib.request
 
+from services.common.allocator import jemalloc_environment
 from services.common.process import configure_logging
 from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT
 from services.robot.options import COMMAND_LAG_TICKS
@@ -41,9 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
     client = ["--mode", "client", "--connect", args.router, "--no-multicast-scouting"]
 
-    def service(name: str, *extra: str, stop_last: bool = False) -> ProcessSpec:
+    def service(name: str, *extra: str, stop_last: bool = False, **env: str) -> ProcessSpec:
         argv = [sys.executable, "-m", "operator_cli.cli", name, *extra, *client]
-        return ProcessSpec(name, argv, stop_last)
+        return ProcessSpec(name, argv, stop_last, env)
 
     robot = ["--speed", str(args.speed), "--command-lag", str(args.command_lag)]
     robot += ["--gui"] if args.gui else []
@@ -55,7 +57,8 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
         )
     ]
     if not args.no_recorder:
-        specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True))
+        allocator = jemalloc_environment(os.environ)  # see services.common.allocator
+        specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True, **allocator))
     specs += [service("robot", *robot), service("pattern-generator"), service("navigator")]
     expected = [spec.name for spec in specs if spec.name != "router"] + ["api"]
     api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]

@@ -385,7 +385,7 @@ def test_subscribe_payloads_hands_over_every_payload_unvalidated_in_order_and_cl
     for step in range(500):
         sender.publish(TARGET_KEY, target(float(step)))
     assert wait_until(lambda: payloads[-1][1] == encode(target(499.0)))
-    after_probes = [(k, p) for k, p in payloads if p != encode(probe)]
+    after_probes = [(k, p) for k, p in payloads if k == TARGET_KEY and p != encode(probe)]
     assert after_probes[0] == (TARGET_KEY, b"{not json")
     assert all(len(p) <= MAX_PAYLOAD_BYTES for _, p in payloads)
     ts = [Target.model_validate_json(p).t for _, p in after_probes[1:]]

@@ -5,6 +5,7 @@ import argparse
 import pytest
 
 from operator_cli import up_cmd
+from services.common.allocator import jemalloc_environment
 from services.robot.options import COMMAND_LAG_TICKS
 
 
@@ -37,3 +38,11 @@ def test_a_command_lag_the_robot_would_refuse_is_refused_before_anything_starts(
     with pytest.raises(SystemExit):
         parse("--command-lag", "7")
     assert "--command-lag" in capsys.readouterr().err
+
+
+def test_the_recorder_is_started_on_jemalloc_where_it_is_installed(monkeypatch):
+    monkeypatch.delenv("LD_PRELOAD", raising=False)
+    [recorder] = [s for s in up_cmd.process_specs(parse()) if s.name == "recorder"]
+    assert dict(recorder.env) == jemalloc_environment({})
+    others = [s for s in up_cmd.process_specs(parse()) if s.name != "recorder"]
+    assert all(not s.env for s in others)

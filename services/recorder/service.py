@@ -21,6 +21,7 @@ from schemas.errors import KeyExprError, MessageError
 from schemas.keys import ALL_KEY_EXPR, check_prefix
 from schemas.rates import MCAP_FLUSH_PERIOD_S
 from schemas.registry import decode
+from services.common.allocator import allocator_in_use
 from services.common.bus import ZenohBus
 from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
@@ -143,6 +144,17 @@ class Inbox:
                 logger.exception("cannot record a message on %s", key)
 
 
+def log_allocator(log: logging.Logger) -> None:
+    allocator = allocator_in_use()
+    if allocator == "glibc malloc":
+        log.warning(
+            "running on glibc malloc: under load the recorder's memory creeps (fragmentation); "
+            "install jemalloc (libjemalloc2) and railstep up preloads it"
+        )
+    else:
+        log.info("memory allocator: %s", allocator)
+
+
 def run(args: argparse.Namespace) -> int:
     problem = _check(args)
     if problem is not None:
@@ -166,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
                 foxglove_channels=not args.no_foxglove,
             )
             proc.log.info("recording %s into %s", ALL_KEY_EXPR, recorder.current_path)
+            log_allocator(proc.log)
             inbox = Inbox(recorder)
             subscription = proc.bus.subscribe_payloads(ALL_KEY_EXPR, inbox)
             try:

@@ -8,7 +8,7 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from services.supervisor.policy import RestartPolicy
@@ -21,6 +21,7 @@ class ProcessSpec:
     name: str
     argv: Sequence[str]
     stop_last: bool = False  # the router and the recorder outlive the others
+    env: Mapping[str, str] = field(default_factory=dict)  # on top of the supervisor's own
 
 
 @dataclass
@@ -82,6 +83,7 @@ class Supervisor:
 
     def _spawn(self, child: Supervised) -> None:
         # A new session: the terminal's Ctrl-C reaches `up` alone, which stops them in order.
-        child.process = subprocess.Popen(child.spec.argv, env=self._env, start_new_session=True)
+        env = {**self._env, **child.spec.env}
+        child.process = subprocess.Popen(child.spec.argv, env=env, start_new_session=True)
         child.started_at, child.restart_at = time.monotonic(), None
         log.info("%s started (pid %d)", child.spec.name, child.process.pid)

@@ -1,0 +1,41 @@
+"""Which C allocator a process runs on, and the environment that starts one on jemalloc.
+
+The recorder is the one service that frees, on its writing thread, what zenoh's and the bus's
+threads allocated, thousands of times a second. glibc's malloc fragments under that pattern:
+the recorder alone, fed a 5x stack's stream (3,000 messages/s) with both cores busy, grew
+65.0 -> 80.6 MiB in 10 minutes, with its writer never more than 529 messages behind; the
+same feed with jemalloc preloaded stayed at 64.4-65.3 MiB (``bench/bench_recorder_memory.py``
+measures both). So ``railstep up`` and the container start the recorder on jemalloc where it
+is installed (Debian/Ubuntu: ``libjemalloc2``), and the recorder says which allocator it got.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+from collections.abc import Mapping
+from pathlib import Path
+
+JEMALLOC = "libjemalloc.so.2"  # a soname: the dynamic loader finds it on its usual path
+
+
+def jemalloc_installed() -> bool:
+    """Whether the dynamic loader can find jemalloc here."""
+    return ctypes.util.find_library("jemalloc") is not None
+
+
+def jemalloc_environment(environ: Mapping[str, str]) -> dict[str, str]:
+    """Variables to add to ``environ`` so that a child process runs on jemalloc; none if
+    jemalloc is not installed or the child preloads something already (that is kept)."""
+    if not jemalloc_installed() or environ.get("LD_PRELOAD"):
+        return {}
+    return {"LD_PRELOAD": JEMALLOC}
+
+
+def allocator_in_use(maps: Path = Path("/proc/self/maps")) -> str:
+    """ "jemalloc" if this process has it mapped, else "glibc malloc" (or "unknown" where
+    /proc is not there to tell)."""
+    try:
+        mapped = maps.read_text()
+    except OSError:
+        return "unknown"
+    return "jemalloc" if "libjemalloc" in mapped else "glibc malloc"
