@@ -50,7 +50,8 @@ def subscriber(endpoint: str, handler: str) -> None:
         if handler == "python callback":
             s.declare_subscriber(KEY, lambda sample: sample.payload.to_bytes())
         elif handler == "rust only":
-            ring = s.declare_subscriber(KEY, zenoh.handlers.RingChannel(1)).handler
+            subscription = s.declare_subscriber(KEY, zenoh.handlers.RingChannel(1))
+            ring = subscription.handler  # the subscription is kept: dropped, it would undeclare
 
             def rarely() -> None:
                 try:
