@@ -33,7 +33,8 @@ TARGET_RADIUS_M = 0.8  # world targets drawn uniformly in this disc, yaw uniform
 MEMORY_GROWTH = 0.05
 TICK_S = 0.005
 
-# A safety net only: this 2-core machine reaches 1.6-3x, not the 5x asked for (see README).
+# A safety net only: this 2-core machine reaches 1.5-3x, not the 5x asked for (README, "Why
+# not 5x here": the robot's loop and the messages alone take about 2 cores at 5x).
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(int(SOAK_S) + 900)]
 
 
