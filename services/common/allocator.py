@@ -1,12 +1,13 @@
 """Which C allocator a process runs on, and the environment that starts one on jemalloc.
 
 The recorder is the one service that frees, on its writing thread, what zenoh's and the bus's
-threads allocated, thousands of times a second. glibc's malloc fragments under that pattern:
-the recorder alone, fed a 5x stack's stream (3,000 messages/s) with both cores busy, grew
-65.0 -> 80.6 MiB in 10 minutes, with its writer never more than 529 messages behind; the
-same feed with jemalloc preloaded stayed at 64.4-65.3 MiB (``bench/bench_recorder_memory.py``
-measures both). So ``railstep up`` and the container start the recorder on jemalloc where it
-is installed (Debian/Ubuntu: ``libjemalloc2``), and the recorder says which allocator it got.
+threads allocated, thousands of times a second, and the one whose memory crept on glibc's
+malloc (fragmentation, most likely from that pattern). Fed a 5x stack's stream (3,000
+messages/s) on its own with both cores busy, it grew 65.0 -> 80.6 MiB in 10 minutes, its
+writer never more than 529 messages behind; with jemalloc preloaded it stayed at 64.4-65.3 MiB
+(``bench/bench_recorder_allocator.py`` measures both). So ``railstep up`` and the container
+start the recorder on jemalloc where it is installed (Debian/Ubuntu: ``libjemalloc2``), and the
+recorder says which allocator it got.
 """
 
 from __future__ import annotations
