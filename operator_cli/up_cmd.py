@@ -16,7 +16,7 @@ import urllib.request
 from services.common.allocator import jemalloc_environment
 from services.common.process import configure_logging
 from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT
-from services.robot.options import COMMAND_LAG_TICKS
+from services.robot.options import COMMAND_LAG_TICKS, add_command_lag_argument
 from services.supervisor.supervisor import ProcessSpec, Supervisor
 
 POLL_S = 0.05
@@ -30,14 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gui", action="store_true", help="PyBullet window (needs a display)")
     parser.add_argument("--log-dir", default="logs", help="where the recorder writes MCAP files")
     parser.add_argument("--no-recorder", action="store_true")
-    parser.add_argument(
-        "--command-lag",
-        type=int,
-        choices=range(0, 5),
-        default=COMMAND_LAG_TICKS,
-        metavar="TICKS",
-        help=f"the robot's --command-lag (default {COMMAND_LAG_TICKS})",
-    )
+    add_command_lag_argument(parser, f"the robot's --command-lag (default {COMMAND_LAG_TICKS})")
 
 
 def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:

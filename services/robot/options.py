@@ -78,17 +78,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="wall s a tick waits for the command answering a recent state while the pattern "
         f"generator is live; 0 = never wait, a hard real-time robot (default {COMMAND_WAIT_S:g})",
     )
+    add_command_lag_argument(
+        parser,
+        "how many ticks the answering command may lag behind: a tick waits for the answer "
+        "to the state this many ticks before the last, so the physics step overlaps the pattern "
+        f"generator's work; 0 = strict lockstep (default {COMMAND_LAG_TICKS})",
+    )
+    add_zenoh_arguments(parser)
+
+
+def add_command_lag_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--command-lag TICKS``: the robot's, and `railstep up`'s that passes it on."""
     parser.add_argument(
         "--command-lag",
         type=int,
         choices=range(0, 5),
         default=COMMAND_LAG_TICKS,
         metavar="TICKS",
-        help="how many ticks the answering command may lag behind: a tick waits for the answer "
-        "to the state this many ticks before the last, so the physics step overlaps the pattern "
-        f"generator's work; 0 = strict lockstep (default {COMMAND_LAG_TICKS})",
+        help=help_text,
     )
-    add_zenoh_arguments(parser)
 
 
 def stance_of(args: argparse.Namespace) -> tuple[Pose, Pose]:
