@@ -18,6 +18,7 @@ import tempfile
 import time
 
 from bench.bench_stack import free_port
+from bench.proc_stats import rss_mib
 from services.common.allocator import jemalloc_environment, jemalloc_installed
 
 TICK_S = 0.005
@@ -53,12 +54,6 @@ def publish(router: str, seconds: float) -> None:
             bus.publish(JOINT_COMMAND_KEY, command)
             tick += 1
             time.sleep(max(0.0, start + tick * WALL_TICK_S - time.monotonic()))
-
-
-def rss_mib(pid: int) -> float:
-    with open(f"/proc/{pid}/status") as status:
-        line = next(line for line in status if line.startswith("VmRSS:"))
-    return int(line.split()[1]) / 1024
 
 
 def run(minutes: float, env: dict[str, str]) -> tuple[list[float], str]:

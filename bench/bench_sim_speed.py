@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from bench.bench_stack import free_port, post, wait_healthy
+from bench.proc_stats import cpu_seconds, parent_pid
 
 SECONDS = 20.0
 TICKS_PER_S = 200.0
@@ -71,19 +72,18 @@ def cpu_seconds_by_service(parent: int) -> dict[str, float]:
     found = {}
     for entry in Path("/proc").iterdir():
         try:
-            stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if not entry.name.isdigit() or parent_pid(entry.name) != parent:
+                continue
             words = [w.decode() for w in (entry / "cmdline").read_bytes().split(b"\0") if w]
-        except (OSError, ValueError):
+            if "services.router" in words:
+                name = "router"
+            elif "operator_cli.cli" in words:
+                name = words[words.index("operator_cli.cli") + 1]
+            else:
+                continue
+            found[name] = cpu_seconds(entry.name)
+        except (OSError, ValueError):  # the process ended meanwhile
             continue
-        if int(stat[1]) != parent or not words:
-            continue
-        if "services.router" in words:
-            name = "router"
-        elif "operator_cli.cli" in words:
-            name = words[words.index("operator_cli.cli") + 1]
-        else:
-            continue
-        found[name] = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
     return found
 
 

@@ -15,18 +15,11 @@ import time
 import zenoh
 
 from bench.bench_bus import free_endpoint
+from bench.proc_stats import rss_mib
 
 SECONDS = 15.0
 PAYLOAD = b"x" * 2000
 CALLBACK_S = 0.002
-
-
-def rss_mib() -> float:
-    with open("/proc/self/status") as status:
-        for line in status:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def session(role: str, endpoint: str) -> zenoh.Session:

@@ -15,7 +15,6 @@ cost per 5 ms tick, whatever the Python above it does.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import threading
@@ -24,24 +23,13 @@ import time
 import zenoh
 
 from bench.bench_bus import free_endpoint
+from bench.bench_subscriber_backlog import session
+from bench.proc_stats import cpu_seconds
 
 SECONDS = 8.0
 PAYLOAD = b"x" * 600
 KEY = "bench/transport"
 HANDLERS = ("python callback", "rust only", "no subscriber")
-
-
-def session(role: str, endpoint: str) -> zenoh.Session:
-    config = zenoh.Config()
-    config.insert_json5(role, f'["{endpoint}"]')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    return zenoh.open(config)
-
-
-def cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as stat:
-        fields = stat.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def subscriber(endpoint: str, handler: str) -> None:
@@ -74,12 +62,12 @@ def measure(publisher: zenoh.Publisher, endpoint: str, handler: str) -> tuple[fl
     try:
         child.stdout.readline()
         time.sleep(1.5)  # the subscription reaches the publisher
-        sub0, pub0, start, sent = cpu_s(child.pid), cpu_s(os.getpid()), time.monotonic(), 0
+        sub0, pub0, start, sent = cpu_seconds(child.pid), cpu_seconds(), time.monotonic(), 0
         while time.monotonic() - start < SECONDS:
             publisher.put(PAYLOAD)
             sent += 1
             time.sleep(0.001)
-        sub1, pub1 = cpu_s(child.pid), cpu_s(os.getpid())
+        sub1, pub1 = cpu_seconds(child.pid), cpu_seconds()
     finally:
         child.stdin.close()
         child.wait(timeout=20)

@@ -20,7 +20,7 @@ import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from types import TracebackType
-from typing import Self
+from typing import Literal, Self
 
 import zenoh
 
@@ -34,6 +34,9 @@ from services.common.zenoh_config import open_session, zenoh_config_from_args
 logger = logging.getLogger("railstep.bus")
 
 MessageCallback = Callable[[str, Message], None]
+# How a subscription hands samples over: zenoh's own thread per sample, the newest only, or
+# everything in batches (the last two by one thread of the bus's).
+Handling = Literal["callback", "latest", "batches"]
 PayloadCallback = Callable[[str, bytes], None]
 LivelinessCallback = Callable[[str, bool], None]
 
@@ -98,10 +101,8 @@ class Bus(ABC):
 
     @abstractmethod
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: str
-    ) -> Subscription:
-        """``handling``: "callback" (zenoh's own thread per sample), "latest" (newest only)
-        or "batches" (everything, handed over in batches by one thread of the bus's)."""
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling
+    ) -> Subscription: ...
 
     @abstractmethod
     def _declare_token(self, wire_key: str) -> Subscription: ...
@@ -344,7 +345,7 @@ class ZenohBus(Bus):
             raise BusError(f"cannot publish on {wire_key}: {error}") from error
 
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: str
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling
     ) -> Subscription:
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind == zenoh.SampleKind.PUT:
@@ -548,7 +549,7 @@ class InMemoryBus(Bus):
         self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
 
     def _subscribe_raw(
-        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: str
+        self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling
     ) -> Subscription:
         # Delivery is synchronous: nothing ever queues, so the handling changes nothing.
         self._check_open()
