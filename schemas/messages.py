@@ -65,6 +65,30 @@ class Target(Message):
     source: str = Field(min_length=1, description="who sent it: 'api', 'operator', 'replay'...")
 
 
+StickAxis = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1.0, le=1.0)]
+"""One stick axis, a fraction in [-1, 1]."""
+
+
+class Steer(Message):
+    """A stick: the operator's streamed steering command (the paper's Fig. 7 joystick).
+
+    Each axis is the fraction of the largest displacement per step that the robot's landing
+    area allows at the canonical stance: ``x`` forward and ``y`` left COM displacement, ``yaw``
+    counter-clockwise body turn, all in the body frame. All zeros means stop where you are;
+    so does no Steer for STEER_TIMEOUT_S.
+    """
+
+    x: StickAxis = Field(description="forward COM displacement, fraction of the largest")
+    y: StickAxis = Field(description="leftward COM displacement, fraction of the largest")
+    yaw: StickAxis = Field(description="counter-clockwise body turn, fraction of the largest")
+    source: str = Field(min_length=1, description="who sent it: 'api', 'operator', 'foxglove'...")
+
+    @property
+    def centred(self) -> bool:
+        """True when every axis is zero: the stick is released."""
+        return self.x == 0.0 and self.y == 0.0 and self.yaw == 0.0
+
+
 class Heartbeat(Message):
     """Operator dead-man signal; silence for HEARTBEAT_TIMEOUT_S means stop."""
 

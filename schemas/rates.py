@@ -24,6 +24,11 @@ HEARTBEAT_RATE_HZ = 10
 HEARTBEAT_PERIOD_S = 1.0 / HEARTBEAT_RATE_HZ
 HEARTBEAT_TIMEOUT_S = 0.5
 
+# Steering stream: clients stream sticks up to this rate; a stick older than the timeout
+# means stop (a lost stream is a released stick).
+STEER_MAX_RATE_HZ = 50
+STEER_TIMEOUT_S = 0.5
+
 # Liveliness: a token appearing or vanishing is reported to subscribers within this delay.
 LIVELINESS_UPDATE_S = 0.1
 

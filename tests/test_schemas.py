@@ -32,6 +32,7 @@ SAMPLES: dict[str, schemas.Message] = {
     schemas.TARGET_KEY: Target(t=1.5, x=1.0, y=-2.0, theta=0.5, frame="robot", source="api"),
     schemas.HEARTBEAT_KEY: Heartbeat(t=2.0, source="operator", seq=7),
     schemas.STOP_KEY: StopCommand(t=3.0, source="api", reason="user"),
+    schemas.STEER_KEY: schemas.Steer(t=3.5, x=0.5, y=-0.25, yaw=1.0, source="operator"),
     schemas.MILESTONE_KEY: Milestone(
         t=0.5,
         i=3,
@@ -281,3 +282,24 @@ def test_mutated_messages_only_ever_raise_message_error(mutation):
         except MessageError:
             continue
         assert encode(decoded)  # whatever got through is a valid, encodable message
+
+
+@pytest.mark.parametrize(
+    "axes",
+    [
+        {"x": 1.5, "y": 0.0, "yaw": 0.0},
+        {"x": 0.0, "y": -1.01, "yaw": 0.0},
+        {"x": 0.0, "y": 0.0, "yaw": float("nan")},
+        {"x": "0.5", "y": 0.0, "yaw": 0.0},
+        {"x": 0.0, "y": 0.0},
+    ],
+)
+def test_steer_refuses_axes_outside_the_stick(axes):
+    payload = json.dumps({"t": 0.0, "source": "operator", **axes}).replace("NaN", "NaN")
+    with pytest.raises(MessageError):
+        decode(schemas.STEER_KEY, payload)
+
+
+def test_steer_centred_is_a_released_stick():
+    assert schemas.Steer(t=0.0, x=0.0, y=0.0, yaw=0.0, source="api").centred
+    assert not schemas.Steer(t=0.0, x=0.0, y=0.0, yaw=0.1, source="api").centred
