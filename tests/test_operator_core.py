@@ -4,21 +4,19 @@ import math
 
 import pytest
 
-from operator_cli.keyboard.core import (
+from operator_cli.keyboard.bindings import (
     ANGULAR_STEP_INCREMENT_RAD,
     DEFAULT_STEP_LEVEL,
     LINEAR_STEP_INCREMENT_M,
     MAX_LEAD_M,
     MAX_STEP_LEVEL,
     MIN_STEP_LEVEL,
-    NO_TARGET_TEXT,
     Command,
-    KeyDecoder,
-    OperatorCore,
-    Pose,
     command_for,
-    heartbeat,
 )
+from operator_cli.keyboard.core import OperatorCore, Pose, heartbeat
+from operator_cli.keyboard.decoding import KeyDecoder
+from operator_cli.keyboard.screen import NO_TARGET_TEXT, render
 from schemas import (
     STOP_KEY,
     TARGET_KEY,
@@ -198,15 +196,15 @@ def test_unbound_keys_do_nothing_but_say_so():
 
 def test_help_toggles_and_is_on_the_screen():
     core = core_with_robot()
-    assert not any("turn left (ccw)" in line for line in core.screen(10.0))
+    assert not any("turn left (ccw)" in line for line in render(core, 10.0))
     core.press("?", 1.0)
-    assert any("turn left (ccw)" in line for line in core.screen(10.0))
+    assert any("turn left (ccw)" in line for line in render(core, 10.0))
     core.press("?", 1.0)
-    assert not any("turn left (ccw)" in line for line in core.screen(10.0))
+    assert not any("turn left (ccw)" in line for line in render(core, 10.0))
 
 
 def screen_field(core: OperatorCore, name: str, now: float = 10.0) -> str:
-    (line,) = [line for line in core.screen(now) if line.startswith(name + " ")]
+    (line,) = [line for line in render(core, now) if line.startswith(name + " ")]
     return line[len(name) :].strip()
 
 
@@ -226,7 +224,7 @@ def test_screen_shows_target_measured_pose_mode_step_size_services():
     assert screen_field(core, "services") == "navigator, operator, robot"
     assert screen_field(core, "last") == "sent target: forward"
     core.on_robot_state(robot_state(x=-99.999, y=-99.999, yaw=-3.1), received_at=0.0)
-    assert max(len(line) for line in core.screen(now=9.9)) < 80  # stale, far, heading < 0
+    assert max(len(line) for line in render(core, now=9.9)) < 80  # stale, far, heading < 0
 
 
 def test_screen_modes_and_missing_data():

@@ -9,14 +9,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from operator_cli.keyboard.core import (
+from operator_cli.keyboard.bindings import (
     DEFAULT_STEP_LEVEL,
     LINEAR_STEP_INCREMENT_M,
     MAX_STEP_LEVEL,
     MIN_STEP_LEVEL,
-    SOURCE,
-    OperatorCore,
 )
+from operator_cli.keyboard.core import SOURCE, OperatorCore
 from operator_cli.keyboard.shell import OperatorShell
 from operator_cli.keyboard.terminal import is_terminal
 from services.common.bus import ZenohBus

@@ -18,7 +18,10 @@ import time
 from collections.abc import Callable
 from types import FrameType
 
-from operator_cli.keyboard.core import Command, KeyDecoder, OperatorCore, Reaction, heartbeat
+from operator_cli.keyboard.bindings import Command
+from operator_cli.keyboard.core import OperatorCore, Reaction, heartbeat
+from operator_cli.keyboard.decoding import KeyDecoder
+from operator_cli.keyboard.screen import render
 from operator_cli.keyboard.terminal import RawTerminal
 from schemas import (
     HEARTBEAT_KEY,
@@ -192,7 +195,7 @@ class OperatorShell:
     def _loop(self, terminal: RawTerminal) -> int:
         decoder = KeyDecoder()
         self._apply_events()
-        terminal.show(self.core.screen(time.monotonic()))
+        terminal.show(render(self.core, time.monotonic()))
         painted_at = time.monotonic()
         while True:
             timeout = ESCAPE_WAIT_S if decoder.pending else IDLE_TICK_S
@@ -218,7 +221,7 @@ class OperatorShell:
                 if self._react(self.core.press(token, time.time())):
                     return 0
             if tokens or self._resized or now - painted_at >= REPAINT_PERIOD_S:
-                terminal.show(self.core.screen(now), force=self._resized)
+                terminal.show(render(self.core, now), force=self._resized)
                 painted_at, self._resized = now, False
 
     def _react(self, reaction: Reaction) -> bool:

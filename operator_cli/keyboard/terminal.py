@@ -6,10 +6,14 @@ every xterm-like terminal understands, and the exact bytes are easy to check in 
 
 from __future__ import annotations
 
+import contextlib
 import os
-import termios
 from types import TracebackType
 from typing import Self
+
+from operator_cli.raw_terminal import RawMode, is_terminal
+
+__all__ = ["RawTerminal", "frame", "is_terminal"]
 
 # ANSI / xterm sequences.
 ALT_SCREEN_ON = "\x1b[?1049h"  # the shell's scrollback is untouched by the status screen
@@ -19,30 +23,6 @@ CURSOR_SHOW = "\x1b[?25h"
 HOME = "\x1b[H"
 CLEAR_LINE_END = "\x1b[K"
 CLEAR_SCREEN_END = "\x1b[J"
-
-
-def is_terminal(fd: int) -> bool:
-    """True when ``fd`` is a terminal (what the operator needs on stdin and stdout)."""
-    try:
-        return os.isatty(fd)
-    except OSError:
-        return False
-
-
-def keyboard_mode(attributes: list) -> list:
-    """Terminal attributes for reading single keys: no echo, no line editing, no signals.
-
-    Ctrl-C, Ctrl-Z and Ctrl-S arrive as bytes instead of signals: Ctrl-C quits through the
-    core like ``q``, and nothing can suspend the program or freeze its output mid-screen.
-    Output processing stays on, so ``\\n`` still returns the carriage.
-    """
-    iflag, oflag, cflag, lflag, ispeed, ospeed, cc = attributes
-    iflag &= ~(termios.IXON | termios.ICRNL | termios.INLCR | termios.IGNCR)
-    lflag &= ~(termios.ECHO | termios.ICANON | termios.ISIG | termios.IEXTEN)
-    cc = list(cc)
-    cc[termios.VMIN] = 1
-    cc[termios.VTIME] = 0
-    return [iflag, oflag, cflag, lflag, ispeed, ospeed, cc]
 
 
 def frame(lines: list[str], columns: int, rows: int) -> str:
@@ -60,19 +40,22 @@ class RawTerminal:
     """Keyboard mode and the alternate screen while in use; restores the terminal on exit.
 
     Restoring runs however the block is left (exception included), so a crash never leaves
-    the person's shell without echo.
+    the person's shell without echo; a terminal hung up meanwhile is left as it is.
     """
 
     def __init__(self, in_fd: int, out_fd: int) -> None:
         self.in_fd = in_fd
         self.out_fd = out_fd
-        self._saved: list | None = None
+        self._mode = RawMode(in_fd)
         self._last_frame = ""
 
     def __enter__(self) -> Self:
-        self._saved = termios.tcgetattr(self.in_fd)
-        termios.tcsetattr(self.in_fd, termios.TCSADRAIN, keyboard_mode(self._saved))
-        self.write(ALT_SCREEN_ON + CURSOR_HIDE)
+        self._mode.__enter__()
+        try:
+            self.write(ALT_SCREEN_ON + CURSOR_HIDE)
+        except BaseException:
+            self._mode.restore()
+            raise
         return self
 
     def __exit__(
@@ -85,13 +68,13 @@ class RawTerminal:
 
     def restore(self) -> None:
         """Leave the alternate screen, show the cursor, put the saved attributes back."""
-        saved, self._saved = self._saved, None
-        if saved is None:
+        if not self._mode.active:
             return
         try:
-            self.write(CURSOR_SHOW + ALT_SCREEN_OFF)
+            with contextlib.suppress(OSError):  # hung up: no screen left to put back
+                self.write(CURSOR_SHOW + ALT_SCREEN_OFF)
         finally:
-            termios.tcsetattr(self.in_fd, termios.TCSADRAIN, saved)
+            self._mode.restore()
 
     def size(self) -> tuple[int, int]:
         """(columns, rows) of the terminal; 80 x 24 if it cannot tell."""
@@ -102,7 +85,10 @@ class RawTerminal:
         return (size.columns or 80), (size.lines or 24)
 
     def show(self, lines: list[str], *, force: bool = False) -> None:
-        """Repaint with ``lines`` unless the screen already shows exactly them."""
+        """Repaint with ``lines`` unless the screen already shows exactly them.
+
+        Raises OSError (EIO) when the terminal was hung up.
+        """
         columns, rows = self.size()
         text = frame(lines, columns, rows)
         if text != self._last_frame or force:
@@ -110,13 +96,14 @@ class RawTerminal:
             self._last_frame = text
 
     def read(self, limit: int = 1024) -> bytes:
-        """What the keyboard sent; b'' when the terminal is gone."""
+        """What the keyboard sent; b'' when the terminal is gone (EOF, or EIO on a hang-up)."""
         try:
             return os.read(self.in_fd, limit)
         except OSError:  # EIO: the terminal was hung up
             return b""
 
     def write(self, text: str) -> None:
+        """Write all of ``text`` (UTF-8) to the terminal; OSError when it was hung up."""
         data = text.encode("utf-8", "replace")
         while data:
             written = os.write(self.out_fd, data)

@@ -14,9 +14,7 @@ import argparse
 import os
 import select
 import sys
-import termios
 import time
-import tty
 from contextlib import AbstractContextManager
 from pathlib import Path
 from types import TracebackType
@@ -34,6 +32,7 @@ from operator_cli.log_tools.replay_core import (
     parse_keys,
 )
 from operator_cli.log_tools.replay_core import select as select_items
+from operator_cli.raw_terminal import RawMode
 from schemas.errors import RailstepError
 from schemas.keys import check_prefix
 from services.common.bus import Bus
@@ -95,17 +94,15 @@ class KeyReader(AbstractContextManager):
 
     def __init__(self, fd: int) -> None:
         self.fd = fd
-        self.active = False
-        self._saved: list | None = None
+        self._mode = RawMode(fd, signals=True, required=False)
+
+    @property
+    def active(self) -> bool:
+        """True while stdin is a terminal in single-key mode."""
+        return self._mode.active
 
     def __enter__(self) -> KeyReader:
-        try:
-            if os.isatty(self.fd):
-                self._saved = termios.tcgetattr(self.fd)
-                tty.setcbreak(self.fd)
-                self.active = True
-        except (OSError, termios.error):
-            self.active = False
+        self._mode.__enter__()
         return self
 
     def __exit__(
@@ -114,8 +111,7 @@ class KeyReader(AbstractContextManager):
         exc: BaseException | None,
         traceback: TracebackType | None,
     ) -> None:
-        if self._saved is not None:
-            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+        self._mode.restore()
 
     def read(self, timeout_s: float) -> bytes:
         """What was typed within ``timeout_s`` (b'' if nothing); sleeps when inactive."""

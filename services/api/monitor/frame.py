@@ -9,7 +9,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from operator_cli.keyboard import core as keys
+from operator_cli.keyboard import bindings as keys
 from services.api.monitor.scene import MonitorHistory, build_scene, log_lines
 from services.navigator.params import FootShape, NavigatorParams
 
