@@ -7,22 +7,33 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+from schemas.errors import RailstepError
 from schemas.scenario import Scenario
 
 
-class ScenarioInputError(ValueError):
-    """The scenario file cannot be read or does not follow the format."""
+class ScenarioInputError(RailstepError, ValueError):
+    """The scenario file cannot be read or does not follow the format.
+
+    Attributes: `path` (as given, "-" for stdin) and `problem` (what is wrong, naming the
+    field as 'field.path: message' when there is one).
+    """
+
+    def __init__(self, path: str, problem: str) -> None:
+        super().__init__(f"{path}: {problem}")
+        self.path, self.problem = path, problem
 
 
 def load_scenario(path: str) -> Scenario:
+    """The scenario in the JSON file `path` ("-": stdin); ScenarioInputError if unreadable
+    or not a scenario."""
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as error:
-        raise ScenarioInputError(f"{path}: cannot read: {error}") from error
+        raise ScenarioInputError(path, f"cannot read: {error}") from error
     try:
         return Scenario.model_validate_json(text)
     except ValidationError as error:
-        raise ScenarioInputError(f"{path}: {describe_validation_error(error)}") from error
+        raise ScenarioInputError(path, describe_validation_error(error)) from error
 
 
 def describe_validation_error(error: ValidationError) -> str:

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from operator_cli.scenario_io import ScenarioInputError, load_scenario
-from robot_sim.backend import make_backend
+from robot_sim.registry import make_backend
 from services.common.mcap_log import McapLogWriter
 from services.navigator.errors import NavigatorError
 from services.navigator.params import LandingArea

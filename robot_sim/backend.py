@@ -1,7 +1,8 @@
 """The one small interface every robot backend implements, and its measured observation.
 
 Shape taken from upkie's backends: `reset`, `step`, `observation`, `close`. Units SI; world frame
-z up with the ground at z = 0; joint arrays in `model.JOINT_NAMES` order.
+z up with the ground at z = 0; joint arrays in `model.JOINT_NAMES` order. The implementations
+import this module and never the reverse; `robot_sim.registry` builds them by name.
 """
 
 from __future__ import annotations
@@ -67,7 +68,9 @@ class RobotBackend(Protocol):
         """The latest observation (no simulation)."""
         ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release the simulator (idempotent)."""
+        ...
 
 
 def tilt_of(roll: float, pitch: float) -> float:
@@ -76,6 +79,9 @@ def tilt_of(roll: float, pitch: float) -> float:
 
 
 def is_fallen(base: tuple[float, ...], non_foot_contact: bool) -> bool:
+    """Whether a robot with pelvis pose `base` (x, y, z m, roll, pitch, yaw rad, world) has
+    fallen: pelvis below FALL_BASE_HEIGHT, tilted past FALL_TILT, or a non-foot link on the
+    ground (`non_foot_contact`)."""
     return base[2] < FALL_BASE_HEIGHT or tilt_of(base[3], base[4]) > FALL_TILT or non_foot_contact
 
 
@@ -83,20 +89,3 @@ def _frozen(a: Any) -> np.ndarray:
     arr = np.array(a, dtype=float)
     arr.flags.writeable = False
     return arr
-
-
-def backend_names() -> tuple[str, ...]:
-    return ("pybullet", "kinematic")
-
-
-def make_backend(name: str, **kwargs: Any) -> RobotBackend:
-    """Build a backend by name ("pybullet" or "kinematic"); kwargs go to its constructor."""
-    if name == "pybullet":
-        from robot_sim.pybullet_backend import PyBulletBackend
-
-        return PyBulletBackend(**kwargs)
-    if name == "kinematic":
-        from robot_sim.kinematic_backend import KinematicBackend
-
-        return KinematicBackend(**kwargs)
-    raise ValueError(f"unknown robot backend {name!r}; available: {', '.join(backend_names())}")

@@ -29,6 +29,7 @@ from robot_sim.model import (
     NOMINAL_COM_HEIGHT,
     NOMINAL_HIP_WIDTH,
 )
+from schemas.errors import RailstepError
 
 __all__ = [
     "ANKLE_HEIGHT",
@@ -63,7 +64,7 @@ class TaskSpaceTarget:
     right_sole: tuple[float, float, float, float]
 
 
-class UnreachableError(ValueError):
+class UnreachableError(RailstepError, ValueError):
     """A sole target the leg cannot reach (too far from the hip, or beyond a joint limit).
 
     Attributes carry the offending data: `side`, `sole_in_world` (x, y, z), `hip_in_world`,

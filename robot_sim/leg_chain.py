@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from robot_sim import model
+from schemas.errors import RailstepError
 
 Vec = tuple[float, ...]  # 3 floats
 Mat = tuple[float, ...]  # 9 floats, row-major
@@ -91,8 +92,12 @@ THIGH, SHANK = model.THIGH_LENGTH, model.SHANK_LENGTH
 MAX_REACH = THIGH + SHANK
 
 
-class Unreachable(Exception):
-    """Raised by `ik`; kinematics turns it into the public UnreachableError."""
+class Unreachable(RailstepError, ValueError):
+    """Raised by `ik`; kinematics turns it into the public UnreachableError.
+
+    Attributes: `reason` (text), `hip` (hip point x, y, z in world, m), `distance` (hip point
+    to ankle point, m).
+    """
 
     def __init__(self, reason: str, hip: Vec, distance: float) -> None:
         super().__init__(reason)

@@ -9,10 +9,11 @@ import pybullet as p
 import pytest
 
 from robot_sim import kinematics as k
-from robot_sim import model
-from robot_sim.backend import FALL_BASE_HEIGHT, Observation, Pose, RobotBackend, make_backend
+from robot_sim import model, registry
+from robot_sim.backend import FALL_BASE_HEIGHT, Observation, Pose, RobotBackend
 from robot_sim.kinematic_backend import KinematicBackend
 from robot_sim.pybullet_backend import PyBulletBackend, _quat_of_rot
+from robot_sim.registry import BackendNotFound, available_backends, make_backend, register_backend
 
 LEFT = Pose(0.0, model.HIP_Y_OFFSET, 0.0)
 RIGHT = Pose(0.0, -model.HIP_Y_OFFSET, 0.0)
@@ -181,8 +182,30 @@ def test_make_backend() -> None:
         assert isinstance(sim, PyBulletBackend)
     finally:
         sim.close()
-    with pytest.raises(ValueError, match="pybullet, kinematic"):
+    with pytest.raises(BackendNotFound, match="'mujoco': unknown; installed: pybullet, kinematic"):
         make_backend("mujoco")
+
+
+def test_a_backend_that_does_not_import_is_not_registered(monkeypatch) -> None:
+    """qpsolvers' pattern: a backend whose simulator is missing is left out, and asking for it
+    says what is installed and why this one is not."""
+    monkeypatch.setitem(registry.BUILTIN_BACKENDS, "mujoco", "railstep_no_such_sim:Backend")
+    monkeypatch.setattr(registry, "_unavailable", {})
+    assert "mujoco" in registry.backend_names()
+    assert available_backends() == ("pybullet", "kinematic")
+    with pytest.raises(BackendNotFound) as raised:
+        make_backend("mujoco")
+    error = raised.value
+    assert (error.name, error.available) == ("mujoco", ("pybullet", "kinematic"))
+    assert "railstep_no_such_sim" in error.unavailable["mujoco"]
+    assert "not installed" in str(error) and "installed: pybullet, kinematic" in str(error)
+
+
+def test_a_registered_backend_is_built_by_name(monkeypatch) -> None:
+    monkeypatch.setattr(registry, "_registered", dict(registry._registered))
+    register_backend("exact", KinematicBackend)
+    assert "exact" in available_backends()
+    assert isinstance(make_backend("exact", contact_tolerance=2e-3), KinematicBackend)
 
 
 def test_wrong_target_shape_rejected(sim) -> None:

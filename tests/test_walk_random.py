@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from robot_sim.backend import make_backend
+from robot_sim.registry import make_backend
 from services.navigator.bounds import steps_bound
 from services.navigator.geometry import Pose2, canonical_stance
 from services.navigator.robot_params import robot_navigator_params

@@ -12,7 +12,7 @@ import math
 
 import pytest
 
-from robot_sim.backend import make_backend
+from robot_sim.registry import make_backend
 from services.navigator.geometry import Pose2, Stance, canonical_stance
 from services.navigator.paper import paper_scenario
 from services.navigator.robot_params import robot_navigator_params

@@ -16,13 +16,23 @@ import ipaddress
 import os
 from pathlib import Path
 
+from schemas.errors import RailstepError
+
 TOKEN_ENV = "RAILSTEP_API_TOKEN"
 # Shorter tokens are accepted but warned about: 16 random characters is about 95 bits.
 MIN_RECOMMENDED_TOKEN_CHARS = 16
 
 
-class TokenError(ValueError):
-    """The token configuration is unusable; the message never contains the token."""
+class TokenError(RailstepError, ValueError):
+    """The token configuration is unusable; the message never contains the token.
+
+    Attribute `source`: where the token was looked for (the token file's path, the
+    environment variable's name, or "--require-token"), never the token itself.
+    """
+
+    def __init__(self, message: str, source: str) -> None:
+        super().__init__(message)
+        self.source = source
 
 
 class BearerToken:
@@ -30,7 +40,7 @@ class BearerToken:
 
     def __init__(self, secret: str) -> None:
         if not secret:
-            raise TokenError("the api token is empty")
+            raise TokenError("the api token is empty", "BearerToken")
         self._digest = _digest(secret)
         self.length = len(secret)
 
@@ -68,11 +78,11 @@ def read_token_file(path: str | Path) -> str:
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as error:
-        raise TokenError(f"cannot read the token file {path}: {error}") from None
+        raise TokenError(f"cannot read the token file {path}: {error}", str(path)) from None
     lines = text.strip().splitlines()
     token = lines[0].strip() if lines else ""
     if not token:
-        raise TokenError(f"the token file {path} is empty")
+        raise TokenError(f"the token file {path} is empty", str(path))
     return token
 
 
@@ -92,10 +102,14 @@ def check_token_policy(host: str, token: str | None, require_token: bool) -> Non
     if not is_loopback_host(host):
         raise TokenError(
             f"refusing to serve on {host} without a token: anyone who reaches it could steer "
-            f"the robot; set ${TOKEN_ENV} or pass --token-file"
+            f"the robot; set ${TOKEN_ENV} or pass --token-file",
+            TOKEN_ENV,
         )
     if require_token:
-        raise TokenError(f"--require-token given but no token: set ${TOKEN_ENV} or --token-file")
+        raise TokenError(
+            f"--require-token given but no token: set ${TOKEN_ENV} or --token-file",
+            "--require-token",
+        )
 
 
 def bearer_of(authorization: str | None) -> str | None:

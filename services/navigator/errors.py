@@ -1,7 +1,9 @@
-"""The navigator's own exceptions."""
+"""The navigator's own exceptions, under the project's one base class."""
+
+from schemas.errors import RailstepError
 
 
-class NavigatorError(Exception):
+class NavigatorError(RailstepError):
     """Base of every error the navigator raises."""
 
 
@@ -19,3 +21,16 @@ class StanceError(NavigatorError, ValueError):
 
 class DeadlockError(NavigatorError, RuntimeError):
     """No escape from a deadlock: only possible with an area that violates the config checks."""
+
+
+class TargetRejected(NavigatorError, ValueError):
+    """A target the navigator refuses: outside the workspace, or in the robot frame with no
+    robot state yet.
+
+    Attributes: `reason` (text), `target` (x, y, theta as asked, m and rad, in its own frame)
+    and `frame` ("world" or "robot").
+    """
+
+    def __init__(self, reason: str, target: tuple[float, float, float], frame: str) -> None:
+        super().__init__(reason)
+        self.reason, self.target, self.frame = reason, target, frame

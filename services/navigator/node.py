@@ -13,15 +13,12 @@ from dataclasses import dataclass, field
 
 from schemas import Heartbeat, RobotState, StepRequest, StopCommand, Target
 from schemas import Milestone as MilestoneMessage
+from services.navigator.errors import TargetRejected
 from services.navigator.geometry import Pose2, Stance, compose, midpoint
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
 from services.navigator.planner import Navigator
 from services.navigator.serialize import pose_list
-
-
-class TargetRejected(ValueError):
-    """A target the navigator refuses (outside the workspace, or relative with no robot)."""
 
 
 @dataclass
@@ -67,7 +64,9 @@ class NavigatorNode:
         if math.hypot(goal.x, goal.y) > self.workspace_radius:
             raise TargetRejected(
                 f"target ({goal.x:.3f}, {goal.y:.3f}) m is outside the workspace of radius "
-                f"{self.workspace_radius} m"
+                f"{self.workspace_radius} m",
+                (target.x, target.y, target.theta),
+                target.frame,
             )
         self.navigator.set_target(goal)
         return self._answer_pending()
@@ -115,7 +114,11 @@ class NavigatorNode:
         if target.frame == "world":
             return local
         if self.robot is None:
-            raise TargetRejected("a target in the robot frame needs a robot state: none yet")
+            raise TargetRejected(
+                "a target in the robot frame needs a robot state: none yet",
+                (target.x, target.y, target.theta),
+                target.frame,
+            )
         x, y, _, _, _, yaw = self.robot.base
         return compose(Pose2(x, y, yaw), local)
 

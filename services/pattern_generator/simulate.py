@@ -81,7 +81,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Walk, print the summary; exit status 1 if the robot fell."""
-    from robot_sim.backend import make_backend
+    from robot_sim.registry import make_backend
 
     kwargs = {"gui": True} if args.gui and args.backend == "pybullet" else {}
     backend = make_backend(args.backend, **kwargs)

@@ -9,7 +9,8 @@ import math
 import os
 import sys
 
-from robot_sim.backend import Pose, backend_names
+from robot_sim.backend import Pose
+from robot_sim.registry import backend_names
 from services.common.zenoh_config import add_zenoh_arguments
 from services.robot.core import COMMAND_TIMEOUT_S, default_stance
 

@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 
-from robot_sim.backend import make_backend
+from robot_sim.registry import make_backend
 from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY
 from services.common.bus import ZenohBus
 from services.common.bus_log import BusLogHandler
