@@ -77,6 +77,60 @@ def test_export_flattens_fields_into_columns(run_file, tmp_path):
         assert int(row["publish_time_ns"]) == round(state.t * 1e9)
 
 
+def test_export_names_joint_columns_by_joint(run_file, tmp_path):
+    from robot_sim.model import JOINT_NAMES
+    from schemas import JOINT_STATE_KEY
+
+    out = tmp_path / "joints.csv"
+    result = railstep("log", "export", str(run_file), "--topic", JOINT_STATE_KEY, "--csv", str(out))
+    assert result.returncode == 0, result.stderr
+    with open(out, newline="") as stream_:
+        rows = list(csv.DictReader(stream_))
+    states = [m for k, m in stream() if k == JOINT_STATE_KEY]
+    assert len(rows) == len(states)
+    columns = list(rows[0])
+    assert [c for c in columns if c.startswith("positions.")] == [
+        f"positions.{name}" for name in JOINT_NAMES
+    ]
+    assert not any(c.startswith("names") or c == "positions.0" for c in columns)
+    for row, state in zip(rows, states, strict=True):
+        by_name = dict(zip(state.names, state.velocities, strict=True))
+        assert [float(row[f"velocities.{n}"]) for n in JOINT_NAMES] == [
+            by_name[n] for n in JOINT_NAMES
+        ]
+
+
+def test_info_shows_what_mcap_info_shows(tmp_path):
+    from services.common.mcap_log import Attachment
+
+    path = tmp_path / "run.mcap"
+    metadata = {"railstep.run": {"railstep_version": "9.9", "command": '["x"]'}}
+    attachment = Attachment("robot.urdf", "application/xml", b"<robot/>")
+    with McapLogWriter(path, compression="lz4", metadata=metadata, attachments=[attachment]) as w:
+        for key, message in stream():
+            w.write(key, message, log_time_ns=1)
+        w.flush()
+        w.write(key, message, log_time_ns=2)
+    out = railstep("log", "info", str(path)).stdout
+    assert "library:        railstep" in out
+    assert "chunks:         2 (lz4: 2)" in out
+    assert "encodings:      json" in out
+    assert "railstep.run:" in out and "railstep_version: 9.9" in out
+    assert "robot.urdf  application/xml  8 bytes" in out
+
+
+def test_info_on_a_file_being_recorded_says_so(tmp_path):
+    path = tmp_path / "live.mcap"
+    with McapLogWriter(path) as writer:
+        for key, message in stream()[:50]:
+            writer.write(key, message, log_time_ns=1)
+        writer.flush()
+        out = railstep("log", "info", str(path)).stdout
+        assert "closed cleanly: no: being recorded" in out and "cut short" not in out
+        assert "messages:       50" in out
+    assert "closed cleanly: yes" in railstep("log", "info", str(path)).stdout
+
+
 def test_plot_draws_a_png(run_file, tmp_path):
     out = tmp_path / "footsteps.png"
     result = railstep("log", "plot", str(run_file), "-o", str(out))
@@ -112,7 +166,7 @@ def test_bad_input_is_exit_2_and_one_line(run_file, tmp_path):
 def test_recover_any_cut_gives_a_valid_prefix(run_file, tmp_path):
     """Cut a file with many small chunks anywhere: the recovered file is valid and indexed,
     and holds the messages of every complete chunk before the cut, in order."""
-    from operator_cli.log_tools.recover import recover
+    from services.common.mcap_recover import recover
 
     path = tmp_path / "chunky.mcap"
     writer = McapLogWriter(path, flush_period_s=3600)
@@ -177,7 +231,8 @@ def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
 
         info = railstep("log", "info", str(path))
         assert info.returncode == 0, info.stderr
-        assert "closed cleanly: NO" in info.stdout
+        assert "closed cleanly: NO: cut short" in info.stdout
+        assert "robot.urdf  application/xml" in info.stdout  # written at the start, kept
 
         fixed = tmp_path / "fixed.mcap"
         result = railstep("log", "recover", str(path), "-o", str(fixed))
@@ -213,3 +268,43 @@ def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
                 assert ("not closed cleanly" in process.stderr) == (source == path)
                 assert wait_until(lambda: len(inbox.of(ROBOT_STATE_KEY)) >= len(kept), 5)
                 assert [m for _, m in inbox.of(ROBOT_STATE_KEY)] == kept
+
+
+def test_next_recorder_recovers_the_file_a_killed_one_left(tmp_path):
+    from mcap.reader import SeekingReader
+
+    from tests.test_bus import free_tcp_endpoint
+    from tests.test_recorder import open_test_bus, stop
+
+    endpoint = free_tcp_endpoint()
+    log_dir = tmp_path / "logs"
+    with open_test_bus(endpoint) as bus:
+        first = start_recorder(log_dir, endpoint)
+        try:
+            cut = handshake(bus, log_dir)
+            for step in range(400):
+                bus.publish(ROBOT_STATE_KEY, robot_state(step))
+                time.sleep(0.002)
+            time.sleep(2 * MCAP_FLUSH_PERIOD_S)
+        finally:
+            first.kill()
+            first.wait()
+        assert not is_complete(cut)
+        linear_before = len(read_recording(cut))
+        second = start_recorder(log_dir, endpoint)
+        try:
+            assert wait_until(lambda: is_complete(cut), PATIENCE_S), "the cut file stayed cut"
+            assert wait_until(lambda: len(list(log_dir.glob("*.mcap"))) == 2, PATIENCE_S)
+        finally:
+            assert stop(second) == 0
+        stderr = second.stderr.read() if second.stderr else ""
+    assert f"recovered {cut}" in stderr, stderr
+    with open(cut, "rb") as stream_:
+        reader = SeekingReader(stream_, validate_crcs=True)  # the standard reader, indexed
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        names = {record.name for record in reader.iter_metadata()}
+        assert {"railstep.run", "railstep.robot"} <= names
+        assert [a.name for a in summary.attachment_indexes] == ["robot.urdf"]
+    assert len(read_recording(cut)) == linear_before >= 400
+    assert not list(log_dir.glob("*.recovered"))

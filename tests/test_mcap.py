@@ -84,7 +84,8 @@ def run(count: int) -> list[tuple[str, object, int]]:
 def test_written_file_reads_back_whole(tmp_path, compression):
     path = tmp_path / "run.mcap"
     written = run(300)
-    with McapLogWriter(path, compression=compression, metadata={"scenario": "test"}) as writer:
+    metadata = {"railstep": {"scenario": "test"}}
+    with McapLogWriter(path, compression=compression, metadata=metadata) as writer:
         for key, message, log_time in written:
             writer.write(key, message, log_time_ns=log_time)
         assert writer.message_count == len(written)

@@ -2,7 +2,9 @@
 
 Columns: ``log_time_ns`` (receive time), ``publish_time_ns`` (the sender's stamp), then every
 field in order of first appearance, nested objects joined with ``.`` (``contacts.left``) and
-arrays indexed (``base.0`` ... ``base.5``). A null is an empty cell; booleans are
+arrays indexed (``base.0`` ... ``base.5``). Joint vectors are named by joint: a message with
+``names`` (JointState, JointCommand) gives ``positions.left_knee`` rather than ``positions.3``,
+and its ``names`` are not repeated as columns. A null is an empty cell; booleans are
 ``true``/``false`` as in the JSON.
 """
 
@@ -32,6 +34,25 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
             out.update(flatten(item, f"{prefix}.{index}" if prefix else str(index)))
         return out
     return {prefix or "value": value}
+
+
+def name_joint_vectors(payload: dict[str, Any]) -> dict[str, Any]:
+    """``{"names": [a, b], "positions": [1, 2]}`` -> ``{"positions": {a: 1, b: 2}}``: every list
+    as long as ``names`` is keyed by joint name; other payloads are returned as they are."""
+    names = payload.get("names")
+    if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+        return payload
+    if len(set(names)) != len(names):
+        return payload
+    named: dict[str, Any] = {}
+    for key, value in payload.items():
+        if key == "names":
+            continue
+        if isinstance(value, list) and len(value) == len(names):
+            named[key] = dict(zip(names, value, strict=True))
+        else:
+            named[key] = value
+    return named
 
 
 def _cell(value: Any) -> str:
@@ -73,7 +94,7 @@ def topic_rows(reading: Reading, topic: str) -> list[dict[str, Any]]:
         except ValueError:
             raise LogToolError(f"{reading.path}: a message on {topic} is not JSON") from None
         row = {"log_time_ns": record.log_time_ns, "publish_time_ns": record.publish_time_ns}
-        row.update(flatten(payload))
+        row.update(flatten(name_joint_vectors(payload) if isinstance(payload, dict) else payload))
         rows.append(row)
     if topic not in topics:
         known = ", ".join(sorted(topics)) or "none"

@@ -45,7 +45,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from operator_cli.log_tools.recover import recover
+    from services.common.mcap_recover import recover
 
     result = recover(args.recording, args.output)
     how = (

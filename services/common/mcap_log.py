@@ -13,13 +13,14 @@ keeps every message older than that on disk, in complete chunks a linear reader 
 So many chunks make many chunk indexes; ``mcap_chunk_index_spill`` keeps them out of memory.
 """
 
+import fcntl
 import json
 import logging
 import os
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Literal, NamedTuple, Self
@@ -61,6 +62,14 @@ _TRUNCATION_ERRORS = (
 )
 
 
+class Attachment(NamedTuple):
+    """A file stored in a recording: its name, media type and bytes."""
+
+    name: str
+    media_type: str
+    data: bytes
+
+
 def seconds_to_ns(seconds: float) -> int:
     """A stamp in seconds as integer nanoseconds."""
     return round(seconds * 1e9)
@@ -70,7 +79,11 @@ class McapLogWriter:
     """Writes railstep messages to an MCAP file; thread-safe; close() finishes the file.
 
     Every message is on disk (in the OS, not fsynced unless ``fsync``) within
-    ``flush_period_s`` of being written.
+    ``flush_period_s`` of being written. While it is open the writer holds an exclusive
+    ``flock`` on the file, so readers can tell a file being recorded from one a crash cut short
+    (``is_being_written``); the kernel drops the lock when the process dies, even by kill -9.
+    ``metadata`` maps record names to string maps (MCAP metadata records); ``attachments`` are
+    stored once at the start.
     """
 
     def __init__(
@@ -80,7 +93,8 @@ class McapLogWriter:
         compression: Compression = "zstd",
         flush_period_s: float = MCAP_FLUSH_PERIOD_S,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
-        metadata: Mapping[str, str] | None = None,
+        metadata: Mapping[str, Mapping[str, str]] | None = None,
+        attachments: Sequence[Attachment] = (),
         fsync: bool = False,
     ) -> None:
         if compression not in _COMPRESSION:
@@ -94,13 +108,19 @@ class McapLogWriter:
             self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         except OSError as error:
             raise RecordingError(f"cannot create {self.path}: {error}") from error
+        fcntl.flock(self._file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # a new file: never held
         self._writer = Writer(
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
         )
         self._chunk_indexes = spill_chunk_indexes(self._writer, self.path.parent)
         self._writer.start(profile="", library=LIBRARY)
-        if metadata:
-            self._writer.add_metadata(LIBRARY, dict(metadata))
+        for name, values in (metadata or {}).items():
+            self._writer.add_metadata(name, dict(values))
+        created_ns = time.time_ns()
+        for attachment in attachments:
+            self._writer.add_attachment(
+                created_ns, created_ns, attachment.name, attachment.media_type, attachment.data
+            )
         self._schema_ids: dict[type[Message], int] = {}
         self._channel_ids: dict[str, int] = {}
         self._foreign_schema_ids: dict[str, int] = {}
@@ -295,6 +315,17 @@ def _open_recording(path: str | Path) -> IO[bytes]:
         raise RecordingError(f"cannot read {path}: {error}") from error
 
 
+def is_being_written(path: str | Path) -> bool:
+    """Whether a live McapLogWriter (in any process) holds ``path`` open for writing."""
+    with _open_recording(path) as stream:
+        try:
+            fcntl.flock(stream.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(stream.fileno(), fcntl.LOCK_UN)
+        return False
+
+
 def is_complete(path: str | Path) -> bool:
     """Whether the file was finished (has its summary); False for one cut short by a crash."""
     with _open_recording(path) as stream:
@@ -345,13 +376,15 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 class RawRecord(NamedTuple):
-    """One recorded message as bytes, with its channel's topic and schema name."""
+    """One recorded message as bytes, with its channel's topic, schema name and message
+    encoding; times in ns (log = receive time, publish = the sender's stamp)."""
 
     topic: str
     schema_name: str
     data: bytes
     log_time_ns: int
     publish_time_ns: int
+    message_encoding: str = MESSAGE_ENCODING
 
 
 def check_mcap_file(path: str | Path) -> None:
@@ -390,7 +423,12 @@ def iter_raw_records(
             for schema, channel, record in SeekingReader(stream).iter_messages(topics=wanted):
                 name = schema.name if schema is not None else ""
                 yield RawRecord(
-                    channel.topic, name, record.data, record.log_time, record.publish_time
+                    channel.topic,
+                    name,
+                    record.data,
+                    record.log_time,
+                    record.publish_time,
+                    channel.message_encoding,
                 )
         return
     count = 0
@@ -400,7 +438,12 @@ def iter_raw_records(
             for schema, channel, record in records:
                 name = schema.name if schema is not None else ""
                 yield RawRecord(
-                    channel.topic, name, record.data, record.log_time, record.publish_time
+                    channel.topic,
+                    name,
+                    record.data,
+                    record.log_time,
+                    record.publish_time,
+                    channel.message_encoding,
                 )
                 count += 1
         except _TRUNCATION_ERRORS as error:

@@ -2,8 +2,10 @@
 
 The shell only: flags, the process (signals, bus, liveliness) and the loop; what is written is
 ``services.recorder.core``. SIGINT/SIGTERM end the loop and the file is finished properly
-(summary and index); after a kill -9 at most the last flush period is lost and
-``railstep log recover`` makes the file whole again.
+(summary and index); after a kill -9 at most the last flush period is lost, and the next
+recorder started on the same log directory makes the file whole again before it records
+(``railstep log recover`` does the same by hand). Every file carries the run's metadata and
+the robot's URDF (``services.recorder.run_info``).
 """
 
 from __future__ import annotations
@@ -25,9 +27,11 @@ from services.common.allocator import allocator_in_use
 from services.common.bus import ZenohBus
 from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
+from services.common.mcap_recover import recover_in_place, unfinished_recordings
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.recorder.core import Recorder, RotationPolicy
+from services.recorder.run_info import railstep_version, run_attachments, run_metadata
 
 SERVICE = "recorder"
 logger = logging.getLogger("railstep.recorder")
@@ -155,6 +159,22 @@ def log_allocator(log: logging.Logger) -> None:
         log.info("memory allocator: %s", allocator)
 
 
+def recover_unfinished(log_dir: Path, log: logging.Logger) -> None:
+    """Make whole every file in ``log_dir`` that a killed recorder left unfinished; a file that
+    cannot be recovered is left as it was, with a warning."""
+    for path in unfinished_recordings(log_dir):
+        try:
+            result = recover_in_place(path)
+        except RailstepError as error:
+            log.warning("cannot recover %s, left as it was: %s", path, error)
+            continue
+        log.warning(
+            "recovered %s, left unfinished by an earlier recorder: %d messages kept",
+            path,
+            result.messages,
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     problem = _check(args)
     if problem is not None:
@@ -165,11 +185,16 @@ def run(args: argparse.Namespace) -> int:
         max_duration_s=args.rotate_duration_s or None,
     )
     open_writer = functools.partial(
-        McapLogWriter, compression=args.compression, flush_period_s=args.flush_period_s
+        McapLogWriter,
+        compression=args.compression,
+        flush_period_s=args.flush_period_s,
+        metadata=run_metadata(sys.argv, railstep_version()),
+        attachments=run_attachments(),
     )
     try:
         bus = ZenohBus.from_args(args, prefix=args.prefix)
         with ServiceProcess(SERVICE, args, bus=bus) as proc:
+            recover_unfinished(args.log_dir, proc.log)
             recorder = Recorder(
                 args.log_dir,
                 open_writer,

@@ -1,4 +1,7 @@
-"""``railstep log recover``: rewrite a file cut short by a crash into a valid, indexed one.
+"""Rewrite an MCAP file cut short by a crash into a valid, indexed one.
+
+Used by ``railstep log recover`` and by the recorder, which recovers at start any unfinished
+file a killed recorder left in its log directory (``recover_in_place``).
 
 Reads linearly (records in file order, CRCs checked) up to the last complete chunk and writes
 every schema, channel, message (log and publish times, sequence), metadata and attachment to a
@@ -15,23 +18,27 @@ from pathlib import Path
 
 import zstandard
 from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from operator_cli.log_tools.reading import LogToolError
-from services.common.mcap_log import check_mcap_file
+from services.common.errors import RecordingError
+from services.common.mcap_log import check_mcap_file, is_being_written, is_complete
 
 _CUT_SHORT = (McapError, EOFError, ValueError, RuntimeError, struct.error, zstandard.ZstdError)
 
 
 @dataclass(frozen=True)
 class RecoverResult:
+    """What a recovery copied: message, channel and schema counts; whether the input reached
+    its footer (nothing was cut) and, for a cut file, why reading stopped."""
+
     messages: int
     channels: int
     schemas: int
-    complete_input: bool  # the input reached its footer (nothing was cut)
-    stopped_by: str | None  # why reading stopped early, for a cut file
+    complete_input: bool
+    stopped_by: str | None
 
 
 def recover(source: str | Path, destination: str | Path) -> RecoverResult:
@@ -39,12 +46,12 @@ def recover(source: str | Path, destination: str | Path) -> RecoverResult:
     source, destination = Path(source), Path(destination)
     check_mcap_file(source)
     if destination.resolve() == source.resolve():
-        raise LogToolError(f"{destination}: the output must not be the input file")
+        raise RecordingError(f"{destination}: the output must not be the input file")
     partial = destination.with_name(destination.name + ".partial")
     try:
         out = open(partial, "wb")  # noqa: SIM115 - closed below, renamed on success
     except OSError as error:
-        raise LogToolError(f"cannot write {destination}: {error.strerror or error}") from None
+        raise RecordingError(f"cannot write {destination}: {error.strerror or error}") from None
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
     messages = 0
@@ -61,7 +68,7 @@ def recover(source: str | Path, destination: str | Path) -> RecoverResult:
                         writer.start(profile=record.profile, library=record.library)
                         continue
                     if writer is None:
-                        raise LogToolError(f"{source}: no MCAP header")
+                        raise RecordingError(f"{source}: no MCAP header")
                     if isinstance(record, Schema):
                         if record.id not in schema_ids:
                             schema_ids[record.id] = writer.register_schema(
@@ -110,3 +117,48 @@ def recover(source: str | Path, destination: str | Path) -> RecoverResult:
         partial.unlink(missing_ok=True)
         raise
     return RecoverResult(messages, len(channel_ids), len(schema_ids), reached_end, stopped_by)
+
+
+def _verified_message_count(path: Path) -> int:
+    """The message count of a finished file's summary; RecordingError if it has none."""
+    with open(path, "rb") as stream:
+        try:
+            summary = SeekingReader(stream, validate_crcs=True).get_summary()
+        except _CUT_SHORT as error:
+            raise RecordingError(
+                f"{path}: the recovered copy does not read back: {error}"
+            ) from error
+    if summary is None or summary.statistics is None:
+        raise RecordingError(f"{path}: the recovered copy has no summary")
+    return summary.statistics.message_count
+
+
+def recover_in_place(path: str | Path) -> RecoverResult:
+    """Make the cut file ``path`` whole where it is: recover into a copy beside it, check that
+    the copy reads back through its index with every recovered message, then replace the
+    original with it. The original is untouched unless the copy checks out."""
+    path = Path(path)
+    if is_being_written(path):
+        raise RecordingError(f"{path}: is being recorded by a running recorder")
+    copy = path.with_name(path.name + ".recovered")
+    result = recover(path, copy)
+    try:
+        indexed = _verified_message_count(copy)
+        if indexed != result.messages:
+            raise RecordingError(
+                f"{copy}: holds {indexed} messages by its index, {result.messages} were copied"
+            )
+        os.replace(copy, path)
+    finally:
+        copy.unlink(missing_ok=True)
+    return result
+
+
+def unfinished_recordings(log_dir: str | Path) -> list[Path]:
+    """The MCAP files in ``log_dir`` that a recorder left unfinished (no summary) and that no
+    running recorder is writing, oldest name first."""
+    found = []
+    for path in sorted(Path(log_dir).glob("*.mcap")):
+        if path.is_file() and not is_being_written(path) and not is_complete(path):
+            found.append(path)
+    return found
