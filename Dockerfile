@@ -8,6 +8,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends libjemalloc2 \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/railstep
 COPY pyproject.toml README.md ./
+COPY planar ./planar
 COPY schemas ./schemas
 COPY services ./services
 COPY robot_sim ./robot_sim

@@ -11,8 +11,8 @@ import random
 import statistics
 import time
 
+from planar import Pose2, Stance
 from services.navigator.baselines import neo_step
-from services.navigator.geometry import Pose2, Stance
 from services.navigator.overlap import FootOverlap
 from services.navigator.paper import paper_scenario
 from services.navigator.self_consistent import self_consistent_step

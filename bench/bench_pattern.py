@@ -15,9 +15,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from planar import Pose2, Stance  # noqa: E402
 from services.pattern_generator import plans  # noqa: E402
 from services.pattern_generator.generator import PatternGenerator  # noqa: E402
-from services.pattern_generator.geometry import Pose2, Stance  # noqa: E402
 from services.pattern_generator.walk import (  # noqa: E402
     JointCommander,
     default_config,

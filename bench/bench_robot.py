@@ -13,14 +13,14 @@ import time
 import numpy as np
 import pybullet as p
 
+from planar import Pose2, mean_yaw
 from robot_sim import kinematics as k
 from robot_sim import model
-from robot_sim.backend import Pose
 from robot_sim.kinematic_backend import KinematicBackend
 from robot_sim.pybullet_backend import PyBulletBackend
 
-LEFT = Pose(0.0, model.HIP_Y_OFFSET, 0.0)
-RIGHT = Pose(0.0, -model.HIP_Y_OFFSET, 0.0)
+LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
+RIGHT = Pose2(0.0, -model.HIP_Y_OFFSET, 0.0)
 
 
 def _percentiles(samples: list[float]) -> tuple[float, float]:
@@ -64,7 +64,7 @@ def _targets(n: int, seed: int = 0) -> list[k.TaskSpaceTarget]:
         out.append(
             k.TaskSpaceTarget(
                 com=(frac * x, frac * y, model.NOMINAL_COM_HEIGHT),
-                pelvis_yaw=k.circular_mean(th, 0.0),
+                pelvis_yaw=mean_yaw(th, 0.0),
                 left_sole=(x, y, lift, th),
                 right_sole=(0.0, 0.0, 0.0, 0.0),
             )

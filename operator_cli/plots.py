@@ -12,7 +12,7 @@ matplotlib.use("Agg")  # headless: CI has no display
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from services.navigator.geometry import Pose2  # noqa: E402
+from planar import Pose2  # noqa: E402
 from services.navigator.milestone import Milestone  # noqa: E402
 from services.navigator.scenario import PlannedScenario  # noqa: E402
 

@@ -4,7 +4,7 @@
   the navigator's `robot_landing_area()` and `ROBOT_P_FC`.
 - `robot_sim.kinematics`: leg FK / closed-form IK, whole-body COM, `TaskSpaceTarget`,
   `whole_body_ik`, `standing_joint_angles`, `UnreachableError`.
-- `robot_sim.backend`: the `RobotBackend` protocol, `Observation`, `Pose`; implementations in
+- `robot_sim.backend`: the `RobotBackend` protocol, `Observation`; implementations in
   `robot_sim.pybullet_backend` and `robot_sim.kinematic_backend`.
 - `robot_sim.registry`: `make_backend(name)`, `backend_names()`, `available_backends()`,
   `register_backend`; `BackendNotFound` lists what is installed.

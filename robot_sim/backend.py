@@ -13,18 +13,12 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from planar import Pose2
+
 #: A pelvis below this height (m, world z of the pelvis origin) counts as fallen.
 FALL_BASE_HEIGHT = 0.13
 #: A pelvis tilted more than this (rad, angle between its z axis and world z) counts as fallen.
 FALL_TILT = 0.7
-
-
-class Pose(NamedTuple):
-    """A sole pose on the ground: x, y (m) and yaw (rad) in world."""
-
-    x: float
-    y: float
-    yaw: float
 
 
 class Contacts(NamedTuple):
@@ -56,7 +50,7 @@ class Observation:
 
 @runtime_checkable
 class RobotBackend(Protocol):
-    def reset(self, left_sole: Pose, right_sole: Pose) -> Observation:
+    def reset(self, left_sole: Pose2, right_sole: Pose2) -> Observation:
         """Put the robot standing, settled, with its soles at these poses; t restarts at 0."""
         ...
 

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from planar import Pose2
 from robot_sim import model
-from robot_sim.backend import Contacts, Observation, Pose, _frozen, is_fallen
+from robot_sim.backend import Contacts, Observation, _frozen, is_fallen
 from robot_sim.kinematics import (
     com_in_world,
     leg_fk,
@@ -41,7 +42,7 @@ class KinematicBackend:
         self._support = 0  # index into model.SIDES
         self._obs: Observation | None = None
 
-    def reset(self, left_sole: Pose, right_sole: Pose) -> Observation:
+    def reset(self, left_sole: Pose2, right_sole: Pose2) -> Observation:
         sol = solve_whole_body(standing_target(tuple(left_sole), tuple(right_sole)))
         self._q = sol.q.copy()
         self._dq = np.zeros(model.NUM_JOINTS)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planar import mean_yaw, wrap_angle
 from robot_sim import leg_chain as lc
 from robot_sim import model
 from robot_sim.model import (
@@ -49,7 +50,6 @@ __all__ = [
     "solve_whole_body",
     "standing_joint_angles",
     "whole_body_ik",
-    "wrap_angle",
     "yaw_of",
 ]
 
@@ -91,12 +91,6 @@ class UnreachableError(RailstepError, ValueError):
             f"{side} sole target ({sole}) unreachable from hip ({hip}): {reason} "
             f"(hip-ankle distance {self.distance:.4f} m, max reach {LEG_MAX_REACH:.4f} m)"
         )
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle (rad) to (-pi, pi]."""
-    w = math.remainder(a, 2 * math.pi)
-    return math.pi if w == -math.pi else w
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -336,10 +330,6 @@ def whole_body_ik(
     return solve_whole_body(target, pelvis_guess, tol, max_iter).q
 
 
-def circular_mean(a: float, b: float) -> float:
-    return math.atan2(math.sin(a) + math.sin(b), math.cos(a) + math.cos(b))
-
-
 def standing_target(
     left_sole: tuple[float, float, float],
     right_sole: tuple[float, float, float],
@@ -351,7 +341,7 @@ def standing_target(
     rx, ry, ryaw = right_sole
     return TaskSpaceTarget(
         com=((lx + rx) / 2, (ly + ry) / 2, com_height),
-        pelvis_yaw=circular_mean(lyaw, ryaw),
+        pelvis_yaw=mean_yaw(lyaw, ryaw),
         left_sole=(lx, ly, 0.0, lyaw),
         right_sole=(rx, ry, 0.0, ryaw),
     )

@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from planar import Pose2, wrap_angle
 from robot_sim import model
-from robot_sim.backend import Contacts, Observation, Pose, _frozen, is_fallen
-from robot_sim.kinematics import solve_whole_body, standing_target, wrap_angle
+from robot_sim.backend import Contacts, Observation, _frozen, is_fallen
+from robot_sim.kinematics import solve_whole_body, standing_target
 
 
 def _yaw_of_quat(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -121,7 +122,7 @@ class PyBulletBackend:
 
     # --- interface --------------------------------------------------------------------------
 
-    def reset(self, left_sole: Pose, right_sole: Pose) -> Observation:
+    def reset(self, left_sole: Pose2, right_sole: Pose2) -> Observation:
         """Stand at the walking COM height above the soles' midpoint, settle, restart t at 0."""
         cid = self.client
         sol = solve_whole_body(standing_target(tuple(left_sole), tuple(right_sole)))

@@ -44,7 +44,6 @@ from schemas.messages import (
     StepRequest,
     StopCommand,
     Target,
-    wrap_angle,
 )
 from schemas.rates import (
     HEARTBEAT_PERIOD_S,
@@ -142,5 +141,4 @@ __all__ = [
     "split_prefix",
     "topic_for_key",
     "with_prefix",
-    "wrap_angle",
 ]

@@ -5,10 +5,11 @@ runs faster than real time). Numbers are strict: no strings, no bools, no NaN or
 Angles are radians, lengths metres, all in the world frame unless a field says otherwise.
 """
 
-import math
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+
+from planar import wrap_angle
 
 # Strict scalar types: a JSON string, bool or non-finite value is a malformed message.
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -37,12 +38,6 @@ JOINT_COUNT = 12
 """Joints actuated by the pattern generator: 6 per leg."""
 
 SCHEMA_NAMESPACE = "railstep"
-
-
-def wrap_angle(theta: float) -> float:
-    """``theta`` (rad) wrapped to (-pi, pi]."""
-    wrapped = math.remainder(theta, math.tau)
-    return math.pi if wrapped <= -math.pi else wrapped
 
 
 class Message(BaseModel):

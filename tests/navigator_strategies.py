@@ -7,7 +7,7 @@ import math
 from hypothesis import assume
 from hypothesis import strategies as st
 
-from services.navigator.geometry import Pose2, Stance, compose, wrap_angle
+from planar import Pose2, Stance, compose, wrap_angle
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import FootShape, LandingArea, NavigatorParams
 

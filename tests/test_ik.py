@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from planar import mean_yaw
 from robot_sim import kinematics as k
 from robot_sim import model
 
@@ -139,7 +140,7 @@ def test_landing_area_corners_reachable_at_walking_height(corner) -> None:
     for frac in (0.25, 0.5, 0.75):
         target = k.TaskSpaceTarget(
             com=(frac * x, frac * y, model.NOMINAL_COM_HEIGHT),
-            pelvis_yaw=k.circular_mean(theta, 0.0),
+            pelvis_yaw=mean_yaw(theta, 0.0),
             left_sole=(x, y, 0.0, theta),
             right_sole=(0.0, 0.0, 0.0, 0.0),
         )

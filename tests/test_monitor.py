@@ -24,6 +24,7 @@ from operator_cli.log_tools.reading import Reading
 from operator_cli.log_tools.replay_cmd import load
 from operator_cli.log_tools.replay_core import Player, Send
 from operator_cli.log_tools.replay_core import select as select_items
+from planar import Pose2, canonical_stance, midpoint, relative_pose
 from schemas import (
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
@@ -52,7 +53,6 @@ from services.api.monitor.scene import (
 from services.api.monitor.stream import Mailbox
 from services.common.bus import InMemoryBus, InMemoryNetwork
 from services.common.mcap_log import McapLogWriter
-from services.navigator.geometry import Pose2, canonical_stance, midpoint, relative_pose
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import PATIENCE_S, FakeClock, Inbox, serve, wait_until
 

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from planar import Pose2, Stance, canonical_stance, midpoint
 from schemas import (
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
@@ -31,7 +32,6 @@ from schemas import (
     log_key,
 )
 from services.common.bus import InMemoryBus
-from services.navigator.geometry import Pose2, Stance, canonical_stance, midpoint
 from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import PATIENCE_S, wait_until

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from planar import Pose2, Stance, canonical_com_of_pivot, midpoint
 from services.navigator.bounds import steps_bound
 from services.navigator.feasible import largest_feasible_s
-from services.navigator.geometry import Pose2, Stance, canonical_com_of_pivot, midpoint
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import FootShape, LandingArea, NavigatorParams
 from services.navigator.planner import Navigator

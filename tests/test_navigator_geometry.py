@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planar import Pose2, midpoint, relative_pose, wrap_angle
 from services.navigator.feasible import largest_feasible_s, linear_wrapped_band, sinusoid_band
-from services.navigator.geometry import Pose2, midpoint, relative_pose, wrap_angle
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import FootShape
 from services.navigator.rail import VirtualRail

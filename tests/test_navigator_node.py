@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from planar import Pose2, canonical_stance
 from schemas import (
     MILESTONE_KEY,
     STEP_REQUEST_KEY,
@@ -24,7 +25,6 @@ from schemas import (
 )
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
-from services.navigator.geometry import Pose2, canonical_stance
 from services.navigator.node import DeadMan, NavigatorNode, TargetRejected
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_bus import Inbox, free_tcp_endpoint, wait_until

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from services.navigator.geometry import Pose2, Stance, canonical_stance, poses_close
+from planar import Pose2, Stance, canonical_stance, poses_close
 from services.navigator.paper import paper_scenario
 from services.navigator.planner import plan
 from services.navigator.stance_check import mirrored_in_support

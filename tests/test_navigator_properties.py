@@ -7,8 +7,7 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from services.navigator.bounds import steps_bound
-from services.navigator.geometry import (
+from planar import (
     Pose2,
     canonical_stance,
     midpoint,
@@ -16,6 +15,7 @@ from services.navigator.geometry import (
     poses_close,
     relative_pose,
 )
+from services.navigator.bounds import steps_bound
 from services.navigator.overlap import FootOverlap
 from services.navigator.planner import Navigator
 from services.navigator.stance_check import mirrored_in_support

@@ -14,9 +14,10 @@ from operator_cli.keyboard.bindings import (
     Command,
     command_for,
 )
-from operator_cli.keyboard.core import OperatorCore, Pose, heartbeat
+from operator_cli.keyboard.core import OperatorCore, heartbeat
 from operator_cli.keyboard.decoding import KeyDecoder
 from operator_cli.keyboard.screen import NO_TARGET_TEXT, render
+from planar import Pose2
 from schemas import (
     STOP_KEY,
     TARGET_KEY,
@@ -119,7 +120,7 @@ def test_turning_wraps_the_heading_to_minus_pi_pi():
     core = core_with_robot(yaw=-math.pi + 0.05)
     target = sent_target(core, "o")
     assert target.theta == pytest.approx(math.pi - TURN + 0.05, abs=1e-12)
-    assert -math.pi < Pose(0, 0, -math.pi).theta <= math.pi
+    assert -math.pi < Pose2(0, 0, -math.pi).wrapped().theta <= math.pi
 
 
 def test_turning_round_and_back_returns_to_the_same_pose():
@@ -246,9 +247,9 @@ def test_targets_and_stops_from_other_sources_are_followed_but_our_echoes_ignore
     sent_target(core, "i")  # target now (1, 2.2)
     # The echo of the first press arrives late: it must not undo the second.
     core.on_target(Target(t=5.0, x=1.0, y=2.1, theta=YAW, source="operator"))
-    assert core.target == Pose(1.0, 2.0 + 2 * STEP, YAW)
+    assert core.target == Pose2(1.0, 2.0 + 2 * STEP, YAW)
     core.on_target(Target(t=6.0, x=1.5, y=2.5, theta=0.0, source="api"))
-    assert core.target == Pose(1.5, 2.5, 0.0)
+    assert core.target == Pose2(1.5, 2.5, 0.0)
     assert pose_of(sent_target(core, "i")) == pytest.approx((1.5 + STEP, 2.5, 0.0))
     # A robot-frame target is relative to the measured base (1, 2, +90 deg).
     core.on_target(Target(t=7.0, x=1.0, y=0.0, theta=0.5, frame="robot", source="api"))
@@ -308,7 +309,7 @@ def test_the_target_may_not_run_away_from_the_robot():
     for token in ["i", "UP", "j", "l"]:  # a held key: every further move away is refused
         assert core.press(token, 1.0).messages == ()
         assert "not sent" in core.notice
-    assert core.target == Pose(1.0, 3.5, YAW)
+    assert core.target == Pose2(1.0, 3.5, YAW)
     sent_target(core, "u")  # turning in place is fine
     sent_target(core, "o")
     assert pose_of(sent_target(core, "k")) == pytest.approx((1.0, 3.0, YAW))  # back: closer

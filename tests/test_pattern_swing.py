@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.pattern_generator.geometry import Pose2, wrap_angle
+from planar import Pose2, wrap_angle
 from services.pattern_generator.swing import SwingTrajectory, quintic
 
 coord = st.floats(-1.0, 1.0)

@@ -10,10 +10,10 @@ import time
 
 import pytest
 
+from planar import Pose2, canonical_stance
 from schemas import MILESTONE_KEY, STEP_REQUEST_KEY, TARGET_KEY, StepRequest, Target
 from services.common.bus import ZenohBus
 from services.common.mcap_log import read_recording
-from services.navigator.geometry import Pose2, canonical_stance
 from services.navigator.robot_params import robot_navigator_params
 from tests.processes import client_bus, client_flags, start, stop
 from tests.test_bus import Inbox, free_tcp_endpoint

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from planar import Pose2
 from robot_sim import kinematics as k
 from robot_sim import model
-from robot_sim.backend import Pose
 from robot_sim.kinematic_backend import KinematicBackend
 
-LEFT = Pose(0.0, model.HIP_Y_OFFSET, 0.0)
-RIGHT = Pose(0.0, -model.HIP_Y_OFFSET, 0.0)
+LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
+RIGHT = Pose2(0.0, -model.HIP_Y_OFFSET, 0.0)
 
 
 def _targets(com_y: float, left_z: float = 0.0, right_z: float = 0.0) -> np.ndarray:
@@ -29,7 +29,7 @@ def _targets(com_y: float, left_z: float = 0.0, right_z: float = 0.0) -> np.ndar
 
 def test_reset_stands_on_the_given_soles() -> None:
     kin = KinematicBackend()
-    obs = kin.reset(Pose(0.3, 0.2, 0.5), Pose(0.25, 0.12, 0.3))
+    obs = kin.reset(Pose2(0.3, 0.2, 0.5), Pose2(0.25, 0.12, 0.3))
     assert obs.left_sole == pytest.approx((0.3, 0.2, 0.0, 0.5), abs=1e-9)
     assert obs.right_sole == pytest.approx((0.25, 0.12, 0.0, 0.3), abs=1e-9)
     assert obs.contacts == (True, True) and not obs.fallen and obs.t == 0.0

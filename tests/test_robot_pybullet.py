@@ -8,15 +8,16 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from planar import Pose2
 from robot_sim import kinematics as k
 from robot_sim import model, registry
-from robot_sim.backend import FALL_BASE_HEIGHT, Observation, Pose, RobotBackend
+from robot_sim.backend import FALL_BASE_HEIGHT, Observation, RobotBackend
 from robot_sim.kinematic_backend import KinematicBackend
 from robot_sim.pybullet_backend import PyBulletBackend, _quat_of_rot
 from robot_sim.registry import BackendNotFound, available_backends, make_backend, register_backend
 
-LEFT = Pose(0.0, model.HIP_Y_OFFSET, 0.0)
-RIGHT = Pose(0.0, -model.HIP_Y_OFFSET, 0.0)
+LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
+RIGHT = Pose2(0.0, -model.HIP_Y_OFFSET, 0.0)
 
 
 @pytest.fixture
@@ -78,7 +79,7 @@ def test_stands_ten_seconds_without_falling_or_drifting(sim) -> None:
 
 
 def test_observed_soles_match_fk_of_measured_joints(sim) -> None:
-    sim.reset(Pose(0.1, 0.3, 0.4), Pose(0.12, 0.21, 0.2))
+    sim.reset(Pose2(0.1, 0.3, 0.4), Pose2(0.12, 0.21, 0.2))
     obs = sim.observation()
     rng = np.random.default_rng(3)
     q0 = np.array(obs.q)
@@ -92,7 +93,7 @@ def test_observed_soles_match_fk_of_measured_joints(sim) -> None:
 
 
 def test_reset_puts_soles_where_asked(sim) -> None:
-    obs = sim.reset(Pose(0.1, 0.3, 0.4), Pose(0.12, 0.21, 0.2))
+    obs = sim.reset(Pose2(0.1, 0.3, 0.4), Pose2(0.12, 0.21, 0.2))
     assert obs.left_sole == pytest.approx((0.1, 0.3, 0.0, 0.4), abs=2e-3)
     assert obs.right_sole == pytest.approx((0.12, 0.21, 0.0, 0.2), abs=2e-3)
     assert obs.base[5] == pytest.approx(0.3, abs=2e-3)
@@ -157,7 +158,7 @@ def test_several_backends_coexist() -> None:
     a, b = PyBulletBackend(), PyBulletBackend()
     try:
         assert a.client != b.client
-        oa, ob = a.reset(LEFT, RIGHT), b.reset(Pose(1.0, 0.044, 0.0), Pose(1.0, -0.044, 0.0))
+        oa, ob = a.reset(LEFT, RIGHT), b.reset(Pose2(1.0, 0.044, 0.0), Pose2(1.0, -0.044, 0.0))
         a.close()
         ob = b.step(np.array(ob.q))
         assert ob.left_sole[0] == pytest.approx(1.0, abs=2e-3) and not ob.fallen

@@ -11,15 +11,14 @@ import logging
 import numpy as np
 import pytest
 
+from planar import Pose2
 from robot_sim import kinematics as k
 from robot_sim import model
-from robot_sim.backend import Pose
 from robot_sim.kinematic_backend import KinematicBackend
 from robot_sim.pybullet_backend import PyBulletBackend
 from schemas import JointCommand, JointState, RobotState, decode, encode
 from schemas.keys import JOINT_STATE_KEY, ROBOT_STATE_KEY
 from services.pattern_generator import plans
-from services.pattern_generator.geometry import Pose2
 from services.pattern_generator.walk import footstep_source, walk
 from services.robot.core import (
     COMMAND_TIMEOUT_S,
@@ -291,7 +290,7 @@ def test_malformed_commands_are_rejected_counted_and_logged_once(caplog) -> None
 
 
 def test_custom_initial_stance() -> None:
-    left, right = Pose(0.3, 0.2, 0.5), Pose(0.34, 0.12, 0.5)
+    left, right = Pose2(0.3, 0.2, 0.5), Pose2(0.34, 0.12, 0.5)
     core = RobotCore(KinematicBackend(), (left, right))
     out = core.tick(None)
     assert out.robot_state.left_foot[:2] == pytest.approx((0.3, 0.2), abs=1e-6)

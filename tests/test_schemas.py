@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import planar
 import schemas
 from schemas import (
     Contacts,
@@ -204,9 +205,9 @@ def test_theta_wrapped_to_half_open_interval(theta):
 
 
 def test_theta_boundaries():
-    assert schemas.wrap_angle(math.pi) == math.pi
-    assert schemas.wrap_angle(-math.pi) == math.pi
-    assert schemas.wrap_angle(3 * math.pi) == math.pi
+    assert planar.wrap_angle(math.pi) == math.pi
+    assert planar.wrap_angle(-math.pi) == math.pi
+    assert planar.wrap_angle(3 * math.pi) == math.pi
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)

@@ -10,10 +10,10 @@ import sys
 
 import pytest
 
+from planar import canonical_stance, midpoint
 from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, MILESTONE_KEY, ROBOT_STATE_KEY
 from schemas.scenario import Scenario
 from services.common.mcap_log import read_recording
-from services.navigator.geometry import canonical_stance, midpoint
 from services.navigator.paper import paper_scenario_text
 from services.navigator.robot_params import robot_navigator_params
 from services.navigator.scenario import planned_scenario

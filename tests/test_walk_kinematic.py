@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from planar import Pose2, compose
 from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep
-from services.pattern_generator.geometry import Pose2, compose
 from services.pattern_generator.walk import (
     StepRequest,
     footstep_source,

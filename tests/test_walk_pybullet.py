@@ -11,9 +11,10 @@ import math
 
 import pytest
 
+from planar import Pose2, compose
+from planar import relative_pose as relative
 from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep
-from services.pattern_generator.geometry import Pose2, compose, relative
 from services.pattern_generator.walk import (
     WalkResult,
     footstep_source,

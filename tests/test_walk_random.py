@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 from hypothesis import HealthCheck, given, settings
 
+from planar import Pose2, canonical_stance
 from robot_sim.registry import make_backend
 from services.navigator.bounds import steps_bound
-from services.navigator.geometry import Pose2, canonical_stance
 from services.navigator.robot_params import robot_navigator_params
 from services.navigator.scenario import PlannedScenario
 from services.simulation.run import simulate

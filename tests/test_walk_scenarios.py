@@ -12,8 +12,8 @@ import math
 
 import pytest
 
+from planar import Pose2, Stance, canonical_stance
 from robot_sim.registry import make_backend
-from services.navigator.geometry import Pose2, Stance, canonical_stance
 from services.navigator.paper import paper_scenario
 from services.navigator.robot_params import robot_navigator_params
 from services.navigator.scenario import PlannedScenario

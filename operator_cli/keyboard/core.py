@@ -30,6 +30,7 @@ from operator_cli.keyboard.bindings import (
     Command,
     command_for,
 )
+from planar import Pose2, compose, wrap_angle
 from schemas import (
     STOP_KEY,
     TARGET_KEY,
@@ -38,7 +39,6 @@ from schemas import (
     RobotState,
     StopCommand,
     Target,
-    wrap_angle,
 )
 from schemas.messages import Message
 
@@ -46,31 +46,10 @@ SOURCE = "operator"
 """What the operator writes in ``source`` fields, and its liveliness service name."""
 
 
-@dataclass(frozen=True)
-class Pose:
-    """A planar pose: x, y (m), theta (rad, wrapped to (-pi, pi])."""
-
-    x: float
-    y: float
-    theta: float
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "theta", wrap_angle(self.theta))
-
-    def compose(self, dx: float, dy: float, dtheta: float) -> Pose:
-        """This pose moved by (dx, dy) m in its own frame and turned by dtheta rad."""
-        cos_t, sin_t = math.cos(self.theta), math.sin(self.theta)
-        return Pose(
-            self.x + cos_t * dx - sin_t * dy,
-            self.y + sin_t * dx + cos_t * dy,
-            self.theta + dtheta,
-        )
-
-
-def base_pose(state: RobotState) -> Pose:
-    """The measured floating base projected on the ground: x, y (m) and yaw (rad)."""
+def base_pose(state: RobotState) -> Pose2:
+    """The measured floating base projected on the ground: x, y (m), yaw (rad, wrapped), world."""
     x, y, _z, _roll, _pitch, yaw = state.base
-    return Pose(x, y, yaw)
+    return Pose2(x, y, wrap_angle(yaw))
 
 
 @dataclass(frozen=True)
@@ -96,7 +75,7 @@ class OperatorCore:
 
     source: str = SOURCE
     step_level: int = DEFAULT_STEP_LEVEL
-    target: Pose | None = None
+    target: Pose2 | None = None
     robot: RobotState | None = None
     robot_received_at: float | None = None  # shell's clock, s
     alive: frozenset[str] = frozenset()
@@ -159,8 +138,9 @@ class OperatorCore:
             self.notice = "no robot state yet: nothing to move relative to"
             return Reaction()
         forward, left, turn = MOVES[command]
-        goal = reference.compose(
-            forward * self.linear_step_m, left * self.linear_step_m, turn * self.angular_step_rad
+        goal = compose(
+            reference,
+            (forward * self.linear_step_m, left * self.linear_step_m, turn * self.angular_step_rad),
         )
         if self.robot is not None:
             base = base_pose(self.robot)
@@ -203,9 +183,9 @@ class OperatorCore:
         if target.source == self.source:
             return
         if target.frame == "world":
-            self.target = Pose(target.x, target.y, target.theta)
+            self.target = Pose2(target.x, target.y, target.theta)
         elif self.robot is not None:  # 'robot' frame: relative to the base when it was sent
-            self.target = base_pose(self.robot).compose(target.x, target.y, target.theta)
+            self.target = compose(base_pose(self.robot), (target.x, target.y, target.theta))
         else:
             self.notice = f"ignored a robot-frame target from {target.source}: no robot state"
             return
@@ -227,18 +207,7 @@ class OperatorCore:
 _SHOWN_LOG_LEVELS = frozenset({"warning", "error", "critical"})
 
 
-def _distance(a: Pose, b: Pose) -> float:
-    return math.hypot(a.x - b.x, a.y - b.y)
-
-
-def _clamp_level(level: int) -> int:
-    return max(MIN_STEP_LEVEL, min(MAX_STEP_LEVEL, int(level)))
-
-
-_SHOWN_LOG_LEVELS = frozenset({"warning", "error", "critical"})
-
-
-def _distance(a: Pose, b: Pose) -> float:
+def _distance(a: Pose2, b: Pose2) -> float:
     return math.hypot(a.x - b.x, a.y - b.y)
 
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import math
 
 from operator_cli.keyboard.bindings import MAX_LEAD_M, STALE_STATE_S
-from operator_cli.keyboard.core import OperatorCore, Pose, base_pose
+from operator_cli.keyboard.core import OperatorCore, base_pose
+from planar import Pose2
 from schemas import HEARTBEAT_RATE_HZ
 
 
@@ -75,7 +76,7 @@ HELP_TEXT = [
 ]
 
 
-def _pose_text(pose: Pose) -> str:
+def _pose_text(pose: Pose2) -> str:
     return (
         f"x={pose.x:+.3f} m  y={pose.y:+.3f} m  theta={pose.theta:+.3f} rad "
         f"({math.degrees(pose.theta):+.1f} deg)"

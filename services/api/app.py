@@ -12,7 +12,8 @@ from fastapi import APIRouter, Depends, FastAPI, HTTPException
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target, wrap_angle
+from planar import wrap_angle
+from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
 from schemas.keys import NAVIGATOR_SERVICE
 from services.api.errors import (
     StrictJSONRoute,

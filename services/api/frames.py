@@ -1,26 +1,17 @@
 """Frame arithmetic of targets: pure functions on (x m, y m, theta rad) triples."""
 
 import math
+from collections.abc import Sequence
 
-from schemas import wrap_angle
-
-Pose = tuple[float, float, float]
-"""[x (m), y (m), theta (rad)] in the plane."""
+from planar import Pose2, compose
 
 
-def robot_to_world(body: Pose, relative: Pose) -> Pose:
+def robot_to_world(body: Sequence[float], relative: Sequence[float]) -> Pose2:
     """The world pose of ``relative``, given in the frame of the body at world pose ``body``.
 
     ``relative`` is (forward m, left m, turn rad); the result's theta is wrapped to (-pi, pi].
     """
-    bx, by, yaw = body
-    dx, dy, dtheta = relative
-    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-    return (
-        bx + cos_yaw * dx - sin_yaw * dy,
-        by + sin_yaw * dx + cos_yaw * dy,
-        wrap_angle(yaw + dtheta),
-    )
+    return compose(body, relative)
 
 
 def distance_from_origin(x: float, y: float) -> float:

@@ -8,6 +8,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from planar import Pose2
 from schemas import (
     HEARTBEAT_KEY,
     HEARTBEAT_TIMEOUT_S,
@@ -22,7 +23,7 @@ from schemas import (
     StopCommand,
     Target,
 )
-from services.api.frames import Pose, robot_to_world
+from services.api.frames import robot_to_world
 from services.api.models import Mode
 
 WATCHED_KEYS: tuple[str, ...] = (
@@ -44,10 +45,10 @@ class Snapshot:
     heartbeat_at: float | None = None  # the operator's last dead-man beat
 
 
-def body_pose(state: RobotState) -> Pose:
+def body_pose(state: RobotState) -> Pose2:
     """The measured planar body pose (x m, y m, yaw rad) from a RobotState's floating base."""
     x, y, _z, _roll, _pitch, yaw = state.base
-    return (x, y, yaw)
+    return Pose2(x, y, yaw)
 
 
 def to_world(target: Target, state: RobotState | None) -> Target | None:

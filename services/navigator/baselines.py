@@ -6,7 +6,7 @@ the feet, as the paper assumes for both (Sec. II.A).
 
 from __future__ import annotations
 
-from services.navigator.geometry import Pose2, Stance, midpoint, other_side, wrap_angle
+from planar import Pose2, Stance, midpoint, other_side, wrap_angle
 from services.navigator.milestone import Milestone
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams

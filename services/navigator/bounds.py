@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from services.navigator.geometry import (
+from planar import (
     Pose2,
     Stance,
     canonical_stance,

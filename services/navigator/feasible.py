@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from services.navigator.geometry import TAU, Pose2, relative_pose, rotate, side_sign
+from planar import TAU, Pose2, relative_pose, rotate, side_sign
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import LandingArea, NavigatorParams
 from services.navigator.rail import VirtualRail

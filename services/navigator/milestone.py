@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from services.navigator.geometry import Pose2, Stance
+from planar import Pose2, Stance
 
 
 @dataclass(frozen=True)

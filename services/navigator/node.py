@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from planar import Pose2, Stance, compose, midpoint
 from schemas import Heartbeat, RobotState, StepRequest, StopCommand, Target
 from schemas import Milestone as MilestoneMessage
 from services.navigator.errors import TargetRejected
-from services.navigator.geometry import Pose2, Stance, compose, midpoint
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
 from services.navigator.planner import Navigator

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from services.navigator.geometry import Pose2, canonical_stance, poses_close
+from planar import Pose2, canonical_stance, poses_close
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
 

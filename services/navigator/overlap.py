@@ -6,7 +6,7 @@ import math
 
 import pymunk
 
-from services.navigator.geometry import Pose2, relative_pose
+from planar import Pose2, relative_pose
 from services.navigator.params import FootShape
 
 # Soles may touch along an edge; only a penetration deeper than this is an overlap (m).

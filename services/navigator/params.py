@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from planar import Pose2
 from services.navigator.errors import ConfigError
-from services.navigator.geometry import Pose2
 
 
 def _check_range(name: str, bounds: tuple[float, float]) -> None:

@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from functools import partial
 from typing import Literal
 
+from planar import Pose2, Stance
 from services.navigator.baselines import neo_step, nishiwaki_step
-from services.navigator.geometry import Pose2, Stance
 from services.navigator.milestone import Milestone
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams

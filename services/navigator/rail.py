@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
-from services.navigator.geometry import Pose2, canonical_foot, wrap_angle
+from planar import Pose2, canonical_foot, wrap_angle
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from planar import Pose2, Stance
 from schemas.scenario import Scenario, ScenarioParams
 from services.navigator.errors import ConfigError
-from services.navigator.geometry import Pose2, Stance
 from services.navigator.params import FootShape, LandingArea, NavigatorParams
 
 

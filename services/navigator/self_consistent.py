@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from services.navigator.errors import DeadlockError
-from services.navigator.feasible import largest_feasible_s
-from services.navigator.geometry import (
+from planar import (
     SIDES,
     Pose2,
     Stance,
@@ -18,6 +16,8 @@ from services.navigator.geometry import (
     poses_close,
     relative_pose,
 )
+from services.navigator.errors import DeadlockError
+from services.navigator.feasible import largest_feasible_s
 from services.navigator.milestone import Milestone
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from services.navigator.geometry import Pose2
+from planar import Pose2
 from services.navigator.milestone import Milestone
 
 

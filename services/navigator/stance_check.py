@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
+from planar import Pose2, Stance, relative_pose
 from services.navigator.errors import StanceError
-from services.navigator.geometry import Pose2, Stance, relative_pose
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams
 

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from services.pattern_generator.geometry import Pose2, Stance, wrap_angle
+from planar import Pose2, Stance, wrap_angle
 
 Side = Literal["left", "right"]
 SIDES: tuple[Side, Side] = ("left", "right")

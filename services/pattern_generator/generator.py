@@ -25,15 +25,15 @@ from typing import Any, Literal
 
 import numpy as np
 
-from services.pattern_generator.footstep import Footstep, Side
-from services.pattern_generator.geometry import (
+from planar import (
     Pose2,
     Stance,
     compose,
     mean_yaw,
-    relative,
     wrap_angle,
 )
+from planar import relative_pose as relative
+from services.pattern_generator.footstep import Footstep, Side
 from services.pattern_generator.preview import PreviewAxes, PreviewGains, preview_gains
 from services.pattern_generator.swing import SwingTrajectory, quintic
 from services.pattern_generator.zmp import ZmpReference, support_point

@@ -15,11 +15,11 @@ import logging
 import math
 from typing import Any
 
+from planar import Pose2, Stance, wrap_angle
 from robot_sim import model
 from schemas import JointCommand, Milestone, RobotState, StepRequest
 from services.pattern_generator.footstep import footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
-from services.pattern_generator.geometry import Pose2, Stance, wrap_angle
 from services.pattern_generator.measured_com import measured_com_xy
 from services.pattern_generator.walk import (
     PELVIS_GAIN,

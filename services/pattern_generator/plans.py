@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from planar import Pose2, Stance, compose, midpoint
 from services.pattern_generator.footstep import Footstep, Side, other_side
-from services.pattern_generator.geometry import Pose2, Stance, compose, midpoint
 
 HALF_WIDTH = 0.044  # m, the railstep humanoid's hip half-width
 

@@ -13,8 +13,8 @@ import math
 import sys
 import time
 
+from planar import Pose2
 from services.pattern_generator import plans
-from services.pattern_generator.geometry import Pose2
 from services.pattern_generator.walk import (
     WalkResult,
     footstep_source,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from services.pattern_generator.geometry import Pose2, wrap_angle
+from planar import Pose2, wrap_angle
 
 
 def quintic(tau: float) -> tuple[float, float]:

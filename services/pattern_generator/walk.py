@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from robot_sim.backend import Observation, Pose, RobotBackend
+from planar import Pose2, Stance, wrap_angle
+from planar import relative_pose as relative
+from robot_sim.backend import Observation, RobotBackend
 from robot_sim.kinematics import (
     NOMINAL_COM_HEIGHT,
     TaskSpaceTarget,
@@ -28,7 +30,6 @@ from services.pattern_generator.generator import (
     PatternSample,
     stance_from_soles,
 )
-from services.pattern_generator.geometry import Stance, relative, wrap_angle
 
 #: COM-target correction per metre of pelvis tracking error (see JointCommander): 0.5 kept a
 #: PyBullet robot steered by random targets up where 0 let one in six fall within 40 s.
@@ -221,8 +222,8 @@ def walk(
     cfg = config or default_config()
     if start is not None:
         obs = backend.reset(
-            Pose(start.left.x, start.left.y, start.left.theta),
-            Pose(start.right.x, start.right.y, start.right.theta),
+            Pose2(start.left.x, start.left.y, start.left.theta),
+            Pose2(start.right.x, start.right.y, start.right.theta),
         )
     else:
         obs = backend.observation()

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from services.pattern_generator.geometry import Pose2
+from planar import Pose2
 
 
 def support_point(foot: Pose2, side: str, offset: tuple[float, float]) -> tuple[float, float]:

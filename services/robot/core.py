@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planar import Pose2
 from robot_sim import model
-from robot_sim.backend import Observation, Pose, RobotBackend
+from robot_sim.backend import Observation, RobotBackend
 from robot_sim.kinematics import leg_fk, leg_ik, rot_z, standing_joint_angles, yaw_of
 from schemas import JointCommand, JointState, RobotState
 from services.robot.messages import joint_state_message, robot_state_message
@@ -71,10 +72,10 @@ class TickResult:
     targets: np.ndarray = field(repr=False)
 
 
-def default_stance() -> tuple[Pose, Pose]:
+def default_stance() -> tuple[Pose2, Pose2]:
     """Canonical stance with the COM at the origin: soles at +-ROBOT_P_FC, yaw 0."""
     px, py = model.ROBOT_P_FC
-    return Pose(px, py, 0.0), Pose(px, -py, 0.0)
+    return Pose2(px, py, 0.0), Pose2(px, -py, 0.0)
 
 
 def check_command(cmd: JointCommand) -> str | None:
@@ -116,7 +117,7 @@ class RobotCore:
     def __init__(
         self,
         backend: RobotBackend,
-        stance: tuple[Pose, Pose] | None = None,
+        stance: tuple[Pose2, Pose2] | None = None,
         command_timeout: float = COMMAND_TIMEOUT_S,
         land_time: float = LAND_S,
         settle_time: float = SETTLE_S,

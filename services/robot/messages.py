@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from planar import wrap_angle
 from robot_sim import model
 from robot_sim.backend import Observation
-from schemas import Contacts, JointCommand, JointState, RobotState, wrap_angle
+from schemas import Contacts, JointCommand, JointState, RobotState
 
 
 def robot_state_message(

@@ -9,7 +9,7 @@ import math
 import os
 import sys
 
-from robot_sim.backend import Pose
+from planar import Pose2
 from robot_sim.registry import backend_names
 from services.common.zenoh_config import add_zenoh_arguments
 from services.robot.core import COMMAND_TIMEOUT_S, default_stance
@@ -61,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("X_L", "Y_L", "YAW_L", "X_R", "Y_R", "YAW_R"),
         default=None,
         help="soles to stand on at start, world m and rad "
-        f"(default {left.x:g} {left.y:g} {left.yaw:g} {right.x:g} {right.y:g} {right.yaw:g})",
+        f"(default {left.x:g} {left.y:g} {left.theta:g} {right.x:g} {right.y:g} {right.theta:g})",
     )
     parser.add_argument(
         "--command-timeout",
@@ -100,13 +100,13 @@ def add_command_lag_argument(parser: argparse.ArgumentParser, help_text: str) ->
     )
 
 
-def stance_of(args: argparse.Namespace) -> tuple[Pose, Pose]:
+def stance_of(args: argparse.Namespace) -> tuple[Pose2, Pose2]:
     values = getattr(args, "initial_stance", None)
     if values is None:
         return default_stance()
     if not all(math.isfinite(v) for v in values):
         raise ValueError("--initial-stance: values must be finite")
-    return Pose(*values[:3]), Pose(*values[3:])
+    return Pose2(*values[:3]), Pose2(*values[3:])
 
 
 def gui_problem(args: argparse.Namespace) -> str | None:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from planar import Pose2, Stance, canonical_stance, midpoint, wrap_angle
 from schemas import RobotState
-from services.navigator.geometry import Pose2, Stance, canonical_stance, midpoint, wrap_angle
 from services.navigator.milestone import Milestone
 from services.navigator.scenario import PlannedScenario
 

@@ -14,9 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from schemas import LogRecord, Milestone, RobotState, StepRequest
-from schemas.messages import Message
-from services.navigator.geometry import (
+from planar import (
     Pose2,
     canonical_com_of_pivot,
     canonical_stance,
@@ -24,6 +22,8 @@ from services.navigator.geometry import (
     midpoint,
     other_side,
 )
+from schemas import LogRecord, Milestone, RobotState, StepRequest
+from schemas.messages import Message
 from services.navigator.params import FootShape, LandingArea, NavigatorParams
 from services.navigator.rail import VirtualRail
 

@@ -1,4 +1,12 @@
-"""Planar poses of the COM and the feet: metres and radians, angles wrapped to (-pi, pi]."""
+"""The one planar geometry of railstep: poses on the ground, stances, angle wrapping, frames.
+
+Units: metres and radians; angles wrapped to (-pi, pi]. A pose is (x, y, theta): a position
+and a yaw about z, in the world frame unless a function says which frame. Every function takes
+any (x, y, theta) sequence and returns `Pose2`.
+
+Pure math and the lowest layer: it imports nothing from railstep, and `schemas`, `robot_sim`,
+`services` and `operator_cli` all import it (never the other way round).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +15,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 TAU = 2.0 * math.pi
+"""One full turn (rad)."""
 
 
 def wrap_angle(angle: float) -> float:
@@ -23,26 +32,31 @@ class Pose2(NamedTuple):
     theta: float
 
     def wrapped(self) -> Pose2:
+        """The same pose with theta wrapped to (-pi, pi]."""
         return Pose2(self.x, self.y, wrap_angle(self.theta))
 
 
 class Stance(NamedTuple):
-    """Both feet on the ground, world frame."""
+    """Both feet on the ground: the left and right sole poses, world frame."""
 
     left: Pose2
     right: Pose2
 
     def foot(self, side: str) -> Pose2:
+        """The pose of the ``side`` ('left' or 'right') foot."""
         return self.left if side == "left" else self.right
 
     def with_foot(self, side: str, pose: Pose2) -> Stance:
+        """This stance with the ``side`` foot moved to ``pose``."""
         return Stance(pose, self.right) if side == "left" else Stance(self.left, pose)
 
 
 SIDES = ("left", "right")
+"""The two feet, left first (the order of `Stance`)."""
 
 
 def other_side(side: str) -> str:
+    """'right' for 'left' and 'left' for 'right'."""
     return "right" if side == "left" else "left"
 
 
@@ -52,7 +66,7 @@ def side_sign(side: str) -> float:
 
 
 def rotate(theta: float, x: float, y: float) -> tuple[float, float]:
-    """R(theta) [x y]^T, eq. (11)."""
+    """R(theta) [x y]^T, eq. (11): the vector (x, y) rotated by theta (rad) counter-clockwise."""
     c, s = math.cos(theta), math.sin(theta)
     return c * x - s * y, s * x + c * y
 
@@ -68,13 +82,20 @@ def midpoint(a: Sequence[float], b: Sequence[float]) -> Pose2:
 
 
 def relative_pose(pose: Sequence[float], frame: Sequence[float]) -> Pose2:
-    """`pose` expressed in the frame of `frame` (yaw wrapped); any (x, y, theta) sequences."""
+    """`pose` (world) expressed in the frame whose world pose is `frame` (yaw wrapped).
+
+    The inverse of `compose`: ``compose(frame, relative_pose(pose, frame))`` is ``pose``.
+    """
     x, y = rotate(-frame[2], pose[0] - frame[0], pose[1] - frame[1])
     return Pose2(x, y, wrap_angle(pose[2] - frame[2]))
 
 
 def compose(frame: Sequence[float], local: Sequence[float]) -> Pose2:
-    """A pose given in `frame`, expressed in the world (inverse of `relative_pose`)."""
+    """`local`, a pose given in the frame whose world pose is `frame`, in the world.
+
+    Robot frame to world: with `frame` the measured body pose and `local` (forward m, left m,
+    turn rad), this is the world goal. The yaw is wrapped; the inverse of `relative_pose`.
+    """
     x, y = rotate(frame[2], local[0], local[1])
     return Pose2(frame[0] + x, frame[1] + y, wrap_angle(frame[2] + local[2]))
 
@@ -87,6 +108,11 @@ def canonical_foot(com: Pose2, side: str, p_fc: tuple[float, float], theta_fb: f
 
 
 def canonical_stance(com: Pose2, p_fc: tuple[float, float], theta_fb: float) -> Stance:
+    """Both feet of the canonical stance of a COM configuration, eq. (9)-(10).
+
+    ``p_fc`` (m) is the left foot's offset from the COM in the COM frame, ``theta_fb`` (rad) its
+    yaw from the body; the right foot mirrors them.
+    """
     return Stance(
         canonical_foot(com, "left", p_fc, theta_fb), canonical_foot(com, "right", p_fc, theta_fb)
     )
@@ -110,6 +136,7 @@ def pose_distance(a: Pose2, b: Pose2, yaw_radius: float) -> float:
 
 
 def poses_close(a: Pose2, b: Pose2, tol: float) -> bool:
+    """True when x and y differ by at most ``tol`` m and the wrapped yaw by ``tol`` rad."""
     return (
         abs(a.x - b.x) <= tol
         and abs(a.y - b.y) <= tol
