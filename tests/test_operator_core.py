@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from operator_cli.heartbeat import heartbeat
 from operator_cli.keyboard.bindings import (
     ANGULAR_STEP_INCREMENT_RAD,
     DEFAULT_STEP_LEVEL,
@@ -14,7 +15,7 @@ from operator_cli.keyboard.bindings import (
     Command,
     command_for,
 )
-from operator_cli.keyboard.core import OperatorCore, heartbeat
+from operator_cli.keyboard.core import OperatorCore
 from operator_cli.keyboard.decoding import KeyDecoder
 from operator_cli.keyboard.screen import NO_TARGET_TEXT, render
 from planar import Pose2
@@ -261,7 +262,7 @@ def test_targets_and_stops_from_other_sources_are_followed_but_our_echoes_ignore
 
 
 def test_heartbeat_message():
-    beat = heartbeat(4, 12.5)
+    beat = heartbeat(4, 12.5, "operator")
     assert (beat.seq, beat.t, beat.source) == (4, 12.5, "operator")
 
 

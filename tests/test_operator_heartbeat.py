@@ -3,7 +3,7 @@
 import threading
 import time
 
-from operator_cli.keyboard.shell import HeartbeatSender
+from operator_cli.heartbeat import HeartbeatSender
 from schemas import HEARTBEAT_KEY, HEARTBEAT_PERIOD_S, Heartbeat
 from schemas.messages import Message
 from services.common.bus import InMemoryBus

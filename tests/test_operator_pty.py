@@ -198,7 +198,7 @@ def poses(targets: list[Message]) -> list[tuple[float, float, float]]:
     return [(m.x, m.y, m.theta) for m in targets if isinstance(m, Target)]
 
 
-def test_keys_in_a_pty_publish_targets_stop_and_heartbeats_then_q_exits_cleanly(
+def test_nudge_keys_in_a_pty_publish_targets_stop_and_heartbeats_then_q_exits_cleanly(
     zenoh_side, start_operator
 ):
     bus, _ = zenoh_side
@@ -208,7 +208,7 @@ def test_keys_in_a_pty_publish_targets_stop_and_heartbeats_then_q_exits_cleanly(
     bus.subscribe(HEARTBEAT_KEY, beats)
     navigator = bus.declare_liveliness("navigator")  # some other service, shown as alive
 
-    operator = start_operator()
+    operator = start_operator("--nudge")
     yaw = math.pi / 2
     publish_until_seen(bus, operator, robot_state(1.0, 2.0, yaw), "x=+1.000 m  y=+2.000 m")
     operator.wait_for_text("services   navigator, operator")

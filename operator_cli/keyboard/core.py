@@ -34,7 +34,6 @@ from planar import Pose2, compose, wrap_angle
 from schemas import (
     STOP_KEY,
     TARGET_KEY,
-    Heartbeat,
     LogRecord,
     RobotState,
     StopCommand,
@@ -60,102 +59,49 @@ class Reaction:
     quit: bool = False
 
 
-def heartbeat(seq: int, t: float, source: str = SOURCE) -> Heartbeat:
-    """The ``seq``-th heartbeat, stamped ``t`` (s, sender clock)."""
-    return Heartbeat(t=t, source=source, seq=seq)
-
-
 @dataclass
-class OperatorCore:
-    """The operator's state and its reaction to keys and to what the bus reports.
+class OperatorView:
+    """What a keyboard operator knows of the bus, and how it stops and quits.
 
     ``target`` is the goal the navigator is believed to pursue: the last one this operator
-    sent, or one another source (the api) sent; a stop from anyone clears it.
+    sent, or one another source (the api) sent; a stop from anyone clears it. The modes
+    (OperatorCore nudges a goal, hold.HoldCore streams a stick) add their keys on top.
     """
 
     source: str = SOURCE
-    step_level: int = DEFAULT_STEP_LEVEL
     target: Pose2 | None = None
     robot: RobotState | None = None
     robot_received_at: float | None = None  # shell's clock, s
     alive: frozenset[str] = frozenset()
     help_visible: bool = False
-    targets_sent: int = 0
     stops_sent: int = 0
     notice: str = "ready"
 
-    def __post_init__(self) -> None:
-        self.step_level = _clamp_level(self.step_level)
+    def press(self, token: str, t: float, now: float) -> Reaction:
+        """React to one key token: ``t`` (s, wall clock) is stamped on what is published,
+        ``now`` (s, the shell's monotonic clock) times held keys."""
+        raise NotImplementedError
 
-    # -- step size ------------------------------------------------------------------------
-    @property
-    def linear_step_m(self) -> float:
-        """Distance of one move key press (m)."""
-        return self.step_level * LINEAR_STEP_INCREMENT_M
+    def tick(self, t: float, now: float) -> Reaction:
+        """What is due at ``now`` without a key (a released key, a repeat): nothing here."""
+        return Reaction()
 
-    @property
-    def angular_step_rad(self) -> float:
-        """Angle of one turn key press (rad)."""
-        return self.step_level * ANGULAR_STEP_INCREMENT_RAD
+    def due_at(self) -> float | None:
+        """When ``tick`` next has something to do (monotonic s); None: not by itself."""
+        return None
 
-    # -- keys -----------------------------------------------------------------------------
-    def press(self, token: str, t: float) -> Reaction:
-        """React to one key token at time ``t`` (s, stamped on what is published)."""
-        command = command_for(token)
-        if command is None:
-            self.notice = f"unbound key {token!r}: ? for help"
-            return Reaction()
-        return self.execute(command, t)
+    def quit(self, t: float, reason: str = "operator quit") -> Reaction:
+        """Stop the robot and ask the shell to quit."""
+        # Leaving must not leave the robot walking to a goal nobody watches any more.
+        reaction = self._stop(t, reason)
+        self.notice = "stop sent, quit"
+        return Reaction(reaction.messages, quit=True)
 
-    def execute(self, command: Command, t: float) -> Reaction:
-        """React to ``command`` at time ``t`` (s)."""
-        if command in MOVES:
-            return self._move(command, t)
-        if command is Command.STEP_UP or command is Command.STEP_DOWN:
-            level = _clamp_level(self.step_level + (1 if command is Command.STEP_UP else -1))
-            bound = "" if level != self.step_level else " (limit)"
-            self.step_level = level
-            self.notice = f"step size {self.linear_step_m:.2f} m / {self.angular_step_rad:.1f} rad"
-            self.notice += bound
-            return Reaction()
-        if command is Command.STOP:
-            return self._stop(t, "operator stop key")
-        if command is Command.QUIT:
-            # Leaving must not leave the robot walking to a goal nobody watches any more.
-            reaction = self._stop(t, "operator quit")
-            self.notice = "stop sent, quit"
-            return Reaction(reaction.messages, quit=True)
-        assert command is Command.HELP
+    def toggle_help(self) -> Reaction:
+        """Show or hide the help text."""
         self.help_visible = not self.help_visible
         self.notice = "help shown" if self.help_visible else "help hidden"
         return Reaction()
-
-    def _move(self, command: Command, t: float) -> Reaction:
-        reference = self.target
-        if reference is None and self.robot is not None:
-            reference = base_pose(self.robot)
-        if reference is None:
-            self.notice = "no robot state yet: nothing to move relative to"
-            return Reaction()
-        forward, left, turn = MOVES[command]
-        goal = compose(
-            reference,
-            (forward * self.linear_step_m, left * self.linear_step_m, turn * self.angular_step_rad),
-        )
-        if self.robot is not None:
-            base = base_pose(self.robot)
-            lead = _distance(goal, base)
-            # Moves that bring the goal back towards the robot are always allowed.
-            if lead > MAX_LEAD_M + 1e-9 and lead > _distance(reference, base) + 1e-9:
-                self.notice = f"not sent: {lead:.2f} m ahead of the robot (limit {MAX_LEAD_M} m)"
-                return Reaction()
-        self.target = goal
-        self.targets_sent += 1
-        self.notice = f"sent target: {command.value}"
-        message = Target(
-            t=t, x=goal.x, y=goal.y, theta=goal.theta, frame="world", source=self.source
-        )
-        return Reaction(((TARGET_KEY, message),))
 
     def _stop(self, t: float, reason: str) -> Reaction:
         # The navigator drops its target on a stop: the next move starts from the measured base.
@@ -202,6 +148,87 @@ class OperatorCore:
             return
         self.target = None
         self.notice = f"stopped by {stop.source}" + (f": {stop.reason}" if stop.reason else "")
+
+
+@dataclass
+class OperatorCore(OperatorView):
+    """The goal-nudging operator: a move key shifts the pose target by one step.
+
+    Frames: a move shifts the goal in the ROBOT's frame (x forward, y left, theta
+    counter-clockwise) from the current target, or from the measured base when there is
+    none; the goal is sent as a world-frame Target, at most MAX_LEAD_M ahead of the robot.
+    """
+
+    step_level: int = DEFAULT_STEP_LEVEL
+    targets_sent: int = 0
+
+    def __post_init__(self) -> None:
+        self.step_level = _clamp_level(self.step_level)
+
+    # -- step size ------------------------------------------------------------------------
+    @property
+    def linear_step_m(self) -> float:
+        """Distance of one move key press (m)."""
+        return self.step_level * LINEAR_STEP_INCREMENT_M
+
+    @property
+    def angular_step_rad(self) -> float:
+        """Angle of one turn key press (rad)."""
+        return self.step_level * ANGULAR_STEP_INCREMENT_RAD
+
+    # -- keys -----------------------------------------------------------------------------
+    def press(self, token: str, t: float, now: float | None = None) -> Reaction:
+        """React to one key token at time ``t`` (s, stamped on what is published)."""
+        command = command_for(token)
+        if command is None:
+            self.notice = f"unbound key {token!r}: ? for help"
+            return Reaction()
+        return self.execute(command, t)
+
+    def execute(self, command: Command, t: float) -> Reaction:
+        """React to ``command`` at time ``t`` (s)."""
+        if command in MOVES:
+            return self._move(command, t)
+        if command is Command.STEP_UP or command is Command.STEP_DOWN:
+            level = _clamp_level(self.step_level + (1 if command is Command.STEP_UP else -1))
+            bound = "" if level != self.step_level else " (limit)"
+            self.step_level = level
+            self.notice = f"step size {self.linear_step_m:.2f} m / {self.angular_step_rad:.1f} rad"
+            self.notice += bound
+            return Reaction()
+        if command is Command.STOP:
+            return self._stop(t, "operator stop key")
+        if command is Command.QUIT:
+            return self.quit(t)
+        assert command is Command.HELP
+        return self.toggle_help()
+
+    def _move(self, command: Command, t: float) -> Reaction:
+        reference = self.target
+        if reference is None and self.robot is not None:
+            reference = base_pose(self.robot)
+        if reference is None:
+            self.notice = "no robot state yet: nothing to move relative to"
+            return Reaction()
+        forward, left, turn = MOVES[command]
+        goal = compose(
+            reference,
+            (forward * self.linear_step_m, left * self.linear_step_m, turn * self.angular_step_rad),
+        )
+        if self.robot is not None:
+            base = base_pose(self.robot)
+            lead = _distance(goal, base)
+            # Moves that bring the goal back towards the robot are always allowed.
+            if lead > MAX_LEAD_M + 1e-9 and lead > _distance(reference, base) + 1e-9:
+                self.notice = f"not sent: {lead:.2f} m ahead of the robot (limit {MAX_LEAD_M} m)"
+                return Reaction()
+        self.target = goal
+        self.targets_sent += 1
+        self.notice = f"sent target: {command.value}"
+        message = Target(
+            t=t, x=goal.x, y=goal.y, theta=goal.theta, frame="world", source=self.source
+        )
+        return Reaction(((TARGET_KEY, message),))
 
 
 _SHOWN_LOG_LEVELS = frozenset({"warning", "error", "critical"})

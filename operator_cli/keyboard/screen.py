@@ -9,12 +9,13 @@ from __future__ import annotations
 import math
 
 from operator_cli.keyboard.bindings import MAX_LEAD_M, STALE_STATE_S
-from operator_cli.keyboard.core import OperatorCore, base_pose
+from operator_cli.keyboard.core import OperatorCore, OperatorView, base_pose
+from operator_cli.keyboard.hold import HoldCore
 from planar import Pose2
 from schemas import HEARTBEAT_RATE_HZ
 
 
-def mode_text(core: OperatorCore) -> str:
+def mode_text(core: OperatorView) -> str:
     """standing / walking / fallen, or unknown without a robot state."""
     if core.robot is None:
         return "unknown (no robot state yet)"
@@ -24,11 +25,14 @@ def mode_text(core: OperatorCore) -> str:
     return "walking" if getattr(core.robot, "walking", False) else "standing"
 
 
-def render(core: OperatorCore, now: float) -> list[str]:
+def render(core: OperatorView, now: float) -> list[str]:
     """The status screen's lines at shell time ``now`` (s), without line endings.
 
     Kept within 80 columns for poses under 100 m; the shell crops to the terminal.
     """
+    if isinstance(core, HoldCore):
+        return _render_hold(core, now)
+    assert isinstance(core, OperatorCore)
     lines = [
         "railstep operator" + "    (? help, q quit)",
         "",
@@ -52,7 +56,7 @@ def render(core: OperatorCore, now: float) -> list[str]:
     return lines
 
 
-def _measured_text(core: OperatorCore, now: float) -> str:
+def _measured_text(core: OperatorView, now: float) -> str:
     if core.robot is None:
         return "no robot state yet"
     text = _pose_text(base_pose(core.robot))
@@ -81,3 +85,41 @@ def _pose_text(pose: Pose2) -> str:
         f"x={pose.x:+.3f} m  y={pose.y:+.3f} m  theta={pose.theta:+.3f} rad "
         f"({math.degrees(pose.theta):+.1f} deg)"
     )
+
+
+def _render_hold(core: HoldCore, now: float) -> list[str]:
+    stick = core.stick
+    held = f"   ({core.held!r} held)" if core.held is not None else "   (centred)"
+    lines = [
+        "railstep operator  hold to walk" + "    (? help, q quit)",
+        "",
+        f"stick      x={stick.x:+.2f}  y={stick.y:+.2f}  yaw={stick.yaw:+.2f}{held}",
+        f"speed      {core.speed:.1f} of the largest step   +/- to change",
+        "target     " + (_pose_text(core.target) if core.target else "none"),
+        "measured   " + _measured_text(core, now),
+        "mode       " + mode_text(core),
+        "steps      "
+        + (str(core.robot.step) if core.robot is not None else "-")
+        + f"    steers sent {core.steers_sent}, stops sent {core.stops_sent}",
+        "services   " + (", ".join(sorted(core.alive)) if core.alive else "none seen"),
+        "",
+        "last       " + core.notice,
+        "",
+        "keys       u i o / j k l / m , .  hold to walk, let go to stop",
+        "           shift sideways  k/space stop  +/- speed  q quit  ? help",
+    ]
+    if core.help_visible:
+        lines += ["", *HOLD_HELP_TEXT]
+    return lines
+
+
+HOLD_HELP_TEXT = [
+    "Hold a key to walk, as teleop_twist_keyboard: the robot walks on while the key's",
+    "repeats arrive and stops in its canonical stance when they stop.",
+    "  u i o    forward, turning left / straight / turning right",
+    "  j   l    turn on the spot left / right        k, space   stop now",
+    "  m , .    back, turning right / straight / turning left",
+    "  U I O / J L / M < >   the same, stepping sideways instead of turning",
+    "  + / -    speed (fraction of the largest step)  any other key stops",
+    f"Heartbeats go out at {HEARTBEAT_RATE_HZ} Hz: when this program dies, the robot stops.",
+]

@@ -18,14 +18,12 @@ import time
 from collections.abc import Callable
 from types import FrameType
 
-from operator_cli.keyboard.bindings import Command
-from operator_cli.keyboard.core import OperatorCore, Reaction, heartbeat
+from operator_cli.heartbeat import HeartbeatSender
+from operator_cli.keyboard.core import OperatorView, Reaction
 from operator_cli.keyboard.decoding import KeyDecoder
 from operator_cli.keyboard.screen import render
 from operator_cli.keyboard.terminal import RawTerminal
 from schemas import (
-    HEARTBEAT_KEY,
-    HEARTBEAT_PERIOD_S,
     HEARTBEAT_TIMEOUT_S,
     LOG_KEY_EXPR,
     ROBOT_STATE_KEY,
@@ -50,44 +48,12 @@ IDLE_TICK_S = 0.1
 REPAINT_PERIOD_S = 0.05
 # After a lone ESC, how long to wait for the rest of an arrow key's sequence (s).
 ESCAPE_WAIT_S = 0.05
-# Signals that end the program; SIGWINCH only repaints.
+# Signals that end the program; SIGWINCH only repaints. SIGHUP is the terminal hanging up:
+# nobody is at the keys any more, which is an ordinary end (exit 0), like EOF.
 QUIT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+HANG_UP_NOTICE = "terminal hung up: stop sent, quit"
 
 Event = tuple[str, object, float]
-
-
-class HeartbeatSender:
-    """Publishes Heartbeats at HEARTBEAT_RATE_HZ on its own thread while ``healthy()``."""
-
-    def __init__(self, bus: Bus, source: str, healthy: Callable[[], bool]) -> None:
-        self._bus = bus
-        self._source = source
-        self._healthy = healthy
-        self._stopped = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="operator-heartbeat", daemon=True)
-        self.seq = 0
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stopped.set()
-        if self._thread.is_alive():
-            self._thread.join()
-
-    def _run(self) -> None:
-        next_beat = time.monotonic()
-        while not self._stopped.wait(max(0.0, next_beat - time.monotonic())):
-            # A stuck main loop no longer reads keys: let the navigator time us out.
-            if self._healthy():
-                try:
-                    self._bus.publish(HEARTBEAT_KEY, heartbeat(self.seq, time.time(), self._source))
-                    self.seq += 1
-                except BusError as error:
-                    logger.warning("heartbeat not sent: %s", error)
-            next_beat += HEARTBEAT_PERIOD_S
-            # After a stall (suspended process, slow bus) resume the rhythm, don't burst.
-            next_beat = max(next_beat, time.monotonic() - HEARTBEAT_PERIOD_S)
 
 
 class _QueueLogHandler(logging.Handler):
@@ -107,7 +73,7 @@ class _QueueLogHandler(logging.Handler):
 class OperatorShell:
     """Runs the operator on ``bus`` in the terminal on ``in_fd``/``out_fd`` until it quits."""
 
-    def __init__(self, bus: Bus, core: OperatorCore, in_fd: int = 0, out_fd: int = 1) -> None:
+    def __init__(self, bus: Bus, core: OperatorView, in_fd: int = 0, out_fd: int = 1) -> None:
         self.bus = bus
         self.core = core
         self.in_fd = in_fd
@@ -189,16 +155,23 @@ class OperatorShell:
                 os.close(self._wake_r)
                 os.close(self._wake_w)
                 self._wake_r = self._wake_w = -1
-        os.write(self.out_fd, f"railstep operator: {self.core.notice}\n".encode())
+        with contextlib.suppress(OSError):  # a hung-up terminal takes no goodbye
+            os.write(self.out_fd, f"railstep operator: {self.core.notice}\n".encode())
         return status
 
     def _loop(self, terminal: RawTerminal) -> int:
         decoder = KeyDecoder()
         self._apply_events()
-        terminal.show(render(self.core, time.monotonic()))
+        try:
+            terminal.show(render(self.core, time.monotonic()))
+        except OSError:
+            return self._hang_up()
         painted_at = time.monotonic()
         while True:
             timeout = ESCAPE_WAIT_S if decoder.pending else IDLE_TICK_S
+            due = self.core.due_at()
+            if due is not None:
+                timeout = max(0.0, min(timeout, due - time.monotonic()))
             ready, _, _ = select.select([self.in_fd, self._wake_r], [], [], timeout)
             now = self._loop_turned_at = time.monotonic()
             if self._wake_r in ready:
@@ -206,23 +179,34 @@ class OperatorShell:
             # What the bus said first: a key acts on the latest robot state and target.
             self._apply_events()
             if self._signal is not None:
-                self._react(self.core.execute(Command.QUIT, time.time()))
+                if self._signal == signal.SIGHUP:
+                    return self._hang_up()
+                self._react(self.core.quit(time.time()))
                 self.core.notice = f"quit on {signal.Signals(self._signal).name}"
                 return 128 + self._signal
             if self.in_fd in ready:
                 data = terminal.read()
-                if not data:  # the terminal is gone: nobody is at the keys any more
-                    self._react(self.core.execute(Command.QUIT, time.time()))
-                    return 0
+                if not data:  # EOF or EIO: the terminal is gone, nobody is at the keys
+                    return self._hang_up()
                 tokens = decoder.feed(data)
             else:
                 tokens = decoder.flush() if decoder.pending else []
             for token in tokens:
-                if self._react(self.core.press(token, time.time())):
+                if self._react(self.core.press(token, time.time(), now)):
                     return 0
+            self._react(self.core.tick(time.time(), now))
             if tokens or self._resized or now - painted_at >= REPAINT_PERIOD_S:
-                terminal.show(render(self.core, now), force=self._resized)
+                try:
+                    terminal.show(render(self.core, now), force=self._resized)
+                except OSError:  # EIO: hung up between the read and the paint
+                    return self._hang_up()
                 painted_at, self._resized = now, False
+
+    def _hang_up(self) -> int:
+        """The terminal went away: stop the robot and end normally (exit status 0)."""
+        self._react(self.core.quit(time.time(), "operator terminal hung up"))
+        self.core.notice = HANG_UP_NOTICE
+        return 0
 
     def _react(self, reaction: Reaction) -> bool:
         """Publish what the core asked for; True when it asked to quit."""
