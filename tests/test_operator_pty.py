@@ -7,6 +7,7 @@ is a client of it. Keys go in through the pty's master side, the screen comes ou
 import fcntl
 import math
 import os
+import select
 import signal
 import struct
 import subprocess
@@ -22,12 +23,14 @@ from operator_cli.keyboard.terminal import ALT_SCREEN_OFF, ALT_SCREEN_ON, CURSOR
 from schemas import (
     HEARTBEAT_KEY,
     ROBOT_STATE_KEY,
+    STEER_KEY,
     STOP_KEY,
     TARGET_KEY,
     Contacts,
     Heartbeat,
     LogRecord,
     RobotState,
+    Steer,
     StopCommand,
     Target,
     log_key,
@@ -67,7 +70,7 @@ class Inbox:
 class PtyOperator:
     """The operator running on the slave side of a pty, its output read continuously."""
 
-    def __init__(self, endpoint: str, *extra: str) -> None:
+    def __init__(self, endpoint: str, *extra: str, stderr: int | None = None) -> None:
         self.master, self.slave = os.openpty()
         fcntl.ioctl(self.slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, COLUMNS, 0, 0))
         self.sane = termios.tcgetattr(self.slave)
@@ -79,19 +82,23 @@ class PtyOperator:
             command,
             stdin=self.slave,
             stdout=self.slave,
-            stderr=self.slave,
+            stderr=self.slave if stderr is None else stderr,
             env=env,
             start_new_session=True,  # our signals reach it only when the test sends them
         )
         self._output = bytearray()
         self._changed = threading.Condition()
+        self._closing = threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
     def _read(self) -> None:
         # Read all the time: a full pty buffer would block the operator's screen writes.
-        while True:
+        # Polled, so that hang_up can stop reading before it closes the master.
+        while not self._closing.is_set():
             try:
+                if not select.select([self.master], [], [], 0.05)[0]:
+                    continue
                 data = os.read(self.master, 65536)
             except OSError:
                 return
@@ -128,13 +135,23 @@ class PtyOperator:
     def wait(self) -> int:
         return self.process.wait(timeout=PATIENCE_S)
 
+    def hang_up(self) -> None:
+        """Close the master side, as a terminal emulator closing its window does: the
+        operator then reads EOF/EIO from its terminal (no SIGHUP: it is not its ctty)."""
+        self._closing.set()
+        self._reader.join(PATIENCE_S)
+        os.close(self.master)
+        self.master = -1
+
     def close(self) -> None:
         if self.process.poll() is None:
             self.process.kill()
             self.process.wait()
-        os.close(self.slave)  # the reader then sees EIO on the master and ends
+        self._closing.set()
         self._reader.join(PATIENCE_S)
-        os.close(self.master)
+        os.close(self.slave)
+        if self.master >= 0:
+            os.close(self.master)
 
 
 @pytest.fixture
@@ -150,8 +167,8 @@ def start_operator(zenoh_side) -> Iterator[Callable[..., PtyOperator]]:
     bus, endpoint = zenoh_side
     started: list[PtyOperator] = []
 
-    def start(*extra: str) -> PtyOperator:
-        operator = PtyOperator(endpoint, *extra)
+    def start(*extra: str, stderr: int | None = None) -> PtyOperator:
+        operator = PtyOperator(endpoint, *extra, stderr=stderr)
         started.append(operator)
         assert bus.wait_for_services(["operator"], PATIENCE_S), operator.output
         return operator
@@ -286,6 +303,106 @@ def test_a_signal_stops_the_robot_and_restores_the_terminal(
     assert isinstance(stop, StopCommand) and stop.reason == "operator quit"
     terminal_is_restored(operator)
     assert f"quit on {signal.Signals(signum).name}" in operator.output
+
+
+class KeyRepeater:
+    """Sends one key over and over, as a terminal does while the key is held (every 40 ms,
+    near the usual 25-33 Hz autorepeat), from its own thread until ``release``."""
+
+    def __init__(self, operator: PtyOperator, key: bytes, period_s: float = 0.04) -> None:
+        self._operator, self._key, self._period_s = operator, key, period_s
+        self._released = threading.Event()
+        self.sent = 0
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._released.is_set():
+            self._operator.send(self._key)
+            self.sent += 1
+            self._released.wait(self._period_s)
+
+    def release(self) -> None:
+        self._released.set()
+        self._thread.join(PATIENCE_S)
+
+
+def sticks(items: list[Message]) -> list[tuple[float, float, float]]:
+    return [(m.x, m.y, m.yaw) for m in items if isinstance(m, Steer)]
+
+
+def test_a_held_key_streams_steers_and_its_release_a_centred_one(zenoh_side, start_operator):
+    bus, _ = zenoh_side
+    steer, stops = Inbox(), Inbox()
+    bus.subscribe(STEER_KEY, steer)
+    bus.subscribe(STOP_KEY, stops)
+    operator = start_operator("--speed", "0.6")
+    operator.wait_for_text("hold to walk")
+    operator.wait_for_text("services   operator")
+
+    held = KeyRepeater(operator, b"i")
+    # Many repeats arrive and keep the robot walking: forward at the speed, nothing else.
+    got = steer.wait_for(lambda items: len(items) >= 5)
+    held.release()
+    got = steer.wait_for(lambda items: items[-1].centred)
+    assert got[-1].centred
+    assert set(sticks(got[:-1])) == {(0.6, 0.0, 0.0)}
+    assert all(m.source == "operator" for m in got)
+    assert stops.snapshot() == []  # a release is a centred stick, not a StopCommand
+
+    # Shift-J steps sideways (left, +y); k stops with a StopCommand at once.
+    since = len(steer.snapshot())
+    held = KeyRepeater(operator, b"J")
+    steer.wait_for(lambda items: len(items) >= since + 2)
+    held.release()
+    operator.send(b"k")
+    (stop,) = stops.wait_for(lambda items: len(items) >= 1)
+    assert (stop.source, stop.reason) == ("operator", "operator stop key")
+    assert (0.0, 0.6, 0.0) in sticks(steer.snapshot()[since:])
+
+    operator.send(b"x")  # any unbound key stops too
+    stops.wait_for(lambda items: len(items) >= 2)
+    assert stops.snapshot()[-1].reason == "operator key 'x'"
+    operator.send(b"q")
+    assert operator.wait() == 0
+    terminal_is_restored(operator)
+
+
+def test_sighup_stops_the_robot_and_exits_0_with_the_terminal_restored(zenoh_side, start_operator):
+    bus, _ = zenoh_side
+    steer, stops = Inbox(), Inbox()
+    bus.subscribe(STEER_KEY, steer)
+    bus.subscribe(STOP_KEY, stops)
+    operator = start_operator()
+    operator.wait_for_text("services   operator")
+    held = KeyRepeater(operator, b"u")
+    steer.wait_for(lambda items: len(items) >= 2)
+    operator.process.send_signal(signal.SIGHUP)  # what the kernel sends on a hang-up
+    assert operator.wait() == 0
+    held.release()
+    (stop,) = stops.wait_for(lambda items: len(items) >= 1)
+    assert (stop.source, stop.reason) == ("operator", "operator terminal hung up")
+    terminal_is_restored(operator)
+    assert "terminal hung up" in operator.output
+    assert "Traceback" not in operator.output
+
+
+def test_closing_the_terminal_stops_the_robot_and_exits_0_without_a_traceback(
+    zenoh_side, start_operator, tmp_path
+):
+    bus, _ = zenoh_side
+    stops = Inbox()
+    bus.subscribe(STOP_KEY, stops)
+    with open(tmp_path / "stderr", "w+b") as stderr:
+        operator = start_operator(stderr=stderr.fileno())
+        operator.wait_for_text("services   operator")
+        operator.hang_up()  # reads give EOF/EIO, writes EIO, tcsetattr EIO
+        assert operator.wait() == 0
+        (stop,) = stops.wait_for(lambda items: len(items) >= 1)
+        assert (stop.source, stop.reason) == ("operator", "operator terminal hung up")
+        stderr.seek(0)
+        errors = stderr.read().decode()
+    assert "Traceback" not in errors and "termios.error" not in errors, errors
 
 
 def test_heartbeats_stop_when_the_process_is_killed(zenoh_side, start_operator):

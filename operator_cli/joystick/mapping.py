@@ -91,9 +91,13 @@ class JoystickCore:
                 return self.stop(t, "joystick stop button")
             return self._send_due(t, now)
         if event.is_axis:
+            # The driver's initial state only records where the stick rests; a change
+            # unlatches when the stick was centred before it or is centred after it.
+            if self.latched and not event.initial and self.stick().centred:
+                self.latched = False
             self.raw[event.number] = event.value
             stick = self.stick()
-            if self.latched and stick.centred:
+            if self.latched and not event.initial and stick.centred:
                 self.latched = False
             if not self.latched:
                 self.stream.want(stick)
