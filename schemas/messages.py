@@ -112,6 +112,56 @@ class Milestone(Message):
     escape: Bool = Field(description="true when the step escapes a local minimum")
 
 
+Range = tuple[Finite, Finite]
+"""[lower, upper], lower <= upper"""
+
+
+class PlannedRail(BaseModel):
+    """The virtual rail of a step (eq. 14-19): a straight nominal COM path from ``start`` to
+    ``goal``, parametrised by s in [0, 1]; the feet follow the canonical stance along it."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    i: Int = Field(ge=0, description="index of the step this rail is for")
+    start: Pose2 = Field(
+        description="COM [x, y, heading] at s = 0: the step's start, or the canonical COM of "
+        "the pivot foot after a deadlock (eq. 23-26)"
+    )
+    goal: Pose2 = Field(description="COM [x, y, heading] at s = 1: the target")
+    s: Finite | None = Field(description="rail parameter of the landing, null when standing")
+    p_fc: Point2 = Field(description="COM-to-left-foot offset in the body frame [x, y], m")
+    theta_fb: Finite = Field(description="body-to-left-foot yaw offset, rad")
+
+
+class PlannedLandingArea(BaseModel):
+    """Where the swing foot of a step may land: a box in the support sole's frame (x forward,
+    y left, m; yaw relative to the support sole, rad), already mirrored for a right swing."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    i: Int = Field(ge=0, description="index of the step")
+    swing: Side = Field(description="the foot that lands")
+    support: Pose2 = Field(description="support sole [x, y, theta], world frame")
+    x: Range = Field(description="swing sole x in the support frame, m")
+    y: Range = Field(description="swing sole y in the support frame, m")
+    theta: Range = Field(description="swing sole yaw relative to the support sole, rad")
+
+
+class NavigatorPlan(Message):
+    """What the navigator is about to do, published with every decision: the step being walked
+    and the steps planned after it (each as its Milestone would be, ``t`` the stamp of the
+    step request it answers), the rail and landing area of the next step. Later steps assume
+    the current command holds (the target, or the stick held). Empty when standing with no
+    command."""
+
+    steps: tuple[Milestone, ...] = Field(description="the step walked, then the planned ones")
+    rail: PlannedRail | None = Field(description="virtual rail of the next step")
+    landing_area: PlannedLandingArea | None = Field(description="landing box of the next step")
+    command: Literal["target", "steer", "stop"] | None = Field(
+        description="what drives the plan: a pose target, a stick, a stop; null: nothing yet"
+    )
+
+
 class StepRequest(Message):
     """The pattern generator asks the navigator for step ``i``, to start from ``left``/``right``:
     the feet after the step in progress (its support foot as MEASURED, its swing foot at its

@@ -98,7 +98,9 @@ def test_the_deadman_stops_once_the_operator_heartbeat_is_lost_for_half_a_second
     assert node.on_tick(10.0) == []  # never armed: REST clients send no heartbeat
     node.on_heartbeat(Heartbeat(t=0.0, source="op", seq=0), now=10.0)
     assert node.on_tick(10.4) == []
-    [stop] = node.on_tick(10.6)
+    [announced, stop] = node.on_tick(10.6)
+    assert isinstance(announced, StopCommand) and announced.source == "navigator"
+    assert "heartbeat" in announced.reason  # on railstep/stop, so the recording has it
     assert stop.target[:2] == pytest.approx((0.0, 0.0))
     assert node.on_tick(11.0) == []  # fires once, disarmed until the operator is back
 

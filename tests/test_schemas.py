@@ -46,6 +46,35 @@ SAMPLES: dict[str, schemas.Message] = {
         feasible=True,
         escape=False,
     ),
+    schemas.PLAN_KEY: schemas.NavigatorPlan(
+        t=0.5,
+        steps=(
+            Milestone(
+                t=0.5,
+                i=3,
+                swing="left",
+                left=(0.1, 0.1, 0.0),
+                right=(0.0, -0.1, 0.0),
+                com=(0.05, 0.0, 0.0),
+                target=(2.0, 0.0, 0.0),
+                s=0.25,
+                feasible=True,
+                escape=False,
+            ),
+        ),
+        rail=schemas.PlannedRail(
+            i=3, start=(0.0, 0.0, 0.0), goal=(2.0, 0.0, 0.0), s=0.25, p_fc=(0.0, 0.1), theta_fb=0.0
+        ),
+        landing_area=schemas.PlannedLandingArea(
+            i=3,
+            swing="left",
+            support=(0.0, -0.1, 0.0),
+            x=(-0.05, 0.09),
+            y=(0.08, 0.15),
+            theta=(-0.25, 0.7),
+        ),
+        command="target",
+    ),
     schemas.STEP_REQUEST_KEY: schemas.StepRequest(
         t=0.5, i=4, left=(0.1, 0.1, 0.0), right=(0.0, -0.1, 0.0)
     ),

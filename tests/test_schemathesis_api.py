@@ -30,7 +30,11 @@ EXCLUDED = [positive_data_acceptance]
 
 def make_app(network: InMemoryNetwork):
     settings = ApiSettings(
-        api_token=TOKEN, target_rate=GENEROUS, stop_rate=GENEROUS, refusal_rate=GENEROUS
+        api_token=TOKEN,
+        target_rate=GENEROUS,
+        stop_rate=GENEROUS,
+        steer_rate=GENEROUS,
+        refusal_rate=GENEROUS,
     )
     return create_app(InMemoryBus(network), settings)
 
@@ -72,7 +76,7 @@ def test_every_operation_conforms(case, api_url):
 
 def test_the_schema_covers_every_route(api_url):
     spec = httpx.get(f"{api_url}/openapi.json").json()
-    assert set(spec["paths"]) == {"/target", "/stop", "/state", "/health"}
+    assert set(spec["paths"]) == {"/target", "/stop", "/steer", "/state", "/health"}
 
 
 @pytest.mark.parametrize(

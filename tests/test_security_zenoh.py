@@ -37,6 +37,7 @@ SERVICES = (
 COMMAND_KEYS = ("railstep/target", "railstep/stop", "railstep/operator/heartbeat")
 STREAM_KEYS = (
     "railstep/milestone",
+    "railstep/navigator/plan",
     "railstep/navigator/request",
     "railstep/joint/command",
     "railstep/robot/state",
@@ -47,7 +48,7 @@ ALL_KEYS = COMMAND_KEYS + STREAM_KEYS + (REPLAYED_TARGET_KEY,)
 MAY_PUT: dict[str, set[str]] = {
     "operator": {"railstep/target", "railstep/stop", "railstep/operator/heartbeat"},
     "api": {"railstep/target", "railstep/stop"},
-    "navigator": {"railstep/milestone"},
+    "navigator": {"railstep/milestone", "railstep/navigator/plan", "railstep/stop"},
     "pattern-generator": {"railstep/joint/command", "railstep/navigator/request"},
     "robot": {"railstep/robot/state", "railstep/joint/state"},
     "recorder": set(),

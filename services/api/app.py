@@ -41,6 +41,7 @@ from services.api.state import (
     command_to_resume,
     mode_of,
 )
+from services.api.steering import steer_router
 from services.common.bus import Bus, Subscription
 from services.common.errors import BusError
 
@@ -112,7 +113,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
 
     app = FastAPI(
         title="railstep api",
-        summary="Steer the simulated humanoid: pose targets, stop, state, health.",
+        summary="Steer the simulated humanoid: a stick, pose targets, stop, state, plan, health.",
         version="0.1.0",
         lifespan=lifespan,
     )
@@ -190,6 +191,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         return StopAccepted(**stop.model_dump())
 
     app.include_router(commands)
+    app.include_router(steer_router(bus, cache, settings))
 
     def services_alive() -> dict[str, bool]:
         alive = bus.alive_services()

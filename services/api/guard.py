@@ -19,6 +19,7 @@ from typing import Annotated, Any
 
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from starlette.requests import HTTPConnection
 
 from services.api.auth import BearerToken, bearer_of
 from services.api.models import ErrorReport
@@ -61,13 +62,15 @@ class _GuardState:
         self.limits: dict[str, RateLimit] = {
             "/target": settings.target_rate,
             "/stop": settings.stop_rate,
+            "/steer": settings.steer_rate,
+            "/ws/steer": settings.steer_rate,
             _REFUSALS: settings.refusal_rate,
         }
         self.default_limit = settings.target_rate
         self.limiter = RateLimiter(settings.monotonic)
 
 
-def _state_of(request: Request) -> _GuardState:
+def _state_of(request: HTTPConnection) -> _GuardState:
     app_state = request.app.state
     guard = getattr(app_state, "command_guard", None)
     if guard is None:
@@ -79,7 +82,7 @@ def _state_of(request: Request) -> _GuardState:
     return guard
 
 
-def _route_path(request: Request) -> str:
+def _route_path(request: HTTPConnection) -> str:
     route = request.scope.get("route")
     return getattr(route, "path", None) or request.url.path
 
@@ -120,3 +123,21 @@ def command_guard(
     path = _route_path(request)
     _check_token(guard, bearer_of(request.headers.get("authorization")), client, path)
     _check_rate(guard, client, path)
+
+
+def admit_connection(connection: HTTPConnection) -> None:
+    """The guard's token check for a WebSocket handshake (its ``Authorization`` header):
+    raises the same 401 HTTPException (or 429 past the refusal budget) as a POST would get."""
+    guard = _state_of(connection)
+    client = connection.client.host if connection.client is not None else "unknown"
+    presented = bearer_of(connection.headers.get("authorization"))
+    _check_token(guard, presented, client, _route_path(connection))
+
+
+def frame_wait_s(connection: HTTPConnection) -> float:
+    """Take one command from the budget of ``connection``'s client and route (a WebSocket
+    frame is a command as a POST is): 0.0 if within it, else the seconds until it would be."""
+    guard = _state_of(connection)
+    client = connection.client.host if connection.client is not None else "unknown"
+    path = _route_path(connection)
+    return guard.limiter.acquire((client, path), guard.limits.get(path, guard.default_limit))

@@ -27,6 +27,34 @@ class TargetRequest(BaseModel):
     )
 
 
+StickAxis = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-1.0, le=1.0)]
+
+
+class SteerRequest(BaseModel):
+    """A stick as the client sends it (POST /steer, or a frame of /ws/steer): each axis the
+    fraction, in [-1, 1], of the largest displacement per step the landing area allows; body
+    frame. All zeros stops; so does no stick for STEER_TIMEOUT_S (0.5 s)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"x": 1.0, "y": 0.0, "yaw": 0.25}]},
+    )
+
+    x: StickAxis = Field(description="forward COM displacement, fraction of the largest")
+    y: StickAxis = Field(description="leftward COM displacement, fraction of the largest")
+    yaw: StickAxis = Field(description="counter-clockwise body turn, fraction of the largest")
+
+
+class SteerAccepted(BaseModel):
+    """A stick as published on railstep/steer."""
+
+    t: float = Field(description="s, api clock")
+    x: float = Field(description="fraction in [-1, 1]")
+    y: float = Field(description="fraction in [-1, 1]")
+    yaw: float = Field(description="fraction in [-1, 1]")
+    source: str
+
+
 class WorldTarget(BaseModel):
     """A target as accepted: always in world coordinates."""
 

@@ -27,6 +27,8 @@ DEFAULT_WALKING_WINDOW_S = 1.0
 # room to spare; stops have a budget of their own so a target flood never blocks a stop.
 DEFAULT_TARGET_RATE = RateLimit(rate_per_s=20.0, burst=40)
 DEFAULT_STOP_RATE = RateLimit(rate_per_s=50.0, burst=100)
+# Sticks stream at up to STEER_MAX_RATE_HZ (50 Hz); a little headroom for jitter and bursts.
+DEFAULT_STEER_RATE = RateLimit(rate_per_s=60.0, burst=60)
 # A client whose token is wrong retries a few times, not 20 times a second: past this budget
 # it is answered 429 and no longer logged.
 DEFAULT_REFUSAL_RATE = RateLimit(rate_per_s=5.0, burst=20)
@@ -49,6 +51,7 @@ class ApiSettings:
     api_token: str | None = field(default=None, repr=False)
     target_rate: RateLimit = DEFAULT_TARGET_RATE
     stop_rate: RateLimit = DEFAULT_STOP_RATE
+    steer_rate: RateLimit = DEFAULT_STEER_RATE
     refusal_rate: RateLimit = DEFAULT_REFUSAL_RATE
     clock: Callable[[], float] = field(default=time.time, compare=False)
     monotonic: Callable[[], float] = field(default=time.monotonic, compare=False)

@@ -14,12 +14,14 @@ from schemas import (
     HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
+    STEER_KEY,
     STOP_KEY,
     TARGET_KEY,
     Heartbeat,
     Message,
     Milestone,
     RobotState,
+    Steer,
     StopCommand,
     Target,
 )
@@ -27,7 +29,7 @@ from services.api.frames import robot_to_world
 from services.api.models import Mode
 
 WATCHED_KEYS: tuple[str, ...] = (
-    ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY, HEARTBEAT_KEY
+    ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
 )  # fmt: skip
 
 
@@ -43,6 +45,7 @@ class Snapshot:
     target_at: float | None = None
     stopped_at: float | None = None
     heartbeat_at: float | None = None  # the operator's last dead-man beat
+    steered_at: float | None = None  # the last stick off centre: it overrides any target
 
 
 def body_pose(state: RobotState) -> Pose2:
@@ -126,6 +129,9 @@ class StateCache:
                 self._snapshot = replace(current, target=None, stopped_at=now)
             elif isinstance(message, Heartbeat):
                 self._snapshot = replace(current, heartbeat_at=now)
+            elif isinstance(message, Steer) and not message.centred:
+                # The navigator walks where the stick points, not to the last target.
+                self._snapshot = replace(current, target=None, steered_at=now)
 
 
 def command_to_resume(

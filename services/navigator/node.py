@@ -1,24 +1,46 @@
-"""The navigator service's core: targets, stops and the operator's dead-man in; milestones out.
+"""The navigator service's core: targets, sticks, stops and the operator's dead-man in;
+milestones and the stops it decides itself out.
 
 No Zenoh and no clock: every event carries `now` (s, the service's monotonic clock). The
 pattern generator asks for step i from the feet it will stand on (measured support foot, the
 swing foot's committed landing); the node answers, and answers again whenever the target
 changes before that step starts, so a new target changes the next step that has not started.
+
+Three commands drive it, the newest winning: a pose target, a stick (`Steer`, re-turned into
+a target at every decision: the desired COM the step starts from displaced by the stick,
+`services.navigator.steering`) and a stop. A centred stick, a stick stream silent for
+`steer_timeout` s and the operator's dead-man stop the robot; the node publishes those stops
+(`StopCommand`, source "navigator") so that every stop is on railstep/stop. After any stop
+a stick still held is ignored until it is released (centred) or its stream pauses for
+`steer_timeout`: a stop must not be undone by the next frame of a stream already running.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from planar import Pose2, Stance, compose, midpoint
-from schemas import Heartbeat, RobotState, StepRequest, StopCommand, Target
+from schemas import (
+    STEER_TIMEOUT_S,
+    Heartbeat,
+    Message,
+    RobotState,
+    Steer,
+    StepRequest,
+    StopCommand,
+    Target,
+)
 from schemas import Milestone as MilestoneMessage
-from services.navigator.errors import TargetRejected
+from schemas.keys import NAVIGATOR_SERVICE
+from services.navigator.errors import ConfigError, TargetRejected
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
 from services.navigator.planner import Navigator
 from services.navigator.serialize import pose_list
+from services.navigator.steering import StickScale, steer_target, stick_scale
 
 
 @dataclass
@@ -42,24 +64,43 @@ class DeadMan:
 MEASURED_ARRIVAL_TOL = 3e-3
 
 
+# Stops the node publishes and may hear back on railstep/stop: the last few are remembered.
+OWN_STOPS_KEPT = 8
+
+
 @dataclass
 class NavigatorNode:
+    """The navigator's event handling; each `on_*` returns the messages to publish
+    (Milestones, and the StopCommands the node decides itself)."""
+
     params: NavigatorParams
     workspace_radius: float = 10.0
     deadman: DeadMan = field(default_factory=lambda: DeadMan(timeout=0.5))
     arrival_tol: float = MEASURED_ARRIVAL_TOL
+    steer_timeout: float = STEER_TIMEOUT_S
     navigator: Navigator = field(init=False)
     pending: StepRequest | None = field(default=None, init=False)
     robot: RobotState | None = field(default=None, init=False)
+    steer: Steer | None = field(default=None, init=False)  # the stick driving the walk
     _answered_swing: str | None = field(default=None, init=False)
+    _steer_at: float | None = field(default=None, init=False)  # last stick heard (now, s)
+    _stick_latched: bool = field(default=False, init=False)  # a stop holds the stick off
+    _own_stops: deque[StopCommand] = field(
+        default_factory=lambda: deque(maxlen=OWN_STOPS_KEPT), init=False
+    )
 
     def __post_init__(self) -> None:
         self.navigator = Navigator(self.params, arrival_tol=self.arrival_tol)
 
+    @cached_property
+    def stick_scale(self) -> StickScale:
+        """What a full stick means for these parameters (`steering.stick_scale`)."""
+        return stick_scale(self.params)
+
     def on_robot_state(self, state: RobotState) -> None:
         self.robot = state
 
-    def on_target(self, target: Target) -> list[MilestoneMessage]:
+    def on_target(self, target: Target) -> list[Message]:
         goal = self._world_target(target)
         if math.hypot(goal.x, goal.y) > self.workspace_radius:
             raise TargetRejected(
@@ -68,11 +109,44 @@ class NavigatorNode:
                 (target.x, target.y, target.theta),
                 target.frame,
             )
+        self.steer = None  # the newest command wins
         self.navigator.set_target(goal)
         return self._answer_pending()
 
-    def on_stop(self, _: StopCommand | None = None) -> list[MilestoneMessage]:
+    def on_steer(self, steer: Steer, now: float) -> list[Message]:
+        """A stick: walk where it points, from the next step that has not started; a centred
+        stick stops a walk it drives (and is nothing otherwise)."""
+        resumed = self._steer_at is None or now - self._steer_at > self.steer_timeout
+        self._steer_at = now
+        if steer.centred:
+            stopped = (
+                []
+                if self.steer is None
+                else self._stop_here(now, f"stick released ({steer.source})")
+            )
+            self._stick_latched = False  # released: the next stick walks again
+            return stopped
+        if self._stick_latched and not resumed:
+            return []  # held through a stop: it must come back to centre first
+        self._stick_latched = False
+        if self.steer is not None and _same_stick(self.steer, steer):
+            self.steer = steer  # the same stick again: nothing to replan
+            return []
+        try:
+            self.stick_scale  # noqa: B018 -- refuses parameters a stick cannot scale with
+        except ConfigError as error:
+            raise TargetRejected(str(error), (steer.x, steer.y, steer.yaw), "robot") from error
+        self.steer = steer
+        if not self._target_from_stick():
+            return []  # no feet known yet: the first step request will use the stick
+        return self._answer_pending()
+
+    def on_stop(self, stop: StopCommand | None = None) -> list[Message]:
         """Finish the step in progress, then stand in the canonical stance where it ends."""
+        if stop is not None and stop in self._own_stops:
+            return []  # our own stop heard back: already done
+        self.steer = None
+        self._stick_latched = True
         stance = self._stance_after_current_step()
         if stance is None:
             return []
@@ -82,17 +156,41 @@ class NavigatorNode:
     def on_heartbeat(self, _: Heartbeat, now: float) -> None:
         self.deadman.beat(now)
 
-    def on_tick(self, now: float) -> list[MilestoneMessage]:
-        """Periodic check of the operator's dead-man."""
-        return self.on_stop() if self.deadman.expired(now) else []
+    def on_tick(self, now: float) -> list[Message]:
+        """Periodic checks: the operator's dead-man, and a stick stream gone silent."""
+        if self.deadman.expired(now):
+            return self._stop_here(now, "operator heartbeat lost")
+        if self.steer is not None and now - (self._steer_at or now) > self.steer_timeout:
+            return self._stop_here(now, f"stick stream lost ({self.steer.source})")
+        return []
 
-    def on_step_request(self, request: StepRequest) -> list[MilestoneMessage]:
+    def on_step_request(self, request: StepRequest) -> list[Message]:
         if self.pending is None or request.i != self.pending.i:
             self._answered_swing = None  # a new step: free to choose its foot
         self.pending = request
+        if self.steer is not None:
+            self._target_from_stick()
         return self._answer_pending()
 
-    def _answer_pending(self) -> list[MilestoneMessage]:
+    def _stop_here(self, now: float, reason: str) -> list[Message]:
+        """A stop the node decides: announced on railstep/stop, then done as any stop."""
+        stop = StopCommand(t=max(0.0, now), source=NAVIGATOR_SERVICE, reason=reason)
+        self._own_stops.append(stop)
+        return [stop, *self.on_stop()]
+
+    def _target_from_stick(self) -> bool:
+        """The stick's target from the desired COM the next step starts from; False (target
+        left as it was) when no feet are known yet."""
+        stance = self._stance_after_current_step()
+        if stance is None or self.steer is None:
+            return False
+        com = midpoint(stance.left, stance.right)
+        self.navigator.set_target(
+            steer_target(com, self.stick_scale, self.steer.x, self.steer.y, self.steer.yaw)
+        )
+        return True
+
+    def _answer_pending(self) -> list[Message]:
         if self.pending is None or self.navigator.target is None:
             return []
         stance = Stance(Pose2(*self.pending.left), Pose2(*self.pending.right))
@@ -121,6 +219,10 @@ class NavigatorNode:
             )
         x, y, _, _, _, yaw = self.robot.base
         return compose(Pose2(x, y, yaw), local)
+
+
+def _same_stick(a: Steer, b: Steer) -> bool:
+    return (a.x, a.y, a.yaw) == (b.x, b.y, b.yaw)
 
 
 def milestone_message(i: int, milestone: Milestone, t: float) -> MilestoneMessage:

@@ -10,12 +10,15 @@ from schemas import (
     HEARTBEAT_KEY,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
+    STEER_KEY,
     STEP_REQUEST_KEY,
     STOP_KEY,
     TARGET_KEY,
     Heartbeat,
     Message,
+    Milestone,
     RobotState,
+    Steer,
     StepRequest,
     StopCommand,
     Target,
@@ -26,7 +29,10 @@ from services.common.zenoh_config import add_zenoh_arguments
 from services.navigator.node import DeadMan, NavigatorNode, TargetRejected
 from services.navigator.robot_params import robot_navigator_params
 
-TICK_S = 0.02  # dead-man resolution: well under its 0.5 s timeout
+TICK_S = 0.02  # dead-man and stick-timeout resolution: well under their 0.5 s timeouts
+
+# Where each message the node returns is published.
+REPLY_KEYS: dict[type[Message], str] = {Milestone: MILESTONE_KEY, StopCommand: STOP_KEY}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     )
     events: queue.Queue[tuple[str, Message]] = queue.Queue()
     with ServiceProcess(NAVIGATOR_SERVICE, args, announce=False) as proc:
-        for key in (TARGET_KEY, STOP_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
+        for key in (TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
             proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
         proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m), latest_only=True)
         proc.announce()  # only now: the api answers our token with the goal to resume
@@ -57,21 +63,25 @@ def run(args: argparse.Namespace) -> int:
                 proc.log.warning("target refused: %s", error)
                 continue
             for reply in replies:
-                proc.bus.publish(MILESTONE_KEY, reply)
+                proc.bus.publish(REPLY_KEYS[type(reply)], reply)
     return 0
 
 
-def handle(node: NavigatorNode, message: Message | None, now: float) -> list:
-    """One event into the node; the milestones to publish."""
+def handle(node: NavigatorNode, message: Message | None, now: float) -> list[Message]:
+    """One event into the node, then its periodic checks (a stream of sticks must not starve
+    the dead-man); the messages to publish (see REPLY_KEYS)."""
+    replies: list[Message] = []
     match message:
         case Target():
-            return node.on_target(message)
+            replies = node.on_target(message)
+        case Steer():
+            replies = node.on_steer(message, now)
         case StopCommand():
-            return node.on_stop(message)
+            replies = node.on_stop(message)
         case Heartbeat():
             node.on_heartbeat(message, now)
         case StepRequest():
-            return node.on_step_request(message)
+            replies = node.on_step_request(message)
         case RobotState():
             node.on_robot_state(message)
-    return node.on_tick(now)
+    return replies + node.on_tick(now)
