@@ -33,6 +33,7 @@ from schemas.keys import (
 )
 from schemas.messages import (
     JOINT_COUNT,
+    WORKSPACE_RADIUS_M,
     Contacts,
     Heartbeat,
     JointCommand,
@@ -113,6 +114,7 @@ __all__ = [
     "STOP_KEY",
     "TARGET_KEY",
     "TOPICS",
+    "WORKSPACE_RADIUS_M",
     "Contacts",
     "Heartbeat",
     "JointCommand",

@@ -37,6 +37,10 @@ LogLevel = Literal["debug", "info", "warning", "error", "critical"]
 JOINT_COUNT = 12
 """Joints actuated by the pattern generator: 6 per leg."""
 
+WORKSPACE_RADIUS_M = 10.0
+"""Default workspace (m): a target whose world position lies farther from the world origin is
+refused (by the api and the navigator; each may be configured smaller or larger)."""
+
 SCHEMA_NAMESPACE = "railstep"
 
 

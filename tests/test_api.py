@@ -30,7 +30,6 @@ from schemas import (
 from schemas.messages import Message
 from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app
 from services.api.errors import json_safe, parse_json_strict, validation_error_handler
-from services.api.frames import robot_to_world
 from services.api.state import Snapshot, mode_of
 from services.common.bus import InMemoryBus, InMemoryNetwork
 
@@ -580,12 +579,6 @@ def test_parse_json_strict_keeps_valid_json():
         "y": -2,
         "z": [0.5],
     }
-
-
-def test_robot_to_world_composes_poses():
-    assert robot_to_world((0.0, 0.0, 0.0), (1.0, 2.0, 0.5)) == (1.0, 2.0, 0.5)
-    x, y, theta = robot_to_world((1.0, 1.0, math.pi / 2), (1.0, 0.0, math.pi))
-    assert (x, y, theta) == pytest.approx((1.0, 2.0, -math.pi / 2))
 
 
 def test_the_validation_handler_survives_unencodable_errors():

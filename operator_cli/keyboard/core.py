@@ -30,7 +30,7 @@ from operator_cli.keyboard.bindings import (
     Command,
     command_for,
 )
-from planar import Pose2, compose, wrap_angle
+from planar import Pose2, compose
 from schemas import (
     STOP_KEY,
     TARGET_KEY,
@@ -40,15 +40,10 @@ from schemas import (
     Target,
 )
 from schemas.messages import Message
+from services.common.targets import TargetRefused, body_pose, world_pose
 
 SOURCE = "operator"
 """What the operator writes in ``source`` fields, and its liveliness service name."""
-
-
-def base_pose(state: RobotState) -> Pose2:
-    """The measured floating base projected on the ground: x, y (m), yaw (rad, wrapped), world."""
-    x, y, _z, _roll, _pitch, yaw = state.base
-    return Pose2(x, y, wrap_angle(yaw))
 
 
 @dataclass(frozen=True)
@@ -128,11 +123,9 @@ class OperatorView:
         """
         if target.source == self.source:
             return
-        if target.frame == "world":
-            self.target = Pose2(target.x, target.y, target.theta)
-        elif self.robot is not None:  # 'robot' frame: relative to the base when it was sent
-            self.target = compose(base_pose(self.robot), (target.x, target.y, target.theta))
-        else:
+        try:  # a 'robot'-frame target is relative to the base when it was sent
+            self.target = world_pose(target, self.robot)
+        except TargetRefused:
             self.notice = f"ignored a robot-frame target from {target.source}: no robot state"
             return
         self.notice = f"target set by {target.source}"
@@ -206,7 +199,7 @@ class OperatorCore(OperatorView):
     def _move(self, command: Command, t: float) -> Reaction:
         reference = self.target
         if reference is None and self.robot is not None:
-            reference = base_pose(self.robot)
+            reference = body_pose(self.robot)
         if reference is None:
             self.notice = "no robot state yet: nothing to move relative to"
             return Reaction()
@@ -216,7 +209,7 @@ class OperatorCore(OperatorView):
             (forward * self.linear_step_m, left * self.linear_step_m, turn * self.angular_step_rad),
         )
         if self.robot is not None:
-            base = base_pose(self.robot)
+            base = body_pose(self.robot)
             lead = _distance(goal, base)
             # Moves that bring the goal back towards the robot are always allowed.
             if lead > MAX_LEAD_M + 1e-9 and lead > _distance(reference, base) + 1e-9:

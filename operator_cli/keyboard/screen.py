@@ -9,10 +9,11 @@ from __future__ import annotations
 import math
 
 from operator_cli.keyboard.bindings import MAX_LEAD_M, STALE_STATE_S
-from operator_cli.keyboard.core import OperatorCore, OperatorView, base_pose
+from operator_cli.keyboard.core import OperatorCore, OperatorView
 from operator_cli.keyboard.hold import HoldCore
 from planar import Pose2
 from schemas import HEARTBEAT_RATE_HZ
+from services.common.targets import body_pose
 
 
 def mode_text(core: OperatorView) -> str:
@@ -59,7 +60,7 @@ def render(core: OperatorView, now: float) -> list[str]:
 def _measured_text(core: OperatorView, now: float) -> str:
     if core.robot is None:
         return "no robot state yet"
-    text = _pose_text(base_pose(core.robot))
+    text = _pose_text(body_pose(core.robot))
     if core.robot_received_at is not None and now - core.robot_received_at > STALE_STATE_S:
         text += f"  STALE {now - core.robot_received_at:.1f} s"
     return text

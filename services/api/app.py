@@ -12,7 +12,6 @@ from fastapi import APIRouter, Depends, FastAPI, HTTPException
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from planar import wrap_angle
 from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
 from schemas.keys import NAVIGATOR_SERVICE
 from services.api.errors import (
@@ -20,7 +19,6 @@ from services.api.errors import (
     unexpected_error_handler,
     validation_error_handler,
 )
-from services.api.frames import distance_from_origin, robot_to_world, within_workspace
 from services.api.guard import GUARD_RESPONSES, command_guard
 from services.api.limits import BodySizeLimit
 from services.api.models import (
@@ -37,13 +35,13 @@ from services.api.settings import SERVICE_NAME, ApiSettings
 from services.api.state import (
     WATCHED_KEYS,
     StateCache,
-    body_pose,
     command_to_resume,
     mode_of,
 )
 from services.api.steering import steer_router
 from services.common.bus import Bus, Subscription
 from services.common.errors import BusError
+from services.common.targets import TargetRefused, world_target
 
 logger = logging.getLogger("railstep.api")
 
@@ -59,33 +57,27 @@ def world_target_or_error(
 
     409 for a robot-frame target before any robot state; 422 outside the workspace.
     """
-    if request.frame == "robot":
-        state = cache.snapshot().robot_state
-        if state is None:
+    try:
+        return world_target(request, cache.snapshot().robot_state, settings.workspace_radius_m)
+    except TargetRefused as refused:
+        if refused.world is None:
             raise HTTPException(
                 status_code=409,
                 detail="no robot state received yet on railstep/robot/state: a 'robot'-frame "
                 "target is relative to the measured body pose; send a 'world'-frame target "
                 "or retry once the robot publishes",
-            )
-        x, y, theta = robot_to_world(body_pose(state), (request.x, request.y, request.theta))
-    else:
-        x, y, theta = request.x, request.y, wrap_angle(request.theta)
-    if not within_workspace(x, y, settings.workspace_radius_m):
-        distance = distance_from_origin(x, y)
+            ) from refused
+        x, y, theta = refused.world
         raise RequestValidationError(
             [
                 {
                     "type": "workspace",
                     "loc": ("body",),
-                    "msg": f"target ({x:.6g}, {y:.6g}) m in the world frame is {distance:.6g} m "
-                    f"from the origin, beyond the workspace radius of "
-                    f"{settings.workspace_radius_m:g} m",
+                    "msg": refused.reason,
                     "input": {"x": x, "y": y, "theta": theta, "frame": "world"},
                 }
             ]
-        )
-    return x, y, theta
+        ) from refused
 
 
 def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:

@@ -12,7 +12,7 @@ import sys
 
 import uvicorn
 
-from schemas import KeyExprError, check_service_name
+from schemas import WORKSPACE_RADIUS_M, KeyExprError, check_service_name
 from services.api.app import create_app
 from services.api.auth import (
     MIN_RECOMMENDED_TOKEN_CHARS,
@@ -25,7 +25,6 @@ from services.api.auth import (
 from services.api.settings import (
     DEFAULT_EXPECTED_SERVICES,
     DEFAULT_MAX_BODY_BYTES,
-    DEFAULT_WORKSPACE_RADIUS_M,
     SERVICE_NAME,
     ApiSettings,
 )
@@ -74,10 +73,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workspace-radius",
         type=_radius,
-        default=DEFAULT_WORKSPACE_RADIUS_M,
+        default=WORKSPACE_RADIUS_M,
         metavar="M",
         help="targets farther than this from the world origin are refused (422); "
-        f"default {DEFAULT_WORKSPACE_RADIUS_M:g} m",
+        f"default {WORKSPACE_RADIUS_M:g} m",
     )
     parser.add_argument(
         "--expect",

@@ -4,7 +4,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from schemas import keys
+from schemas import WORKSPACE_RADIUS_M, keys
 from services.api.ratelimit import RateLimit
 
 SERVICE_NAME = "api"
@@ -18,7 +18,6 @@ DEFAULT_EXPECTED_SERVICES: tuple[str, ...] = (
 )
 """Services whose liveliness token ``railstep/alive/<name>`` /health requires."""
 
-DEFAULT_WORKSPACE_RADIUS_M = 10.0
 DEFAULT_MAX_BODY_BYTES = 64 * 1024
 # A milestone with a swing foot means a step in progress for about one step period (0.5 s);
 # one second of silence after it means the navigator stopped stepping.
@@ -44,7 +43,7 @@ class ApiSettings:
     must not reach a log).
     """
 
-    workspace_radius_m: float = DEFAULT_WORKSPACE_RADIUS_M
+    workspace_radius_m: float = WORKSPACE_RADIUS_M
     expected_services: tuple[str, ...] = DEFAULT_EXPECTED_SERVICES
     max_body_bytes: int = DEFAULT_MAX_BODY_BYTES
     walking_window_s: float = DEFAULT_WALKING_WINDOW_S

@@ -8,7 +8,6 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-from planar import Pose2
 from schemas import (
     HEARTBEAT_KEY,
     HEARTBEAT_TIMEOUT_S,
@@ -25,8 +24,8 @@ from schemas import (
     StopCommand,
     Target,
 )
-from services.api.frames import robot_to_world
 from services.api.models import Mode
+from services.common.targets import world_pose
 
 WATCHED_KEYS: tuple[str, ...] = (
     ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
@@ -48,19 +47,13 @@ class Snapshot:
     steered_at: float | None = None  # the last stick off centre: it overrides any target
 
 
-def body_pose(state: RobotState) -> Pose2:
-    """The measured planar body pose (x m, y m, yaw rad) from a RobotState's floating base."""
-    x, y, _z, _roll, _pitch, yaw = state.base
-    return Pose2(x, y, yaw)
-
-
 def to_world(target: Target, state: RobotState | None) -> Target | None:
     """``target`` in the world frame; None for a robot-frame target with no robot state."""
     if target.frame == "world":
         return target
     if state is None:
         return None
-    x, y, theta = robot_to_world(body_pose(state), (target.x, target.y, target.theta))
+    x, y, theta = world_pose(target, state)
     return target.model_copy(update={"x": x, "y": y, "theta": theta, "frame": "world"})
 
 

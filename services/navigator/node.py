@@ -17,14 +17,14 @@ a stick still held is ignored until it is released (centred) or its stream pause
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, field
 from functools import cached_property
 
-from planar import Pose2, Stance, compose, midpoint
+from planar import Pose2, Stance, midpoint
 from schemas import (
     STEER_TIMEOUT_S,
+    WORKSPACE_RADIUS_M,
     Heartbeat,
     Message,
     RobotState,
@@ -35,6 +35,7 @@ from schemas import (
 )
 from schemas import Milestone as MilestoneMessage
 from schemas.keys import NAVIGATOR_SERVICE
+from services.common.targets import TargetRefused, world_target
 from services.navigator.errors import ConfigError, TargetRejected
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
@@ -74,7 +75,7 @@ class NavigatorNode:
     (Milestones, and the StopCommands the node decides itself)."""
 
     params: NavigatorParams
-    workspace_radius: float = 10.0
+    workspace_radius: float = WORKSPACE_RADIUS_M
     deadman: DeadMan = field(default_factory=lambda: DeadMan(timeout=0.5))
     arrival_tol: float = MEASURED_ARRIVAL_TOL
     steer_timeout: float = STEER_TIMEOUT_S
@@ -101,14 +102,12 @@ class NavigatorNode:
         self.robot = state
 
     def on_target(self, target: Target) -> list[Message]:
-        goal = self._world_target(target)
-        if math.hypot(goal.x, goal.y) > self.workspace_radius:
-            raise TargetRejected(
-                f"target ({goal.x:.3f}, {goal.y:.3f}) m is outside the workspace of radius "
-                f"{self.workspace_radius} m",
-                (target.x, target.y, target.theta),
-                target.frame,
-            )
+        """Steer to ``target`` (read in the world frame, within the workspace), or refuse it
+        with TargetRejected; the answer to a pending step request, if any."""
+        try:
+            goal = world_target(target, self.robot, self.workspace_radius)
+        except TargetRefused as refused:
+            raise TargetRejected(_refusal_text(refused), refused.target, refused.frame) from refused
         self.steer = None  # the newest command wins
         self.navigator.set_target(goal)
         return self._answer_pending()
@@ -207,18 +206,15 @@ class NavigatorNode:
             return Stance(Pose2(left[0], left[1], left[3]), Pose2(right[0], right[1], right[3]))
         return None
 
-    def _world_target(self, target: Target) -> Pose2:
-        local = Pose2(target.x, target.y, target.theta)
-        if target.frame == "world":
-            return local
-        if self.robot is None:
-            raise TargetRejected(
-                "a target in the robot frame needs a robot state: none yet",
-                (target.x, target.y, target.theta),
-                target.frame,
-            )
-        x, y, _, _, _, yaw = self.robot.base
-        return compose(Pose2(x, y, yaw), local)
+
+def _refusal_text(refused: TargetRefused) -> str:
+    """The navigator's wording of a refused target (what the operator's status line shows)."""
+    if refused.world is None:
+        return refused.reason
+    return (
+        f"target ({refused.world.x:.3f}, {refused.world.y:.3f}) m is outside the workspace of "
+        f"radius {refused.radius_m} m"
+    )
 
 
 def _same_stick(a: Steer, b: Steer) -> bool:

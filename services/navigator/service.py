@@ -14,6 +14,7 @@ from schemas import (
     STEP_REQUEST_KEY,
     STOP_KEY,
     TARGET_KEY,
+    WORKSPACE_RADIUS_M,
     Heartbeat,
     Message,
     Milestone,
@@ -36,7 +37,9 @@ REPLY_KEYS: dict[type[Message], str] = {Milestone: MILESTONE_KEY, StopCommand: S
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workspace-radius", type=float, default=10.0, help="m from the origin")
+    parser.add_argument(
+        "--workspace-radius", type=float, default=WORKSPACE_RADIUS_M, help="m from the origin"
+    )
     parser.add_argument("--deadman-timeout", type=float, default=0.5, help="s of operator silence")
     parser.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_arguments(parser)
