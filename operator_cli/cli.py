@@ -1,11 +1,24 @@
-"""The `railstep` command: one entry point, one module per subcommand, imported on demand."""
+"""The `railstep` command: one entry point, one module per subcommand, imported on demand.
+
+Every subcommand takes `-v/--verbose` and `-q/--quiet` (else RAILSTEP_LOG_LEVEL sets the log
+level) and shows its defaults in `--help`; `railstep --version` prints the version.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import sys
+
+from services.common.cli import (
+    DefaultsHelpFormatter,
+    LogLevelError,
+    log_level,
+    logging_parent,
+    railstep_version,
+)
 
 # name -> (module, help); each module has `add_arguments(parser)` and `run(args) -> int`.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -27,11 +40,21 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 def build_parser(command: str | None) -> argparse.ArgumentParser:
     """The full parser, with the arguments of `command` only (the others stay unimported)."""
     parser = argparse.ArgumentParser(
-        prog="railstep", description="Real-time humanoid steering (Kobayashi & Sugihara)."
+        prog="railstep",
+        description="Real-time humanoid steering (Kobayashi & Sugihara).",
+        formatter_class=DefaultsHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"railstep {railstep_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    common = logging_parent()
     for name, (module_name, help_text) in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(
+            name,
+            help=help_text,
+            description=help_text,
+            parents=[common],
+            formatter_class=DefaultsHelpFormatter,
+        )
         if name == command:
             module = importlib.import_module(module_name)
             module.add_arguments(p)
@@ -43,6 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command if command in SUBCOMMANDS else None).parse_args(argv)
+    try:
+        level = log_level(args)
+    except LogLevelError as error:
+        print(f"railstep {args.command}: {error}", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=level, stream=sys.stderr)  # services reconfigure with their name
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:

@@ -14,6 +14,7 @@ import urllib.error
 import urllib.request
 
 from services.common.allocator import jemalloc_environment
+from services.common.cli import LOG_LEVEL_ENV, level_name, log_level
 from services.common.process import configure_logging
 from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT
 from services.robot.options import COMMAND_LAG_TICKS, add_command_lag_argument
@@ -59,7 +60,9 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
 
 
 def run(args: argparse.Namespace) -> int:
-    log = configure_logging("up")
+    log = configure_logging("up", args)
+    if args.verbose or args.quiet:  # the services inherit the environment: same verbosity
+        os.environ[LOG_LEVEL_ENV] = level_name(log_level(args))
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -374,6 +374,22 @@ def test_docs_and_openapi_are_served(api):
     assert request_schema["additionalProperties"] is False
 
 
+def test_docs_load_everything_from_the_api_itself(api):
+    """Swagger UI and ReDoc work offline: every script and stylesheet they name is served by
+    the api, none comes from another host."""
+    import re
+
+    for page in ("/docs", "/redoc"):
+        html = api.client.get(page).text
+        assets = re.findall(r'(?:src|href)="([^"]+)"', html) + re.findall(r"url: '([^']+)'", html)
+        assert not [a for a in assets if a.startswith(("http:", "https:", "//"))], (page, assets)
+        scripts = [a for a in assets if a.endswith((".js", ".css"))]
+        assert scripts, page
+        for asset in scripts:
+            response = api.client.get(asset)
+            assert response.status_code == 200 and len(response.content) > 10_000, asset
+
+
 # -- bad input ----------------------------------------------------------------------------
 
 JSON = {"content-type": "application/json"}

@@ -68,8 +68,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--delay", type=float, default=0.3, metavar="S",
                         help="wait before playing, for subscriptions to propagate")  # fmt: skip
-    parser.add_argument("--quiet", action="store_true", help="no progress line")
-    parser.add_argument("--verbose", action="store_true")
     add_zenoh_arguments(parser)
 
 

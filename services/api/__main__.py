@@ -1,13 +1,13 @@
 """`python -m services.api`: the api process without the railstep CLI."""
 
-import argparse
 import sys
 
 from services.api.service import DESCRIPTION, add_arguments, run
+from services.common.cli import command_parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.api", description=DESCRIPTION)
+    parser = command_parser("python -m services.api", DESCRIPTION)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -14,6 +14,7 @@ from fastapi.responses import JSONResponse
 
 from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
 from schemas.keys import NAVIGATOR_SERVICE
+from services.api.docs_ui import install_offline_docs
 from services.api.errors import (
     StrictJSONRoute,
     unexpected_error_handler,
@@ -40,6 +41,7 @@ from services.api.state import (
 )
 from services.api.steering import steer_router
 from services.common.bus import Bus, Subscription
+from services.common.cli import railstep_version
 from services.common.errors import BusError
 from services.common.targets import TargetRefused, world_target
 
@@ -106,9 +108,12 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
     app = FastAPI(
         title="railstep api",
         summary="Steer the simulated humanoid: a stick, pose targets, stop, state, plan, health.",
-        version="0.1.0",
+        version=railstep_version(),
         lifespan=lifespan,
+        docs_url=None,  # served from local files: install_offline_docs
+        redoc_url=None,
     )
+    install_offline_docs(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_exception_handler(RequestValidationError, validation_error_handler)
     app.add_exception_handler(Exception, unexpected_error_handler)

@@ -98,7 +98,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="refuse to start without a token even on loopback",
     )
-    parser.add_argument("--verbose", action="store_true", help="debug logging")
     add_zenoh_arguments(parser)
 
 

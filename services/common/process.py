@@ -17,15 +17,29 @@ from typing import Self
 
 from services.common.bus import Bus, Subscription, ZenohBus
 from services.common.bus_log import BusLogHandler
+from services.common.cli import LogLevelError, log_level
 
 
-def configure_logging(service: str, verbose: bool = False) -> logging.Logger:
+def configure_logging(service: str, args: argparse.Namespace | None = None) -> logging.Logger:
+    """Log to stderr, each line stamped and named by ``service``, at the level ``args`` ask
+    for (``-v``/``-q``, else RAILSTEP_LOG_LEVEL, else info); the logger ``railstep.<service>``.
+
+    A RAILSTEP_LOG_LEVEL that names no level is reported and info used: the ``railstep``
+    command refuses it before any service starts."""
+    try:
+        level, problem = log_level(args or argparse.Namespace()), None
+    except LogLevelError as error:
+        level, problem = logging.INFO, error
     logging.basicConfig(
-        level=logging.DEBUG if verbose else logging.INFO,
+        level=level,
         format=f"%(asctime)s {service} %(levelname)s %(message)s",
         stream=sys.stderr,
+        force=True,
     )
-    return logging.getLogger(f"railstep.{service}")
+    log = logging.getLogger(f"railstep.{service}")
+    if problem is not None:
+        log.warning("%s; logging at info", problem)
+    return log
 
 
 class ServiceProcess:
@@ -44,7 +58,7 @@ class ServiceProcess:
         self.service = service
         self._announce_on_enter = announce
         self._token: Subscription | None = None
-        self.log = configure_logging(service, getattr(args, "verbose", False))
+        self.log = configure_logging(service, args)
         self._args = args
         self._bus = bus
         self._stop = threading.Event()

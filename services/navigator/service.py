@@ -41,7 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workspace-radius", type=float, default=WORKSPACE_RADIUS_M, help="m from the origin"
     )
     parser.add_argument("--deadman-timeout", type=float, default=0.5, help="s of operator silence")
-    parser.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_arguments(parser)
 
 

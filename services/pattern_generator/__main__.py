@@ -1,10 +1,10 @@
 """`python -m services.pattern_generator`: the pattern generator service."""
 
-import argparse
 import sys
 
+from services.common.cli import command_parser
 from services.pattern_generator.service import add_arguments, run
 
-parser = argparse.ArgumentParser(prog="railstep pattern-generator", description=__doc__)
+parser = command_parser("railstep pattern-generator", __doc__)
 add_arguments(parser)
 sys.exit(run(parser.parse_args()))

@@ -31,7 +31,6 @@ POLL_S = 0.05  # how long the loop waits for a message before checking for a sto
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_arguments(parser)
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from importlib import metadata as package_metadata
 
 from robot_sim.model import JOINT_NAMES, URDF_PATH
 from services.common.mcap_log import Attachment
@@ -18,14 +17,6 @@ RUN_METADATA = "railstep.run"
 ROBOT_METADATA = "railstep.robot"
 URDF_ATTACHMENT = "robot.urdf"
 URDF_MEDIA_TYPE = "application/xml"
-
-
-def railstep_version() -> str:
-    """The installed railstep package's version, or 'unknown' when run from a bare tree."""
-    try:
-        return package_metadata.version("railstep")
-    except package_metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def _json(value: object) -> str:

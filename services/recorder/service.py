@@ -25,13 +25,14 @@ from schemas.rates import MCAP_FLUSH_PERIOD_S
 from schemas.registry import decode
 from services.common.allocator import allocator_in_use
 from services.common.bus import ZenohBus
+from services.common.cli import command_parser, railstep_version
 from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
 from services.common.mcap_recover import recover_in_place, unfinished_recordings
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.recorder.core import Recorder, RotationPolicy
-from services.recorder.run_info import railstep_version, run_attachments, run_metadata
+from services.recorder.run_info import run_attachments, run_metadata
 
 SERVICE = "recorder"
 logger = logging.getLogger("railstep.recorder")
@@ -72,7 +73,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="",
         help="record PREFIX/railstep/** instead (e.g. 'replay'); topics are stored without it",
     )
-    parser.add_argument("--verbose", action="store_true")
     add_zenoh_arguments(parser)
 
 
@@ -224,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="railstep recorder", description=__doc__)
+    parser = command_parser("railstep recorder", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -1,13 +1,13 @@
 """`python -m services.robot`: the robot process without the railstep CLI."""
 
-import argparse
 import sys
 
+from services.common.cli import command_parser
 from services.robot.service import DESCRIPTION, add_arguments, run
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.robot", description=DESCRIPTION)
+    parser = command_parser("python -m services.robot", DESCRIPTION)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

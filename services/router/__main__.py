@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 import threading
 
+from services.common.cli import command_parser
 from services.common.errors import BusError
 from services.common.process import configure_logging
 from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT, start_router
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="railstep-router", description=__doc__)
+    parser = command_parser("railstep-router", __doc__)
     parser.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, help="zenoh endpoint")
     args = parser.parse_args(argv)
-    log = configure_logging("router")
+    log = configure_logging("router", args)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -1,0 +1,116 @@
+"""Command-line conventions every railstep command shares: log verbosity and help text.
+
+Every subcommand takes ``-v/--verbose`` (debug logging) and ``-q/--quiet`` (warnings and
+errors only); without either, ``RAILSTEP_LOG_LEVEL`` (debug, info, warning, error, critical)
+sets the level, and info is the default. Every ``--help`` shows each option's default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import logging
+import os
+from importlib import metadata as package_metadata
+
+from schemas.errors import RailstepError
+
+LOG_LEVEL_ENV = "RAILSTEP_LOG_LEVEL"
+LOG_LEVELS = {
+    "debug": logging.DEBUG,
+    "info": logging.INFO,
+    "warning": logging.WARNING,
+    "error": logging.ERROR,
+    "critical": logging.CRITICAL,
+}
+
+
+def railstep_version() -> str:
+    """The installed railstep package's version, or 'unknown' when run from a bare tree."""
+    try:
+        return package_metadata.version("railstep")
+    except package_metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def level_name(level: int) -> str:
+    """``logging.DEBUG`` -> ``"debug"``: the RAILSTEP_LOG_LEVEL spelling of a level."""
+    return logging.getLevelName(level).lower()
+
+
+class LogLevelError(RailstepError, ValueError):
+    """RAILSTEP_LOG_LEVEL names no log level; ``value`` is what it held."""
+
+    def __init__(self, value: str) -> None:
+        self.value = value
+        super().__init__(
+            f"{LOG_LEVEL_ENV}={value!r} is not a log level: use one of {', '.join(LOG_LEVELS)}"
+        )
+
+
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to every option's help that does not state its default, and
+    gives an option with no help text a line for its default."""
+
+    def _format_action(self, action: argparse.Action) -> str:
+        if not action.help and self._shows_default(action):
+            action = copy.copy(action)
+            action.help = "(default: %(default)s)"
+        return super()._format_action(action)
+
+    @staticmethod
+    def _shows_default(action: argparse.Action) -> bool:
+        return bool(action.option_strings) and action.default not in (
+            None,
+            False,
+            argparse.SUPPRESS,
+        )
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if not self._shows_default(action) or "default" in text:
+            return text
+        return f"{text} (default: %(default)s)".strip()
+
+
+def add_logging_arguments(parser: argparse.ArgumentParser) -> None:
+    """``-v/--verbose`` and ``-q/--quiet``, mutually exclusive."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    group.add_argument(
+        "-q", "--quiet", action="store_true", help="warnings and errors only, no progress"
+    )
+
+
+def logging_parent() -> argparse.ArgumentParser:
+    """A parent parser holding the logging flags, for ``parents=[...]``."""
+    parent = argparse.ArgumentParser(add_help=False)
+    add_logging_arguments(parent)
+    return parent
+
+
+def log_level(args: argparse.Namespace, environ: dict[str, str] | None = None) -> int:
+    """The logging level the flags ask for; else ``RAILSTEP_LOG_LEVEL``; else INFO.
+
+    Raises LogLevelError if the variable names no level."""
+    if getattr(args, "verbose", False):
+        return logging.DEBUG
+    if getattr(args, "quiet", False):
+        return logging.WARNING
+    value = (os.environ if environ is None else environ).get(LOG_LEVEL_ENV, "").strip()
+    if not value:
+        return logging.INFO
+    try:
+        return LOG_LEVELS[value.lower()]
+    except KeyError:
+        raise LogLevelError(value) from None
+
+
+def command_parser(prog: str, description: str | None) -> argparse.ArgumentParser:
+    """A parser for a standalone entry point (``python -m services.x``): the shared logging
+    flags and defaults in its help, as under ``railstep``."""
+    parser = argparse.ArgumentParser(
+        prog=prog, description=description, formatter_class=DefaultsHelpFormatter
+    )
+    add_logging_arguments(parser)
+    return parser
