@@ -72,8 +72,18 @@ def rotate(theta: float, x: float, y: float) -> tuple[float, float]:
 
 
 def mean_yaw(a: float, b: float) -> float:
-    """Circular mean of two yaws, half way along the short arc from b to a (rad)."""
-    return wrap_angle(b + 0.5 * wrap_angle(a - b))
+    """Circular mean of two yaws (rad, in (-pi, pi]): half way along the short arc between them.
+
+    The one mean of the project, eq. (13) included. Symmetric, mean_yaw(a, b) == mean_yaw(b, a)
+    bit for bit: the desired COM of a step (stepping foot, support foot) is then the very
+    midpoint the next decision starts from (left, right). Yaws exactly pi apart have no short
+    arc; their mean is then (a + b) / 2 of the wrapped yaws, the same whichever comes first.
+    """
+    a, b = wrap_angle(a), wrap_angle(b)
+    half_sum = 0.5 * (a + b)
+    if abs(a - b) > math.pi:  # the short arc crosses +-pi: the mean lies opposite half_sum
+        half_sum += math.pi
+    return wrap_angle(half_sum)
 
 
 def midpoint(a: Sequence[float], b: Sequence[float]) -> Pose2:
@@ -132,7 +142,7 @@ def pose_distance(a: Pose2, b: Pose2, yaw_radius: float) -> float:
     """One measure for position and yaw: a yaw change counts as the arc it sweeps at
     `yaw_radius` metres (the foot-to-COM lever |p_FC|)."""
     dtheta = wrap_angle(a.theta - b.theta)
-    return math.sqrt((a.x - b.x) ** 2 + (a.y - b.y) ** 2 + (yaw_radius * dtheta) ** 2)
+    return math.hypot(a.x - b.x, a.y - b.y, yaw_radius * dtheta)  # hypot: no overflow
 
 
 def poses_close(a: Pose2, b: Pose2, tol: float) -> bool:

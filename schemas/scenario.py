@@ -6,7 +6,14 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+# Every number of a scenario (m or rad) lies within +-COORDINATE_LIMIT: far beyond any walk, and
+# small enough that world coordinates keep sub-micrometre resolution (ulp(1e9) = 1.2e-7 m) and
+# no product or difference of them overflows. The navigator refuses the same for live input.
+COORDINATE_LIMIT = 1e9
+Number = Annotated[
+    float,
+    Field(strict=True, allow_inf_nan=False, ge=-COORDINATE_LIMIT, le=COORDINATE_LIMIT),
+]
 PoseList = tuple[Number, Number, Number]  # x (m), y (m), theta (rad)
 Range = tuple[Number, Number]  # lower, upper
 

@@ -1,7 +1,8 @@
 """The paper's two baselines, exactly as printed: Neo et al. (1)-(4), Nishiwaki et al. (5)-(8).
 
-Both alternate the feet; the caller says which foot steps. The desired COM is the midpoint of
-the feet, as the paper assumes for both (Sec. II.A).
+Both alternate the feet; the caller says which foot steps. Neo's desired COM configuration is
+the target itself (1)-(2); Nishiwaki's is the midpoint of the feet, as the paper assumes for it
+(Sec. II.A). World frame, m and rad.
 """
 
 from __future__ import annotations
@@ -20,16 +21,19 @@ def neo_step(
     swing: str,
     overlap: FootOverlap | None = None,
 ) -> Milestone:
-    """COM first: the stepping foot mirrors the support foot through the target (1)-(4)."""
+    """COM first: the stepping foot mirrors the support foot through the target (1)-(4).
+
+    The desired COM configuration is the target (1)-(2), whatever the feet: for a turn over
+    pi/2 the circular mean of the feet's yaws is the target's yaw plus pi, not eq. (2)'s.
+    """
     target = target.wrapped()
     support = stance.foot(other_side(swing))
-    # (1)-(2): the desired COM configuration is the target itself
     foot = Pose2(
         2.0 * target.x - support.x,  # (3)
         2.0 * target.y - support.y,
         wrap_angle(2.0 * target.theta - support.theta),  # (4)
     )
-    return _milestone(params, stance, target, swing, foot, overlap)
+    return _milestone(params, stance, target, swing, foot, overlap, com=target)  # (1)-(2)
 
 
 def nishiwaki_step(
@@ -39,7 +43,8 @@ def nishiwaki_step(
     swing: str,
     overlap: FootOverlap | None = None,
 ) -> Milestone:
-    """Feet first: the COM displacement becomes a stepping-foot displacement (5)-(8)."""
+    """Feet first: the COM displacement becomes a stepping-foot displacement (5)-(8); the
+    desired COM is the midpoint of the feet after the step (Sec. II.A's assumption)."""
     target = target.wrapped()
     support = stance.foot(other_side(swing))
     com = midpoint(stance.left, stance.right)  # d_C[i-1]
@@ -60,7 +65,10 @@ def _milestone(
     swing: str,
     foot: Pose2,
     overlap: FootOverlap | None,
+    com: Pose2 | None = None,
 ) -> Milestone:
     after = stance.with_foot(swing, foot)
     feasible = step_is_feasible(params, after, swing, overlap)
-    return Milestone(swing, after, midpoint(after.left, after.right), target, None, feasible)
+    if com is None:
+        com = midpoint(after.left, after.right)
+    return Milestone(swing, after, com, target, None, feasible)

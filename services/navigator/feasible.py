@@ -7,7 +7,7 @@ Along the rail, the stepping foot's pose in the support foot's frame is
 
 with |w| <= pi. Each box face is solved exactly: the critical points of a + b s + M cos(.) are
 closed form (asin), between them the function is monotone, so each face crossing is one
-bracketed root, refined to 1e-13 in s. The feasible set is the intersection of the three
+bracketed root, refined to 1e-13 in s (1e-13 m along rails longer than 1 m). The feasible set is the intersection of the three
 coordinate sets, a union of intervals (not necessarily one, NOTES.md). The foot-overlap test
 is not of that form; it is sampled on the feasible intervals and its boundary bisected.
 """
@@ -23,18 +23,29 @@ from services.navigator.rail import VirtualRail
 
 Interval = tuple[float, float]
 
+# Tolerances in s, for rails up to 1 m long (m of foot motion per unit s); on longer rails the
+# same lengths along the rail, so a rail of 1e8 m is solved as finely as one of 1 m.
 ROOT_TOL = 1e-13
 OVERLAP_SAMPLES = 64  # rail samples for the overlap search: clear islands under 1/64 are missed
 OVERLAP_TOL = 1e-7  # in s: well under a micrometre of a step
 
 
+def s_tolerance(tol: float, speed: float) -> float:
+    """A tolerance in s: `tol` on rails whose foot moves up to 1 m per unit s, else `tol` m."""
+    return tol / max(1.0, speed)
+
+
 class Sinusoid:
     """g(s) = a + b s + m cos(phase0 + w s): one coordinate of the rail foot, support frame."""
 
-    __slots__ = ("a", "b", "m", "phase0", "w")
+    __slots__ = ("a", "b", "m", "phase0", "tol", "w")
 
-    def __init__(self, a: float, b: float, m: float, phase0: float, w: float) -> None:
+    def __init__(
+        self, a: float, b: float, m: float, phase0: float, w: float, tol: float = ROOT_TOL
+    ) -> None:
+        """tol: how finely (in s) face crossings are solved."""
         self.a, self.b, self.m, self.phase0, self.w = a, b, m, phase0, w
+        self.tol = tol
 
     def value(self, s: float) -> float:
         return self.a + self.b * s + self.m * math.cos(self.phase0 + self.w * s)
@@ -81,7 +92,7 @@ class Sinusoid:
                 hi = s
             slope = self.slope(s)
             newton = s - value / slope if slope != 0.0 else s
-            if abs(newton - s) <= ROOT_TOL or hi - lo <= ROOT_TOL:
+            if abs(newton - s) <= self.tol or hi - lo <= self.tol:
                 return min(max(newton, lo), hi)
             s = newton if lo < newton < hi else 0.5 * (lo + hi)
         return s
@@ -95,7 +106,7 @@ class Sinusoid:
             g_b = self.value(s_b)
             piece = self._monotone_band(s_a, s_b, g_a, g_b, lo, hi)
             if piece is not None:
-                if intervals and piece[0] - intervals[-1][1] <= ROOT_TOL:
+                if intervals and piece[0] - intervals[-1][1] <= self.tol:
                     intervals[-1] = (intervals[-1][0], piece[1])
                 else:
                     intervals.append(piece)
@@ -176,12 +187,13 @@ def box_feasible_intervals(
     s_lo, s_hi = theta_set[0][0], theta_set[-1][1]  # solve x and y only where yaw may pass
     # sign * R(beta) p_fc written as m cos(beta + phi): x gets (px, -py), y gets (py, px)
     amplitude = math.hypot(px, py)
-    x = Sinusoid(ux, vx, sign * amplitude, beta0 + math.atan2(py, px), turn)
+    tol = s_tolerance(ROOT_TOL, math.hypot(vx, vy) + abs(turn) * amplitude)
+    x = Sinusoid(ux, vx, sign * amplitude, beta0 + math.atan2(py, px), turn, tol)
     feasible = intersect(theta_set, x.band(*area.x, s_lo, s_hi))
     if not feasible:
         return []
     # mirrored y: sign * (uy + s vy) + (py cos beta + px sin beta)
-    y = Sinusoid(sign * uy, sign * vy, amplitude, beta0 - math.atan2(px, py), turn)
+    y = Sinusoid(sign * uy, sign * vy, amplitude, beta0 - math.atan2(px, py), turn, tol)
     return intersect(feasible, y.band(*area.y, feasible[0][0], feasible[-1][1]))
 
 
@@ -251,6 +263,7 @@ class _OverlapSearch:
         travel = math.hypot(rail.goal.x - rail.start.x, rail.goal.y - rail.start.y)
         reach = math.hypot(*params.p_fc) + 0.5 * math.hypot(foot.length, foot.width)
         self.speed = travel + turn * reach
+        self.s_tol = s_tolerance(OVERLAP_TOL, self.speed)
 
     def depth(self, s: float) -> float:
         foot = self.rail.foot(self.side, s, self.params.p_fc, self.params.theta_fb)
@@ -272,7 +285,7 @@ class _OverlapSearch:
             s = max(lo, s - max(proven, min(1.0 / OVERLAP_SAMPLES, 0.25 * (hi - lo))))
 
     def _bisect(self, s_ok: float, s_bad: float) -> float:
-        while s_bad - s_ok > OVERLAP_TOL:
+        while s_bad - s_ok > self.s_tol:
             mid = 0.5 * (s_ok + s_bad)
             depth = self.depth(mid)
             if depth == 0.0:

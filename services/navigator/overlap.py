@@ -6,7 +6,7 @@ import math
 
 import pymunk
 
-from planar import Pose2, relative_pose
+from planar import Pose2, compose, relative_pose
 from services.navigator.params import FootShape
 
 # Soles may touch along an edge; only a penetration deeper than this is an overlap (m).
@@ -56,6 +56,30 @@ class FootOverlap:
             for point in hit.contact_point_set.points:
                 depth = max(depth, -point.distance)
         return depth if depth > PENETRATION_TOL else 0.0
+
+    def gap(self, foot_in_other: Pose2) -> float:
+        """Clearance (m) between the soles: their distance when apart, 0 when they touch, minus
+        the penetration depth when they overlap. `foot_in_other` as for `penetration`."""
+        depth = self.penetration(foot_in_other)
+        if depth > 0.0:
+            return -depth
+        # Disjoint convex polygons: the nearest points include a corner of one of them.
+        x, y, theta = foot_in_other
+        frame = Pose2(x, y, theta)
+        corners = [
+            (sx * 0.5 * self.foot.length, sy * 0.5 * self.foot.width)
+            for sx in (-1.0, 1.0)
+            for sy in (-1.0, 1.0)
+        ]
+        probe_corners = [compose(frame, (cx, cy, 0.0)) for cx, cy in corners]
+        support_corners = [relative_pose((cx, cy, 0.0), frame) for cx, cy in corners]
+        return min(self._to_sole(c.x, c.y) for c in (*probe_corners, *support_corners))
+
+    def _to_sole(self, x: float, y: float) -> float:
+        """Distance (m) from a point to the sole rectangle centred at the origin."""
+        dx = max(abs(x) - 0.5 * self.foot.length, 0.0)
+        dy = max(abs(y) - 0.5 * self.foot.width, 0.0)
+        return math.hypot(dx, dy)
 
     def _apart_along_support_axes(self, x: float, y: float, theta: float) -> bool:
         """Separating-axis test on the support sole's own two axes only: a sufficient condition

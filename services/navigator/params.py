@@ -42,6 +42,22 @@ class LandingArea:
             and self.theta[0] - tol <= theta <= self.theta[1] + tol
         )
 
+    def outside(self, left_in_right: Pose2, tol: float = 1e-9) -> list[str]:
+        """The coordinates of a left-in-right pose beyond the box, e.g. ["y 0.35 > 0.16"]."""
+        faults = []
+        for name, value in zip(("x", "y", "theta"), left_in_right, strict=True):
+            lo, hi = getattr(self, name)
+            if value < lo - tol:
+                faults.append(f"{name} {value:.6g} < {lo:.6g}")
+            elif value > hi + tol:
+                faults.append(f"{name} {value:.6g} > {hi:.6g}")
+        return faults
+
+    @property
+    def size(self) -> float:
+        """The box's smaller extent in x and y (m): the scale of one step."""
+        return min(self.x[1] - self.x[0], self.y[1] - self.y[0])
+
     def margin(self, left_in_right: Pose2) -> float:
         """Smallest distance to a face of the box (negative outside); m and rad mixed."""
         x, y, theta = left_in_right
@@ -94,3 +110,11 @@ class NavigatorParams:
     def yaw_radius(self) -> float:
         """Lever (m) that turns a yaw change into a displacement when comparing steps."""
         return math.hypot(*self.p_fc)
+
+    @property
+    def step_scale(self) -> float:
+        """Length (m) of one step's scale: the landing area's smaller extent, or |p_fc| for the
+        unbounded area. The navigator's length thresholds are fractions of it."""
+        if self.landing_area is None:
+            return self.yaw_radius
+        return self.landing_area.size

@@ -8,11 +8,18 @@ from typing import Literal
 
 from planar import Pose2, Stance
 from services.navigator.baselines import neo_step, nishiwaki_step
+from services.navigator.errors import DeadlockError, TargetRejected
 from services.navigator.milestone import Milestone
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams
 from services.navigator.self_consistent import ARRIVAL_TOL, self_consistent_step
-from services.navigator.stance_check import check_finite_stance, check_initial_stance
+from services.navigator.stance_check import (
+    STANCE_LIMIT,
+    check_canonical_stance,
+    check_initial_stance,
+    check_pose_values,
+    check_stance_values,
+)
 
 Method = Literal["self-consistent", "neo", "nishiwaki"]
 METHODS: tuple[Method, ...] = ("self-consistent", "neo", "nishiwaki")
@@ -20,7 +27,11 @@ METHODS: tuple[Method, ...] = ("self-consistent", "neo", "nishiwaki")
 
 class Navigator:
     """Streaming navigator: the latest target may change at any time; each call to
-    `next_milestone` decides one step from the feet it is given (measured or planned)."""
+    `next_milestone` decides one step from the feet it is given (measured or planned).
+
+    Poses in the world frame (m, rad). The parameters must satisfy the method's precondition
+    (`check_canonical_stance`: ConfigError otherwise).
+    """
 
     def __init__(
         self,
@@ -30,6 +41,7 @@ class Navigator:
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}")
+        check_canonical_stance(params)
         self.params = params
         self.method = method
         self.arrival_tol = arrival_tol
@@ -47,12 +59,19 @@ class Navigator:
         return self._target
 
     def set_target(self, target: Pose2) -> None:
-        self._target = Pose2(*map(float, target)).wrapped()
+        """The target COM configuration (world frame, m, rad); TargetRejected (a ValueError) if
+        a coordinate is not finite or beyond COORDINATE_LIMIT."""
+        pose = Pose2(*map(float, target))
+        try:
+            check_pose_values(pose, "target")
+        except ValueError as error:
+            raise TargetRejected(str(error), tuple(pose), "world") from None
+        self._target = pose.wrapped()
 
     def next_milestone(self, stance: Stance, keep_swing: str | None = None) -> Milestone:
         """The next step from `stance`. keep_swing: replanning a step already announced with
         this foot, keep it if that foot can still advance (the other may then be refused)."""
-        check_finite_stance(stance)
+        check_stance_values(stance, STANCE_LIMIT)
         if self._target is None:
             raise ValueError("no target set: call set_target first")
         if self.method == "self-consistent":
@@ -70,8 +89,11 @@ class Navigator:
         step = partial(self_consistent_step, self.params, stance, self._target, self._overlap,
                        arrival_tol=self.arrival_tol)  # fmt: skip
         if keep_swing is not None:
-            kept = step(sides=(keep_swing,))
-            if kept.swing == keep_swing:
+            try:
+                kept = step(sides=(keep_swing,))
+            except DeadlockError:  # that foot alone cannot escape: the other one may
+                kept = None
+            if kept is not None and kept.swing == keep_swing:
                 return kept
         return step()
 
@@ -90,7 +112,10 @@ def plan(
     steps: int,
     method: Method = "self-consistent",
 ) -> list[tuple[int, Milestone]]:
-    """Steps i = 1..steps; targets[k] is the target at step k+1, the last one then held."""
+    """Steps i = 1..steps; targets[k] is the target at step k+1, the last one then held.
+
+    The initial stance must be one some step could have produced (`check_initial_stance`).
+    """
     if not targets:
         raise ValueError("targets: at least one target is needed")
     navigator = Navigator(params, method)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -24,7 +25,16 @@ class VirtualRail:
         """Yaw swept from start to goal, the short way (rad)."""
         return wrap_angle(self.goal.theta - self.start.theta)
 
+    def length(self, yaw_radius: float) -> float:
+        """Length (m) of the nominal path, a yaw change counted as its arc at `yaw_radius` m."""
+        return math.hypot(
+            self.goal.x - self.start.x, self.goal.y - self.start.y, yaw_radius * self.turn
+        )
+
     def com(self, s: float) -> Pose2:
+        """Nominal COM configuration at s in [0, 1] (world frame); exactly `goal` at s = 1."""
+        if s == 1.0:  # the rail ends ON the target: its canonical stance compares exactly
+            return self.goal
         x = self.start.x + s * (self.goal.x - self.start.x)  # (14) / (23)
         y = self.start.y + s * (self.goal.y - self.start.y)
         # (15) / (24) with the offset NOTES.md restores; the ratio of norms there equals s.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from planar import (
@@ -22,15 +23,20 @@ from services.navigator.milestone import Milestone
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams
 from services.navigator.rail import VirtualRail
+from services.navigator.stance_check import coordinate_rounding, step_is_feasible
 
-# A stance this close to the target's canonical stance is in it (m, rad).
+# A stance this close to the target's canonical stance is in it (m, rad); at least the length
+# tolerance below.
 ARRIVAL_TOL = 1e-9
-# A rail parameter at or below this is the "zero" of Sec. III's deadlock.
+# Lengths under this fraction of the step's scale (`NavigatorParams.step_scale`, the landing
+# area's smaller extent) are no motion: a step that moves the foot less is no step. At least the
+# rounding of coordinates that large (`coordinate_rounding`).
+LENGTH_FRACTION = 1e-8
+# A rail parameter at or below this is the "zero" of Sec. III's deadlock; on a rail so long that
+# it would already be a real stride, the length tolerance along the rail instead.
 S_EPS = 1e-9
-# Two candidate COM displacements this close are a tie (m).
+# Two candidate COM displacements this close are a tie (m); at least the length tolerance.
 TIE_TOL = 1e-9
-# A step that moves the foot less than this is no step (m, with yaw as arc).
-MOVE_EPS = 1e-12
 
 
 @dataclass(frozen=True)
@@ -53,33 +59,53 @@ def self_consistent_step(
 ) -> Milestone:
     """One call of Algorithm 1 from any stance (the robot's measured one included).
 
+    stance, target: world frame (m, rad). overlap: the sole test the rail search honours (None:
+    soles ignored); the milestone's `feasible` is checked against `params.foot` either way.
     arrival_tol (m, rad): a stance this close to the target's canonical stance is in it; the
     live service, fed measured feet, uses millimetres. sides: the feet allowed to step (the
     service keeps the foot it already announced when a new target replans a step).
     """
     target = target.wrapped()
-    com = midpoint(stance.left, stance.right)
+    com = midpoint(stance.left, stance.right)  # (12)-(13) of the previous step
     goal = canonical_stance(target, params.p_fc, params.theta_fb)
+    tol = length_tolerance(params, (*stance, target))
+    arrival = max(arrival_tol, tol)
     # Line 1, as NOTES.md reads it: done when both feet stand in the target's canonical stance.
-    if poses_close(stance.left, goal.left, arrival_tol) and poses_close(
-        stance.right, goal.right, arrival_tol
+    if poses_close(stance.left, goal.left, arrival) and poses_close(
+        stance.right, goal.right, arrival
     ):
         return Milestone(None, stance, com, target, None, True)
     rail = VirtualRail(com, target)  # (14)-(15) from the current desired COM
+    s_zero = rail_zero(rail, params, tol)
     candidates = [
         c
         for side in sides
         if (c := _candidate(params, rail, side, stance, com, overlap)) is not None
-        and c.s > S_EPS
-        and _moves(c, stance, params)
+        and c.s > s_zero
+        and _moves(c, stance, params, tol)
     ]
     escape = not candidates
     if escape:  # deadlock: neither foot advances along the rail (Sec. III)
-        candidates = _escape_candidates(params, stance, target, com, overlap, sides)
-    best = _judge_stepping_foot(candidates, com, target, params)
-    return Milestone(
-        best.side, stance.with_foot(best.side, best.foot), best.com, target, best.s, True, escape
-    )
+        candidates = _escape_candidates(params, stance, target, com, overlap, tol, sides)
+    best = _judge_stepping_foot(candidates, com, target, params, max(TIE_TOL, tol))
+    after = stance.with_foot(best.side, best.foot)
+    if overlap is None and params.foot is not None:
+        overlap = FootOverlap(params.foot)  # the search ignored the soles; the flag does not
+    feasible = step_is_feasible(params, after, best.side, overlap)
+    return Milestone(best.side, after, best.com, target, best.s, feasible, escape)
+
+
+def length_tolerance(params: NavigatorParams, poses: Sequence[Pose2]) -> float:
+    """Lengths (m) below which the feet do not move: LENGTH_FRACTION of the step's scale, or
+    the rounding of world coordinates as large as `poses` when that is coarser."""
+    return max(LENGTH_FRACTION * params.step_scale, coordinate_rounding(poses))
+
+
+def rail_zero(rail: VirtualRail, params: NavigatorParams, tol: float) -> float:
+    """The largest s that is still "zero" on this rail (Sec. III): S_EPS, or on a rail longer
+    than tol / S_EPS the s that advances its COM by `tol` metres (relative to its length)."""
+    length = rail.length(params.yaw_radius)
+    return S_EPS if length * S_EPS <= tol else tol / length
 
 
 def _candidate(
@@ -99,8 +125,9 @@ def _candidate(
     return Candidate(side, s, foot, new_com, pose_distance(new_com, com, params.yaw_radius))
 
 
-def _moves(candidate: Candidate, stance: Stance, params: NavigatorParams) -> bool:
-    return pose_distance(candidate.foot, stance.foot(candidate.side), params.yaw_radius) > MOVE_EPS
+def _moves(candidate: Candidate, stance: Stance, params: NavigatorParams, tol: float) -> bool:
+    moved = pose_distance(candidate.foot, stance.foot(candidate.side), params.yaw_radius)
+    return moved > tol
 
 
 def _escape_candidates(
@@ -109,6 +136,7 @@ def _escape_candidates(
     target: Pose2,
     com: Pose2,
     overlap: FootOverlap | None,
+    tol: float,
     sides: tuple[str, ...] = SIDES,
 ) -> list[Candidate]:
     """Restart the rail at the canonical COM of each pivot foot, eq. (23)-(26)."""
@@ -117,7 +145,7 @@ def _escape_candidates(
         start = canonical_com_of_pivot(stance.foot(pivot), pivot, params.p_fc, params.theta_fb)
         rail = VirtualRail(start, target)
         candidate = _candidate(params, rail, other_side(pivot), stance, com, overlap)
-        if candidate is not None and _moves(candidate, stance, params):
+        if candidate is not None and _moves(candidate, stance, params, tol):
             found.append(candidate)
     if not found:
         raise DeadlockError(
@@ -128,11 +156,12 @@ def _escape_candidates(
 
 
 def _judge_stepping_foot(
-    candidates: list[Candidate], com: Pose2, target: Pose2, params: NavigatorParams
+    candidates: list[Candidate], com: Pose2, target: Pose2, params: NavigatorParams, tie: float
 ) -> Candidate:
-    """JudgeIfLeftFootStep: the candidate that moves the COM configuration farthest."""
+    """JudgeIfLeftFootStep: the candidate that moves the COM configuration farthest; COM
+    displacements within `tie` m are a tie."""
     best = max(candidates, key=lambda c: c.displacement)
-    tied = [c for c in candidates if best.displacement - c.displacement <= TIE_TOL]
+    tied = [c for c in candidates if best.displacement - c.displacement <= tie]
     if len(tied) > 1:
         preferred = target_side(com, target)
         return next(c for c in tied if c.side == preferred)
