@@ -7,17 +7,16 @@ import math
 
 import pytest
 
-from services.navigator.baselines import neo_step
-from services.navigator.errors import ConfigError, StanceError
 from planar import (
     Pose2,
     Stance,
-    canonical_stance,
     mean_yaw,
     midpoint,
     pose_distance,
     poses_close,
 )
+from services.navigator.baselines import neo_step
+from services.navigator.errors import ConfigError, StanceError
 from services.navigator.overlap import FootOverlap
 from services.navigator.paper import paper_scenario
 from services.navigator.params import FootShape, LandingArea, NavigatorParams

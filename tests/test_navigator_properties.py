@@ -74,6 +74,7 @@ def check_step(params, overlap, before, milestone):
     assert params.landing_area.contains(seen, 1e-9), f"outside the landing area: {seen}"
     assert not overlap.overlaps(after.foot(milestone.swing), after.foot(support))
     assert milestone.s is not None and 0.0 <= milestone.s <= 1.0
+    assert milestone.feasible, "the proposed method lands in the area, soles apart"
     com = midpoint(after.left, after.right)
     assert poses_close(milestone.com, com, 1e-12), "the COM is the midpoint of the feet (12)-(13)"
     return after

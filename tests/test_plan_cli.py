@@ -101,6 +101,44 @@ def test_non_finite_numbers_are_refused(literal):
     assert_clean_error(railstep_plan("-", stdin=text), "params.theta_fb")
 
 
+# Issue 17's two scenarios, verbatim: areas that break the method's precondition. They used to
+# start and then fail part way (or walk 3,000 steps without arriving); now refused at load.
+CANONICAL_YAW_OUTSIDE = '{"params":{"p_fc":[0,0.05],"landing_area":{"x":[-0.06,0.10],"y":[0.07,0.16],"theta":[0.1,0.5]},"foot":{"length":0.10,"width":0.065}},"initial":{"left":[0,0.05,0.3],"right":[0,-0.05,0]},"targets":[[0.3,0,0]],"steps":60}'  # noqa: E501
+SOLES_TOUCH = '{"params":{"p_fc":[0,0.05],"landing_area":{"x":[-0.06,0.10],"y":[0.07,0.16],"theta":[-0.35,0.70]},"foot":{"length":0.10,"width":0.10}},"initial":{"left":[0,0.05,0],"right":[0,-0.05,0]},"targets":[[0,0,1.0]],"steps":40}'  # noqa: E501
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [(CANONICAL_YAW_OUTSIDE, "params.landing_area.theta"), (SOLES_TOUCH, "params.foot")],
+    ids=["canonical yaw outside the area", "soles touch in the canonical stance"],
+)
+def test_an_area_that_misses_the_canonical_stance_is_refused_at_load(text, field):
+    assert_clean_error(railstep_plan("-", stdin=text), field)
+
+
+def test_a_stance_the_navigator_produced_mid_walk_starts_a_plan():
+    document = valid()
+    document["initial"] = {"left": [0.0, 0.05, 0.0], "right": [0.07, -0.08, 0.0]}  # fig11, i=1
+    document["targets"] = document["targets"][1:]
+    result = railstep_plan("-", stdin=json.dumps(document))
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["steps"][-1]["left"] == pytest.approx([0.21, -0.02, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("x", "method"),
+    [("1e155", "self-consistent"), ("1e308", "neo"), ("1e308", "nishiwaki"), ("-2e9", "neo")],
+)
+def test_coordinates_beyond_the_limit_are_refused_as_input(x, method):
+    """They crashed with an OverflowError traceback (1e155; 1e308 the baselines too)."""
+    document = valid()
+    document["targets"] = [[0.0, 0.0, 0.0]]
+    text = json.dumps(document).replace("[[0.0, 0.0, 0.0]]", f"[[{x}, 0.0, 0.0]]")
+    result = railstep_plan("-", "--method", method, stdin=text)
+    assert_clean_error(result, "targets.0.0")
+    assert "1000000000" in result.stderr
+
+
 def test_unreadable_and_non_json_files_are_refused(tmp_path):
     assert_clean_error(railstep_plan(str(tmp_path / "absent.json")), "cannot read")
     garbage = tmp_path / "garbage.json"

@@ -7,9 +7,10 @@ Along the rail, the stepping foot's pose in the support foot's frame is
 
 with |w| <= pi. Each box face is solved exactly: the critical points of a + b s + M cos(.) are
 closed form (asin), between them the function is monotone, so each face crossing is one
-bracketed root, refined to 1e-13 in s (1e-13 m along rails longer than 1 m). The feasible set is the intersection of the three
-coordinate sets, a union of intervals (not necessarily one, NOTES.md). The foot-overlap test
-is not of that form; it is sampled on the feasible intervals and its boundary bisected.
+bracketed root, refined to 1e-13 in s (to 1e-13 m on rails longer than 1 m). The feasible set
+is the intersection of the three coordinate sets, a union of intervals (not necessarily one,
+NOTES.md). The foot-overlap test is not of that form; it is sampled on the feasible intervals
+and its boundary bisected.
 """
 
 from __future__ import annotations

@@ -55,9 +55,7 @@ def step_is_feasible(
     )
 
 
-def check_pose_values(
-    pose: Sequence[float], what: str, limit: float = COORDINATE_LIMIT
-) -> None:
+def check_pose_values(pose: Sequence[float], what: str, limit: float = COORDINATE_LIMIT) -> None:
     """Raise ValueError unless x, y (m) and theta (rad) are finite and within +-limit."""
     if not all(math.isfinite(v) and abs(v) <= limit for v in pose):
         raise ValueError(
