@@ -16,6 +16,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planar import Pose2, Stance  # noqa: E402
+from schemas.rates import JOINT_COMMAND_PERIOD_S  # noqa: E402
 from services.pattern_generator import plans  # noqa: E402
 from services.pattern_generator.generator import PatternGenerator  # noqa: E402
 from services.pattern_generator.walk import (  # noqa: E402
@@ -74,7 +75,7 @@ class _TimedBackend:
     def reset(self, left_sole, right_sole):  # type: ignore[no-untyped-def]
         return self.inner.reset(left_sole, right_sole)
 
-    def step(self, joint_targets, dt=0.005):  # type: ignore[no-untyped-def]
+    def step(self, joint_targets, dt=JOINT_COMMAND_PERIOD_S):  # type: ignore[no-untyped-def]
         t0 = time.perf_counter()
         obs = self.inner.step(joint_targets, dt)
         self.step_s += time.perf_counter() - t0

@@ -19,9 +19,10 @@ import time
 
 from bench.bench_stack import free_port
 from bench.proc_stats import rss_mib
+from schemas.rates import JOINT_COMMAND_PERIOD_S
 from services.common.allocator import jemalloc_environment, jemalloc_installed
 
-TICK_S = 0.005
+TICK_S = JOINT_COMMAND_PERIOD_S
 WALL_TICK_S = 0.001  # 5x
 
 

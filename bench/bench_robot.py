@@ -18,6 +18,7 @@ from robot_sim import kinematics as k
 from robot_sim import model
 from robot_sim.kinematic_backend import KinematicBackend
 from robot_sim.pybullet_backend import PyBulletBackend
+from schemas.rates import JOINT_COMMAND_PERIOD_S
 
 LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
 RIGHT = Pose2(0.0, -model.HIP_Y_OFFSET, 0.0)
@@ -48,7 +49,7 @@ def bench_physics(n_steps: int = 5000, solver_iterations: int = 30) -> None:
         f"pybullet ({solver_iterations} solver iterations, standing, 8 contacts): "
         f"{raw:,.0f} physics steps/s at 1 ms = {raw / 1000:.1f}x real time; "
         f"backend.step(dt=5 ms) {wall / n_ticks * 1e6:.0f} us"
-        f" = {n_ticks * 0.005 / wall:.1f}x real time"
+        f" = {n_ticks * JOINT_COMMAND_PERIOD_S / wall:.1f}x real time"
     )
 
 

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from planar import Pose2
+from schemas.rates import JOINT_COMMAND_PERIOD_S
 
 #: A pelvis below this height (m, world z of the pelvis origin) counts as fallen.
 FALL_BASE_HEIGHT = 0.13
@@ -54,7 +55,7 @@ class RobotBackend(Protocol):
         """Put the robot standing, settled, with its soles at these poses; t restarts at 0."""
         ...
 
-    def step(self, joint_targets: np.ndarray, dt: float = 0.005) -> Observation:
+    def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
         """Hold these 12 joint position targets (rad) for dt (s) and observe."""
         ...
 

@@ -21,6 +21,7 @@ from robot_sim.kinematics import (
     standing_target,
     yaw_of,
 )
+from schemas.rates import JOINT_COMMAND_PERIOD_S
 
 _IDENTITY = np.eye(3)
 _ORIGIN = np.zeros(3)
@@ -52,7 +53,7 @@ class KinematicBackend:
         self._obs = self._measure()
         return self._obs
 
-    def step(self, joint_targets: np.ndarray, dt: float = 0.005) -> Observation:
+    def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
         q = np.array(joint_targets, dtype=float)
         if q.shape != (model.NUM_JOINTS,):
             raise ValueError(f"expected {model.NUM_JOINTS} joint targets, got {q.shape}")

@@ -24,6 +24,7 @@ from planar import Pose2, wrap_angle
 from robot_sim import model
 from robot_sim.backend import Contacts, Observation, _frozen, is_fallen
 from robot_sim.kinematics import solve_whole_body, standing_target
+from schemas.rates import JOINT_COMMAND_PERIOD_S
 
 
 def _yaw_of_quat(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -142,7 +143,7 @@ class PyBulletBackend:
         self._obs = self._measure()
         return self._obs
 
-    def step(self, joint_targets: np.ndarray, dt: float = 0.005) -> Observation:
+    def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
         """Hold the 12 position targets (rad) for dt (s), in physics steps of `physics_dt`."""
         n = max(1, round(dt / self.physics_dt))
         self._command(joint_targets)

@@ -23,6 +23,7 @@ from functools import cached_property
 
 from planar import Pose2, Stance, midpoint
 from schemas import (
+    HEARTBEAT_TIMEOUT_S,
     STEER_TIMEOUT_S,
     WORKSPACE_RADIUS_M,
     Heartbeat,
@@ -76,7 +77,7 @@ class NavigatorNode:
 
     params: NavigatorParams
     workspace_radius: float = WORKSPACE_RADIUS_M
-    deadman: DeadMan = field(default_factory=lambda: DeadMan(timeout=0.5))
+    deadman: DeadMan = field(default_factory=lambda: DeadMan(timeout=HEARTBEAT_TIMEOUT_S))
     arrival_tol: float = MEASURED_ARRIVAL_TOL
     steer_timeout: float = STEER_TIMEOUT_S
     navigator: Navigator = field(init=False)

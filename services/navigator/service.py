@@ -8,6 +8,7 @@ import time
 
 from schemas import (
     HEARTBEAT_KEY,
+    HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
     STEER_KEY,
@@ -40,7 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workspace-radius", type=float, default=WORKSPACE_RADIUS_M, help="m from the origin"
     )
-    parser.add_argument("--deadman-timeout", type=float, default=0.5, help="s of operator silence")
+    parser.add_argument(
+        "--deadman-timeout", type=float, default=HEARTBEAT_TIMEOUT_S, help="s of operator silence"
+    )
     add_zenoh_arguments(parser)
 
 

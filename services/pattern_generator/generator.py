@@ -33,6 +33,7 @@ from planar import (
     wrap_angle,
 )
 from planar import relative_pose as relative
+from schemas.rates import JOINT_COMMAND_PERIOD_S, STEP_PERIOD_S
 from services.pattern_generator.footstep import Footstep, Side
 from services.pattern_generator.preview import PreviewAxes, PreviewGains, preview_gains
 from services.pattern_generator.swing import SwingTrajectory, quintic
@@ -43,8 +44,8 @@ from services.pattern_generator.zmp import ZmpReference, support_point
 class PatternConfig:
     """Timing (s), geometry (m) and preview-control weights (Kajita 2003: Qe 1, R 1e-6)."""
 
-    dt: float = 0.005
-    step_time: float = 0.5
+    dt: float = JOINT_COMMAND_PERIOD_S
+    step_time: float = STEP_PERIOD_S
     double_support_ratio: float = 0.2
     com_height: float = 0.26
     preview_time: float = 1.6

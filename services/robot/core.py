@@ -31,12 +31,12 @@ from planar import Pose2
 from robot_sim import model
 from robot_sim.backend import Observation, RobotBackend
 from robot_sim.kinematics import leg_fk, leg_ik, rot_z, standing_joint_angles, yaw_of
-from schemas import JointCommand, JointState, RobotState
+from schemas import JOINT_COMMAND_PERIOD_S, JointCommand, JointState, RobotState
 from services.robot.messages import joint_state_message, robot_state_message
 
 logger = logging.getLogger("railstep.robot")
 
-TICK_S = 0.005  # control period (s): one backend step per tick
+TICK_S = JOINT_COMMAND_PERIOD_S  # control period (s): one backend step per joint command
 COMMAND_TIMEOUT_S = 0.1
 LAND_S = 0.15  # the watchdog sets a lifted sole down over this long (s)
 # ...then moves the COM to the feet midpoint over this long (s): a smoothstep over 1 s moves the
