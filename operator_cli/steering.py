@@ -74,7 +74,7 @@ class SteerStream:
         self.wanted = stick
 
     def stopped(self) -> None:
-        """A StopCommand went out instead: the stick is centred, no centred Steer is due."""
+        """A stop went out (the caller sends its centred Steer): nothing more is due."""
         self.wanted = CENTRE
         self._sent = CENTRE
 

@@ -130,9 +130,11 @@ def test_k_space_and_any_unbound_key_stop_at_once():
         reaction = core.press(key, t=1.0, now=0.1)
         (stop,) = stops(reaction)
         assert (stop.source, stop.reason, stop.t) == ("operator", reason, 1.0)
-        assert steers(reaction) == []
+        # Then a centred stick (the navigator holds off a stick held through a stop until it
+        # is released), in that order; nothing more is due.
+        assert [key for key, _ in reaction.messages] == [STOP_KEY, STEER_KEY]
+        assert [s.centred for s in steers(reaction)] == [True]
         assert core.held is None
-        # The StopCommand says it all: no centred Steer follows, nothing more is due.
         assert core.due_at() is None and core.tick(t=2.0, now=5.0).messages == ()
         assert core.stops_sent == 1
 

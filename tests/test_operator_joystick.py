@@ -136,8 +136,9 @@ def test_stop_button_stops_and_latches_until_the_centre():
     for event in initial_state():
         core.on_event(event, t=0.0, now=0.0)
     core.on_event(axis(1, -AXIS_MAX), t=0.0, now=0.0)
-    ((key, stop),) = core.on_event(button(0, True), t=2.0, now=0.5)
+    ((key, stop), (then, centred)) = core.on_event(button(0, True), t=2.0, now=0.5)
     assert key == STOP_KEY and isinstance(stop, StopCommand)
+    assert then == STEER_KEY and centred.centred
     assert (stop.reason, stop.source, stop.t) == ("joystick stop button", "joystick", 2.0)
     assert core.on_event(button(0, False), t=2.0, now=0.6) == []  # the release is nothing
     assert core.on_event(axis(1, -AXIS_MAX + 5), t=2.0, now=0.7) == []  # still held: no walk

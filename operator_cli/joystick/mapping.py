@@ -7,8 +7,8 @@ forward (+x), left is +y, the turning stick's left is counter-clockwise (+yaw).
 
 Safety habits: the stick must pass through the centre before it steers (at start, where an
 off-centre stick would otherwise walk the robot away at once, and after the stop button);
-the stop button sends a StopCommand. Times ``now`` are the shell's monotonic clock (s),
-stamps ``t`` its wall clock (s).
+the stop button sends a StopCommand (and a centred Steer). Times ``now`` are the shell's
+monotonic clock (s), stamps ``t`` its wall clock (s).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from operator_cli.joystick.events import AXIS_MAX, JsEvent
-from operator_cli.steering import SteerStream, Stick
+from operator_cli.steering import CENTRE, SteerStream, Stick
 from schemas import STEER_KEY, STOP_KEY, StopCommand
 from schemas.messages import Message
 
@@ -112,11 +112,18 @@ class JoystickCore:
         return self.stream.due_at()
 
     def stop(self, t: float, reason: str) -> list[tuple[str, Message]]:
-        """A StopCommand; the stick steers again once it has been back to the centre."""
+        """A StopCommand and a centred Steer; the stick steers again once it has been back
+        to the centre."""
+        # Then a centred stick: the navigator ignores a stick held through a stop until it
+        # is released; this core holds the stick off itself until it has been centred.
         self.latched = True
         self.stream.stopped()
         self.stops_sent += 1
-        return [(STOP_KEY, StopCommand(t=t, source=self.source, reason=reason))]
+        self.steers_sent += 1
+        return [
+            (STOP_KEY, StopCommand(t=t, source=self.source, reason=reason)),
+            (STEER_KEY, CENTRE.message(t, self.source)),
+        ]
 
     def _send_due(self, t: float, now: float) -> list[tuple[str, Message]]:
         stick = self.stream.poll(now)

@@ -2,10 +2,10 @@
 
 A held key is a held stick: its Steer goes out while the key's repeats keep arriving and a
 centred Steer goes out ``key_timeout_s`` after the last one (a terminal reports presses,
-never releases). ``k`` and space stop (a StopCommand), and so does any key bound to nothing
-else. The stick is the body-frame Steer of schemas (x forward, y left, yaw counter-clockwise,
-fractions of the largest step), scaled by the speed; times ``now`` are the shell's
-monotonic clock (s), stamps ``t`` its wall clock (s).
+never releases). ``k`` and space stop (a StopCommand and a centred Steer), and so does any
+key bound to nothing else. The stick is the body-frame Steer of schemas (x forward, y left,
+yaw counter-clockwise, fractions of the largest step), scaled by the speed; times ``now``
+are the shell's monotonic clock (s), stamps ``t`` its wall clock (s).
 
 ::
 
@@ -156,6 +156,10 @@ class HoldCore(OperatorView):
         return Reaction(((STEER_KEY, stick.message(t, self.source)),))
 
     def _stop(self, t: float, reason: str) -> Reaction:
+        # The StopCommand, then a centred stick: the navigator ignores a stick held through a
+        # stop until it is released, and this operator's next key is a fresh press.
         self.held = None
         self.stream.stopped()
-        return super()._stop(t, reason)
+        stop = super()._stop(t, reason)
+        self.steers_sent += 1
+        return Reaction((*stop.messages, (STEER_KEY, CENTRE.message(t, self.source))), stop.quit)
