@@ -9,8 +9,21 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
-from schemas import STEER_KEY, Steer, StopCommand
+from planar import Pose2, compose
+from schemas import (
+    PLAN_KEY,
+    ROBOT_STATE_KEY,
+    STEER_KEY,
+    STOP_KEY,
+    Contacts,
+    RobotState,
+    Steer,
+    StepRequest,
+    StopCommand,
+)
 from services.api.settings import DEFAULT_STEER_RATE
+from services.navigator.node import NavigatorNode
+from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import Api, running_api, wait_until
 
 
@@ -129,3 +142,75 @@ def test_a_dropped_websocket_stops_the_robot(api):
         assert wait_until(lambda: len(api.inbox.of(Steer)) == 1)
         ws.socket.shutdown(socket.SHUT_RDWR)  # no close frame: the connection just goes
         assert wait_until(lambda: len(api.inbox.of(StopCommand)) == 1)
+
+
+# -- what the robot is about to do, and whether it got there ---------------------------------
+
+
+def standing(x: float, y: float, yaw: float = 0.0, *, t: float, base_dx: float = 0.0) -> RobotState:
+    """The robot standing in the canonical stance of (x, y, yaw) (p_fc 0.044 m)."""
+    left = compose(Pose2(x, y, yaw), Pose2(0.0, 0.044, 0.0))
+    right = compose(Pose2(x, y, yaw), Pose2(0.0, -0.044, 0.0))
+    return RobotState(
+        t=t,
+        base=(x + base_dx, y, 0.23, 0.0, 0.0, yaw),
+        left_foot=(left.x, left.y, 0.0, yaw),
+        right_foot=(right.x, right.y, 0.0, yaw),
+        contacts=Contacts(left=True, right=True),
+        cop=None,
+        fallen=False,
+        step=5,
+        walking=False,
+    )
+
+
+def test_plan_is_empty_before_the_navigator_says_anything_then_what_it_published(api):
+    empty = api.client.get("/plan").json()
+    assert empty["steps"] == [] and empty["rail"] is None and empty["command"] is None
+    node = NavigatorNode(robot_navigator_params())
+    node.on_step_request(StepRequest(t=3.0, i=2, left=(0.0, 0.044, 0.0), right=(0.0, -0.044, 0.0)))
+    node.on_steer(Steer(t=1.0, x=1.0, y=0.0, yaw=0.0, source="test"), now=0.0)
+    published = node.plan()
+    api.bus.publish(PLAN_KEY, published)
+    assert wait_until(lambda: api.client.get("/plan").json()["steps"] != [])
+    plan = api.client.get("/plan").json()
+    assert plan["command"] == "steer" and plan["age_s"] >= 0.0
+    first = plan["steps"][0]
+    assert set(first) == {"i", "swing", "left", "right", "com", "target", "s", "feasible",
+                          "escape"}  # fmt: skip
+    assert first["i"] == 2 and first["left"] == list(published.steps[0].left)
+    assert plan["rail"]["start"] == [0.0, 0.0, 0.0] and plan["rail"]["i"] == 2
+    assert plan["landing_area"]["swing"] == first["swing"]
+
+
+def test_standing_waits_for_the_robot_to_settle_and_arrived_for_the_canonical_stance(api):
+    api.post("/target", {"x": 0.5, "y": 0.2, "theta": 0.3})
+
+    def report():
+        return api.client.get("/state").json()
+
+    # the last touchdown: no step in progress, but the base still 3 cm off the midpoint
+    api.bus.publish(ROBOT_STATE_KEY, standing(0.5, 0.2, 0.3, t=10.0, base_dx=0.03))
+    assert wait_until(lambda: report()["step"] == 5)
+    assert (report()["mode"], report()["arrived"]) == ("walking", False)
+    # over the midpoint, but moving: 3 cm in 10 ms
+    api.bus.publish(ROBOT_STATE_KEY, standing(0.5, 0.2, 0.3, t=10.01))
+    assert wait_until(lambda: report()["left_foot"] is not None)
+    assert report()["mode"] == "walking"
+    for k in range(2, 40):  # at rest: the smoothed speed decays
+        api.bus.publish(ROBOT_STATE_KEY, standing(0.5, 0.2, 0.3, t=10.0 + 0.01 * k))
+    assert wait_until(lambda: report()["mode"] == "standing")
+    assert report()["arrived"] is True
+    # 2 cm short of the target: standing, not arrived
+    for k in range(40, 80):
+        api.bus.publish(ROBOT_STATE_KEY, standing(0.48, 0.2, 0.3, t=10.0 + 0.01 * k))
+    assert wait_until(lambda: report()["base"][0] == pytest.approx(0.48))
+    assert (report()["mode"], report()["arrived"]) == ("standing", False)
+    api.post("/stop")
+    assert report()["arrived"] is False  # no target, nothing to have arrived at
+
+
+def test_a_stop_from_the_navigator_clears_the_state_target(api):
+    api.post("/target", {"x": 1, "y": 1})
+    api.bus.publish(STOP_KEY, StopCommand(t=1.0, source="navigator", reason="heartbeat lost"))
+    assert wait_until(lambda: api.client.get("/state").json()["target"] is None)

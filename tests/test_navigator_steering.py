@@ -282,3 +282,55 @@ def test_with_an_unbounded_area_a_stick_is_refused_not_walked():
     unbounded = NavigatorNode(NavigatorParams(PARAMS.p_fc))
     with pytest.raises(TargetRejected, match="bounded"):
         unbounded.on_steer(stick(1.0), now=0.0)
+
+
+def test_the_sticks_own_sender_stopping_does_not_hold_its_next_stick_off():
+    """The keyboard operator's k then i: its stop, then a new press, walks at once."""
+    node = NavigatorNode(PARAMS)
+    node.on_step_request(request(1, START))
+    node.on_steer(stick(1.0), now=0.0)
+    node.on_stop(StopCommand(t=1.0, source="test", reason="stop key"))
+    [walking] = milestones(node.on_steer(stick(1.0), now=0.1))
+    assert walking.target[0] == pytest.approx(SCALE.forward)
+
+
+# -- the plan ----------------------------------------------------------------------------------
+
+
+def test_the_plan_is_the_step_walked_the_one_decided_and_those_after_it():
+    node = NavigatorNode(PARAMS)
+    assert node.plan().steps == () and node.plan().rail is None  # nothing to do yet
+    node.on_step_request(request(1, START))
+    node.on_steer(stick(1.0), now=0.0)
+    stance, _ = walk(node, START, 1, 3)  # answered 1..3; the robot walks 3, asks for 4
+    [decided] = milestones(node.on_step_request(request(4, stance)))
+    plan = node.plan()
+    assert plan.command == "steer"
+    assert [m.i for m in plan.steps][:2] == [3, 4] and plan.steps[1] == decided
+    assert len(plan.steps) == 2 + 8  # a held stick never arrives: the whole horizon
+    assert all(m.swing is not None and m.feasible for m in plan.steps)
+    assert plan.steps[2].target[0] > decided.target[0]  # the stick re-applied ahead
+    assert plan.rail.i == 4 and plan.rail.start == pytest.approx(tuple(midpoint(*stance)))
+    assert plan.rail.goal == decided.target and plan.rail.s == decided.s
+    assert plan.rail.p_fc == PARAMS.p_fc
+    area = plan.landing_area
+    assert area.i == 4 and area.swing == decided.swing
+    landed = Pose2(*(decided.left if decided.swing == "left" else decided.right))
+    seen = relative_pose(landed, Pose2(*area.support))
+    assert area.x[0] <= seen.x <= area.x[1] and area.y[0] <= seen.y <= area.y[1]
+    assert area.theta[0] - 1e-9 <= seen.theta <= area.theta[1] + 1e-9
+
+
+def test_a_target_plan_ends_in_its_canonical_stance_and_a_stop_empties_it():
+    node = NavigatorNode(PARAMS)
+    node.on_step_request(request(1, START))
+    node.on_target(Target(t=1.0, x=0.3, y=0.1, theta=0.4, source="test"))
+    plan = node.plan()
+    assert plan.command == "target" and 2 <= len(plan.steps) <= 9
+    last = plan.steps[-1]
+    goal = canonical_stance(Pose2(0.3, 0.1, 0.4), PARAMS.p_fc, PARAMS.theta_fb)
+    assert poses_close(Pose2(*last.left), goal.left, 3e-3)
+    assert poses_close(Pose2(*last.right), goal.right, 3e-3)
+    node.on_stop(StopCommand(t=2.0, source="api"))
+    stopped = node.plan()
+    assert stopped.command == "stop" and stopped.steps == () and stopped.rail is None

@@ -76,7 +76,7 @@ def test_every_operation_conforms(case, api_url):
 
 def test_the_schema_covers_every_route(api_url):
     spec = httpx.get(f"{api_url}/openapi.json").json()
-    assert set(spec["paths"]) == {"/target", "/stop", "/steer", "/state", "/health"}
+    assert set(spec["paths"]) == {"/target", "/stop", "/steer", "/state", "/plan", "/health"}
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ from services.api.limits import BodySizeLimit
 from services.api.models import (
     ErrorReport,
     HealthReport,
+    PlanReport,
     StateReport,
     StopAccepted,
     TargetRequest,
@@ -36,6 +37,7 @@ from services.api.settings import SERVICE_NAME, ApiSettings
 from services.api.state import (
     WATCHED_KEYS,
     StateCache,
+    arrived,
     command_to_resume,
     mode_of,
 )
@@ -44,6 +46,7 @@ from services.common.bus import Bus, Subscription
 from services.common.cli import railstep_version
 from services.common.errors import BusError
 from services.common.targets import TargetRefused, world_target
+from services.navigator.robot_params import robot_navigator_params
 
 logger = logging.getLogger("railstep.api")
 
@@ -90,6 +93,9 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
     """
     settings = settings if settings is not None else ApiSettings()
     cache = StateCache(settings.monotonic)
+    # The canonical stance 'arrived' compares with, until the navigator publishes its own.
+    navigator_params = robot_navigator_params()
+    default_offsets = (navigator_params.p_fc, navigator_params.theta_fb)
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
@@ -201,9 +207,12 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         now = settings.monotonic()
         state, milestone = snapshot.robot_state, snapshot.milestone
         target = snapshot.target
+        mode = mode_of(snapshot, now, settings.walking_window_s)
+        p_fc, theta_fb = snapshot.canonical_offsets or default_offsets
         return StateReport(
             t=settings.clock(),
-            mode=mode_of(snapshot, now, settings.walking_window_s),
+            mode=mode,
+            arrived=mode == "standing" and arrived(state, target, p_fc, theta_fb),
             target=WorldTarget(**target.model_dump()) if target is not None else None,
             com=milestone.com if milestone is not None else None,
             left_foot=state.left_foot if state is not None else None,
@@ -213,6 +222,22 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
             state_age_s=_age(now, snapshot.robot_state_at),
             milestone_age_s=_age(now, snapshot.milestone_at),
             services=services_alive(),
+        )
+
+    @app.get("/plan", response_model=PlanReport)
+    def get_plan() -> PlanReport:
+        """What the robot is about to do: the step being walked and the planned ones after it
+        (the `railstep plan` step format), the virtual rail and the next landing area."""
+        snapshot = cache.snapshot()
+        plan = snapshot.plan
+        if plan is None:
+            return PlanReport(steps=[], rail=None, landing_area=None, command=None, age_s=None)
+        return PlanReport(
+            steps=[step.model_dump(exclude={"t"}) for step in plan.steps],
+            rail=plan.rail,
+            landing_area=plan.landing_area,
+            command=plan.command,
+            age_s=_age(settings.monotonic(), snapshot.plan_at),
         )
 
     app.include_router(monitor_router(bus, get_state))

@@ -2,7 +2,9 @@
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from schemas import Milestone, PlannedLandingArea, PlannedRail
 
 # Strict: a JSON string, bool, NaN or infinity is refused rather than coerced.
 StrictFinite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -84,7 +86,14 @@ class StateReport(ServicesReport):
     """What the api knows of the robot, from the bus."""
 
     t: float = Field(description="s, api clock when this report was made")
-    mode: Mode = Field(description="'fallen', 'walking' or 'standing'")
+    mode: Mode = Field(
+        description="'fallen', 'walking' or 'standing' (standing: no step in progress and the "
+        "robot settled, its base over the feet's midpoint and at rest)"
+    )
+    arrived: bool = Field(
+        description="standing in the canonical stance of the target, within 1 cm and 2 deg; "
+        "false with no target"
+    )
     target: WorldTarget | None = Field(description="last target, world frame; null after a stop")
     com: tuple[float, float, float] | None = Field(
         description="desired COM [x m, y m, heading rad] of the last milestone"
@@ -131,3 +140,28 @@ class ErrorReport(BaseModel):
     """Any other error: what went wrong, in one sentence."""
 
     detail: str
+
+
+PlanStep = create_model(
+    "PlanStep",
+    __doc__="One step in the `railstep plan` format: a Milestone without its stamp (world "
+    "frame, m and rad).",
+    **{
+        name: (info.annotation, info)
+        for name, info in Milestone.model_fields.items()
+        if name != "t"
+    },
+)
+
+
+class PlanReport(BaseModel):
+    """GET /plan: the step being walked and the planned ones after it, the virtual rail and the
+    landing area of the next step, as the navigator last published them."""
+
+    steps: list[PlanStep] = Field(description="empty when standing with nothing to do")  # type: ignore[valid-type]
+    rail: PlannedRail | None = Field(description="virtual rail of the next step")
+    landing_area: PlannedLandingArea | None = Field(description="landing box of the next step")
+    command: Literal["target", "steer", "stop"] | None = Field(
+        description="what drives the plan; null before any"
+    )
+    age_s: float | None = Field(description="s since the plan arrived; null: none yet")

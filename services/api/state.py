@@ -4,14 +4,17 @@ Bus callbacks write from the bus's delivery threads while HTTP handlers read: ev
 holds one lock, and readers get an immutable ``Snapshot``.
 """
 
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+from planar import Pose2, canonical_stance, wrap_angle
 from schemas import (
     HEARTBEAT_KEY,
     HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
+    PLAN_KEY,
     ROBOT_STATE_KEY,
     STEER_KEY,
     STOP_KEY,
@@ -19,6 +22,7 @@ from schemas import (
     Heartbeat,
     Message,
     Milestone,
+    NavigatorPlan,
     RobotState,
     Steer,
     StopCommand,
@@ -28,7 +32,7 @@ from services.api.models import Mode
 from services.common.targets import world_pose
 
 WATCHED_KEYS: tuple[str, ...] = (
-    ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
+    ROBOT_STATE_KEY, MILESTONE_KEY, PLAN_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
 )  # fmt: skip
 
 
@@ -45,6 +49,11 @@ class Snapshot:
     stopped_at: float | None = None
     heartbeat_at: float | None = None  # the operator's last dead-man beat
     steered_at: float | None = None  # the last stick off centre: it overrides any target
+    plan: NavigatorPlan | None = None
+    plan_at: float | None = None
+    base_speed: float | None = None  # m/s, smoothed, from consecutive robot states' stamps
+    # the navigator's canonical offsets (p_fc m, theta_fb rad), from the last rail it published
+    canonical_offsets: tuple[tuple[float, float], float] | None = None
 
 
 def to_world(target: Target, state: RobotState | None) -> Target | None:
@@ -57,22 +66,75 @@ def to_world(target: Target, state: RobotState | None) -> Target | None:
     return target.model_copy(update={"x": x, "y": y, "theta": theta, "frame": "world"})
 
 
+# Settled: the base (the COM's stand-in) this close above the feet's midpoint (m), moving
+# slower than this (m/s). A standing robot sways by millimetres; the last step's COM shift
+# after touchdown is centimetres at a few cm/s.
+SETTLED_OFFSET_M = 0.015
+SETTLED_SPEED_M_S = 0.02
+SPEED_SMOOTHING = 0.2  # weight of the newest base speed in its running average
+# Arrived: the measured soles this close to the target's canonical stance (m, rad).
+ARRIVED_POSITION_M = 0.01
+ARRIVED_YAW_RAD = math.radians(2.0)
+
+
+def settled(state: RobotState, base_speed: float | None) -> bool:
+    """The robot has come to rest: its base over the midpoint of its soles and (if known)
+    slower than SETTLED_SPEED_M_S."""
+    mid_x = 0.5 * (state.left_foot[0] + state.right_foot[0])
+    mid_y = 0.5 * (state.left_foot[1] + state.right_foot[1])
+    over = math.hypot(state.base[0] - mid_x, state.base[1] - mid_y) <= SETTLED_OFFSET_M
+    return over and (base_speed is None or base_speed <= SETTLED_SPEED_M_S)
+
+
+def arrived(
+    state: RobotState | None, target: Target | None, p_fc: tuple[float, float], theta_fb: float
+) -> bool:
+    """True when both measured soles are within ARRIVED_POSITION_M and ARRIVED_YAW_RAD of the
+    canonical stance of the (world-frame) ``target`` (eq. 9-10 with ``p_fc``, ``theta_fb``)."""
+    if state is None or target is None:
+        return False
+    goal = canonical_stance(Pose2(target.x, target.y, target.theta), p_fc, theta_fb)
+    for sole, foot in ((state.left_foot, goal.left), (state.right_foot, goal.right)):
+        if math.hypot(sole[0] - foot.x, sole[1] - foot.y) > ARRIVED_POSITION_M:
+            return False
+        if abs(wrap_angle(sole[3] - foot.theta)) > ARRIVED_YAW_RAD:
+            return False
+    return True
+
+
 def mode_of(snapshot: Snapshot, now: float, walking_window_s: float) -> Mode:
     """'fallen', 'walking' or 'standing' at monotonic time ``now`` (s).
 
-    The robot state decides when it says (fallen, and walking when the field exists); with no
-    robot state, a milestone with a swing foot younger than ``walking_window_s`` means walking.
+    The robot state decides when it says (fallen; walking while a step is in progress or the
+    robot has not yet settled after it, see ``settled``); with no robot state, a milestone
+    with a swing foot younger than ``walking_window_s`` means walking.
     """
     state = snapshot.robot_state
     if state is not None and state.fallen:
         return "fallen"
     walking = getattr(state, "walking", None) if state is not None else None
     if isinstance(walking, bool):
-        return "walking" if walking else "standing"
+        assert state is not None
+        return "standing" if not walking and settled(state, snapshot.base_speed) else "walking"
     milestone, received = snapshot.milestone, snapshot.milestone_at
     if milestone is not None and milestone.swing is not None and received is not None:
         return "walking" if now - received <= walking_window_s else "standing"
     return "standing"
+
+
+def base_speed(
+    previous: RobotState | None, state: RobotState, smoothed: float | None
+) -> float | None:
+    """The base's planar speed (m/s) between two robot states by their stamps (robot time),
+    averaged with the running value ``smoothed``; unchanged when time did not advance, and
+    restarted when it went back (a robot reset)."""
+    if previous is None or state.t < previous.t:
+        return None
+    dt = state.t - previous.t
+    if dt <= 0.0:
+        return smoothed
+    speed = math.hypot(state.base[0] - previous.base[0], state.base[1] - previous.base[1]) / dt
+    return speed if smoothed is None else smoothed + SPEED_SMOOTHING * (speed - smoothed)
 
 
 class StateCache:
@@ -108,9 +170,19 @@ class StateCache:
         with self._lock:
             current = self._snapshot
             if isinstance(message, RobotState):
-                self._snapshot = replace(current, robot_state=message, robot_state_at=now)
+                speed = base_speed(current.robot_state, message, current.base_speed)
+                self._snapshot = replace(
+                    current, robot_state=message, robot_state_at=now, base_speed=speed
+                )
             elif isinstance(message, Milestone):
                 self._snapshot = replace(current, milestone=message, milestone_at=now)
+            elif isinstance(message, NavigatorPlan):
+                offsets = current.canonical_offsets
+                if message.rail is not None:
+                    offsets = (message.rail.p_fc, message.rail.theta_fb)
+                self._snapshot = replace(
+                    current, plan=message, plan_at=now, canonical_offsets=offsets
+                )
             elif isinstance(message, Target) and message != self._own_target:
                 # Targets of other senders too (operator, replay); a robot-frame one is
                 # resolved against the pose measured now, as the navigator does on receipt.

@@ -10,9 +10,10 @@ Three commands drive it, the newest winning: a pose target, a stick (`Steer`, re
 a target at every decision: the desired COM the step starts from displaced by the stick,
 `services.navigator.steering`) and a stop. A centred stick, a stick stream silent for
 `steer_timeout` s and the operator's dead-man stop the robot; the node publishes those stops
-(`StopCommand`, source "navigator") so that every stop is on railstep/stop. After any stop
-a stick still held is ignored until it is released (centred) or its stream pauses for
-`steer_timeout`: a stop must not be undone by the next frame of a stream already running.
+(`StopCommand`, source "navigator") so that every stop is on railstep/stop. After a stop by
+anyone but the stick's own sender (another client, the dead-man), that stick is ignored until
+it is released (centred) or its stream pauses for `steer_timeout`: such a stop must not be
+undone by the next frame of a stream already running.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Literal
 
 from planar import Pose2, Stance, midpoint
 from schemas import (
@@ -28,6 +30,7 @@ from schemas import (
     WORKSPACE_RADIUS_M,
     Heartbeat,
     Message,
+    NavigatorPlan,
     RobotState,
     Steer,
     StepRequest,
@@ -40,6 +43,7 @@ from services.common.targets import TargetRefused, world_target
 from services.navigator.errors import ConfigError, TargetRejected
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
+from services.navigator.plan import landing_area_of, plan_ahead, rail_of
 from services.navigator.planner import Navigator
 from services.navigator.serialize import pose_list
 from services.navigator.steering import StickScale, steer_target, stick_scale
@@ -68,6 +72,9 @@ MEASURED_ARRIVAL_TOL = 3e-3
 
 # Stops the node publishes and may hear back on railstep/stop: the last few are remembered.
 OWN_STOPS_KEPT = 8
+ANSWERS_KEPT = 4  # answered steps remembered: the plan starts with the one being walked
+
+Command = Literal["target", "steer", "stop"]
 
 
 @dataclass
@@ -90,6 +97,10 @@ class NavigatorNode:
     _own_stops: deque[StopCommand] = field(
         default_factory=lambda: deque(maxlen=OWN_STOPS_KEPT), init=False
     )
+    command: Command | None = field(default=None, init=False)  # what drives the walk
+    _answers: dict[int, MilestoneMessage] = field(default_factory=dict, init=False)
+    # the last decision: its step, the stance it started from, what it decided
+    _decision: tuple[int, Stance, Milestone] | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
         self.navigator = Navigator(self.params, arrival_tol=self.arrival_tol)
@@ -110,6 +121,7 @@ class NavigatorNode:
         except TargetRefused as refused:
             raise TargetRejected(_refusal_text(refused), refused.target, refused.frame) from refused
         self.steer = None  # the newest command wins
+        self.command = "target"
         self.navigator.set_target(goal)
         return self._answer_pending()
 
@@ -137,6 +149,7 @@ class NavigatorNode:
         except ConfigError as error:
             raise TargetRejected(str(error), (steer.x, steer.y, steer.yaw), "robot") from error
         self.steer = steer
+        self.command = "steer"
         if not self._target_from_stick():
             return []  # no feet known yet: the first step request will use the stick
         return self._answer_pending()
@@ -145,8 +158,12 @@ class NavigatorNode:
         """Finish the step in progress, then stand in the canonical stance where it ends."""
         if stop is not None and stop in self._own_stops:
             return []  # our own stop heard back: already done
+        # A stop from anyone but the stick's own sender (another client, the dead-man) holds
+        # that stick off; its sender stopping means its next stick is a new command.
+        if self.steer is not None and (stop is None or stop.source != self.steer.source):
+            self._stick_latched = True
         self.steer = None
-        self._stick_latched = True
+        self.command = "stop"
         stance = self._stance_after_current_step()
         if stance is None:
             return []
@@ -197,7 +214,45 @@ class NavigatorNode:
         # A replan keeps the announced foot: the pattern generator may already lean on it.
         milestone = self.navigator.next_milestone(stance, keep_swing=self._answered_swing)
         self._answered_swing = milestone.swing or self._answered_swing
-        return [milestone_message(self.pending.i, milestone, self.pending.t)]
+        i = self.pending.i
+        answer = milestone_message(i, milestone, self.pending.t)
+        self._decision = (i, stance, milestone)
+        self._answers[i] = answer
+        for old in [k for k in self._answers if k <= i - ANSWERS_KEPT or k > i]:
+            del self._answers[old]
+        return [answer]
+
+    def plan(self) -> NavigatorPlan:
+        """What the robot is about to do: the step being walked, the one just decided and
+        those after it with the command held, the rail and landing area of the decided one.
+        Only steps with a swing foot: empty when standing with nothing to do."""
+        if self._decision is None:
+            return NavigatorPlan(t=0.0, steps=(), rail=None, landing_area=None, command=None)
+        i, start, decision = self._decision
+        t = self._answers[i].t
+        walked = self._answers.get(i - 1)
+        # standing (the robot says no step is in progress): the last one walked is over
+        over = decision.swing is None and self.robot is not None and not self.robot.walking
+        steps = [walked] if walked is not None and walked.swing is not None and not over else []
+        rail = landing_area = None
+        if decision.swing is not None:
+            steps.append(self._answers[i])
+            rail = rail_of(i, start, decision, self.params)
+            landing_area = landing_area_of(i, start, decision.swing, self.params)
+            steer, scale = self.steer, self.stick_scale if self.steer is not None else None
+
+            def target_from(stance: Stance) -> Pose2:
+                if steer is None or scale is None:
+                    return decision.target
+                com = midpoint(stance.left, stance.right)
+                return steer_target(com, scale, steer.x, steer.y, steer.yaw)
+
+            scratch = Navigator(self.params, arrival_tol=self.arrival_tol)
+            for k, ahead in enumerate(plan_ahead(scratch, decision.stance, target_from), 1):
+                steps.append(milestone_message(i + k, ahead, t))
+        return NavigatorPlan(
+            t=t, steps=tuple(steps), rail=rail, landing_area=landing_area, command=self.command
+        )
 
     def _stance_after_current_step(self) -> Stance | None:
         if self.pending is not None:

@@ -10,6 +10,7 @@ from schemas import (
     HEARTBEAT_KEY,
     HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
+    PLAN_KEY,
     ROBOT_STATE_KEY,
     STEER_KEY,
     STEP_REQUEST_KEY,
@@ -69,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
                 continue
             for reply in replies:
                 proc.bus.publish(REPLY_KEYS[type(reply)], reply)
+            if any(isinstance(reply, Milestone) for reply in replies):
+                # after the milestone, which the pattern generator waits for
+                proc.bus.publish(PLAN_KEY, node.plan())
     return 0
 
 
