@@ -17,14 +17,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planar import Pose2, Stance  # noqa: E402
 from schemas.rates import JOINT_COMMAND_PERIOD_S  # noqa: E402
-from services.pattern_generator import plans  # noqa: E402
+from services.pattern_generator.commander import JointCommander, default_config  # noqa: E402
 from services.pattern_generator.generator import PatternGenerator  # noqa: E402
-from services.pattern_generator.walk import (  # noqa: E402
-    JointCommander,
-    default_config,
-    footstep_source,
-    walk,
-)
+from services.simulation import plans  # noqa: E402
+from services.simulation.walk import footstep_source, walk  # noqa: E402
 
 
 def _percentile(values: list[float], q: float) -> float:

@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 
 from planar import Pose2, Stance, compose, mean_yaw
 from planar import relative_pose as relative
-from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep, footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
+from services.simulation import plans
 
 FOOT_LENGTH, FOOT_WIDTH = 0.100, 0.065
 START = plans.canonical(Pose2(0.0, 0.0, 0.0))

@@ -8,8 +8,8 @@ import pytest
 
 from schemas import JointCommand, Milestone, RobotState, StepRequest, Target
 from services.pattern_generator.node import PatternGeneratorNode, stance_of
-from services.pattern_generator.plans import body_of
 from services.pattern_generator.service import handle
+from services.simulation.plans import body_of
 from tests.lockstep import Lockstep
 
 kinematic_backend = pytest.importorskip("robot_sim.kinematic_backend")

@@ -18,8 +18,6 @@ from robot_sim.kinematic_backend import KinematicBackend
 from robot_sim.pybullet_backend import PyBulletBackend
 from schemas import JointCommand, JointState, RobotState, decode, encode
 from schemas.keys import JOINT_STATE_KEY, ROBOT_STATE_KEY
-from services.pattern_generator import plans
-from services.pattern_generator.walk import footstep_source, walk
 from services.robot.core import (
     COMMAND_TIMEOUT_S,
     LAND_S,
@@ -29,6 +27,8 @@ from services.robot.core import (
     default_stance,
 )
 from services.robot.pacing import LatestSlot, Pacer
+from services.simulation import plans
+from services.simulation.walk import footstep_source, walk
 
 LEFT, RIGHT = default_stance()
 HAS_STEP = "step" in JointCommand.model_fields

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from planar import Pose2, compose
-from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep
-from services.pattern_generator.walk import (
+from services.simulation import plans
+from services.simulation.walk import (
     StepRequest,
     footstep_source,
     measured_stance,
@@ -84,7 +84,7 @@ def test_negligible_milestones_count_as_standing_and_the_walk_ends() -> None:
 
 
 def test_a_walk_figure_is_written(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    from services.pattern_generator.plot import plot_walk
+    from services.simulation.plot import plot_walk
 
     steps = plans.straight(START, 2, 0.05)
     result = walk(kinematic_backend.KinematicBackend(), footstep_source(steps), start=START)

@@ -13,9 +13,9 @@ import pytest
 
 from planar import Pose2, compose
 from planar import relative_pose as relative
-from services.pattern_generator import plans
 from services.pattern_generator.footstep import Footstep
-from services.pattern_generator.walk import (
+from services.simulation import plans
+from services.simulation.walk import (
     WalkResult,
     footstep_source,
     measured_stance,

@@ -15,7 +15,7 @@ import pytest
 
 from schemas import Target
 from services.pattern_generator.node import stance_of
-from services.pattern_generator.plans import body_of
+from services.simulation.plans import body_of
 from tests.lockstep import Lockstep
 
 pybullet_backend = pytest.importorskip("robot_sim.pybullet_backend")

@@ -6,11 +6,12 @@ Pure core (no robot, no Zenoh, no clock), importable from here:
   `PatternSample` (COM, soles, pelvis yaw, ZMP, phase, events);
 - `Footstep(swing, left, right)`, `footstep_from_milestone(milestone)`;
 - `preview_gains(dt, z_c, preview)`: Kajita 2003 preview-control gains (cached);
-- `plans`: hand-made footstep plans.
+- `acceptance`: the one step-acceptance policy (`judge`, `StepAcceptance`).
 
-With the robot: `services.pattern_generator.walk` (`walk`, `JointCommander`), the service core
-`services.pattern_generator.node`, its Zenoh shell `services.pattern_generator.service`, and
-`services.pattern_generator.simulate` (walk without Zenoh, CLI-style add_arguments/run).
+With the robot: `commander.JointCommander` (pattern sample -> joint targets by the whole-body
+IK), the service core `node.PatternGeneratorNode` and its Zenoh shell `service`. The offline
+walker, hand-made plans, figures and `python -m services.simulation.simulate` live in
+`services.simulation`.
 """
 
 from services.pattern_generator.footstep import Footstep, footstep_from_milestone

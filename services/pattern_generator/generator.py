@@ -25,15 +25,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from planar import (
-    Pose2,
-    Stance,
-    compose,
-    mean_yaw,
-    wrap_angle,
-)
+from planar import Pose2, Stance, compose, mean_yaw, wrap_angle
 from planar import relative_pose as relative
 from schemas.rates import JOINT_COMMAND_PERIOD_S, STEP_PERIOD_S
+from services.pattern_generator.acceptance import QueueView, Submission, judge
 from services.pattern_generator.footstep import Footstep, Side
 from services.pattern_generator.preview import PreviewAxes, PreviewGains, preview_gains
 from services.pattern_generator.swing import SwingTrajectory, quintic
@@ -79,7 +74,6 @@ class PatternConfig:
 
 
 Phase = Literal["stand", "double", "single"]
-Submission = Literal["taken", "deferred", "refused"]
 
 
 @dataclass(frozen=True)
@@ -174,50 +168,32 @@ class PatternGenerator:
         """Make `footstep` the next step that has not started (later queued steps, planned on
         the old one, are dropped); None cancels the queued steps: stop after this step.
 
-        The step in progress is never changed, and neither is, late in it, the path of the
-        ZMP it leads into: the COM is on its way to the next support foot (or to the feet
-        midpoint for a stop), and the preview controller's answer to a new destination close
-        ahead is a ZMP far outside the foot (measured: a 15 mm margin left with 0.44 s of
-        notice, none with 0.40 s; swapping the support foot threw the PyBullet robot even with
-        0.48 s). So while a step is in progress:
-
-        - "taken": a new landing on the same support foot (its ZMP comes a step later), a first
-          step or a stop more than `lock_time` (0.45 s) before the step in progress ends;
-        - "refused" (the queued step stays): a step on the other support foot than the one
-          queued, or a stop within `lock_time` of the end;
-        - "deferred": a step within `lock_time` of the end where a stop was planned -- the
-          robot stops, stands `start_delay` s, then takes it.
-
-        Standing, the same holds for a queued first step within `lock_time` of its start:
-        swapping its support foot or cancelling it is refused.
+        Whether it may, and when, is `acceptance.judge`'s: "taken", "refused" (the queued step
+        stays) or "deferred" (the robot stops, stands `start_delay` s, then takes it).
         """
-        a = self.active
-        lock = self.config.ticks(self.config.lock_time)
-        result: Submission = "taken"
-        if a is None:
-            soon = self.next_start is not None and self.next_start - self.tick_count <= lock
-            swaps = footstep is None or (
-                bool(self.pending) and footstep.support != self.pending[0].support
-            )
-            if soon and self.pending and swaps:  # standing, the first step about to start
-                return "refused"
-        else:
-            late = a.start + self.config.n_step - self.tick_count <= lock
-            if self._defer_until is not None or not self.pending:  # a stop is planned
-                if footstep is None:
-                    self._defer_until = None
-                elif late or self._defer_until is not None:
-                    if self._defer_until is None:
-                        self._defer_until = a.start + self.config.n_step + self._n_start()
-                    result = "deferred"
-            elif footstep is None:
-                if late:
-                    return "refused"
-            elif footstep.support != self.pending[0].support:
-                return "refused"  # the COM already heads for that foot: never swap it
+        outcome = judge(self._queue_view(), None if footstep is None else footstep.support)
+        if outcome == "refused":
+            return outcome
+        if outcome == "deferred":
+            if self._defer_until is None:
+                assert self.active is not None  # judge defers only during a step
+                self._defer_until = self.active.start + self.config.n_step + self._n_start()
+        elif footstep is None:
+            self._defer_until = None
         self.pending = [] if footstep is None else [footstep]
         self._queue_changed()
-        return result
+        return outcome
+
+    def _queue_view(self) -> QueueView:
+        """The plan now, as `judge` sees it."""
+        lock = self.config.ticks(self.config.lock_time)
+        queued = self.pending[0].support if self.pending else None
+        a = self.active
+        if a is None:
+            late = self.next_start is not None and self.next_start - self.tick_count <= lock
+            return QueueView(stepping=False, late=late, queued=queued)
+        late = a.start + self.config.n_step - self.tick_count <= lock
+        return QueueView(True, late, queued, deferred=self._defer_until is not None)
 
     def _n_start(self) -> int:
         cfg = self.config

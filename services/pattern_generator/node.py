@@ -12,21 +12,21 @@ step in progress is never rewritten -- and one for a step already started is ref
 from __future__ import annotations
 
 import logging
-import math
 from typing import Any
 
-from planar import Pose2, Stance, wrap_angle
+from planar import Stance
 from robot_sim import model
 from schemas import JointCommand, Milestone, RobotState, StepRequest
+from services.pattern_generator.acceptance import MIN_STEP, StepAcceptance
+from services.pattern_generator.commander import PELVIS_GAIN, JointCommander, default_config
 from services.pattern_generator.footstep import footstep_from_milestone
-from services.pattern_generator.generator import PatternConfig, PatternGenerator, PatternSample
-from services.pattern_generator.measured_com import measured_com_xy
-from services.pattern_generator.walk import (
-    PELVIS_GAIN,
-    JointCommander,
-    default_config,
-    negligible_step,
+from services.pattern_generator.generator import (
+    PatternConfig,
+    PatternGenerator,
+    PatternSample,
+    stance_from_soles,
 )
+from services.pattern_generator.measured_com import measured_com_xy
 
 logger = logging.getLogger("railstep.pattern_generator")
 
@@ -38,34 +38,47 @@ MAX_GAP_S = 1.0
 
 def stance_of(state: RobotState) -> Stance:
     """Measured soles of a RobotState as a Stance (x, y, yaw; world)."""
-    lf, rf = state.left_foot, state.right_foot
-    return Stance(Pose2(lf[0], lf[1], wrap_angle(lf[3])), Pose2(rf[0], rf[1], wrap_angle(rf[3])))
+    return stance_from_soles(state.left_foot, state.right_foot)
 
 
 class PatternGeneratorNode:
-    """Owns a PatternGenerator; `on_robot_state` ticks it, `on_milestone` feeds it."""
+    """Owns a PatternGenerator; `on_robot_state` ticks it, `on_milestone` feeds it.
+
+    config: the pattern's (its dt, s, is the robot's tick). min_step (m, rad): a milestone
+    moving its foot less counts as standing (see StepAcceptance). pelvis_gain: see
+    JointCommander.
+    """
 
     def __init__(
         self,
         config: PatternConfig | None = None,
-        min_step: tuple[float, float] = (0.003, math.radians(1.0)),
+        min_step: tuple[float, float] = MIN_STEP,
         pelvis_gain: float = PELVIS_GAIN,
     ) -> None:
         self.config = config or default_config()
         self.pelvis_gain = pelvis_gain
-        self.min_step = min_step
+        self.accept = StepAcceptance(min_step)
         self.pg: PatternGenerator | None = None
         self.command = JointCommander(pelvis_gain=pelvis_gain)
         self.seq = 0
         self.last_t: float | None = None
         self.last_sample: PatternSample | None = None
-        self.refused = 0
-        self.deferred = 0
+        self.stale_milestones = 0  # milestones for a step already started (or before any plan)
         self.restarts = 0
         self.missed_ticks = 0  # 5 ms ticks whose state never came (or came too late to answer)
         self._missed_reported = 0
         self._robot_held = False  # the last state said the robot's watchdog was in control
         self._waiting_for_hold = False  # started while the robot walks someone else's step
+
+    @property
+    def refused(self) -> int:
+        """Milestones not taken: for a step already started, or too late to change the next."""
+        return self.stale_milestones + self.accept.refused
+
+    @property
+    def deferred(self) -> int:
+        """Milestones taken after a stop (they came too late to follow directly)."""
+        return self.accept.deferred
 
     @property
     def next_index(self) -> int | None:
@@ -75,23 +88,15 @@ class PatternGeneratorNode:
     def on_milestone(self, milestone: Milestone | Any) -> bool:
         """Take a milestone for the next step not started; False (refused) otherwise."""
         if self.pg is None or milestone.i != self.pg.steps_started:
-            self.refused += 1
+            self.stale_milestones += 1
             logger.debug("milestone %s refused: next step not started is %s", milestone.i,
                          self.next_index)  # fmt: skip
             return False
-        fs = footstep_from_milestone(milestone)
-        negligible = fs is not None and negligible_step(fs, self.pg.base_stance(), self.min_step)
-        outcome = self.pg.submit(None if negligible else fs)  # no step worth taking: stand
-        if outcome == "refused" and negligible:
-            # Too late to stop: step in place rather than keep a step the navigator no longer
-            # wants (kept, it walked a 7 cm toed-out step and back on one foot, and fell).
-            outcome = self.pg.submit(fs)
+        outcome = self.accept.offer(self.pg, footstep_from_milestone(milestone)).outcome
         if outcome == "refused":
-            self.refused += 1
             logger.info("milestone %s refused: too late to change the next step", milestone.i)
             return False
         if outcome == "deferred":
-            self.deferred += 1
             logger.info("milestone %s deferred: the robot stops first", milestone.i)
         return True
 
@@ -113,8 +118,17 @@ class PatternGeneratorNode:
             self._waiting_for_hold = True
             return []
         self._waiting_for_hold = False
-        dt = self.config.dt
         measured = stance_of(state)
+        ticks = self._ticks_due(state, measured)
+        self.last_t, self._robot_held = state.t, state.holding
+        asked = self._advance(ticks, measured)
+        if ticks == 0 or self.last_sample is None:
+            return []
+        return self._messages(state, self.last_sample, asked)
+
+    def _ticks_due(self, state: RobotState, measured: Stance) -> int:
+        """Pattern ticks to run for `state`: 1 after a (re)start, else the robot time since the
+        last state in ticks (states may come late or be dropped: catch up)."""
         gap = None if self.last_t is None else state.t - self.last_t
         # While the robot's watchdog is in control (and on the tick it hands back) the plan no
         # longer drives it: start afresh from the measured state, so the pattern that takes
@@ -127,34 +141,43 @@ class PatternGeneratorNode:
                 logger.warning("%s (gap %s s): pattern restarted", reason, gap)
             self.pg = PatternGenerator(measured, self.config, com_xy=measured_com_xy(state))
             self.command = JointCommander(pelvis_gain=self.pelvis_gain)
-            ticks = 1
-        else:
-            ticks = max(0, round(gap / dt))  # states may come late or be dropped: catch up
-            if ticks > 1:  # never answered those: the command goes out stamped for now only
-                self.missed_ticks += ticks - 1
-                if self.missed_ticks >= 2 * max(1, self._missed_reported):
-                    self._missed_reported = self.missed_ticks
-                    logger.warning(
-                        "missed %d ticks of 5 ms so far (overload or lost states)",
-                        self.missed_ticks,
-                    )
-        self.last_t, self._robot_held = state.t, state.holding
-        out: list[JointCommand | StepRequest] = []
-        pg = self.pg
+            return 1
+        ticks = max(0, round(gap / self.config.dt))
+        if ticks > 1:  # never answered those: the command goes out stamped for now only
+            self._count_missed(ticks - 1)
+        return ticks
+
+    def _count_missed(self, missed: int) -> None:
+        """Count ticks never answered; warn each time the total doubles."""
+        self.missed_ticks += missed
+        if self.missed_ticks >= 2 * max(1, self._missed_reported):
+            self._missed_reported = self.missed_ticks
+            logger.warning(
+                "missed %d ticks of 5 ms so far (overload or lost states)", self.missed_ticks
+            )
+
+    def _advance(self, ticks: int, measured: Stance) -> bool:
+        """Run the pattern `ticks` ticks on the measured soles; whether it asked for a step."""
+        assert self.pg is not None
         asked = False
         for _ in range(ticks):
-            sample = pg.tick(measured)
+            sample = self.pg.tick(measured)
             self.last_sample = sample
             asked = asked or sample.wants_milestone
-        if ticks == 0 or self.last_sample is None:
-            return out
-        sample = self.last_sample
+        return asked
+
+    def _messages(
+        self, state: RobotState, sample: PatternSample, asked: bool
+    ) -> list[JointCommand | StepRequest]:
+        """The joint command for `sample` (none if the IK has none), and the step request."""
+        pg = self.pg
+        assert pg is not None
         try:
             q = self.command(sample, state.base)
         except ValueError as error:  # no previous command to keep (UnreachableError included)
             logger.warning("no joint command at %.3f s: %s", state.t, error)
-            return out
-        out.append(
+            return []
+        out: list[JointCommand | StepRequest] = [
             JointCommand(
                 t=state.t,
                 names=model.JOINT_NAMES,
@@ -163,7 +186,7 @@ class PatternGeneratorNode:
                 step=max(0, sample.step_index),
                 walking=pg.active is not None,
             )
-        )
+        ]
         self.seq += 1
         if asked and not state.holding:
             base = pg.base_stance()

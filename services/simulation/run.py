@@ -11,13 +11,13 @@ from services.common.mcap_log import seconds_to_ns
 from services.navigator.node import milestone_message
 from services.navigator.planner import Navigator
 from services.navigator.scenario import PlannedScenario
-from services.pattern_generator.walk import StepRequest, TickRecord, walk
 from services.robot.messages import (
     joint_command_message,
     joint_state_message,
     robot_state_message,
 )
 from services.simulation.summary import SummaryCollector
+from services.simulation.walk import StepRequest, TickRecord, walk
 
 IDLE_AFTER_LAST_S = 1.0  # standing this long after the last step ends the run
 Record = Callable[[str, Message], None]  # (key, message) for each message of the run

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from services.pattern_generator.walk import WalkResult  # noqa: E402
+from services.simulation.records import WalkResult  # noqa: E402
 
 FOOT = (0.100, 0.065)  # m, sole rectangle drawn for each footstep
 

@@ -1,7 +1,7 @@
 """Simulate without Zenoh: walk a hand-made plan or a navigator target and print a summary.
 
-    python -m services.pattern_generator.simulate --plan straight --steps 20 --stride 0.05
-    python -m services.pattern_generator.simulate --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
+    python -m services.simulation.simulate --plan straight --steps 20 --stride 0.05
+    python -m services.simulation.simulate --target 0.5 0.3 1.0 [--gui] [--backend kinematic]
 
 `add_arguments(parser)` / `run(args)` follow the railstep CLI's subcommand convention.
 """
@@ -14,8 +14,8 @@ import sys
 import time
 
 from planar import Pose2
-from services.pattern_generator import plans
-from services.pattern_generator.walk import (
+from services.simulation import plans
+from services.simulation.walk import (
     WalkResult,
     footstep_source,
     measured_stance,
@@ -99,14 +99,14 @@ def run(args: argparse.Namespace) -> int:
         backend.close()
     print(summary(result, wall))
     if args.plot:
-        from services.pattern_generator.plot import plot_walk
+        from services.simulation.plot import plot_walk
 
         print(f"figure: {plot_walk(result, args.plot)}")
     return 1 if result.fallen else 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m services.pattern_generator.simulate",
+    ap = argparse.ArgumentParser(prog="python -m services.simulation.simulate",
                                  description=__doc__)  # fmt: skip
     add_arguments(ap)
     return run(ap.parse_args(argv))
