@@ -21,10 +21,7 @@ from operator_cli.joystick.events import (
 from operator_cli.joystick.mapping import JoystickCore, JoystickMapping, axis_fraction
 from operator_cli.steering import STEER_REPEAT_PERIOD_S, Stick
 from schemas import HEARTBEAT_KEY, STEER_KEY, STOP_KEY, Steer, StopCommand
-from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
-from tests.test_bus import free_tcp_endpoint
-from tests.test_operator_pty import PATIENCE_S, Inbox
+from tests.test_operator_pty import PATIENCE_S, Inbox, zenoh_side  # noqa: F401 - the fixture
 
 
 def axis(number: int, value: int, *, initial: bool = False, ms: int = 0) -> JsEvent:
@@ -151,14 +148,6 @@ def test_stop_button_stops_and_latches_until_the_centre():
 # -- a FIFO for a device, real zenoh --------------------------------------------------------
 
 
-@pytest.fixture
-def zenoh_side():
-    endpoint = free_tcp_endpoint()
-    config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
-    with ZenohBus(config) as bus:
-        yield bus, endpoint
-
-
 def start_joystick_operator(endpoint: str, device: str, *extra: str) -> subprocess.Popen:
     env = dict(os.environ)
     env.pop("ZENOH_CONFIG", None)
@@ -188,7 +177,8 @@ class Pad:
 
 
 def test_a_fifo_joystick_streams_steers_stops_on_release_and_button_and_exits_on_eof(
-    zenoh_side, tmp_path
+    zenoh_side,  # noqa: F811 - the fixture
+    tmp_path,
 ):
     bus, endpoint = zenoh_side
     steer, stops, beats = Inbox(), Inbox(), Inbox()
@@ -233,7 +223,7 @@ def test_a_fifo_joystick_streams_steers_stops_on_release_and_button_and_exits_on
     assert "Traceback" not in "".join(output), output
 
 
-def test_sigterm_stops_and_a_bad_device_or_mapping_is_a_clear_error(zenoh_side, tmp_path):
+def test_sigterm_stops_and_a_bad_device_or_mapping_is_a_clear_error(zenoh_side, tmp_path):  # noqa: F811
     bus, endpoint = zenoh_side
     stops = Inbox()
     bus.subscribe(STOP_KEY, stops)

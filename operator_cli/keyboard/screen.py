@@ -34,27 +34,50 @@ def render(core: OperatorView, now: float) -> list[str]:
     if isinstance(core, HoldCore):
         return _render_hold(core, now)
     assert isinstance(core, OperatorCore)
+    return _layout(
+        core,
+        "railstep operator",
+        [
+            "target     " + (_pose_text(core.target) if core.target else NO_TARGET_TEXT),
+            *_robot_lines(core, now, f"targets sent {core.targets_sent}"),
+            f"step size  {core.linear_step_m:.2f} m / {core.angular_step_rad:.1f} rad"
+            f"  ({math.degrees(core.angular_step_rad):.0f} deg)   +/- to change",
+        ],
+        [
+            "keys       i/Up fwd  k/Down back  j/Left left  l/Right right  u/o turn",
+            "           +/- step size  space stop  q quit  ? help",
+        ],
+        HELP_TEXT,
+    )
+
+
+def _layout(
+    core: OperatorView, title: str, body: list[str], keys: list[str], help_text: list[str]
+) -> list[str]:
+    """Title, the mode's lines, the services, the last notice, the keys, and the help."""
     lines = [
-        "railstep operator" + "    (? help, q quit)",
+        title + "    (? help, q quit)",
         "",
-        "target     " + (_pose_text(core.target) if core.target else NO_TARGET_TEXT),
-        "measured   " + _measured_text(core, now),
-        "mode       " + mode_text(core),
-        "steps      "
-        + (str(core.robot.step) if core.robot is not None else "-")
-        + f"    targets sent {core.targets_sent}, stops sent {core.stops_sent}",
-        f"step size  {core.linear_step_m:.2f} m / {core.angular_step_rad:.1f} rad"
-        f"  ({math.degrees(core.angular_step_rad):.0f} deg)   +/- to change",
+        *body,
         "services   " + (", ".join(sorted(core.alive)) if core.alive else "none seen"),
         "",
         "last       " + core.notice,
         "",
-        "keys       i/Up fwd  k/Down back  j/Left left  l/Right right  u/o turn",
-        "           +/- step size  space stop  q quit  ? help",
+        *keys,
     ]
     if core.help_visible:
-        lines += ["", *HELP_TEXT]
+        lines += ["", *help_text]
     return lines
+
+
+def _robot_lines(core: OperatorView, now: float, sent: str) -> list[str]:
+    """The measured pose, the mode, the step count and what was sent."""
+    steps = str(core.robot.step) if core.robot is not None else "-"
+    return [
+        "measured   " + _measured_text(core, now),
+        "mode       " + mode_text(core),
+        f"steps      {steps}    {sent}, stops sent {core.stops_sent}",
+    ]
 
 
 def _measured_text(core: OperatorView, now: float) -> str:
@@ -91,27 +114,21 @@ def _pose_text(pose: Pose2) -> str:
 def _render_hold(core: HoldCore, now: float) -> list[str]:
     stick = core.stick
     held = f"   ({core.held!r} held)" if core.held is not None else "   (centred)"
-    lines = [
-        "railstep operator  hold to walk" + "    (? help, q quit)",
-        "",
-        f"stick      x={stick.x:+.2f}  y={stick.y:+.2f}  yaw={stick.yaw:+.2f}{held}",
-        f"speed      {core.speed:.1f} of the largest step   +/- to change",
-        "target     " + (_pose_text(core.target) if core.target else "none"),
-        "measured   " + _measured_text(core, now),
-        "mode       " + mode_text(core),
-        "steps      "
-        + (str(core.robot.step) if core.robot is not None else "-")
-        + f"    steers sent {core.steers_sent}, stops sent {core.stops_sent}",
-        "services   " + (", ".join(sorted(core.alive)) if core.alive else "none seen"),
-        "",
-        "last       " + core.notice,
-        "",
-        "keys       u i o / j k l / m , .  hold to walk, let go to stop",
-        "           shift sideways  k/space stop  +/- speed  q quit  ? help",
-    ]
-    if core.help_visible:
-        lines += ["", *HOLD_HELP_TEXT]
-    return lines
+    return _layout(
+        core,
+        "railstep operator  hold to walk",
+        [
+            f"stick      x={stick.x:+.2f}  y={stick.y:+.2f}  yaw={stick.yaw:+.2f}{held}",
+            f"speed      {core.speed:.1f} of the largest step   +/- to change",
+            "target     " + (_pose_text(core.target) if core.target else "none"),
+            *_robot_lines(core, now, f"steers sent {core.steers_sent}"),
+        ],
+        [
+            "keys       u i o / j k l / m , .  hold to walk, let go to stop",
+            "           shift sideways  k/space stop  +/- speed  q quit  ? help",
+        ],
+        HOLD_HELP_TEXT,
+    )
 
 
 HOLD_HELP_TEXT = [

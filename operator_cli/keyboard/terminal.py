@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-from types import TracebackType
 from typing import Self
 
 from operator_cli.raw_terminal import RawMode, is_terminal
@@ -36,7 +35,7 @@ def frame(lines: list[str], columns: int, rows: int) -> str:
     return HOME + "".join(line + CLEAR_LINE_END + "\r\n" for line in shown) + CLEAR_SCREEN_END
 
 
-class RawTerminal:
+class RawTerminal(RawMode):
     """Keyboard mode and the alternate screen while in use; restores the terminal on exit.
 
     Restoring runs however the block is left (exception included), so a crash never leaves
@@ -44,37 +43,29 @@ class RawTerminal:
     """
 
     def __init__(self, in_fd: int, out_fd: int) -> None:
+        super().__init__(in_fd)
         self.in_fd = in_fd
         self.out_fd = out_fd
-        self._mode = RawMode(in_fd)
         self._last_frame = ""
 
     def __enter__(self) -> Self:
-        self._mode.__enter__()
+        super().__enter__()
         try:
             self.write(ALT_SCREEN_ON + CURSOR_HIDE)
         except BaseException:
-            self._mode.restore()
+            super().restore()
             raise
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.restore()
-
     def restore(self) -> None:
         """Leave the alternate screen, show the cursor, put the saved attributes back."""
-        if not self._mode.active:
+        if not self.active:
             return
         try:
             with contextlib.suppress(OSError):  # hung up: no screen left to put back
                 self.write(CURSOR_SHOW + ALT_SCREEN_OFF)
         finally:
-            self._mode.restore()
+            super().restore()
 
     def size(self) -> tuple[int, int]:
         """(columns, rows) of the terminal; 80 x 24 if it cannot tell."""

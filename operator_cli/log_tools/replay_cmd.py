@@ -15,9 +15,7 @@ import os
 import select
 import sys
 import time
-from contextlib import AbstractContextManager
 from pathlib import Path
-from types import TracebackType
 
 from operator_cli.log_tools.reading import EXIT_BAD_INPUT, LogToolError, Reading
 from operator_cli.log_tools.replay_core import (
@@ -87,29 +85,11 @@ def load(reading: Reading) -> list[Item]:
     return [Item(r.topic, r.data, r.log_time_ns) for r in reading.records()]
 
 
-class KeyReader(AbstractContextManager):
+class KeyReader(RawMode):
     """Single keys from a terminal stdin (cbreak: signals still work); nothing otherwise."""
 
     def __init__(self, fd: int) -> None:
-        self.fd = fd
-        self._mode = RawMode(fd, signals=True, required=False)
-
-    @property
-    def active(self) -> bool:
-        """True while stdin is a terminal in single-key mode."""
-        return self._mode.active
-
-    def __enter__(self) -> KeyReader:
-        self._mode.__enter__()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self._mode.restore()
+        super().__init__(fd, signals=True, required=False)
 
     def read(self, timeout_s: float) -> bytes:
         """What was typed within ``timeout_s`` (b'' if nothing); sleeps when inactive."""

@@ -16,6 +16,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
+from operator_cli.keyboard.decoding import KeyDecoder
 from schemas.keys import ROOT
 
 RATE_MIN, RATE_MAX = 1 / 64, 64.0  # up/down keys stop doubling or halving here
@@ -263,31 +264,13 @@ class Player:
 # -- keys from a terminal ----------------------------------------------------------------------
 
 PAUSE, STEP, FASTER, SLOWER, QUIT = "pause", "step", "faster", "slower", "quit"
-_KEYS = {
-    b" ": PAUSE,
-    b"\x1b[C": STEP,  # right arrow
-    b"\x1bOC": STEP,  # right arrow, application cursor mode
-    b"\x1b[A": FASTER,  # up
-    b"\x1bOA": FASTER,
-    b"\x1b[B": SLOWER,  # down
-    b"\x1bOB": SLOWER,
-    b"q": QUIT,
-}
+_KEYS = {" ": PAUSE, "RIGHT": STEP, "UP": FASTER, "DOWN": SLOWER, "q": QUIT}
+"""Key tokens (the operator's KeyDecoder: arrows in either cursor mode) -> commands."""
 
 
 def parse_keys(data: bytes) -> list[str]:
-    """The commands in what the terminal sent (unknown bytes ignored)."""
-    commands = []
-    index = 0
-    while index < len(data):
-        for sequence, command in _KEYS.items():
-            if data.startswith(sequence, index):
-                commands.append(command)
-                index += len(sequence)
-                break
-        else:
-            index += 3 if data.startswith(b"\x1b[", index) else 1
-    return commands
+    """The commands in what the terminal sent (unknown keys and sequences ignored)."""
+    return [_KEYS[token] for token in KeyDecoder().feed(data) if token in _KEYS]
 
 
 def apply_key(player: Player, command: str, now_s: float) -> Item | None:
