@@ -31,7 +31,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "robot": ("services.robot.service", "the simulated robot service (PyBullet)"),
     "api": ("services.api.service", "the REST control endpoint"),
     "recorder": ("services.recorder.service", "record railstep/** into MCAP files"),
-    "operator": ("operator_cli.keyboard.command", "drive the robot from the keyboard"),
+    "operator": (
+        "operator_cli.keyboard.command",
+        "steer the robot: hold keys to walk, or a joystick (--joystick)",
+    ),
     "log": ("operator_cli.log_tools.log_cmd", "inspect, recover, export and plot MCAP logs"),
     "replay": ("operator_cli.log_tools.replay_cmd", "replay an MCAP log onto the bus"),
 }

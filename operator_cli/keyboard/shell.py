@@ -3,6 +3,9 @@
 One thread (the caller's) owns the core: bus callbacks only queue what they received and
 wake the main loop through a pipe, so the core never sees two threads. The heartbeat
 thread beats only while the main loop keeps turning: a hung operator is a lost operator.
+The loop also wakes when the core has something due (a held key's repeat or release).
+However it ends it sends a stop: q / Ctrl-C key (exit 0), SIGINT/SIGTERM (128+signal), the
+terminal hanging up (SIGHUP, EOF or EIO: exit 0, no traceback).
 """
 
 from __future__ import annotations
@@ -64,6 +67,7 @@ class _QueueLogHandler(logging.Handler):
         self._push = push
 
     def emit(self, record: logging.LogRecord) -> None:
+        """Queue ``record`` for the main loop's status line."""
         try:
             self._push("log", f"{record.levelname.lower()}: {record.getMessage()}")
         except Exception:  # a log line must never take the operator down
