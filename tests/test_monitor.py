@@ -28,6 +28,7 @@ from planar import Pose2, canonical_stance, midpoint, relative_pose
 from schemas import (
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
+    STEER_KEY,
     STEP_REQUEST_KEY,
     STOP_KEY,
     TARGET_KEY,
@@ -279,7 +280,9 @@ def running_monitor(**settings: Any) -> Iterator[Monitor]:
     inbox = Inbox()
     probe.subscribe(TARGET_KEY, inbox)
     probe.subscribe(STOP_KEY, inbox)
-    app = create_app(api_bus, ApiSettings(monotonic=FakeClock(), **settings))
+    probe.subscribe(STEER_KEY, inbox)
+    settings.setdefault("monotonic", FakeClock())
+    app = create_app(api_bus, ApiSettings(**settings))
     with serve(app) as url, httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
         ws_url = url.replace("http://", "ws://") + "/ws"
         yield Monitor(url, ws_url, app, client, probe, inbox)

@@ -234,6 +234,87 @@ def test_commands_carry_the_token_typed_in_the_page(browser, monitor_with_token)
         context.close()
 
 
+# A gamepad the page reads through navigator.getGamepads(), moved by the test.
+FAKE_GAMEPAD = """
+window.__pad = {
+  id: "railstep test pad", index: 0, connected: true, mapping: "standard", timestamp: 0,
+  axes: [0, 0, 0, 0],
+  buttons: Array.from({length: 17}, () => ({pressed: false, touched: false, value: 0})),
+};
+navigator.getGamepads = () => [window.__pad, null, null, null];
+"""
+
+
+def sticks(monitor: Monitor) -> list:
+    from schemas import Steer
+
+    return monitor.inbox.of(Steer)
+
+
+def test_a_gamepad_steers_streams_while_off_centre_and_stops(browser, tmp_path):
+    from schemas import Steer
+
+    with running_monitor(monotonic=time.monotonic) as monitor:
+        context = browser.new_context(viewport={"width": 1280, "height": 800})
+        context.add_init_script(FAKE_GAMEPAD)
+        page = context.new_page()
+        try:
+            page.goto(monitor.url + "/")
+            page.wait_for_function("() => window.railstepMonitor.gamepad", timeout=TIMEOUT_MS)
+            page.wait_for_function(
+                "() => document.querySelector('#gamepad-status').textContent.includes('test pad')",
+                timeout=TIMEOUT_MS,
+            )
+            time.sleep(0.3)
+            assert sticks(monitor) == []  # a centred pad sends nothing
+
+            # Left stick pushed up 0.8: forward, past the 0.12 dead zone, rescaled.
+            page.evaluate("() => { window.__pad.axes = [0, -0.8, 0, 0]; }")
+            forward = round((0.8 - 0.12) / 0.88, 3)
+            assert wait_until(lambda: len(sticks(monitor)) >= 5), "no stream of sticks"
+            held = sticks(monitor)
+            assert all((s.x, s.y, s.yaw) == (forward, 0.0, 0.0) for s in held)
+            assert all(s.source == "api" for s in held)
+            assert float(page.get_attribute("#gamepad", "data-x")) == forward
+            assert float(page.get_attribute("#stick-left", "cy")) == -forward  # drawn up
+
+            # Released: exactly one centred stick, then silence.
+            page.evaluate("() => { window.__pad.axes = [0, 0, 0, 0]; }")
+            assert wait_until(lambda: sticks(monitor)[-1].centred)
+            time.sleep(0.3)
+            released = sticks(monitor)
+            assert sum(s.centred for s in released) == 1 and released[-1].centred
+
+            # Left stick to the left (y), right stick to the right (clockwise yaw).
+            page.evaluate("() => { window.__pad.axes = [-0.5, 0, 0.6, 0]; }")
+            left, turn = round(0.38 / 0.88, 3), -round(0.48 / 0.88, 3)
+            assert wait_until(
+                lambda: (sticks(monitor)[-1].y, sticks(monitor)[-1].yaw) == (left, turn)
+            )
+            assert sticks(monitor)[-1].x == 0.0
+
+            # The face button stops, and a stick held through it does not walk on.
+            page.evaluate(
+                "() => { window.__pad.buttons[0] = {pressed: true, touched: true, value: 1}; }"
+            )
+            assert wait_until(lambda: len(monitor.inbox.of(StopCommand)) == 1)
+            count = len(sticks(monitor))
+            page.evaluate(
+                "() => { window.__pad.buttons[0] = {pressed: false, touched: false, value: 0}; }"
+            )
+            time.sleep(0.4)
+            assert len(sticks(monitor)) == count, "a stick held through the stop walked on"
+            assert "centre the sticks" in page.text_content("#gamepad-status")
+            page.evaluate("() => { window.__pad.axes = [0, 0, 0, 0]; }")
+            time.sleep(0.2)
+            page.evaluate("() => { window.__pad.axes = [0, -1, 0, 0]; }")
+            assert wait_until(lambda: sticks(monitor)[-1].x == 1.0)
+            page.screenshot(path=str(tmp_path / "monitor_gamepad.png"))
+        finally:
+            context.close()
+    assert all(isinstance(s, Steer) for s in sticks(monitor))
+
+
 def drag(page: Page, start: tuple[float, float], end: tuple[float, float]) -> None:
     """Press at world point ``start``, move to ``end``, release (world m)."""
     a = page.evaluate("([x, y]) => window.railstepMonitor.worldToClient(x, y)", list(start))

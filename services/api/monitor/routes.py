@@ -34,6 +34,7 @@ CLOSE_TIMEOUT_S = 1.0
 ASSETS: dict[str, str] = {
     "monitor.js": "text/javascript; charset=utf-8",
     "monitor3d.js": "text/javascript; charset=utf-8",
+    "gamepad.js": "text/javascript; charset=utf-8",
     "monitor.css": "text/css; charset=utf-8",
 }
 

@@ -451,6 +451,11 @@
     { passive: false },
   );
 
+  // For the other controls of the page (gamepad.js).
+  monitor.post = post;
+  monitor.stop = stop;
+  monitor.notice = notice;
+
   $("stop").addEventListener("click", () => stop());
   $("zoom-in").addEventListener("click", () => zoom(1.4));
   $("zoom-out").addEventListener("click", () => zoom(1 / 1.4));
