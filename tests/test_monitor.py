@@ -24,9 +24,10 @@ from operator_cli.log_tools.reading import Reading
 from operator_cli.log_tools.replay_cmd import load
 from operator_cli.log_tools.replay_core import Player, Send
 from operator_cli.log_tools.replay_core import select as select_items
-from planar import Pose2, canonical_stance, midpoint, relative_pose
+from planar import Pose2, Stance, canonical_stance, midpoint, relative_pose
 from schemas import (
     MILESTONE_KEY,
+    PLAN_KEY,
     ROBOT_STATE_KEY,
     STEER_KEY,
     STEP_REQUEST_KEY,
@@ -35,6 +36,7 @@ from schemas import (
     Contacts,
     LogRecord,
     Milestone,
+    NavigatorPlan,
     RobotState,
     StepRequest,
     Target,
@@ -48,12 +50,13 @@ from services.api.monitor.scene import (
     add_path_point,
     build_scene,
     landing_box,
-    rail_start,
     rectangle,
 )
 from services.api.monitor.stream import Mailbox
 from services.common.bus import InMemoryBus, InMemoryNetwork
 from services.common.mcap_log import McapLogWriter
+from services.navigator.milestone import Milestone as Decision
+from services.navigator.plan import landing_area_of, rail_of
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import PATIENCE_S, FakeClock, Inbox, serve, wait_until
 
@@ -123,37 +126,53 @@ def test_rectangle_corners_turn_with_the_pose():
     assert flat == pytest.approx([0.95, 2.1, 0.95, 1.9, 1.05, 1.9, 1.05, 2.1])
 
 
+def plan_of(i: int, start: Stance, decided: Milestone) -> NavigatorPlan:
+    """The plan the navigator publishes after deciding step i from `start`."""
+    decision = Decision(
+        decided.swing,
+        Stance(Pose2(*decided.left), Pose2(*decided.right)),
+        Pose2(*decided.com),
+        Pose2(*decided.target),
+        decided.s,
+        decided.feasible,
+        decided.escape,
+    )
+    assert decided.swing is not None
+    return NavigatorPlan(
+        t=decided.t,
+        steps=(decided,),
+        rail=rail_of(i, start, decision, PARAMS),
+        landing_area=landing_area_of(i, start, decided.swing, PARAMS),
+        command="target",
+    )
+
+
 @pytest.mark.parametrize("support_yaw", [0.0, 0.7, -2.5])
 def test_landing_box_is_the_area_in_the_support_frame_mirrored_for_the_right_foot(support_yaw):
     support = Pose2(0.3, -0.2, support_yaw)
+    other = Pose2(0.3, 0.2, support_yaw)
     # A left swing foot lands in the box seen from the right (support) foot.
-    polygon, yaws = landing_box(support, "right", AREA)
+    polygon, yaws = landing_box(landing_area_of(4, Stance(other, support), "left", PARAMS))
     seen = [relative_pose(Pose2(x, y, 0.0), support) for x, y in polygon]
     assert {round(p.x, 3) for p in seen} == {round(v, 3) for v in AREA.x}
     assert {round(p.y, 3) for p in seen} == {round(v, 3) for v in AREA.y}
     assert yaws == pytest.approx([support_yaw + AREA.theta[0], support_yaw + AREA.theta[1]])
     # A right swing foot: the mirror, on the support's right.
-    polygon, yaws = landing_box(support, "left", AREA)
+    polygon, yaws = landing_box(landing_area_of(4, Stance(support, other), "right", PARAMS))
     seen = [relative_pose(Pose2(x, y, 0.0), support) for x, y in polygon]
     assert {round(p.y, 3) for p in seen} == {round(-v, 3) for v in AREA.y}
     assert all(p.y < 0 for p in seen)
     assert yaws == pytest.approx([support_yaw - AREA.theta[1], support_yaw - AREA.theta[0]])
 
 
-def test_rail_starts_from_the_step_request_else_the_previous_milestone():
-    left, right = (0.0, 0.044, 0.0), (0.0, -0.044, 0.0)
-    previous = milestone(3, "right", left, (0.05, -0.044, 0.0))
-    current = milestone(4, "left", (0.1, 0.044, 0.0), (0.05, -0.044, 0.0))
-    request = StepRequest(t=1.0, i=4, left=(0.02, 0.05, 0.0), right=(0.04, -0.05, 0.0))
-    assert rail_start(current, previous, request, None, PARAMS) == pytest.approx((0.03, 0.0, 0.0))
-    assert rail_start(current, previous, None, None, PARAMS) == pytest.approx(previous.com)
-    measured = robot_state(0.5, 0.5, 0.0)
-    assert rail_start(current, None, None, measured, PARAMS) == pytest.approx((0.5, 0.5, 0.0))
-    assert rail_start(current, None, None, None, PARAMS) is None
+def test_the_published_rail_starts_from_the_step_start_or_the_pivot_after_a_deadlock():
+    start = Stance(Pose2(0.02, 0.05, 0.0), Pose2(0.04, -0.05, 0.0))
+    current = milestone(4, "left", (0.1, 0.044, 0.0), (0.04, -0.05, 0.0))
+    assert plan_of(4, start, current).rail.start == pytest.approx((0.03, 0.0, 0.0))
     # An escape restarts at the canonical COM of the pivot (the support, right) foot.
-    escape = milestone(4, "left", (0.1, 0.044, 0.0), right, escape=True)
-    assert rail_start(escape, previous, request, None, PARAMS) == pytest.approx((0.0, 0.0, 0.0))
-    del left
+    escape = milestone(4, "left", (0.1, 0.044, 0.0), (0.0, -0.044, 0.0), escape=True)
+    pivot_start = Stance(Pose2(0.02, 0.05, 0.0), Pose2(0.0, -0.044, 0.0))
+    assert plan_of(4, pivot_start, escape).rail.start == pytest.approx((0.0, 0.0, 0.0))
 
 
 def test_history_replans_drop_later_steps_and_the_path_restarts_after_a_jump():
@@ -197,7 +216,8 @@ def test_scene_draws_feet_plan_rail_landing_area_and_target_stance():
     m3 = milestone(3, None, *feet0)
     m4 = milestone(4, "left", (0.08, 0.044, 0.0), feet0[1])
     m5 = milestone(5, "right", (0.08, 0.044, 0.0), (0.15, -0.044, 0.0))
-    history = History(milestones=(m3, m4, m5), base_path=((0.0, 0.0), (0.01, 0.0)))
+    plan = plan_of(4, Stance(Pose2(*feet0[0]), Pose2(*feet0[1])), m4)
+    history = History(milestones=(m3, m4, m5), base_path=((0.0, 0.0), (0.01, 0.0)), plan=plan)
     scene = build_scene(history, state_dict(state, (1.0, 0.5, 0.3)), PARAMS, FOOT)
 
     assert scene["feet"]["left_pose"] == pytest.approx([0.0, 0.044, 0.0])
@@ -206,7 +226,7 @@ def test_scene_draws_feet_plan_rail_landing_area_and_target_stance():
     # Walking step 4: steps 4 and 5 are ahead, 3 (standing) is not a footstep.
     assert [(p["i"], p["swing"]) for p in scene["planned"]] == [(4, "left"), (5, "right")]
     assert scene["planned"][1]["pose"] == [0.15, -0.044, 0.0]
-    # The rail of step 4: from step 3's desired COM to step 4's target.
+    # The rail of step 4, as published: from the stance it starts from to its target.
     assert scene["rail"]["i"] == 4
     assert scene["rail"]["start"] == pytest.approx(list(m3.com))
     assert scene["rail"]["goal"] == list(m4.target)
@@ -223,16 +243,20 @@ def test_scene_draws_feet_plan_rail_landing_area_and_target_stance():
     assert scene["base_path"] == [[0.0, 0.0], [0.01, 0.0]]
 
 
-def test_scene_without_a_robot_uses_milestones_alone():
+def test_scene_without_a_robot_uses_the_navigators_messages_alone():
     """A replay of the navigator's messages alone: the plan and its target still show."""
     m7 = milestone(7, "right", (0.0, 0.044, 0.0), (0.1, -0.044, 0.0), target=(2.0, 0.0, 0.0))
+    start = Stance(Pose2(0.0, 0.044, 0.0), Pose2(0.0, -0.044, 0.0))
     scene = build_scene(History(milestones=(m7,)), state_dict(None, None), PARAMS, FOOT)
+    assert scene["rail"] is None and scene["landing_area"] is None  # no plan: nothing made up
+    history = History(milestones=(m7,), plan=plan_of(7, start, m7))
+    scene = build_scene(history, state_dict(None, None), PARAMS, FOOT)
     assert scene["feet"] is None and scene["base"] is None
     assert scene["step"] == 7
     assert [p["i"] for p in scene["planned"]] == [7]
     assert scene["target"] is None  # only a Target message (or POST /target) sets one
     assert scene["landing_area"]["swing"] == "right"
-    assert scene["rail"] is None  # no stance before step 7 known: no start to draw from
+    assert scene["rail"]["start"] == [0.0, 0.0, 0.0]
 
 
 def test_empty_scene():
@@ -296,14 +320,18 @@ def monitor() -> Iterator[Monitor]:
         yield running
 
 
+STEP5_START = Stance(Pose2(0.2, 0.15, 0.3), Pose2(0.2, 0.05, 0.3))
+
+
 def walk(bus: InMemoryBus) -> None:
     """A robot at (0.2, 0.1) walking step 5 of a plan, and two log lines."""
     bus.publish(ROBOT_STATE_KEY, robot_state(0.2, 0.1, 0.3, step=5))
     bus.publish(
         STEP_REQUEST_KEY, StepRequest(t=1.0, i=5, left=(0.2, 0.15, 0.3), right=(0.2, 0.05, 0.3))
     )
-    bus.publish(MILESTONE_KEY, milestone(5, "left", (0.3, 0.15, 0.3), (0.2, 0.05, 0.3)))
+    bus.publish(MILESTONE_KEY, step5 := milestone(5, "left", (0.3, 0.15, 0.3), (0.2, 0.05, 0.3)))
     bus.publish(MILESTONE_KEY, milestone(6, "right", (0.3, 0.15, 0.3), (0.35, 0.05, 0.3)))
+    bus.publish(PLAN_KEY, plan_of(5, STEP5_START, step5))
     bus.publish(log_key("navigator"), log("target refused: beyond reach"))
     bus.publish(log_key("robot"), log("started", service="robot", level="info"))
 
@@ -370,7 +398,7 @@ def test_frames_agree_with_get_state_and_carry_the_plan_and_logs(monitor):
     assert scene["target"] == pytest.approx([1.0, 0.5, 0.2])
     assert [p["i"] for p in scene["planned"]] == [5, 6]
     assert [Milestone.model_validate(m).i for m in frame["milestones"]] == [5, 6]
-    assert scene["rail"]["start"] == pytest.approx([0.2, 0.1, 0.3])  # from the step request
+    assert scene["rail"]["start"] == pytest.approx([0.2, 0.1, 0.3])  # as the navigator said
     assert scene["landing_area"]["swing"] == "left"
     assert [(line["service"], line["msg"]) for line in frame["logs"]] == [
         ("navigator", "target refused: beyond reach"),
@@ -473,6 +501,10 @@ def test_a_replayed_recording_shows_with_no_robot(monitor, tmp_path):
         (STEP_REQUEST_KEY, StepRequest(t=1.0, i=5, left=(0.2, 0.15, 0.3), right=(0.2, 0.05, 0.3))),
         (MILESTONE_KEY, milestone(5, "left", (0.3, 0.15, 0.3), (0.2, 0.05, 0.3))),
         (MILESTONE_KEY, milestone(6, "right", (0.3, 0.15, 0.3), (0.35, 0.05, 0.3))),
+        (
+            PLAN_KEY,
+            plan_of(5, STEP5_START, milestone(5, "left", (0.3, 0.15, 0.3), (0.2, 0.05, 0.3))),
+        ),
         (TARGET_KEY, Target(t=1.0, x=1.0, y=0.2, theta=0.3, source="operator")),
         (log_key("navigator"), log("replanned")),
         (ROBOT_STATE_KEY, robot_state(0.25, 0.1, 0.3, step=5)),

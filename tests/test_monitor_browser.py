@@ -21,10 +21,12 @@ import pytest
 from planar import Pose2, Stance, canonical_stance, midpoint
 from schemas import (
     MILESTONE_KEY,
+    PLAN_KEY,
     ROBOT_STATE_KEY,
     STEP_REQUEST_KEY,
     Contacts,
     Milestone,
+    NavigatorPlan,
     RobotState,
     StepRequest,
     StopCommand,
@@ -32,6 +34,7 @@ from schemas import (
     log_key,
 )
 from services.common.bus import InMemoryBus
+from services.navigator.plan import landing_area_of, rail_of
 from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
 from tests.test_api import PATIENCE_S, wait_until
@@ -163,6 +166,16 @@ def publish_walk(bus: InMemoryBus, target: Pose2, walked: int) -> Stance:
                 escape=step.escape,
             ),
         )
+        if i == walked:  # the navigator's plan: the rail and landing area it decided on
+            assert step.swing is not None
+            plan = NavigatorPlan(
+                t=20.0,
+                steps=(),
+                rail=rail_of(i, stance, step, PARAMS),
+                landing_area=landing_area_of(i, stance, step.swing, PARAMS),
+                command="target",
+            )
+            bus.publish(PLAN_KEY, plan)
         if i <= walked:
             bus.publish(ROBOT_STATE_KEY, state_at(stance, i))
             measured = stance

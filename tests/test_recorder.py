@@ -639,3 +639,20 @@ def test_recorder_under_a_prefix_records_only_that_tree(tmp_path, endpoint, bus)
         assert stop(recorder) == 0
     records = recorded(path, ROBOT_STATE_KEY)  # stored under the canonical key
     assert [decode(ROBOT_STATE_KEY, r.data) for r in records] == [robot_state(s) for s in range(20)]
+
+
+def test_the_scene_draws_the_rail_the_navigator_published():
+    from schemas import PLAN_KEY, NavigatorPlan, PlannedRail
+
+    deriver = core.FoxgloveDeriver()
+    deriver.on_message(MILESTONE_KEY, milestone(1), 1_000)
+    assert deriver.rail == ((0.05, 0.0), (1.0, 0.5))  # no plan yet: first COM -> target
+    rail = PlannedRail(
+        i=2, start=(0.1, 0.0, 0.0), goal=(0.3, 0.2, 0.0), s=0.5, p_fc=(0.0, 0.044), theta_fb=0.0
+    )
+    plan = NavigatorPlan(t=1.0, steps=(), rail=rail, landing_area=None, command="steer")
+    derived = deriver.on_message(PLAN_KEY, plan, 2_000)
+    assert deriver.rail == ((0.1, 0.0), (0.3, 0.2))
+    assert [d.topic for d in derived] == [core.SCENE_TOPIC]
+    deriver.on_message(MILESTONE_KEY, milestone(2), 3_000)
+    assert deriver.rail == ((0.1, 0.0), (0.3, 0.2))  # the published one stands

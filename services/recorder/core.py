@@ -22,7 +22,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
-from schemas.messages import JointState, LogRecord, Message, Milestone, RobotState, Target
+from schemas.messages import (
+    JointState,
+    LogRecord,
+    Message,
+    Milestone,
+    NavigatorPlan,
+    RobotState,
+    Target,
+)
 from services.recorder import foxglove
 from services.recorder.foxglove_schemas import FRAME_TRANSFORMS, LOG, SCENE_UPDATE, foxglove_schema
 
@@ -77,6 +85,7 @@ class FoxgloveDeriver:
         self._milestones: OrderedDict[int, Milestone] = OrderedDict()
         self._target: tuple[float, float, float] | None = None
         self._rail: tuple[tuple[float, float], tuple[float, float]] | None = None
+        self._rail_published = False  # the navigator publishes its rail: draw that one
         self._last_tf_ns: int | None = None
         self._last_scene_ns: int | None = None
         self._last_body_ns: int | None = None
@@ -101,6 +110,11 @@ class FoxgloveDeriver:
         elif isinstance(message, Milestone):
             self._on_milestone(message)
             scene_now = True
+        elif isinstance(message, NavigatorPlan):
+            if message.rail is not None:
+                start, goal = message.rail.start, message.rail.goal
+                self._rail = ((start[0], start[1]), (goal[0], goal[1]))
+                self._rail_published = scene_now = True
         elif isinstance(message, Target):
             target = foxglove.target_in_world(message, self._state)
             if target is not None:
@@ -123,13 +137,14 @@ class FoxgloveDeriver:
 
     @property
     def rail(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
-        """((x0, y0), (x1, y1)): from the COM where the current target was first planned for to
-        the target (m, world)."""
+        """((x0, y0), (x1, y1)) (m, world): the rail the navigator last published (its plan's),
+        or, in a recording without plans, from the COM where the current target was first
+        planned for to the target."""
         return self._rail
 
     def _on_milestone(self, milestone: Milestone) -> None:
         target_xy = (milestone.target[0], milestone.target[1])
-        if self._rail is None or self._rail[1] != target_xy:
+        if not self._rail_published and (self._rail is None or self._rail[1] != target_xy):
             self._rail = ((milestone.com[0], milestone.com[1]), target_xy)
         self._target = milestone.target
         if milestone.i in self._milestones and milestone.i < next(reversed(self._milestones)):

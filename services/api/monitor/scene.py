@@ -14,17 +14,17 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from planar import (
-    Pose2,
-    canonical_com_of_pivot,
-    canonical_stance,
-    compose,
-    midpoint,
-    other_side,
+from planar import Pose2, canonical_stance, compose
+from schemas import (
+    LogRecord,
+    Milestone,
+    NavigatorPlan,
+    PlannedLandingArea,
+    PlannedRail,
+    RobotState,
 )
-from schemas import LogRecord, Milestone, RobotState, StepRequest
 from schemas.messages import Message
-from services.navigator.params import FootShape, LandingArea, NavigatorParams
+from services.navigator.params import FootShape, NavigatorParams
 from services.navigator.rail import VirtualRail
 
 Point = list[float]
@@ -59,25 +59,21 @@ def sole_polygon(pose: Pose2, foot: FootShape) -> Polygon:
     return rectangle(pose, foot.length, foot.width)
 
 
-def landing_box(support: Pose2, support_side: str, area: LandingArea) -> tuple[Polygon, Point]:
-    """The swing foot's landing box drawn in the support foot's frame, and its yaw range.
-
-    ``area`` is the LEFT foot's box in the RIGHT foot's frame; a right swing foot's box in the
-    left foot's frame is its mirror (x, -y, -theta). The yaw range is in the world frame.
-    """
-    if support_side == "right":
-        ys, thetas = area.y, area.theta
-    else:
-        ys, thetas = (-area.y[1], -area.y[0]), (-area.theta[1], -area.theta[0])
-    (x0, x1), (y0, y1) = area.x, ys
+def landing_box(area: PlannedLandingArea) -> tuple[Polygon, Point]:
+    """The swing foot's landing box as the navigator published it (a box in the support
+    sole's frame, mirrored for a right swing foot): its world corners and world yaw range."""
+    support = _pose2(area.support)
+    (x0, x1), (y0, y1) = area.x, area.y
     corners = ((x1, y1), (x0, y1), (x0, y0), (x1, y0))
     polygon = [pose_list(compose(support, Pose2(x, y, 0.0))[:2]) for x, y in corners]
-    return polygon, [_r(support.theta + thetas[0]), _r(support.theta + thetas[1])]
+    return polygon, [_r(support.theta + area.theta[0]), _r(support.theta + area.theta[1])]
 
 
-def stance_polygons(com: Pose2, params: NavigatorParams, foot: FootShape) -> dict[str, Any]:
+def stance_polygons(
+    com: Pose2, p_fc: tuple[float, float], theta_fb: float, foot: FootShape
+) -> dict[str, Any]:
     """The canonical stance of a COM configuration: both soles, eq. (9)-(10)."""
-    stance = canonical_stance(com, params.p_fc, params.theta_fb)
+    stance = canonical_stance(com, p_fc, theta_fb)
     return {
         "left": sole_polygon(stance.left, foot),
         "right": sole_polygon(stance.right, foot),
@@ -95,47 +91,20 @@ def sole_pose(sole: Sequence[float]) -> Pose2:
     return Pose2(float(sole[0]), float(sole[1]), float(sole[3]))
 
 
-def rail_start(
-    milestone: Milestone,
-    previous: Milestone | None,
-    request: StepRequest | None,
-    measured: RobotState | None,
-    params: NavigatorParams,
-) -> Pose2 | None:
-    """The COM the navigator started the rail of ``milestone`` from.
-
-    An escape step restarts the rail at the canonical COM of its pivot (support) foot, eq.
-    (23)-(26). Otherwise it is the midpoint of the stance the step starts from: the step
-    request's feet, else the previous milestone's (its desired COM), else the measured soles.
-    """
-    if milestone.swing is None:
-        return None
-    support_side = other_side(milestone.swing)
-    if milestone.escape:
-        support = _pose2(milestone.left if support_side == "left" else milestone.right)
-        return canonical_com_of_pivot(support, support_side, params.p_fc, params.theta_fb)
-    if request is not None:
-        return midpoint(_pose2(request.left), _pose2(request.right))
-    if previous is not None:
-        return _pose2(previous.com)
-    if measured is not None:
-        return midpoint(sole_pose(measured.left_foot), sole_pose(measured.right_foot))
-    return None
-
-
-def rail_drawing(
-    start: Pose2, goal: Pose2, params: NavigatorParams, foot: FootShape, landing_s: float | None
-) -> dict[str, Any]:
-    """The virtual rail: the straight COM path and the canonical feet along it, (14)-(19)."""
-    rail = VirtualRail(start, goal)
+def rail_drawing(published: PlannedRail, foot: FootShape) -> dict[str, Any]:
+    """The virtual rail the navigator published: the straight COM path and the canonical feet
+    along it, (14)-(19), with the navigator's own p_FC and theta_FB."""
+    rail = VirtualRail(_pose2(published.start), _pose2(published.goal))
+    landing_s = published.s
     samples = []
     for s in RAIL_SAMPLES:
         for side in ("left", "right"):
-            pose = rail.foot(side, s, params.p_fc, params.theta_fb)
+            pose = rail.foot(side, s, published.p_fc, published.theta_fb)
             samples.append({"s": s, "side": side, "polygon": sole_polygon(pose, foot)})
     return {
-        "start": pose_list(start),
-        "goal": pose_list(goal),
+        "i": published.i,
+        "start": pose_list(published.start),
+        "goal": pose_list(published.goal),
         "feet": samples,
         "s": None if landing_s is None else _r(landing_s),
         "landing_com": None if landing_s is None else pose_list(rail.com(landing_s)),
@@ -147,14 +116,14 @@ class History:
     """What the monitor remembers beyond the latest message (an immutable copy)."""
 
     milestones: tuple[Milestone, ...] = ()  # by increasing step index
-    requests: Mapping[int, StepRequest] | None = None
     base_path: tuple[tuple[float, float], ...] = ()
     logs: tuple[LogRecord, ...] = ()
     robot_state: RobotState | None = None
+    plan: NavigatorPlan | None = None  # the navigator's latest
 
 
 class MonitorHistory:
-    """Milestones, step requests, base path and log lines, fed by bus callbacks.
+    """Milestones, the navigator's plan, base path and log lines, fed by bus callbacks.
 
     Callbacks come from the bus's threads and frames are built in another: one lock.
     """
@@ -162,10 +131,10 @@ class MonitorHistory:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._milestones: dict[int, Milestone] = {}
-        self._requests: dict[int, StepRequest] = {}
         self._path: deque[tuple[float, float]] = deque(maxlen=MAX_PATH_POINTS)
         self._logs: deque[LogRecord] = deque(maxlen=MAX_LOGS)
         self._robot_state: RobotState | None = None
+        self._plan: NavigatorPlan | None = None
 
     def on_message(self, _key: str, message: Message) -> None:
         with self._lock:
@@ -174,21 +143,19 @@ class MonitorHistory:
                 add_path_point(self._path, message.base[0], message.base[1])
             elif isinstance(message, Milestone):
                 add_milestone(self._milestones, message)
-            elif isinstance(message, StepRequest):
-                _forget_from(self._requests, message.i)
-                self._requests[message.i] = message
-                _keep_last(self._requests)
             elif isinstance(message, LogRecord):
                 self._logs.append(message)
+            elif isinstance(message, NavigatorPlan):
+                self._plan = message
 
     def snapshot(self) -> History:
         with self._lock:
             return History(
                 milestones=tuple(self._milestones[i] for i in sorted(self._milestones)),
-                requests=dict(self._requests),
                 base_path=tuple(self._path),
                 logs=tuple(self._logs),
                 robot_state=self._robot_state,
+                plan=self._plan,
             )
 
 
@@ -265,7 +232,11 @@ def build_scene(
     if target is not None:
         goal = Pose2(target["x"], target["y"], target["theta"])
         scene["target"] = pose_list(goal)
-        scene["target_stance"] = stance_polygons(goal, params, foot)
+        # with the offsets the navigator published, else the configured ones
+        p_fc, theta_fb = params.p_fc, params.theta_fb
+        if history.plan is not None and history.plan.rail is not None:
+            p_fc, theta_fb = history.plan.rail.p_fc, history.plan.rail.theta_fb
+        scene["target_stance"] = stance_polygons(goal, p_fc, theta_fb, foot)
 
     step = current_step(history, state)
     ahead = [m for m in milestones if step is not None and m.i >= step and m.swing is not None]
@@ -281,35 +252,19 @@ def build_scene(
         }
         for m in ahead[:MAX_PLANNED]
     ]
-    scene["rail"], scene["landing_area"] = None, None
-    if ahead:
-        current = ahead[0]
-        by_index = {m.i: m for m in milestones}
-        requests = history.requests or {}
-        start = rail_start(
-            current,
-            by_index.get(current.i - 1),
-            requests.get(current.i),
-            history.robot_state,
-            params,
-        )
-        if start is not None:
-            scene["rail"] = {
-                "i": current.i,
-                **rail_drawing(start, _pose2(current.target), params, foot, current.s),
-            }
-        assert current.swing is not None
-        support_side = other_side(current.swing)
-        support = _pose2(current.left if support_side == "left" else current.right)
-        if params.landing_area is not None:
-            polygon, yaw_range = landing_box(support, support_side, params.landing_area)
-            scene["landing_area"] = {
-                "i": current.i,
-                "swing": current.swing,
-                "support": pose_list(support),
-                "polygon": polygon,
-                "yaw_range": yaw_range,
-            }
+    # The rail and the landing box are the navigator's own, as it published them.
+    plan = history.plan
+    scene["rail"] = None if plan is None or plan.rail is None else rail_drawing(plan.rail, foot)
+    scene["landing_area"] = None
+    if plan is not None and plan.landing_area is not None:
+        polygon, yaw_range = landing_box(plan.landing_area)
+        scene["landing_area"] = {
+            "i": plan.landing_area.i,
+            "swing": plan.landing_area.swing,
+            "support": pose_list(plan.landing_area.support),
+            "polygon": polygon,
+            "yaw_range": yaw_range,
+        }
     return scene
 
 
