@@ -242,9 +242,10 @@ def test_sigterm_stops_and_a_bad_device_or_mapping_is_a_clear_error(zenoh_side, 
         if process.poll() is None:
             process.kill()
         process.wait()
-    missing = start_joystick_operator(endpoint, str(tmp_path / "nothing"))
+    missing = start_joystick_operator(endpoint, str(tmp_path / "nothing"), "-q")
     out, _ = missing.communicate(timeout=PATIENCE_S)
     assert missing.returncode == 2 and "cannot open" in out and "No such file" in out
+    assert "opening" not in out  # -q: errors only, no progress
     same = start_joystick_operator(endpoint, device, "--axis-x", "0", "--axis-y", "0")
     out, _ = same.communicate(timeout=PATIENCE_S)
     assert same.returncode == 2 and "distinct" in out

@@ -43,6 +43,7 @@ from operator_cli.keyboard.hold import (
 from operator_cli.keyboard.shell import OperatorShell
 from operator_cli.keyboard.terminal import is_terminal
 from services.common.bus import ZenohBus
+from services.common.cli import LogLevelError, command_parser, log_level
 from services.common.errors import BusError
 from services.common.zenoh_config import add_zenoh_arguments
 
@@ -181,8 +182,7 @@ def _run_joystick(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"railstep operator: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    logging.basicConfig(level=logging.INFO, format="railstep operator: %(message)s")
-    print(f"railstep operator: opening {args.joystick}...", file=sys.stderr, flush=True)
+    _progress(args, f"opening {args.joystick}...")
     try:
         fd = os.open(args.joystick, os.O_RDONLY)  # a FIFO: waits for its writer
     except KeyboardInterrupt:
@@ -195,11 +195,10 @@ def _run_joystick(args: argparse.Namespace) -> int:
         if isinstance(bus, int):
             return bus
         with bus:
-            print(
-                "railstep operator: joystick steering (move the sticks through the centre "
-                f"first; button {mapping.stop_button} stops)",
-                file=sys.stderr,
-                flush=True,
+            _progress(
+                args,
+                "joystick steering (move the sticks through the centre first; "
+                f"button {mapping.stop_button} stops)",
             )
             return JoystickShell(bus, JoystickCore(mapping), fd, SOURCE).run()
     finally:
@@ -208,7 +207,7 @@ def _run_joystick(args: argparse.Namespace) -> int:
 
 def _open_bus(args: argparse.Namespace) -> ZenohBus | int:
     """The zenoh session, or the exit status when it cannot be opened."""
-    print("railstep operator: opening the zenoh session...", file=sys.stderr, flush=True)
+    _progress(args, "opening the zenoh session...")
     try:
         return ZenohBus.from_args(args)
     except KeyboardInterrupt:  # Ctrl-C while a client waits for its router
@@ -225,8 +224,25 @@ def _fileno(stream: object) -> int:
         return -1
 
 
+def _progress(args: argparse.Namespace, text: str) -> None:
+    """A progress line on stderr, unless -q (or RAILSTEP_LOG_LEVEL) asks for less than info."""
+    try:
+        shown = log_level(args) <= logging.INFO
+    except LogLevelError:
+        shown = True
+    if shown:
+        print(f"railstep operator: {text}", file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m operator_cli.keyboard``: the same as ``railstep operator``."""
-    parser = argparse.ArgumentParser(prog="railstep operator", description=DESCRIPTION)
+    parser = command_parser("railstep operator", DESCRIPTION)
     add_arguments(parser)
-    return run(parser.parse_args(argv))
+    args = parser.parse_args(argv)
+    try:
+        level = log_level(args)
+    except LogLevelError as error:
+        print(f"railstep operator: {error}", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=level, format="railstep operator: %(message)s")
+    return run(args)

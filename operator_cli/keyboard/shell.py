@@ -132,6 +132,10 @@ class OperatorShell:
         log_handler = _QueueLogHandler(self._push)
         bus_log_handler = BusLogHandler(self.bus, self.core.source, level=logging.WARNING)
         root = logging.getLogger()
+        # The terminal belongs to the screen: handlers writing to it (basicConfig's) step aside.
+        displaced = list(root.handlers)
+        for handler in displaced:
+            root.removeHandler(handler)
         root.addHandler(log_handler)
         root.addHandler(bus_log_handler)
         entities: list[Subscription] = []
@@ -153,6 +157,8 @@ class OperatorShell:
                 entity.close()
             root.removeHandler(bus_log_handler)
             root.removeHandler(log_handler)
+            for handler in displaced:
+                root.addHandler(handler)
             for sig, previous in handlers.items():
                 signal.signal(sig, previous)
             with self._wake_lock:
