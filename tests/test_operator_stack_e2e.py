@@ -1,6 +1,7 @@
 """The terminal operator drives the real stack: router, robot (PyBullet), pattern generator
 and navigator, each its own process, zenoh on loopback with scouting off. A held key in a
-pty walks the robot forward; letting go stops it within a step, standing."""
+pty walks the robot forward; letting go stands it within three steps
+(the key timeout, the step in progress, the locked next one)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ from tests.test_operator_pty import KeyRepeater, PtyOperator
 
 PATIENCE_S = 60.0  # wall s: a safety net, not a performance claim
 WALKED_M = 0.15  # how far the held key must carry the robot (a few steps at speed 1.0)
-STEP_BOUND_M = 0.2  # a full forward stick is < 0.09 m per step: two steps at most after release
+# After the last repeat: the key timeout (0.5 s, one step period), the step in progress and
+# the locked next step, as for the dead-man; a full forward stick is < 0.09 m per step.
+STEP_BOUND_M = 3 * 0.09
 STANDING_STATES = 200  # robot states (1 s at 200 Hz) on the same step: it has stopped
 
 
