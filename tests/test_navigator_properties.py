@@ -3,21 +3,25 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from planar import (
     Pose2,
+    Stance,
     canonical_stance,
+    compose,
     midpoint,
     other_side,
     poses_close,
     relative_pose,
 )
-from services.navigator.bounds import steps_bound
+from services.navigator.bounds import canonical_margins, steps_bound
 from services.navigator.overlap import FootOverlap
-from services.navigator.planner import Navigator
+from services.navigator.paper import paper_scenario
+from services.navigator.planner import Navigator, plan
 from services.navigator.stance_check import mirrored_in_support
 from tests.navigator_strategies import landing_setups, stances_in, target_sequences
 
@@ -37,12 +41,50 @@ def walks(draw):
     return params, stance, targets
 
 
+@st.composite
+def unbounded_walks(draw):
+    """The unbounded area of Sec. II.B, with soles: any stance whose soles are apart."""
+    params = replace(draw(landing_setups()), landing_area=None)
+    right = Pose2(draw(st.floats(-1, 1)), draw(st.floats(-1, 1)), draw(st.floats(-3.2, 3.2)))
+    left_in_right = Pose2(
+        draw(st.floats(-0.4, 0.4)), draw(st.floats(-0.4, 0.4)), draw(st.floats(-3.2, 3.2))
+    )
+    assume(not FootOverlap(params.foot).overlaps_relative(left_in_right))
+    stance = Stance(compose(right, left_in_right).wrapped(), right.wrapped())
+    targets = draw(target_sequences(midpoint(stance.left, stance.right)))
+    return params, stance, targets
+
+
 @CASES
 @given(walks())
 def test_every_step_lands_in_the_area_apart_from_the_support_foot_and_reaches_the_held_target(
     walk,
 ):
-    params, stance, targets = walk
+    walk_and_hold(*walk)
+
+
+@settings(CASES, max_examples=400)
+@given(unbounded_walks())
+def test_with_the_unbounded_area_and_soles_the_held_target_is_reached_within_the_bound(walk):
+    walk_and_hold(*walk)
+
+
+def test_the_bound_counts_the_steps_the_soles_add_to_a_pivot_turn_in_the_unbounded_area():
+    """Fig. 9 upper with soles and no area: the first foot stops short of the other sole, and
+    the turn takes 3 steps; the bound was 2 (the unbounded area's margins were infinite)."""
+    scenario = paper_scenario("fig9_upper")
+    params = replace(scenario.params, landing_area=None)
+    steps = plan(params, scenario.initial, scenario.targets, 6)
+    took = next(i for i, m in steps if m.swing is None) - 1
+    assert took == 3
+    assert steps_bound(params, scenario.initial, scenario.targets[-1]) >= took
+    assert canonical_margins(replace(params, foot=None)) == (math.inf, math.inf)
+    assert steps_bound(replace(params, foot=None), scenario.initial, scenario.targets[-1]) == 2
+
+
+def walk_and_hold(params, stance, targets):
+    """Each target but the last held STEPS_PER_TARGET steps, then the last one held until the
+    feet stand in its canonical stance: within `steps_bound`, every step checked."""
     navigator = Navigator(params)
     overlap = FootOverlap(params.foot)
     for target in targets[:-1]:
@@ -71,7 +113,8 @@ def check_step(params, overlap, before, milestone):
     support = other_side(milestone.swing)
     assert after.foot(support) == before.foot(support), "the support foot never moves"
     seen = mirrored_in_support(after, milestone.swing)
-    assert params.landing_area.contains(seen, 1e-9), f"outside the landing area: {seen}"
+    if params.landing_area is not None:
+        assert params.landing_area.contains(seen, 1e-9), f"outside the landing area: {seen}"
     assert not overlap.overlaps(after.foot(milestone.swing), after.foot(support))
     assert milestone.s is not None and 0.0 <= milestone.s <= 1.0
     assert milestone.feasible, "the proposed method lands in the area, soles apart"

@@ -1,33 +1,44 @@
-"""How many steps a held target takes: the bound the property tests hold the method to."""
+"""How many steps a held target takes: the bound the property tests hold the method to
+(docs/navigator.md, "Step bound")."""
 
 from __future__ import annotations
 
 import math
 
 from planar import (
+    SIDES,
     Pose2,
     Stance,
     canonical_stance,
     midpoint,
-    relative_pose,
     wrap_angle,
 )
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import NavigatorParams
+from services.navigator.stance_check import mirrored_in_support
 
 
 def canonical_margins(params: NavigatorParams) -> tuple[float, float]:
-    """Distance (m) and yaw (rad) from the canonical left-in-right pose to the nearest faces of
-    the landing area: a stride and a turn the area always allows from the canonical stance."""
+    """A stride (m) and a turn (rad) the feasible set always allows from the canonical stance.
+
+    Seen from the support foot, the canonical place of each foot (the right one mirrored) may
+    move by `stride` in position or `turn` in yaw and stay feasible: `stride` is the distance to
+    the nearest x or y face of the landing area and, with soles, the clearance between the soles
+    there (moving a sole by less than the gap cannot make it touch the other); `turn` is the
+    distance to the nearest yaw face, and with soles the yaw change that keeps them apart
+    (capped at pi). Both infinite only for the unbounded area without soles.
+    """
     area = params.landing_area
-    if area is None:
-        return math.inf, math.inf
     canonical = canonical_stance(Pose2(0.0, 0.0, 0.0), params.p_fc, params.theta_fb)
-    x, y, theta = relative_pose(canonical.left, canonical.right)
-    stride = min(x - area.x[0], area.x[1] - x, y - area.y[0], area.y[1] - y)
-    turn = min(theta - area.theta[0], area.theta[1] - theta)
-    if params.foot is not None:  # soles close together turn less than the box allows
-        turn = _turn_clear_of_the_other_sole(params, Pose2(x, y, theta), turn)
+    seen = [mirrored_in_support(canonical, side) for side in SIDES]
+    stride = turn = math.inf
+    if area is not None:
+        for x, y, theta in seen:
+            stride = min(stride, x - area.x[0], area.x[1] - x, y - area.y[0], area.y[1] - y)
+            turn = min(turn, theta - area.theta[0], area.theta[1] - theta)
+    if params.foot is not None:  # soles close together step and turn less than the box allows
+        stride = min(stride, FootOverlap(params.foot).gap(seen[0]))
+        turn = min(_turn_clear_of_the_other_sole(params, pose, min(turn, math.pi)) for pose in seen)
     return stride, turn
 
 
@@ -56,11 +67,11 @@ def steps_bound(params: NavigatorParams, stance: Stance, target: Pose2) -> int:
 
         N = 2 + 2 * ceil(D / stride + PHI / turn)
 
-    D, PHI: the largest distance and yaw between the COM or a foot and its place in the target's
-    canonical stance; stride, turn: `canonical_margins` (the turn also limited by the soles'
-    clearance at the canonical stance). Two steps per stride or turn, plus two
-    to square up. Not proven: it held on 20,000 random cases of the property tests (worst: 75% of
-    the allowance; `tests/test_navigator_properties.py`).
+    D (m), PHI (rad): the largest distance and yaw between the COM or a foot and its place in
+    the target's canonical stance (world frame); stride, turn: `canonical_margins`, which count
+    the soles' clearance for every area, the unbounded one included. Proved for the unbounded
+    area without soles (N = 2); otherwise checked, not proved (docs/navigator.md, "Step bound";
+    `tests/test_navigator_properties.py`).
     """
     goal = canonical_stance(target.wrapped(), params.p_fc, params.theta_fb)
     pairs = (
