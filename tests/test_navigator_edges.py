@@ -10,6 +10,7 @@ import pytest
 from planar import (
     Pose2,
     Stance,
+    canonical_stance,
     mean_yaw,
     midpoint,
     pose_distance,
@@ -201,3 +202,26 @@ def test_neo_reports_the_target_as_the_desired_com_for_turns_over_half_pi(yaw):
     target = Pose2(0.0, 0.0, yaw)
     m = neo_step(NavigatorParams(p_fc=(0.0, 0.05)), SQUARE, target, "left")
     assert poses_close(m.com, target, 1e-12)  # (1)-(2), not the mean of the feet's yaws
+
+
+def test_feet_a_hair_off_a_target_turned_a_hair_further_step_instead_of_deadlocking():
+    """Found by hypothesis: the feet 5e-8 m and 1e-9 rad off the canonical stance of a target
+    that turned by 8e-9 rad. They must step (or stand), never "no foot moves, not arrived":
+    the move test and the arrival test measure alike."""
+    params = NavigatorParams(
+        p_fc=(0.0, 0.0625),
+        landing_area=LandingArea((-0.0625, 0.0625), (0.0625, 0.1875), (-1.0, 1.0)),
+        foot=FootShape(0.125, 0.0625),
+    )
+    stance = Stance(Pose2(0.0, 0.125, 0.0), Pose2(0.0, 0.0, 0.0))
+    navigator = Navigator(params)
+    for target in (Pose2(0.0, 0.0625, 3.1415917899787154), Pose2(0.0, 0.0625, 3.1415917982188466)):
+        navigator.set_target(target)
+        for _ in range(12):
+            milestone = navigator.next_milestone(stance)
+            if milestone.swing is None:
+                break
+            stance = milestone.stance
+        assert milestone.swing is None
+    goal = canonical_stance(navigator.target, params.p_fc, params.theta_fb)
+    assert poses_close(stance.left, goal.left, 1e-9) and poses_close(stance.right, goal.right, 1e-9)

@@ -82,7 +82,7 @@ def self_consistent_step(
         for side in sides
         if (c := _candidate(params, rail, side, stance, com, overlap)) is not None
         and c.s > s_zero
-        and _moves(c, stance, params, tol)
+        and _moves(c, stance, tol)
     ]
     escape = not candidates
     if escape:  # deadlock: neither foot advances along the rail (Sec. III)
@@ -125,9 +125,10 @@ def _candidate(
     return Candidate(side, s, foot, new_com, pose_distance(new_com, com, params.yaw_radius))
 
 
-def _moves(candidate: Candidate, stance: Stance, params: NavigatorParams, tol: float) -> bool:
-    moved = pose_distance(candidate.foot, stance.foot(candidate.side), params.yaw_radius)
-    return moved > tol
+def _moves(candidate: Candidate, stance: Stance, tol: float) -> bool:
+    """The candidate moves its foot by more than `tol` in x, y (m) or yaw (rad): the measure of
+    the arrival test, so that feet that cannot move are feet that have arrived."""
+    return not poses_close(candidate.foot, stance.foot(candidate.side), tol)
 
 
 def _escape_candidates(
@@ -145,7 +146,7 @@ def _escape_candidates(
         start = canonical_com_of_pivot(stance.foot(pivot), pivot, params.p_fc, params.theta_fb)
         rail = VirtualRail(start, target)
         candidate = _candidate(params, rail, other_side(pivot), stance, com, overlap)
-        if candidate is not None and _moves(candidate, stance, params, tol):
+        if candidate is not None and _moves(candidate, stance, tol):
             found.append(candidate)
     if not found:
         raise DeadlockError(
