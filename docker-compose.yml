@@ -52,5 +52,13 @@ services:
     environment:
       LD_PRELOAD: libjemalloc.so.2  # installed in the image; see services/common/allocator.py
 
+  foxglove:
+    <<: *service
+    # Foxglove WebSocket (live scene; Teleop steers): on the host's loopback only, as it
+    # takes commands without a token
+    command: ["foxglove", "--host", "0.0.0.0", "--port", "8765", "--mode", "client", "--connect",
+              "tcp/zenoh:7447", "--no-multicast-scouting"]
+    ports: ["127.0.0.1:8765:8765"]
+
 volumes:
   railstep-logs:

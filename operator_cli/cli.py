@@ -31,6 +31,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "robot": ("services.robot.service", "the simulated robot service (PyBullet)"),
     "api": ("services.api.service", "the REST control endpoint"),
     "recorder": ("services.recorder.service", "record railstep/** into MCAP files"),
+    "foxglove": (
+        "services.foxglove_bridge.service",
+        "serve the live scene to Foxglove, take its steering",
+    ),
     "operator": (
         "operator_cli.keyboard.command",
         "steer the robot: hold keys to walk, or a joystick (--joystick)",

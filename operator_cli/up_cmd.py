@@ -17,6 +17,7 @@ from services.common.allocator import jemalloc_environment
 from services.common.cli import LOG_LEVEL_ENV, level_name, log_level
 from services.common.process import configure_logging
 from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT
+from services.foxglove_bridge.options import FOXGLOVE_HOST, FOXGLOVE_PORT, foxglove_port
 from services.robot.options import COMMAND_LAG_TICKS, add_command_lag_argument
 from services.supervisor.supervisor import ProcessSpec, Supervisor
 
@@ -31,6 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gui", action="store_true", help="PyBullet window (needs a display)")
     parser.add_argument("--log-dir", default="logs", help="where the recorder writes MCAP files")
     parser.add_argument("--no-recorder", action="store_true")
+    parser.add_argument(
+        "--foxglove-port",
+        type=foxglove_port,
+        default=FOXGLOVE_PORT,
+        help=f"Foxglove WebSocket on {FOXGLOVE_HOST} (default {FOXGLOVE_PORT}; 0 = off)",
+    )
     add_command_lag_argument(parser, f"the robot's --command-lag (default {COMMAND_LAG_TICKS})")
 
 
@@ -55,6 +62,10 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
         specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True, **allocator))
     specs += [service("robot", *robot), service("pattern-generator"), service("navigator")]
     expected = [spec.name for spec in specs if spec.name != "router"] + ["api"]
+    if args.foxglove_port:
+        # a viewer, not needed to walk: /health does not wait for it
+        bridge = ["--host", FOXGLOVE_HOST, "--port", str(args.foxglove_port)]
+        specs.append(service("foxglove", *bridge))
     api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
     return [*specs, service("api", *api)]
 
@@ -102,5 +113,15 @@ railstep is up (robot at {args.speed:g}x real time{", GUI" if args.gui else ""})
   walk:     curl -X POST {url}/target -H 'content-type: application/json' \\
                  -d '{{"x": 0.3, "y": 0.0, "theta": 1.57}}'
   keyboard: railstep operator --mode client --connect {args.router} --no-multicast-scouting
-  logs:     {args.log_dir}/ (MCAP)        Ctrl-C stops everything.
+{foxglove_line(args)}  logs:     {args.log_dir}/ (MCAP)        Ctrl-C stops everything.
 """
+
+
+def foxglove_line(args: argparse.Namespace) -> str:
+    """The banner's Foxglove line (empty when the bridge is off)."""
+    if not args.foxglove_port:
+        return ""
+    return (
+        f"  foxglove: ws://{FOXGLOVE_HOST}:{args.foxglove_port}  (Foxglove app: open connection, "
+        "Foxglove WebSocket; Teleop steers, the 3D panel's pose tool sets a goal)\n"
+    )

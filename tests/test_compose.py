@@ -38,7 +38,9 @@ def compose_config() -> dict:
 def test_compose_file_is_valid_and_runs_every_service_through_the_router():
     config = compose_config()
     services = config["services"]
-    assert set(services) == {"zenoh", "robot", "pattern-generator", "navigator", "api", "recorder"}
+    assert set(services) == {
+        "zenoh", "robot", "pattern-generator", "navigator", "api", "recorder", "foxglove"
+    }  # fmt: skip
     for name, service in services.items():
         assert service.get("init") is True and service.get("restart"), name
         if name == "zenoh":
@@ -50,8 +52,20 @@ def test_compose_file_is_valid_and_runs_every_service_through_the_router():
         assert "--no-multicast-scouting" in command, name
     assert any(p["target"] == 8000 for p in services["api"]["ports"])
     assert services["recorder"]["volumes"], "logs go to a volume"
+    # the Foxglove bridge takes commands without a token: published on the host's loopback only
+    [foxglove_port] = services["foxglove"]["ports"]
+    assert port_binding(foxglove_port) == ("127.0.0.1", "8765", "8765")
     # off loopback the api needs its bearer token, or it refuses to start (and would loop)
     assert services["api"]["environment"]["RAILSTEP_API_TOKEN"]
+
+
+def port_binding(port: str | dict) -> tuple[str, str, str]:
+    """(host ip, published, target) of a rendered port: compose v1 renders one with a host ip
+    as "127.0.0.1:8765:8765/tcp", v2 as a mapping."""
+    if isinstance(port, str):
+        host_ip, published, target = port.split("/")[0].split(":")
+        return host_ip, published, target
+    return port.get("host_ip", ""), str(port["published"]), str(port["target"])
 
 
 def test_the_router_image_is_pinned_to_the_python_package_version():

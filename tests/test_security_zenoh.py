@@ -31,10 +31,16 @@ from tests.test_replay import write_recording
 REPO = Path(__file__).resolve().parents[1]
 DEPLOY = REPO / "deploy" / "zenoh"
 SERVICES = (
-    "operator", "api", "navigator", "pattern-generator", "robot", "recorder", "viewer", "replay"
+    "operator", "api", "navigator", "pattern-generator", "robot", "recorder", "foxglove",
+    "viewer", "replay",
 )  # fmt: skip
 # Who may put what: the ACL of router.json5 as a table (liveliness and logs aside).
-COMMAND_KEYS = ("railstep/target", "railstep/stop", "railstep/operator/heartbeat")
+COMMAND_KEYS = (
+    "railstep/target",
+    "railstep/stop",
+    "railstep/steer",
+    "railstep/operator/heartbeat",
+)
 STREAM_KEYS = (
     "railstep/milestone",
     "railstep/navigator/plan",
@@ -46,12 +52,18 @@ STREAM_KEYS = (
 REPLAYED_TARGET_KEY = "replay/" + TARGET_KEY  # what `railstep replay` puts, under its prefix
 ALL_KEYS = COMMAND_KEYS + STREAM_KEYS + (REPLAYED_TARGET_KEY,)
 MAY_PUT: dict[str, set[str]] = {
-    "operator": {"railstep/target", "railstep/stop", "railstep/operator/heartbeat"},
-    "api": {"railstep/target", "railstep/stop"},
+    "operator": {
+        "railstep/target",
+        "railstep/stop",
+        "railstep/steer",
+        "railstep/operator/heartbeat",
+    },
+    "api": {"railstep/target", "railstep/stop", "railstep/steer"},
     "navigator": {"railstep/milestone", "railstep/navigator/plan", "railstep/stop"},
     "pattern-generator": {"railstep/joint/command", "railstep/navigator/request"},
     "robot": {"railstep/robot/state", "railstep/joint/state"},
     "recorder": set(),
+    "foxglove": {"railstep/target", "railstep/steer"},
     "viewer": set(),
     "replay": {REPLAYED_TARGET_KEY},
 }

@@ -36,13 +36,14 @@ from tests.test_bus import Inbox, free_tcp_endpoint
 
 SPEED = 4.0
 PATIENCE_S = 60.0  # wall s: a safety net, not a performance claim
-SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "api")
+SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "api", "foxglove")
 
 
 class Stack:
     def __init__(self, tmp: Path, speed: float = SPEED) -> None:
         self.router = free_tcp_endpoint()
         self.port = int(free_tcp_endpoint().rsplit(":", 1)[1])
+        self.foxglove_port = int(free_tcp_endpoint().rsplit(":", 1)[1])
         self.url = f"http://127.0.0.1:{self.port}"
         self.log_dir = tmp / "logs"
         self.process = subprocess.Popen(
@@ -59,6 +60,8 @@ class Stack:
                 self.router,
                 "--log-dir",
                 str(self.log_dir),
+                "--foxglove-port",
+                str(self.foxglove_port),
             ],
             stdout=subprocess.PIPE,
             stderr=(tmp / "up.err").open("w"),
@@ -273,6 +276,46 @@ def test_losing_the_operator_heartbeat_stands_the_robot_within_one_step(stack, r
     print(f"heartbeat cut: {final['step'] - cut['step']} steps, {beyond:.3f} m more")
     assert final["step"] - cut["step"] <= during_timeout + 2, (cut["step"], final["step"])
     assert pose_error(final, bx + 1.0, by, 0.0)[0] > 0.3
+
+
+def foxglove_client(stack: Stack):
+    """A Foxglove protocol client of `up`'s bridge, once it serves (it is not in /health)."""
+    from tests.foxglove_client import FoxgloveClient
+
+    connected: list[FoxgloveClient] = []
+
+    def connect() -> bool:
+        try:
+            connected.append(FoxgloveClient(f"ws://127.0.0.1:{stack.foxglove_port}"))
+        except OSError:
+            return False
+        return True
+
+    stack.wait(connect)
+    return connected[0]
+
+
+def test_a_foxglove_client_watches_the_robot_live_and_its_pose_tool_walks_it(stack):
+    from tests.foxglove_client import pose_stamped
+
+    start = stack.wait(standing_still(stack))
+    bx, by, *_ = start["base"]
+    goal = (bx + 0.3, by - 0.1, 0.5)
+    with foxglove_client(stack) as client:
+        assert client.receive_until(lambda: "foxglove/tf" in client.channels)
+        client.subscribe(["foxglove/tf", "foxglove/scene"])
+        assert client.receive_until(lambda: client.received("foxglove/tf"))
+        [pelvis] = [
+            tf for tf in client.received("foxglove/tf")[-1]["transforms"]
+            if tf["child_frame_id"] == "pelvis"
+        ]  # fmt: skip
+        assert pelvis["translation"]["x"] == pytest.approx(bx, abs=0.02)  # the robot, live
+        client.advertise(1, "/move_base_simple/goal", "geometry_msgs/PoseStamped")
+        client.publish(1, pose_stamped(*goal))
+        stack.wait(lambda: stack.state()["mode"] == "walking")
+        final = stack.wait(standing_still(stack))
+    distance, yaw = pose_error(final, *goal)
+    assert distance <= 0.03 and yaw <= math.radians(5), final
 
 
 def test_ctrl_c_stops_everything_within_2_s_leaving_a_complete_mcap(stack):

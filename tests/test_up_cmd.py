@@ -46,3 +46,23 @@ def test_the_recorder_is_started_on_jemalloc_where_it_is_installed(monkeypatch):
     assert dict(recorder.env) == jemalloc_environment({})
     others = [s for s in up_cmd.process_specs(parse()) if s.name != "recorder"]
     assert all(not s.env for s in others)
+
+
+def test_the_foxglove_bridge_serves_on_loopback_at_the_port_asked_for_and_0_turns_it_off():
+    [bridge] = [
+        s for s in up_cmd.process_specs(parse("--foxglove-port", "9123")) if s.name == "foxglove"
+    ]
+    assert flag(list(bridge.argv), "--port") == "9123"
+    assert flag(list(bridge.argv), "--host") == "127.0.0.1"
+    [default] = [s for s in up_cmd.process_specs(parse()) if s.name == "foxglove"]
+    assert flag(list(default.argv), "--port") == "8765"
+    assert "foxglove" not in {s.name for s in up_cmd.process_specs(parse("--foxglove-port", "0"))}
+    # a viewer: the api's /health does not wait for it
+    [api] = [s for s in up_cmd.process_specs(parse()) if s.name == "api"]
+    assert "foxglove" not in api.argv
+
+
+def test_a_foxglove_port_out_of_range_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        parse("--foxglove-port", "70000")
+    assert "--foxglove-port" in capsys.readouterr().err

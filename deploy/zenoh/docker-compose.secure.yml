@@ -36,3 +36,7 @@ services:
   recorder:
     environment: { ZENOH_CONFIG: /etc/railstep/zenoh/secrets/recorder.json5 }
     volumes: [*zenoh-files]  # merged with the base file's railstep-logs volume
+
+  foxglove:
+    environment: { ZENOH_CONFIG: /etc/railstep/zenoh/secrets/foxglove.json5 }
+    volumes: [*zenoh-files]
