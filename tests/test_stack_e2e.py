@@ -248,6 +248,9 @@ def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_goes_on_unasked(s
     os.kill(old, signal.SIGKILL)
     stack.wait(lambda: stack.children().get("navigator") not in (None, old))
     stack.wait(lambda: stack.state()["services"]["navigator"])
+    # the robot stood while no navigator answered (a slow restart on a loaded machine):
+    # standing still now would be before the resumed walk, not at its end
+    stack.wait(lambda: stack.state()["mode"] == "walking")
     final = stack.wait(standing_still(stack))
     distance, yaw_error = pose_error(final, *goal)
     assert distance <= 0.03 and yaw_error <= 0.05, final
@@ -316,6 +319,31 @@ def test_a_foxglove_client_watches_the_robot_live_and_its_pose_tool_walks_it(sta
         final = stack.wait(standing_still(stack))
     distance, yaw = pose_error(final, *goal)
     assert distance <= 0.03 and yaw <= math.radians(5), final
+
+
+def test_a_foxglove_teleop_twist_walks_the_robot_and_its_stop_button_stands_it(stack):
+    from tests.foxglove_client import twist
+
+    start = stack.wait(standing_still(stack))
+    bx, by, _, _, _, yaw = start["base"]
+    with foxglove_client(stack) as client:
+        assert client.receive_until(lambda: client.server_info is not None)
+        client.advertise(1, "/cmd_vel", "geometry_msgs/Twist")
+        # as the Teleop panel sends a held "up" button at its default rate, 1 Hz: slower than
+        # the navigator's stick timeout, the bridge holds the stick in between
+        for _ in range(int(PATIENCE_S)):
+            client.publish(1, twist(x=1.0))
+            time.sleep(1.0)
+            if stack.state()["step"] >= start["step"] + 6:
+                break
+        assert stack.state()["step"] >= start["step"] + 6
+        client.publish(1, twist())  # the stop button: all zeros
+        final = stack.wait(standing_still(stack))
+    dx, dy = final["base"][0] - bx, final["base"][1] - by
+    forward = dx * math.cos(yaw) + dy * math.sin(yaw)
+    print(f"foxglove teleop: {final['step'] - start['step']} steps, {forward:.3f} m forward")
+    assert forward > 0.15, (start["base"], final["base"])
+    assert final["mode"] != "fallen"
 
 
 def test_ctrl_c_stops_everything_within_2_s_leaving_a_complete_mcap(stack):
