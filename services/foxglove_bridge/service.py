@@ -30,6 +30,7 @@ from schemas import WORKSPACE_RADIUS_M
 from schemas.keys import STEER_KEY, TARGET_KEY
 from schemas.messages import Message, Steer
 from services.common.bus import Bus
+from services.common.cli import command_parser
 from services.common.errors import BusError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -87,7 +88,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="pose goals farther than this from the world origin are refused; "
         f"default {WORKSPACE_RADIUS_M:g} m",
     )
-    parser.add_argument("--verbose", action="store_true", help="debug logging")
     add_zenoh_arguments(parser)
 
 
@@ -249,7 +249,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="railstep foxglove", description=__doc__)
+    parser = command_parser("railstep foxglove", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 
