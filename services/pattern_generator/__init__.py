@@ -14,13 +14,13 @@ walker, hand-made plans, figures and `python -m services.simulation.simulate` li
 `services.simulation`.
 """
 
-from services.pattern_generator.footstep import Footstep, footstep_from_milestone
-from services.pattern_generator.generator import (
-    PatternConfig,
-    PatternGenerator,
-    PatternSample,
+from services.pattern_generator.config import PatternConfig, PatternSample
+from services.pattern_generator.footstep import (
+    Footstep,
+    footstep_from_milestone,
     stance_from_soles,
 )
+from services.pattern_generator.generator import PatternGenerator
 from services.pattern_generator.preview import PreviewAxes, preview_gains, solve_dare
 
 __all__ = [

@@ -17,7 +17,7 @@ from robot_sim.kinematics import (
     UnreachableError,
     solve_whole_body,
 )
-from services.pattern_generator.generator import PatternConfig, PatternSample
+from services.pattern_generator.config import PatternConfig, PatternSample
 
 #: COM-target correction per metre of pelvis tracking error (see JointCommander): 0.5 kept a
 #: PyBullet robot steered by random targets up where 0 let one in six fall within 40 s.

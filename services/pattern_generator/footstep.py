@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -13,7 +14,17 @@ SIDES: tuple[Side, Side] = ("left", "right")
 
 
 def other_side(side: str) -> Side:
+    """The other foot."""
     return "right" if side == "left" else "left"
+
+
+def stance_from_soles(left: Sequence[float], right: Sequence[float]) -> Stance:
+    """Stance from two sole poses (x, y, z, yaw; world, m and rad), e.g. an Observation's or a
+    RobotState's; yaw wrapped."""
+    return Stance(
+        Pose2(float(left[0]), float(left[1]), wrap_angle(float(left[3]))),
+        Pose2(float(right[0]), float(right[1]), wrap_angle(float(right[3]))),
+    )
 
 
 @dataclass(frozen=True)
@@ -35,6 +46,7 @@ class Footstep:
 
     @property
     def support(self) -> Side:
+        """The foot that stays on the ground during the step."""
         return other_side(self.swing)
 
     @property
@@ -43,14 +55,17 @@ class Footstep:
         return self.foot(self.swing)
 
     def foot(self, side: str) -> Pose2:
+        """The `side` sole after the step."""
         return self.left if side == "left" else self.right
 
     @property
     def stance(self) -> Stance:
+        """Both soles after the step."""
         return Stance(self.left, self.right)
 
 
 def _pose(p: Any) -> Pose2:
+    """A Pose2 from anything with x, y, theta (or an (x, y, theta) sequence)."""
     if hasattr(p, "theta"):
         return Pose2(float(p.x), float(p.y), float(p.theta))
     x, y, theta = p

@@ -19,13 +19,9 @@ from robot_sim import model
 from schemas import JointCommand, Milestone, RobotState, StepRequest
 from services.pattern_generator.acceptance import MIN_STEP, StepAcceptance
 from services.pattern_generator.commander import PELVIS_GAIN, JointCommander, default_config
-from services.pattern_generator.footstep import footstep_from_milestone
-from services.pattern_generator.generator import (
-    PatternConfig,
-    PatternGenerator,
-    PatternSample,
-    stance_from_soles,
-)
+from services.pattern_generator.config import PatternConfig, PatternSample
+from services.pattern_generator.footstep import footstep_from_milestone, stance_from_soles
+from services.pattern_generator.generator import PatternGenerator
 from services.pattern_generator.measured_com import measured_com_xy
 
 logger = logging.getLogger("railstep.pattern_generator")

@@ -7,9 +7,10 @@ reaches the landing pose exactly at the end of single support.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-from planar import Pose2, wrap_angle
+from planar import Pose2, compose, relative_pose, wrap_angle
 
 
 def quintic(tau: float) -> tuple[float, float]:
@@ -59,3 +60,33 @@ class SwingTrajectory:
             dz,
             k * dyaw,
         )
+
+
+def corrected_swing(
+    swing: SwingTrajectory,
+    t: float,
+    planned_support: Sequence[float],
+    measured_support: Sequence[float],
+    limit: tuple[float, float],
+) -> tuple[float, float, float, float]:
+    """Swing sole command (x, y, z, yaw; world) at t s after liftoff, for a slipped support.
+
+    The joints realise the swing sole RELATIVE to the support sole, so if the support foot has
+    slipped (measured != planned, both (x, y, yaw)) the foot would land off its world target by
+    the slip. The command is re-expressed from the measured support sole, blended in with the
+    swing's own quintic so it starts at zero and never jumps.
+
+    The correction is clamped to `limit` (m, rad): it is meant for the millimetre slips that
+    decide the landing accuracy. A large slip (a support foot spinning) must not be chased:
+    twisting the legs further apart would spin it more.
+    """
+    x, y, z, yaw = swing.sample(t)
+    cx, cy, cyaw = compose(planned_support, relative_pose((x, y, yaw), measured_support))
+    dx, dy, dyaw = cx - x, cy - y, wrap_angle(cyaw - yaw)
+    lim_xy, lim_yaw = limit
+    norm = math.hypot(dx, dy)
+    if norm > lim_xy:
+        dx, dy = dx * lim_xy / norm, dy * lim_xy / norm
+    dyaw = max(-lim_yaw, min(lim_yaw, dyaw))
+    w, _ = quintic(t / swing.duration)
+    return x + w * dx, y + w * dy, z, wrap_angle(yaw + w * dyaw)

@@ -13,8 +13,8 @@ import numpy as np
 from planar import Stance, wrap_angle
 from planar import relative_pose as relative
 from robot_sim.backend import Observation
-from services.pattern_generator.footstep import Footstep, other_side
-from services.pattern_generator.generator import PatternSample, stance_from_soles
+from services.pattern_generator.config import PatternSample
+from services.pattern_generator.footstep import Footstep, other_side, stance_from_soles
 
 
 def measured_stance(obs: Observation) -> Stance:
