@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planar import Pose2, wrap_angle
@@ -15,6 +15,7 @@ coord = st.floats(-1.0, 1.0)
 yaw = st.floats(-math.pi, math.pi)
 
 
+@settings(deadline=None)  # a loaded machine is no failure: speed goes to bench/
 @given(coord, coord, yaw, coord, coord, yaw, st.floats(0.0, 0.05))
 def test_swing_starts_and_ends_at_rest_on_its_poses(x0, y0, a0, x1, y1, a1, h) -> None:
     tr = SwingTrajectory(Pose2(x0, y0, a0), Pose2(x1, y1, a1), 0.4, h)

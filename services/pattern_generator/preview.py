@@ -65,6 +65,7 @@ class PreviewGains:
 
     @property
     def horizon(self) -> int:
+        """Preview samples (ticks ahead) the gains look at."""
         return int(self.gd.shape[0])
 
 
@@ -131,10 +132,12 @@ class PreviewAxes:
 
     @property
     def com(self) -> np.ndarray:
+        """COM position (x, y), m, world."""
         return self.state[0]
 
     @property
     def com_vel(self) -> np.ndarray:
+        """COM velocity (x, y), m/s, world."""
         return self.state[1]
 
     def zmp(self) -> np.ndarray:

@@ -31,10 +31,12 @@ POLL_S = 0.05  # how long the loop waits for a message before checking for a sto
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The service's options: the Zenoh connection."""
     add_zenoh_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Serve until stopped (SIGINT/SIGTERM); the exit status."""
     node = PatternGeneratorNode()
     events: queue.Queue[Message] = queue.Queue()
     with ServiceProcess(SERVICE, args) as proc:

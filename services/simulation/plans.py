@@ -74,17 +74,7 @@ def sideways(
 ) -> list[Footstep]:
     """Lateral walk: the leading foot steps out by |dy|, the trailing one follows; dy > 0 left."""
     lead: Side = "left" if dy > 0 else "right"
-    body = body_of(start)
-    stances: list[Stance] = []
-    st = start
-    for _ in range(n_pairs):
-        body = compose(body, (0.0, dy, 0.0))
-        target = canonical(body, half_width)
-        st = st._replace(**{lead: target.foot(lead)})
-        stances.append(st)
-        st = target
-        stances.append(st)
-    return from_stances(start, stances)
+    return _lead_and_follow(start, (0.0, dy, 0.0), n_pairs, lead, half_width)
 
 
 def turn_in_place(
@@ -93,13 +83,24 @@ def turn_in_place(
     """Turn by `angle` (rad, positive CCW) about the body centre: the foot on the turning side
     opens by one increment, the other closes; increments of at most `max_step` rad."""
     n = max(1, math.ceil(abs(angle) / max_step))
-    d = angle / n
     lead: Side = "left" if angle > 0 else "right"
+    return _lead_and_follow(start, (0.0, 0.0, angle / n), n, lead, half_width)
+
+
+def _lead_and_follow(
+    start: Stance,
+    increment: tuple[float, float, float],
+    n: int,
+    lead: Side,
+    half_width: float,
+) -> list[Footstep]:
+    """n times: the body moves by `increment` (dx, dy, dyaw in the body frame), the `lead`
+    foot steps to its canonical place under the new body, then the other foot follows."""
     body = body_of(start)
     stances: list[Stance] = []
     st = start
     for _ in range(n):
-        body = compose(body, (0.0, 0.0, d))
+        body = compose(body, increment)
         target = canonical(body, half_width)
         st = st._replace(**{lead: target.foot(lead)})
         stances.append(st)

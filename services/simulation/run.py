@@ -54,6 +54,7 @@ def milestone_source(navigator: Navigator, scenario: PlannedScenario, record: Re
     walk ends after the scenario's steps or once the robot stands at the last target."""
 
     def source(request: StepRequest):
+        """The navigator's milestone for step request.step_index + 1 (None: the run is over)."""
         i = request.step_index + 1
         if i > scenario.steps:
             return None
@@ -72,6 +73,7 @@ def tick_recorder(record: Record, collector: SummaryCollector, wall_start: float
     seq = 0
 
     def on_tick(tick: TickRecord) -> None:
+        """Record one tick's command and states; wait for the wall clock if ahead of it."""
         nonlocal seq
         obs, sample = tick.obs, tick.sample
         walking, step = sample.phase != "stand", max(0, sample.step_index + 1)

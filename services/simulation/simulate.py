@@ -27,6 +27,7 @@ PLANS = ("straight", "backwards", "sideways", "turn", "pivot")
 
 
 def _plan(name: str, steps: int, stride: float) -> list:
+    """The hand-made plan `name` from the canonical stance at the origin."""
     start = plans.canonical(Pose2(0.0, 0.0, 0.0))
     if name == "straight":
         return plans.straight(start, steps, stride)
@@ -40,6 +41,7 @@ def _plan(name: str, steps: int, stride: float) -> list:
 
 
 def _navigator(target: Pose2):  # type: ignore[no-untyped-def]
+    """A milestone source walking to `target` (world COM pose) with the robot's navigator."""
     from services.navigator.planner import Navigator
     from services.navigator.robot_params import robot_navigator_params
 
@@ -49,6 +51,7 @@ def _navigator(target: Pose2):  # type: ignore[no-untyped-def]
 
 
 def summary(result: WalkResult, wall: float) -> str:
+    """Four lines on `result`: falls and steps, speed (wall s), landing errors, final body."""
     final = measured_stance(result.final)
     body = plans.body_of(final)
     errs = [td.position_error for td in result.touchdowns] or [float("nan")]
@@ -63,6 +66,7 @@ def summary(result: WalkResult, wall: float) -> str:
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options: a plan or a target, the backend, a time limit, a figure."""
     ap.add_argument("--plan", choices=PLANS, default="straight", help="hand-made footsteps")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--stride", type=float, default=0.05, help="m")
@@ -106,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """`python -m services.simulation.simulate`: parse `argv`, walk; the exit status."""
     ap = argparse.ArgumentParser(prog="python -m services.simulation.simulate",
                                  description=__doc__)  # fmt: skip
     add_arguments(ap)

@@ -6,15 +6,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from planar import Pose2, Stance, canonical_stance, midpoint, wrap_angle
+from planar import Stance, canonical_stance, midpoint, wrap_angle
 from schemas import RobotState
 from services.navigator.milestone import Milestone
 from services.navigator.scenario import PlannedScenario
+from services.pattern_generator.footstep import stance_from_soles
 
 
 def measured_stance(state: RobotState) -> Stance:
-    left, right = state.left_foot, state.right_foot
-    return Stance(Pose2(left[0], left[1], left[3]), Pose2(right[0], right[1], right[3]))
+    """The measured soles of a robot state as a Stance (x, y, yaw; world)."""
+    return stance_from_soles(state.left_foot, state.right_foot)
 
 
 class SummaryCollector:
@@ -29,9 +30,11 @@ class SummaryCollector:
         self.last: RobotState | None = None
 
     def on_milestone(self, i: int, milestone: Milestone) -> None:
+        """Milestone `i` was sent."""
         self.milestones[i] = milestone
 
     def on_state(self, state: RobotState) -> None:
+        """One measured robot state (m, world)."""
         self.min_base_height = min(self.min_base_height, state.base[2])
         if not (state.contacts.left or state.contacts.right):
             self.ticks_without_contact += 1
@@ -90,6 +93,7 @@ def _max(values) -> float:
 
 
 def format_summary(s: dict[str, Any]) -> str:
+    """The summary as four lines of text (mm, deg, s)."""
     return "\n".join([
         f"steps {s['steps']}   falls {s['falls']}   ticks without ground contact "
         f"{s['ticks_without_contact']}",
