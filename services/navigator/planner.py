@@ -41,11 +41,11 @@ class Navigator:
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}, expected one of {', '.join(METHODS)}")
-        check_canonical_stance(params)
+        self._overlap = FootOverlap(params.foot) if params.foot is not None else None
+        check_canonical_stance(params, self._overlap)
         self.params = params
         self.method = method
         self.arrival_tol = arrival_tol
-        self._overlap = FootOverlap(params.foot) if params.foot is not None else None
         self._target: Pose2 | None = None
         self._last_swing: str | None = None
 

@@ -108,12 +108,13 @@ def check_initial_stance(
     )
 
 
-def check_canonical_stance(params: NavigatorParams) -> None:
+def check_canonical_stance(params: NavigatorParams, overlap: FootOverlap | None = None) -> None:
     """The precondition of the method (Sec. III: "it has to include the left foot configuration
     at the canonical stance"): each foot of the canonical stance lies strictly inside the landing
     area seen from the other (mirrored for the right foot), and the soles there are apart with a
     clearance. Otherwise the deadlock escape is not guaranteed: the walk starts, then stalls.
-    Raises ConfigError naming the field (landing_area.x / .y / .theta, or foot)."""
+    Raises ConfigError naming the field (landing_area.x / .y / .theta, or foot). overlap: the
+    sole test of `params.foot`, if the caller has one already."""
     stance = canonical_stance(Pose2(0.0, 0.0, 0.0), params.p_fc, params.theta_fb)
     area = params.landing_area
     if area is not None:
@@ -129,7 +130,9 @@ def check_canonical_stance(params: NavigatorParams) -> None:
                         f"not strictly within [{lo:.6g}, {hi:.6g}]"
                     )
     if params.foot is not None:
-        gap = FootOverlap(params.foot).gap(relative_pose(stance.left, stance.right))
+        if overlap is None:
+            overlap = FootOverlap(params.foot)
+        gap = overlap.gap(relative_pose(stance.left, stance.right))
         if gap <= 0.0:
             contact = "overlap" if gap < 0.0 else "touch"
             raise ConfigError(
