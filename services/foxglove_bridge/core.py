@@ -40,7 +40,7 @@ SOURCE = "foxglove"  # the ``source`` of every command the bridge publishes
 
 # What the scene is derived from (services.recorder.core.FoxgloveDeriver reads these).
 SCENE_INPUT_KEYS = (ROBOT_STATE_KEY, JOINT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, LOG_KEY_EXPR)
-# Of those, the streams of which only the newest matters (skipped when nobody watches).
+# Of those, the streams of which only the newest matters, followed only while a client watches.
 STATE_KEYS = (ROBOT_STATE_KEY, JOINT_STATE_KEY)
 
 # A held stick is repeated this often: well inside the navigator's STEER_TIMEOUT_S.

@@ -29,7 +29,7 @@ from foxglove.websocket import (
 from schemas import WORKSPACE_RADIUS_M
 from schemas.keys import STEER_KEY, TARGET_KEY
 from schemas.messages import Message, Steer
-from services.common.bus import Bus
+from services.common.bus import Bus, Subscription
 from services.common.cli import command_parser
 from services.common.errors import BusError
 from services.common.process import ServiceProcess
@@ -103,6 +103,8 @@ class Bridge(ServerListener):
         self._log = log
         self._lock = threading.Lock()  # the deriver
         self._steer_lock = threading.Lock()  # the held stick and its publishing
+        self._subscriptions_lock = threading.Lock()
+        self._state_subscriptions: list[Subscription] = []
         self._deriver = FoxgloveDeriver()
         self._channels = {
             topic: Channel(topic, schema=foxglove_schema(schema_name), context=context)
@@ -118,13 +120,29 @@ class Bridge(ServerListener):
 
     # -- railstep -> Foxglove ---------------------------------------------------------
     def on_bus_message(self, key: str, message: Message) -> None:
-        if key in STATE_KEYS and not self.watched():
-            return  # 300 states/s derived for nobody; the next one comes within 10 ms
         with self._lock:
             self._send(self._deriver.on_message(key, message, time.time_ns()))
 
+    def follow_states(self) -> None:
+        """Subscribe to the robot and joint states while a client watches, not otherwise:
+        300 states a second decoded for nobody cost a few % of a core. Called by ``tick``:
+        states flow within TICK_S of a client subscribing."""
+        watched = self.watched()
+        with self._subscriptions_lock:
+            if watched and not self._state_subscriptions:
+                self._state_subscriptions = [
+                    self._bus.subscribe(key, self.on_bus_message, latest_only=True)
+                    for key in STATE_KEYS
+                ]
+            elif not watched and self._state_subscriptions:
+                for subscription in self._state_subscriptions:
+                    subscription.close()
+                self._state_subscriptions = []
+
     def tick(self) -> None:
-        """The periodic work: the robot body when due, the held stick when due."""
+        """The periodic work: states followed or not, the robot body and the held stick when
+        due."""
+        self.follow_states()
         with self._lock:
             if self.watched():
                 self._send(self._deriver.tick(time.time_ns()))
@@ -138,6 +156,10 @@ class Bridge(ServerListener):
             self._channels[item.topic].log(item.payload, log_time=item.time_ns)
 
     def close(self) -> None:
+        with self._subscriptions_lock:
+            for subscription in self._state_subscriptions:
+                subscription.close()
+            self._state_subscriptions = []
         for channel in self._channels.values():
             channel.close()
 
@@ -146,6 +168,8 @@ class Bridge(ServerListener):
         self._log.info("client %d subscribed to %s", client.id, channel.topic)
         with self._lock:
             self._deriver.new_file()  # a newcomer needs the body and the whole scene now
+        # the states are followed from the next tick, on the shell's thread: not declaring
+        # zenoh subscriptions from the SDK's callback
 
     def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
         self._log.debug("client %d unsubscribed from %s", client.id, channel.topic)
@@ -221,9 +245,11 @@ def run(args: argparse.Namespace) -> int:
         with ServiceProcess(SERVICE, args, announce=False) as proc:
             context = Context()
             bridge = Bridge(proc.bus, context, args, proc.log)
+            # the states are followed only while a client watches (Bridge.follow_states)
             subscriptions = [
-                proc.bus.subscribe(key, bridge.on_bus_message, latest_only=key in STATE_KEYS)
+                proc.bus.subscribe(key, bridge.on_bus_message)
                 for key in SCENE_INPUT_KEYS
+                if key not in STATE_KEYS
             ]
             try:
                 try:
