@@ -20,6 +20,7 @@ from services.navigator.errors import ConfigError
 from services.navigator.node import DeadMan, NavigatorNode
 from services.navigator.overlap import FootOverlap
 from services.navigator.params import LandingArea, NavigatorParams
+from services.navigator.plan import PLAN_AHEAD
 from services.navigator.robot_params import robot_navigator_params
 from services.navigator.stance_check import step_is_feasible
 from services.navigator.steering import steer_target, stick_displacement, stick_scale
@@ -307,7 +308,7 @@ def test_the_plan_is_the_step_walked_the_one_decided_and_those_after_it():
     plan = node.plan()
     assert plan.command == "steer"
     assert [m.i for m in plan.steps][:2] == [3, 4] and plan.steps[1] == decided
-    assert len(plan.steps) == 2 + 8  # a held stick never arrives: the whole horizon
+    assert len(plan.steps) == 2 + PLAN_AHEAD  # a held stick never arrives: the whole horizon
     assert all(m.swing is not None and m.feasible for m in plan.steps)
     assert plan.steps[2].target[0] > decided.target[0]  # the stick re-applied ahead
     assert plan.rail.i == 4 and plan.rail.start == pytest.approx(tuple(midpoint(*stance)))
@@ -324,11 +325,11 @@ def test_the_plan_is_the_step_walked_the_one_decided_and_those_after_it():
 def test_a_target_plan_ends_in_its_canonical_stance_and_a_stop_empties_it():
     node = NavigatorNode(PARAMS)
     node.on_step_request(request(1, START))
-    node.on_target(Target(t=1.0, x=0.3, y=0.1, theta=0.4, source="test"))
+    node.on_target(Target(t=1.0, x=0.12, y=0.02, theta=0.2, source="test"))
     plan = node.plan()
-    assert plan.command == "target" and 2 <= len(plan.steps) <= 9
+    assert plan.command == "target" and 2 <= len(plan.steps) <= 1 + PLAN_AHEAD
     last = plan.steps[-1]
-    goal = canonical_stance(Pose2(0.3, 0.1, 0.4), PARAMS.p_fc, PARAMS.theta_fb)
+    goal = canonical_stance(Pose2(0.12, 0.02, 0.2), PARAMS.p_fc, PARAMS.theta_fb)
     assert poses_close(Pose2(*last.left), goal.left, 3e-3)
     assert poses_close(Pose2(*last.right), goal.right, 3e-3)
     node.on_stop(StopCommand(t=2.0, source="api"))

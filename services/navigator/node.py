@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import Literal
 
 from planar import Pose2, Stance, midpoint
@@ -43,9 +42,8 @@ from services.common.targets import TargetRefused, world_target
 from services.navigator.errors import ConfigError, TargetRejected
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
-from services.navigator.plan import landing_area_of, plan_ahead, rail_of
+from services.navigator.plan import EMPTY_PLAN, PlanInput, build_plan, step_message
 from services.navigator.planner import Navigator
-from services.navigator.serialize import pose_list
 from services.navigator.steering import StickScale, steer_target, stick_scale
 
 
@@ -104,11 +102,17 @@ class NavigatorNode:
 
     def __post_init__(self) -> None:
         self.navigator = Navigator(self.params, arrival_tol=self.arrival_tol)
+        # computed now (tens of ms), not on the first stick, whose answer must be quick
+        bounded = self.params.landing_area is not None
+        self._scale: StickScale | None = stick_scale(self.params) if bounded else None
 
-    @cached_property
+    @property
     def stick_scale(self) -> StickScale:
-        """What a full stick means for these parameters (`steering.stick_scale`)."""
-        return stick_scale(self.params)
+        """What a full stick means for these parameters (`steering.stick_scale`); ConfigError
+        for an unbounded landing area."""
+        if self._scale is None:
+            return stick_scale(self.params)  # raises: there is no scale to be had
+        return self._scale
 
     def on_robot_state(self, state: RobotState) -> None:
         self.robot = state
@@ -222,37 +226,33 @@ class NavigatorNode:
             del self._answers[old]
         return [answer]
 
-    def plan(self) -> NavigatorPlan:
-        """What the robot is about to do: the step being walked, the one just decided and
-        those after it with the command held, the rail and landing area of the decided one.
-        Only steps with a swing foot: empty when standing with nothing to do."""
+    def plan_input(self) -> PlanInput | None:
+        """What the plan of the last decision is made from (None before any): cheap, so the
+        service can build the plan itself (`plan.build_plan`) off its event loop."""
         if self._decision is None:
-            return NavigatorPlan(t=0.0, steps=(), rail=None, landing_area=None, command=None)
+            return None
         i, start, decision = self._decision
-        t = self._answers[i].t
         walked = self._answers.get(i - 1)
         # standing (the robot says no step is in progress): the last one walked is over
         over = decision.swing is None and self.robot is not None and not self.robot.walking
-        steps = [walked] if walked is not None and walked.swing is not None and not over else []
-        rail = landing_area = None
-        if decision.swing is not None:
-            steps.append(self._answers[i])
-            rail = rail_of(i, start, decision, self.params)
-            landing_area = landing_area_of(i, start, decision.swing, self.params)
-            steer, scale = self.steer, self.stick_scale if self.steer is not None else None
+        if walked is None or walked.swing is None or over:
+            walked = None
+        steer, scale, target = self.steer, self._scale, decision.target
 
-            def target_from(stance: Stance) -> Pose2:
-                if steer is None or scale is None:
-                    return decision.target
-                com = midpoint(stance.left, stance.right)
-                return steer_target(com, scale, steer.x, steer.y, steer.yaw)
+        def target_from(stance: Stance) -> Pose2:
+            if steer is None or scale is None:
+                return target
+            com = midpoint(stance.left, stance.right)
+            return steer_target(com, scale, steer.x, steer.y, steer.yaw)
 
-            scratch = Navigator(self.params, arrival_tol=self.arrival_tol)
-            for k, ahead in enumerate(plan_ahead(scratch, decision.stance, target_from), 1):
-                steps.append(milestone_message(i + k, ahead, t))
-        return NavigatorPlan(
-            t=t, steps=tuple(steps), rail=rail, landing_area=landing_area, command=self.command
-        )
+        return PlanInput(i, start, decision, self._answers[i], walked, target_from, self.command)
+
+    def plan(self) -> NavigatorPlan:
+        """What the robot is about to do (`plan.build_plan` of `plan_input`)."""
+        source = self.plan_input()
+        if source is None:
+            return EMPTY_PLAN
+        return build_plan(source, Navigator(self.params, arrival_tol=self.arrival_tol), self.params)
 
     def _stance_after_current_step(self) -> Stance | None:
         if self.pending is not None:
@@ -277,16 +277,4 @@ def _same_stick(a: Steer, b: Steer) -> bool:
     return (a.x, a.y, a.yaw) == (b.x, b.y, b.yaw)
 
 
-def milestone_message(i: int, milestone: Milestone, t: float) -> MilestoneMessage:
-    return MilestoneMessage(
-        t=t,
-        i=i,
-        swing=milestone.swing,
-        left=pose_list(milestone.stance.left),
-        right=pose_list(milestone.stance.right),
-        com=pose_list(milestone.com),
-        target=pose_list(milestone.target),
-        s=milestone.s,
-        feasible=milestone.feasible,
-        escape=milestone.escape,
-    )
+milestone_message = step_message  # a decision as the Milestone message published for it

@@ -8,15 +8,79 @@ rail that decision ran on, and the box the swing foot had to land in. World fram
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from planar import Pose2, Stance, canonical_com_of_pivot, midpoint, other_side
-from schemas import PlannedLandingArea, PlannedRail
+from schemas import Milestone as MilestoneMessage
+from schemas import NavigatorPlan, PlannedLandingArea, PlannedRail
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
 from services.navigator.planner import Navigator
 from services.navigator.serialize import pose_list
 
-PLAN_AHEAD = 8  # steps planned after the next one: ~4 s of walking, beyond any replan
+PLAN_AHEAD = 4  # steps planned after the next one: ~2 s of walking, what the monitor draws
+
+EMPTY_PLAN = NavigatorPlan(t=0.0, steps=(), rail=None, landing_area=None, command=None)
+
+
+@dataclass(frozen=True)
+class PlanInput:
+    """What a plan is made from, taken from the navigator at one decision (immutable, so the
+    plan can be built off the navigator's event loop).
+
+    i, start, decision: the step just decided, the stance it starts from, the decision;
+    answer: that decision as published; walked: the answer of the step being walked, if it
+    still is; target_from: the target of a stance (the target held, or the stick re-applied);
+    command: what drives the walk.
+    """
+
+    i: int
+    start: Stance
+    decision: Milestone
+    answer: MilestoneMessage
+    walked: MilestoneMessage | None
+    target_from: Callable[[Stance], Pose2]
+    command: str | None
+
+
+def build_plan(
+    source: PlanInput, navigator: Navigator, params: NavigatorParams, ahead: int = PLAN_AHEAD
+) -> NavigatorPlan:
+    """The NavigatorPlan of `source`: the step walked, the one decided and `ahead` more with
+    the command held (from the scratch `navigator`), the decided step's rail and landing box.
+    Only steps with a swing foot: empty when standing with nothing to do."""
+    steps = [source.walked] if source.walked is not None else []
+    rail = landing_area = None
+    decision, i = source.decision, source.i
+    if decision.swing is not None:
+        steps.append(source.answer)
+        rail = rail_of(i, source.start, decision, params)
+        landing_area = landing_area_of(i, source.start, decision.swing, params)
+        for k, step in enumerate(plan_ahead(navigator, decision.stance, source.target_from, ahead)):
+            steps.append(step_message(i + 1 + k, step, source.answer.t))
+    return NavigatorPlan(
+        t=source.answer.t,
+        steps=tuple(steps),
+        rail=rail,
+        landing_area=landing_area,
+        command=source.command,  # type: ignore[arg-type]
+    )
+
+
+def step_message(i: int, milestone: Milestone, t: float) -> MilestoneMessage:
+    """A decision for step `i` as the Milestone message published for it, stamped `t`."""
+    return MilestoneMessage(
+        t=t,
+        i=i,
+        swing=milestone.swing,
+        left=pose_list(milestone.stance.left),
+        right=pose_list(milestone.stance.right),
+        com=pose_list(milestone.com),
+        target=pose_list(milestone.target),
+        s=milestone.s,
+        feasible=milestone.feasible,
+        escape=milestone.escape,
+    )
 
 
 def plan_ahead(

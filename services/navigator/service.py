@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import queue
+import threading
 import time
+from collections.abc import Callable
 
 from schemas import (
     HEARTBEAT_KEY,
@@ -20,6 +23,7 @@ from schemas import (
     Heartbeat,
     Message,
     Milestone,
+    NavigatorPlan,
     RobotState,
     Steer,
     StepRequest,
@@ -30,6 +34,9 @@ from schemas.keys import NAVIGATOR_SERVICE
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.navigator.node import DeadMan, NavigatorNode, TargetRejected
+from services.navigator.params import NavigatorParams
+from services.navigator.plan import PlanInput, build_plan
+from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
 
 TICK_S = 0.02  # dead-man and stick-timeout resolution: well under their 0.5 s timeouts
@@ -57,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
         for key in (TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
             proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
         proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m), latest_only=True)
+        planner = PlanPublisher(
+            lambda plan: proc.bus.publish(PLAN_KEY, plan), node.params, node.arrival_tol, proc.log
+        )
         proc.announce()  # only now: the api answers our token with the goal to resume
         while proc.running:
             try:
@@ -71,9 +81,56 @@ def run(args: argparse.Namespace) -> int:
             for reply in replies:
                 proc.bus.publish(REPLY_KEYS[type(reply)], reply)
             if any(isinstance(reply, Milestone) for reply in replies):
-                # after the milestone, which the pattern generator waits for
-                proc.bus.publish(PLAN_KEY, node.plan())
+                planner.submit(node.plan_input())
+        planner.close()
     return 0
+
+
+class PlanPublisher:
+    """Builds and publishes the plan on its own thread: planning steps ahead takes ~10 ms,
+    which the event loop must not spend before its next stick or step request. One slot:
+    a decision made while a plan is being built replaces the one waiting."""
+
+    def __init__(
+        self,
+        publish: Callable[[NavigatorPlan], None],
+        params: NavigatorParams,
+        arrival_tol: float,
+        log: logging.Logger,
+    ) -> None:
+        self._publish, self._params, self._log = publish, params, log
+        self._navigator = Navigator(params, arrival_tol=arrival_tol)  # scratch, this thread's
+        self._slot: PlanInput | None = None
+        self._closed = False
+        self._changed = threading.Condition()
+        self._thread = threading.Thread(target=self._run, name="plan", daemon=True)
+        self._thread.start()
+
+    def submit(self, source: PlanInput | None) -> None:
+        if source is None:
+            return
+        with self._changed:
+            self._slot = source
+            self._changed.notify()
+
+    def close(self) -> None:
+        with self._changed:
+            self._closed = True
+            self._changed.notify()
+        self._thread.join(2.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._changed:
+                self._changed.wait_for(lambda: self._slot is not None or self._closed)
+                if self._closed:
+                    return
+                source, self._slot = self._slot, None
+            assert source is not None
+            try:
+                self._publish(build_plan(source, self._navigator, self._params))
+            except Exception:  # a plan is for showing: never let it end the service
+                self._log.exception("cannot build or publish the plan of step %s", source.i)
 
 
 def handle(node: NavigatorNode, message: Message | None, now: float) -> list[Message]:
