@@ -236,6 +236,7 @@ class RateLimitedLog:
     _suppressed: dict[str, int] = field(default_factory=dict)
 
     def allow(self, kind: str, now: float) -> int | None:
+        """Whether a line of ``kind`` goes out at ``now`` (see the class)."""
         last = self._last.get(kind)
         if last is not None and now - last < self.period_s:
             self._suppressed[kind] = self._suppressed.get(kind, 0) + 1
@@ -267,16 +268,20 @@ class ClientChannels:
     def advertise(
         self, client: int, channel: int, topic: str, encoding: str, schema_name: str
     ) -> ClientChannel:
+        """Take the client's channel; ClientMessageError (and forgotten) if not understood."""
         self._channels.pop((client, channel), None)  # a refused re-advertisement forgets it
         advertised = ClientChannel(topic, schema_name, command_of(schema_name, encoding))
         self._channels[(client, channel)] = advertised
         return advertised
 
     def unadvertise(self, client: int, channel: int) -> bool:
+        """Forget the channel; True if it was a steering one."""
         advertised = self._channels.pop((client, channel), None)
         return advertised is not None and advertised.command == "steer"
 
     def to_command(self, client: int, channel: int, data: bytes, t: float) -> Steer | Target:
+        """The command of one message (stamped ``t``, s); ClientMessageError naming the
+        channel when it is malformed or the channel unknown."""
         advertised = self._channels.get((client, channel))
         if advertised is None:
             raise ClientMessageError(

@@ -10,6 +10,7 @@ understood from clients is ``services.foxglove_bridge.core``. The liveliness tok
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 import threading
@@ -46,7 +47,7 @@ from services.foxglove_bridge.core import (
     SteerHold,
 )
 from services.foxglove_bridge.options import FOXGLOVE_HOST, FOXGLOVE_PORT, foxglove_port
-from services.recorder.core import FOXGLOVE_TOPICS, FoxgloveDeriver
+from services.recorder.core import FOXGLOVE_TOPICS, Derived, FoxgloveDeriver
 from services.recorder.foxglove_schemas import foxglove_schema
 
 SERVICE = "foxglove"
@@ -98,7 +99,9 @@ class Bridge(ServerListener):
     the shell's loop (``tick``); the deriver and the held stick each have their lock.
     """
 
-    def __init__(self, bus: Bus, context: Context, args: argparse.Namespace, log) -> None:
+    def __init__(
+        self, bus: Bus, context: Context, args: argparse.Namespace, log: logging.Logger
+    ) -> None:
         self._bus = bus
         self._log = log
         self._lock = threading.Lock()  # the deriver
@@ -120,6 +123,7 @@ class Bridge(ServerListener):
 
     # -- railstep -> Foxglove ---------------------------------------------------------
     def on_bus_message(self, key: str, message: Message) -> None:
+        """A railstep message: what it changes in the Foxglove channels, sent now."""
         with self._lock:
             self._send(self._deriver.on_message(key, message, time.time_ns()))
 
@@ -151,11 +155,12 @@ class Bridge(ServerListener):
             if repeat is not None:
                 self._publish(STEER_KEY, repeat)
 
-    def _send(self, derived) -> None:
+    def _send(self, derived: list[Derived]) -> None:
         for item in derived:
             self._channels[item.topic].log(item.payload, log_time=item.time_ns)
 
     def close(self) -> None:
+        """Drop the state subscriptions and unadvertise the channels."""
         with self._subscriptions_lock:
             for subscription in self._state_subscriptions:
                 subscription.close()
@@ -165,6 +170,7 @@ class Bridge(ServerListener):
 
     # -- Foxglove -> railstep (the SDK's listener) ------------------------------------
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        """A client subscribed to one of the channels."""
         self._log.info("client %d subscribed to %s", client.id, channel.topic)
         with self._lock:
             self._deriver.new_file()  # a newcomer needs the body and the whole scene now
@@ -172,9 +178,12 @@ class Bridge(ServerListener):
         # zenoh subscriptions from the SDK's callback
 
     def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        """A client unsubscribed (or left); the states stop being followed at the next tick
+        if nobody watches any more."""
         self._log.debug("client %d unsubscribed from %s", client.id, channel.topic)
 
     def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:
+        """A client will publish on ``channel``: taken if its schema is understood."""
         try:
             advertised = self._clients.advertise(
                 client.id, channel.id, channel.topic, channel.encoding, channel.schema_name
@@ -191,6 +200,7 @@ class Bridge(ServerListener):
         )
 
     def on_client_unadvertise(self, client: Client, client_channel_id: int) -> None:
+        """A client's channel is gone (unadvertised, or the client disconnected)."""
         # also called when a client disconnects: a stick it held is let go at once
         if self._clients.unadvertise(client.id, client_channel_id):
             with self._steer_lock:
@@ -201,6 +211,7 @@ class Bridge(ServerListener):
                 self._log.info("client %d stopped steering: the stick is released", client.id)
 
     def on_message_data(self, client: Client, client_channel_id: int, data: bytes) -> None:
+        """One client message: a Steer or a Target onto the bus, or one log line why not."""
         try:
             command = self._clients.to_command(client.id, client_channel_id, data, time.time())
         except ClientMessageError as error:
