@@ -32,7 +32,10 @@ from services.common.errors import BusError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 
-DESCRIPTION = "REST control endpoint: POST /target, POST /stop, GET /state, GET /health"
+DESCRIPTION = (
+    "REST control endpoint: POST /steer (and /ws/steer), POST /target, POST /stop, GET /state, "
+    "GET /plan, GET /health"
+)
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
 # Requests still running when a stop is asked get this long (s) before their connection is cut.

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import queue
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -39,6 +40,7 @@ from services.navigator.plan import PlanInput, build_plan
 from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
 
+PLAN_THREAD_SLICE_S = 0.001  # GIL switch interval while the plan thread builds (s)
 TICK_S = 0.02  # dead-man and stick-timeout resolution: well under their 0.5 s timeouts
 
 # Where each message the node returns is published.
@@ -64,6 +66,9 @@ def run(args: argparse.Namespace) -> int:
         for key in (TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
             proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
         proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m), latest_only=True)
+        # The plan thread would hold the GIL in 5 ms slices (the default): a stick's answer
+        # must not wait behind it.
+        sys.setswitchinterval(PLAN_THREAD_SLICE_S)
         planner = PlanPublisher(
             lambda plan: proc.bus.publish(PLAN_KEY, plan), node.params, node.arrival_tol, proc.log
         )
