@@ -1,0 +1,84 @@
+"""Foxglove Teleop latency: a Twist sent by a Foxglove WebSocket client -> the Steer it becomes,
+heard on zenoh. Real router and bridge processes (`python -m services.foxglove_bridge`), the
+protocol client of the tests (tests/foxglove_client.py), 300 distinct Twists at 25 Hz.
+
+Figures printed: client send -> Steer received here (p50, p99, max, ms): the bridge's decode
+and publish plus one trip through the router; the bridge's CPU meanwhile (% of one core).
+"""
+
+from __future__ import annotations
+
+import re
+import statistics
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from bench.bench_stack import free_port
+from bench.proc_stats import cpu_seconds
+from schemas import STEER_KEY, Steer
+from tests import processes
+from tests.foxglove_client import FoxgloveClient, twist
+
+TWISTS = 300
+PERIOD_S = 0.04  # 25 Hz: Teleop's rate set well above its 1 Hz default
+X_STEP = 0.003  # Twist k has linear.x = k * X_STEP (at most 0.9): it names the Steer
+
+
+def main() -> None:
+    router = f"tcp/127.0.0.1:{free_port()}"
+    stderr = Path(tempfile.mkdtemp()) / "bridge.err"
+    started = [processes.start("services.router", "--listen", router)]
+    bridge = processes.start(
+        "services.foxglove_bridge",
+        *("--port", "0", *processes.client_flags(router)),
+        stderr=stderr.open("w"),
+    )
+    started.append(bridge)
+    bus = processes.client_bus(router)
+    heard: dict[int, float] = {}  # twist k -> perf_counter of its first Steer
+    changed = threading.Condition()
+
+    def on_steer(_key: str, steer: Steer) -> None:
+        k = round(steer.x / X_STEP)
+        with changed:
+            heard.setdefault(k, time.perf_counter())
+            changed.notify_all()
+
+    try:
+        assert bus.wait_for_services(["foxglove"], 60), stderr.read_text()
+        url = re.search(r"serving Foxglove on (ws://\S+)", stderr.read_text()).group(1)
+        subscription = bus.subscribe(STEER_KEY, on_steer)
+        with FoxgloveClient(url) as client:
+            client.advertise(1, "/cmd_vel", "geometry_msgs/Twist")
+            with changed:  # warm-up: the subscription reaches the bridge through the router
+                while 0 not in heard:
+                    client.publish(1, twist())
+                    changed.wait(0.1)
+            cpu_before, wall_before = cpu_seconds(bridge.pid), time.monotonic()
+            sent: dict[int, float] = {}
+            for k in range(1, TWISTS + 1):
+                sent[k] = time.perf_counter()
+                client.publish(1, twist(x=k * X_STEP))
+                time.sleep(PERIOD_S)
+            with changed:
+                changed.wait_for(lambda: all(k in heard for k in sent), timeout=5.0)
+            cpu = (cpu_seconds(bridge.pid) - cpu_before) / (time.monotonic() - wall_before)
+            client.publish(1, twist())
+        subscription.close()
+    finally:
+        bus.close()
+        processes.stop(started)
+    latencies = sorted(1000 * (heard[k] - at) for k, at in sent.items() if k in heard)
+    lost = len(sent) - len(latencies)
+    p99 = latencies[min(len(latencies) - 1, round(0.99 * (len(latencies) - 1)))]
+    print(
+        f"Twist -> Steer on zenoh ({len(latencies)} of {len(sent)}, {lost} lost): "
+        f"p50 {statistics.median(latencies):.2f} ms, p99 {p99:.2f} ms, "
+        f"max {latencies[-1]:.2f} ms; bridge CPU {100 * cpu:.1f}% of a core at 25 Hz"
+    )
+
+
+if __name__ == "__main__":
+    main()
