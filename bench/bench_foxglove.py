@@ -2,20 +2,31 @@
 heard on zenoh. Real router and bridge processes (`python -m services.foxglove_bridge`), the
 protocol client of the tests (tests/foxglove_client.py), 300 distinct Twists at 25 Hz.
 
-Figures printed: client send -> Steer received here (p50, p99, max, ms): the bridge's decode
-and publish plus one trip through the router; the bridge's CPU meanwhile (% of one core).
+Figures printed:
+- client send -> Steer received here (p50, p99, max, ms): the bridge's decode and publish plus
+  one trip through the router; the bridge's CPU meanwhile (% of one core).
+- the bridge's CPU in `railstep up --speed 4 --no-recorder` while the robot walks: with no
+  client (it follows no states then), then with a client subscribed to every channel, and
+  what that client receives (messages/s per channel, KiB/s).
 """
 
 from __future__ import annotations
 
+import json
 import re
+import signal
 import statistics
+import subprocess
+import sys
 import tempfile
 import threading
 import time
+import urllib.request
+from collections import Counter
 from pathlib import Path
 
-from bench.bench_stack import free_port
+from bench.bench_sim_speed import cpu_seconds_by_service
+from bench.bench_stack import free_port, wait_healthy
 from bench.proc_stats import cpu_seconds
 from schemas import STEER_KEY, Steer
 from tests import processes
@@ -24,9 +35,53 @@ from tests.foxglove_client import FoxgloveClient, twist
 TWISTS = 300
 PERIOD_S = 0.04  # 25 Hz: Teleop's rate set well above its 1 Hz default
 X_STEP = 0.003  # Twist k has linear.x = k * X_STEP (at most 0.9): it names the Steer
+WATCH_S = 10.0  # each CPU window of the whole-stack part
 
 
 def main() -> None:
+    teleop_latency()
+    bridge_in_the_stack()
+
+
+def bridge_in_the_stack() -> None:
+    router, port, foxglove_port = f"tcp/127.0.0.1:{free_port()}", free_port(), free_port()
+    command = [sys.executable, "-m", "operator_cli.cli", "up", "--no-recorder", "--speed", "4"]
+    command += ["--port", str(port), "--router", router, "--foxglove-port", str(foxglove_port)]
+    up = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        wait_healthy(url)
+        target = json.dumps({"x": 3.0, "y": 0.0}).encode()  # a walk longer than both windows
+        headers = {"content-type": "application/json"}
+        urllib.request.urlopen(urllib.request.Request(url + "/target", target, headers))
+
+        def bridge_cpu() -> float:
+            return cpu_seconds_by_service(up.pid)["foxglove"]
+
+        time.sleep(2.0)  # walking
+        before, started = bridge_cpu(), time.monotonic()
+        time.sleep(WATCH_S)
+        idle = (bridge_cpu() - before) / (time.monotonic() - started)
+        with FoxgloveClient(f"ws://127.0.0.1:{foxglove_port}") as client:
+            client.receive_until(lambda: len(client.channels) >= 4)
+            client.subscribe(list(client.channels))
+            before, started = bridge_cpu(), time.monotonic()
+            client.receive_until(lambda: False, timeout=WATCH_S)
+            elapsed = time.monotonic() - started
+            watched = (bridge_cpu() - before) / elapsed
+    finally:
+        up.send_signal(signal.SIGINT)
+        up.wait(timeout=30)
+    rates = Counter(topic for topic, _, _ in client.messages)
+    per_s = ", ".join(f"{topic} {n / elapsed:.1f}/s" for topic, n in sorted(rates.items()))
+    kib = sum(len(payload) for *_, payload in client.messages) / elapsed / 1024
+    print(
+        f"bridge in railstep up --speed 4, walking: {100 * idle:.1f}% of a core with no client, "
+        f"{100 * watched:.1f}% with one on every channel ({per_s}; {kib:.0f} KiB/s)"
+    )
+
+
+def teleop_latency() -> None:
     router = f"tcp/127.0.0.1:{free_port()}"
     stderr = Path(tempfile.mkdtemp()) / "bridge.err"
     started = [processes.start("services.router", "--listen", router)]
