@@ -39,7 +39,7 @@ from schemas import (
 from schemas import Milestone as MilestoneMessage
 from schemas.keys import NAVIGATOR_SERVICE
 from services.common.targets import TargetRefused, world_target
-from services.navigator.errors import ConfigError, TargetRejected
+from services.navigator.errors import TargetRejected
 from services.navigator.milestone import Milestone
 from services.navigator.params import NavigatorParams
 from services.navigator.plan import EMPTY_PLAN, PlanInput, build_plan, step_message
@@ -148,10 +148,9 @@ class NavigatorNode:
         if self.steer is not None and _same_stick(self.steer, steer):
             self.steer = steer  # the same stick again: nothing to replan
             return []
-        try:
-            self.stick_scale  # noqa: B018 -- refuses parameters a stick cannot scale with
-        except ConfigError as error:
-            raise TargetRejected(str(error), (steer.x, steer.y, steer.yaw), "robot") from error
+        if self._scale is None:
+            reason = "steering needs a bounded landing area: the stick scales with it"
+            raise TargetRejected(reason, (steer.x, steer.y, steer.yaw), "robot")
         self.steer = steer
         self.command = "steer"
         if not self._target_from_stick():
@@ -194,7 +193,8 @@ class NavigatorNode:
         return self._answer_pending()
 
     def _stop_here(self, now: float, reason: str) -> list[Message]:
-        """A stop the node decides: announced on railstep/stop, then done as any stop."""
+        """A stop the node decides: announced on railstep/stop (stamped with the service's
+        monotonic clock, the `now` of its events), then done as any stop."""
         stop = StopCommand(t=max(0.0, now), source=NAVIGATOR_SERVICE, reason=reason)
         self._own_stops.append(stop)
         return [stop, *self.on_stop()]
