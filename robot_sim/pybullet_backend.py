@@ -10,6 +10,15 @@ Solver: pyramid friction (cone friction made the standing robot creep in yaw) an
 iterations instead of PyBullet's 50: contacts dominate the step cost (~45 us/step in the air,
 ~110-170 us standing on this machine), 30 iterations cut it by about a third, and the standing
 drift (< 0.1 mm in 10 s) and the pattern generator's walks were as good as with 50.
+
+Friction anchors on the feet: Bullet's friction constraints are velocity-only, and the iterative
+solver never quite converges on the closed chain of two planted feet and twelve compliant servos,
+so a standing robot's feet kept a small tangential velocity every step that nothing pulled back:
+with constant joint targets, after a walk to -50 deg the soles turned 0.2-1.1 deg/min and slid
+0.7-1.7 mm/min (its sign and size changed with the iteration count: 50 less, 70 more). A
+friction anchor keeps each contact point where it touched down and corrects the position error
+too (static friction), which held the same robot to < 0.001 deg/min and 0.02 mm/min
+(bench/bench_standing_drift.py). PyBullet's spinning friction had no effect on it.
 """
 
 from __future__ import annotations
@@ -52,7 +61,8 @@ class PyBulletBackend:
 
     For tests and tools: `client` (physicsClientId), `robot_id`, `plane_id`, `joint_indices`
     (PyBullet joint index of each of `model.JOINT_NAMES`), `sole_links`, `foot_links` (left,
-    right). `t` is simulated time (s) since the last reset.
+    right). `t` is simulated time (s) since the last reset. friction_anchor: positional friction
+    correction at the feet's contacts (True; False lets a standing robot creep, for comparison).
     """
 
     name = "pybullet"
@@ -68,6 +78,7 @@ class PyBulletBackend:
         friction: float = 1.0,
         settle_time: float = 0.5,
         solver_iterations: int = 30,
+        friction_anchor: bool = True,
         urdf_path: Path = model.URDF_PATH,
     ) -> None:
         self.physics_dt = physics_dt
@@ -107,8 +118,15 @@ class PyBulletBackend:
         self.joint_indices = [index[n] for n in model.JOINT_NAMES]
         self.sole_links = [link_index[model.sole_link_name(s)] for s in model.SIDES]
         self.foot_links = [link_index[model.foot_link_name(s)] for s in model.SIDES]
+        # friction_anchor False only to measure the creep it prevents (see the module docstring).
         for link in self.foot_links:
-            p.changeDynamics(self.robot_id, link, lateralFriction=friction, physicsClientId=cid)
+            p.changeDynamics(
+                self.robot_id,
+                link,
+                lateralFriction=friction,
+                frictionAnchor=int(friction_anchor),
+                physicsClientId=cid,
+            )
         # The default velocity motors would fight the position servos: switch them off.
         p.setJointMotorControlArray(
             self.robot_id,
