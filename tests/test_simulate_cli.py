@@ -95,6 +95,22 @@ def test_the_mcap_holds_every_topic_and_recomputes_the_summary(fig13_run):
     assert summary["falls"] == int(any(s.fallen for s in states))
 
 
+def test_the_recorded_milestones_are_the_steps_walked(fig13_run):
+    """A milestone with a swing foot is a step the summary counts, each once; the navigator's
+    millimetre 'steps' at the goal (measured feet are never exactly on it) are recorded as
+    the standing answers the walk takes them for, swing null and the feet where they are."""
+    tmp_path, _ = fig13_run
+    milestones = [item.message for item in read_recording(tmp_path / "run.mcap")
+                  if item.key == MILESTONE_KEY]  # fmt: skip
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    stepping = [m.i for m in milestones if m.swing is not None]
+    assert len(stepping) == len(set(stepping)) == summary["steps"]
+    standing = [m for m in milestones if m.swing is None]
+    assert standing, "the run ends standing at its last target"
+    last_step = max(stepping)
+    assert all(m.i == last_step + 1 for m in standing)
+
+
 def test_simulate_refuses_a_malformed_scenario_with_exit_2(tmp_path):
     result = simulate(tmp_path, '{"params": {}, "initial": {}, "targets": [], "steps": 1}')
     assert result.returncode == 2

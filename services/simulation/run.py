@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
 
+from planar import Stance
 from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, MILESTONE_KEY, ROBOT_STATE_KEY, Message
 from services.common.mcap_log import seconds_to_ns
+from services.navigator.milestone import Milestone
 from services.navigator.node import milestone_message
 from services.navigator.planner import Navigator
 from services.navigator.scenario import PlannedScenario
+from services.pattern_generator.acceptance import MIN_STEP, negligible_step
+from services.pattern_generator.footstep import footstep_from_milestone
 from services.robot.messages import (
     joint_command_message,
     joint_state_message,
@@ -51,7 +56,10 @@ def simulate(
 def milestone_source(navigator: Navigator, scenario: PlannedScenario, record: Record,
                      collector: SummaryCollector):  # fmt: skip
     """Step i = k + 1 aims at targets[k] (the last one then held), like `railstep plan`; the
-    walk ends after the scenario's steps or once the robot stands at the last target."""
+    walk ends after the scenario's steps or once the robot stands at the last target.
+
+    What is recorded is what the walk takes: a step too small to take (see `as_taken`) is
+    published as the standing answer it is, as the `plan` contract has it (`swing` null)."""
 
     def source(request: StepRequest):
         """The navigator's milestone for step request.step_index + 1 (None: the run is over)."""
@@ -59,12 +67,23 @@ def milestone_source(navigator: Navigator, scenario: PlannedScenario, record: Re
         if i > scenario.steps:
             return None
         navigator.set_target(scenario.targets[min(i, len(scenario.targets)) - 1])
-        milestone = navigator.next_milestone(request.base)
+        milestone = as_taken(navigator.next_milestone(request.base), request.base)
         record(MILESTONE_KEY, milestone_message(i, milestone, request.t))
         collector.on_milestone(i, milestone)
         return milestone if milestone.swing is not None else None
 
     return source
+
+
+def as_taken(milestone: Milestone, base: Stance) -> Milestone:
+    """`milestone` as the walk takes it from the feet `base` (world): one moving its foot less
+    than the walk's MIN_STEP stands (the measured feet never sit exactly on the goal, so at the
+    goal the navigator keeps answering millimetre steps), so it becomes a standing milestone,
+    swing None and the feet where they are."""
+    fs = footstep_from_milestone(milestone)
+    if fs is None or not negligible_step(fs, base, MIN_STEP):
+        return milestone
+    return dataclasses.replace(milestone, swing=None, stance=base)
 
 
 def tick_recorder(record: Record, collector: SummaryCollector, wall_start: float | None):
