@@ -50,11 +50,13 @@ def stick_scale(params: NavigatorParams) -> StickScale:
     the second step then squares up into the canonical stance of C' (always feasible, the area
     holds the canonical stance). The maximum for a direction is the largest `a` for which some
     foot can so lead, for every displacement from 0 to `a` (the first gap ends the search).
-    For the box of `LandingArea` (left foot in the right foot's frame, mirrored for the right)
-    and theta_fb = 0 this is, for translations, x_hi forward, -x_lo backward and
-    y_hi - 2 |p_fc| sideways; the turn is bounded by the box's yaw and, as the feet come
-    together, by y_lo and the soles' clearance. Larger targets are still safe (the rail is
-    clipped by eq. 22); a full stick is the largest one the method walks without clipping.
+    For the box of `LandingArea` (left foot in the right foot's frame, mirrored for the right),
+    p_fc = (0, p) and theta_fb = 0 this is x_hi forward, -x_lo backward and y_hi - 2 p
+    sideways; the turn is bounded by the box's yaw, by y_lo as the turning foot comes closer
+    to the other (its centre at y = p (1 + cos a)) and by the soles' clearance. The robot's:
+    0.086 m forward, 0.052 m back, 0.057 m sideways, 0.452 rad (the soles' clearance binds).
+    Larger targets are still safe (the rail is clipped by eq. 22); a full stick is the largest
+    one the method walks without clipping.
 
     ConfigError for an unbounded landing area: a stick is a fraction of nothing there.
     """
