@@ -208,7 +208,7 @@ def build_scene(
     """Everything the page draws, from the /state report and the monitor's history.
 
     Measured feet, base and target come from ``state`` (the dict of GET /state), so a frame
-    never disagrees with /state; milestones, requests, paths and logs from ``history``.
+    never disagrees with /state; milestones, the plan, paths and logs from ``history``.
     """
     scene: dict[str, Any] = {"feet": None, "base": None, "target": None, "target_stance": None}
     if state.get("left_foot") is not None and state.get("right_foot") is not None:
