@@ -19,7 +19,8 @@ def _yaw() -> st.SearchStrategy[float]:
 
 @st.composite
 def landing_setups(draw) -> NavigatorParams:
-    """Random p_FC, theta_FB, foot and a landing area holding the canonical stance inside."""
+    """Random p_FC, theta_FB, foot and a landing area holding the canonical stance inside, the
+    soles apart there: the navigator's precondition (`check_canonical_stance`)."""
     half_width = draw(st.floats(0.04, 0.12))
     theta_fb = draw(st.floats(-0.2, 0.2))
     foot = FootShape(draw(st.floats(0.05, 0.15)), draw(st.floats(0.03, 0.08)))
@@ -32,7 +33,7 @@ def landing_setups(draw) -> NavigatorParams:
         (cy - ext[2], cy + ext[3]),
         (max(-math.pi, ctheta - turn[0]), min(math.pi, ctheta + turn[1])),
     )
-    assume(not FootOverlap(foot).overlaps_relative(Pose2(cx, cy, ctheta)))
+    assume(FootOverlap(foot).gap(Pose2(cx, cy, ctheta)) > 0.0)  # soles apart, not touching
     return NavigatorParams(p_fc=(0.0, half_width), theta_fb=theta_fb, landing_area=area, foot=foot)
 
 
