@@ -121,3 +121,16 @@ def test_a_steering_websocket_that_closes_stops_the_robot(stack):
     _, y0, _ = planar(start)
     _, y1, _ = planar(final)
     assert y1 - y0 > 0.05  # it went left
+
+
+def test_a_pose_target_is_arrived_at_once_settled_and_the_plan_empties(stack):
+    start = stack.wait(standing_still(stack))
+    x, y, yaw = planar(start)
+    goal = {"x": x + 0.1 * math.cos(yaw), "y": y + 0.1 * math.sin(yaw), "theta": yaw + 0.3}
+    assert stack.post("/target", goal)[0] == 202
+    walking = stack.wait(lambda: (s := stack.state())["mode"] == "walking" and s)
+    assert walking["arrived"] is False
+    final = stack.wait(lambda: (s := stack.state())["arrived"] and s)
+    assert final["mode"] == "standing" and final["target"] is not None
+    plan = stack.wait(lambda: (p := stack.request("GET", "/plan")[1])["steps"] == [] and p)
+    assert plan["command"] == "target" and plan["rail"] is None
