@@ -396,3 +396,44 @@ def test_subscribe_payloads_hands_over_every_payload_unvalidated_in_order_and_cl
     receiver.subscribe(TARGET_KEY, keeper)
     assert wait_until(lambda: sender.publish(TARGET_KEY, target(2000.0)) or bool(keeper.items))
     assert len(payloads) == count
+
+
+def test_closing_the_bus_ends_its_threads_before_it_returns():
+    """A thread of the bus's still in zenoh's native receive when the interpreter finalizes
+    is killed there, which aborts the process ("FATAL: exception not rethrown", seen as the
+    navigator's exit -6): once close() returns, none of them may be left, however busy the
+    stream into them, and none is a daemon that exit would not wait for."""
+    endpoint = free_tcp_endpoint()
+    sender = ZenohBus(build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False))
+    config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+    receiver = ZenohBus(config)
+    seen: list[str] = []
+
+    def slow(key: str, _message: object) -> None:
+        seen.append(key)
+        time.sleep(0.001)
+
+    stop = threading.Event()
+
+    def flood() -> None:
+        step = 0
+        while not stop.is_set():
+            step += 1
+            sender.publish(TARGET_KEY, target(float(step)))
+
+    flooder = threading.Thread(target=flood)
+    try:
+        receiver.subscribe(TARGET_KEY, slow, latest_only=True)
+        receiver.subscribe_payloads(TARGET_KEY, lambda key, _payload: seen.append(key))
+        pumps = [t for t in threading.enumerate() if t.name.endswith(f" {TARGET_KEY}")]
+        assert len(pumps) == 2 and not any(t.daemon for t in pumps)
+        flooder.start()
+        assert wait_until(lambda: len(seen) > 100)
+        receiver.close()  # while samples still pour in
+        assert [t.name for t in pumps if t.is_alive()] == []
+    finally:
+        stop.set()
+        if flooder.is_alive():
+            flooder.join()
+        receiver.close()
+        sender.close()

@@ -443,5 +443,9 @@ def test_every_service_then_stops_cleanly(services):
     for service in services.values():
         service.proc.send_signal(signal.SIGTERM)
     for service in services.values():
-        assert service.proc.wait(PATIENCE_S) == 0, service.text()[-3000:]
+        try:
+            code = service.proc.wait(PATIENCE_S)
+        except subprocess.TimeoutExpired:
+            code = None  # hung on its way out: its log says where
+        assert code == 0, f"{service.name} exit {code}:\n{service.text()[-3000:]}"
         assert "Traceback" not in service.text(), service.text()[-3000:]

@@ -146,6 +146,9 @@ def run(args: argparse.Namespace) -> int:
                 timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
             )
             server = uvicorn.Server(config)
+            # A signal before uvicorn takes the signals over (or after it hands them back)
+            # reaches the ServiceProcess handler: it must stop uvicorn too, or it serves on.
+            process.on_stop(lambda: setattr(server, "should_exit", True))
             try:
                 server.run()
             except SystemExit:  # how uvicorn reports a port it cannot bind

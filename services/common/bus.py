@@ -5,7 +5,8 @@ Keys handed to and from a bus are canonical (``railstep/...``); a bus opened wit
 receipt, so a service is unaware of the prefix it runs under.
 
 Callbacks run on zenoh's threads (a thread of the bus's for a ``latest_only`` subscription and
-for ``subscribe_payloads``; the publisher's thread for InMemoryBus), never the main thread, and
+for ``subscribe_payloads``, joined when the subscription or the bus closes; the publisher's
+thread for InMemoryBus), never the main thread, and
 two callbacks can run at once: messages arriving from two processes were seen delivered
 concurrently on two threads. Guard state shared between callbacks with a lock and keep
 callbacks short. A malformed payload is dropped with one log line naming the key and the
@@ -47,6 +48,10 @@ MAX_PAYLOAD_BYTES = 1 << 20
 # Samples a ``subscribe_payloads`` subscriber may hold before zenoh's receive path waits for it
 # (congestion control then applies upstream): ~15 s of a whole stack's traffic at 5x.
 PAYLOAD_QUEUE_SAMPLES = 1 << 16
+
+# How long closing a latest_only/batches subscription waits for its thread to finish the
+# callback in hand (s); callbacks are short, so this is only reached by a callback stuck.
+PUMP_JOIN_S = 5.0
 
 # Commands that must not be dropped under load, unlike the periodic streams they steer.
 _BLOCKING_KEYS = frozenset({keys.STOP_KEY, keys.TARGET_KEY})
@@ -362,14 +367,24 @@ class ZenohBus(Bus):
             subscriber = self.session.declare_subscriber(wire_key_expr, handlers[handling]())
         except zenoh.ZError as error:
             raise BusError(f"cannot subscribe to {wire_key_expr}: {error}") from error
-        if handling != "callback":
-            threading.Thread(
-                target=_pump,
-                args=(subscriber.handler, on_sample),
-                name=f"{handling} {wire_key_expr}",
-                daemon=True,
-            ).start()
-        return self._track(subscriber.undeclare)
+        if handling == "callback":
+            return self._track(subscriber.undeclare)
+        # Not a daemon, and joined when undeclared: a daemon thread still inside zenoh's recv
+        # when the interpreter finalizes is killed there (pthread_exit unwinding through
+        # zenoh's Rust frames), which aborts the process: "FATAL: exception not rethrown".
+        pump = threading.Thread(
+            target=_pump, args=(subscriber.handler, on_sample), name=f"{handling} {wire_key_expr}"
+        )
+        pump.start()
+
+        def undeclare_and_join() -> None:
+            subscriber.undeclare()  # closes the channel: the pump's recv returns
+            if threading.current_thread() is not pump:  # a callback closing its own subscription
+                pump.join(PUMP_JOIN_S)
+                if pump.is_alive():
+                    logger.warning("%s still running %g s after undeclare", pump.name, PUMP_JOIN_S)
+
+        return self._track(undeclare_and_join)
 
     def _declare_token(self, wire_key: str) -> Subscription:
         try:

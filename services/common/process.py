@@ -2,7 +2,10 @@
 
 A service's `run(args)` is then: `with ServiceProcess("navigator", args) as proc:` wire its
 callbacks to `proc.bus`, loop `while proc.running:`; SIGINT/SIGTERM end the loop, the `with`
-closes the bus (a zenoh callback thread left open would hang the exit).
+closes the bus before the interpreter ends: every subscription undeclared, the bus's own
+threads joined, the zenoh session closed (a zenoh callback thread left open would hang the
+exit; a thread still in zenoh's native code when the interpreter finalizes aborts it). A
+service whose loop is not `proc.running` (uvicorn's) hooks it with `on_stop`.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import logging
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from types import FrameType, TracebackType
 from typing import Self
 
@@ -62,15 +66,18 @@ class ServiceProcess:
         self._args = args
         self._bus = bus
         self._stop = threading.Event()
+        self._on_stop: list[Callable[[], None]] = []
         self._handler: BusLogHandler | None = None
 
     @property
     def bus(self) -> Bus:
+        """The process's one bus (inside the `with` block only)."""
         assert self._bus is not None, "use ServiceProcess in a with block"
         return self._bus
 
     @property
     def running(self) -> bool:
+        """No stop asked yet."""
         return not self._stop.is_set()
 
     def wait(self, seconds: float) -> bool:
@@ -83,7 +90,17 @@ class ServiceProcess:
             self._token = self.bus.declare_liveliness(self.service)
 
     def stop(self, *_: object) -> None:
+        """Ask the service to stop (what SIGINT/SIGTERM do); runs the `on_stop` hooks."""
         self._stop.set()
+        for hook in list(self._on_stop):
+            hook()
+
+    def on_stop(self, hook: Callable[[], None]) -> None:
+        """Call `hook()` when a stop is asked (at once if one already was): for a loop that
+        does not watch `running`. Runs in the signal handler: keep it to setting a flag."""
+        self._on_stop.append(hook)
+        if self._stop.is_set():
+            hook()
 
     def __enter__(self) -> Self:
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -112,7 +129,7 @@ class ServiceProcess:
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
         self.log.info("%s: stopping", signal.Signals(signum).name)
-        self._stop.set()
+        self.stop()
 
 
 def _printable(args: argparse.Namespace) -> str:
