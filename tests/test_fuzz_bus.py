@@ -73,6 +73,7 @@ VALID_SAMPLES: tuple[Message, ...] = (
     robot_state(),
     LogRecord(t=1.0, level="warning", service="fuzzer", message="fuzz"),
 )
+STARTUP_S = 60.0  # s for all five services to be up
 MiB = 1 << 20
 # Payloads too large for any real message (the largest is a few KiB), none of them valid.
 OVERSIZED: tuple[bytes, ...] = (
@@ -290,7 +291,10 @@ def services(tmp_path_factory) -> Iterator[dict[str, Service]]:
     started = {name: start_service(name, tmp_path) for name in SPECS}  # all start at once
     try:
         for service in started.values():
-            assert service.bus.wait_for_services([service.name], PATIENCE_S), service.text()
+            # Five interpreters importing at once on two shared cores: starting is slow, and
+            # it is not what is tested here.
+            ready = service.bus.wait_for_services([service.name], STARTUP_S)
+            assert ready, f"{service.name} not up in {STARTUP_S:g} s:\n{service.text()}"
         yield started
     finally:
         bus_logger.setLevel(level)

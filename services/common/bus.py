@@ -296,23 +296,37 @@ class ZenohBus(Bus):
     exit hook closes it as a last resort.
     """
 
-    def __init__(self, config: zenoh.Config | None = None, *, prefix: str = "") -> None:
+    def __init__(
+        self,
+        config: zenoh.Config | None = None,
+        *,
+        prefix: str = "",
+        cancelled: Callable[[], bool] | None = None,
+    ) -> None:
+        """Open the session (``config``, else zenoh's defaults); ``cancelled()`` turning true
+        while a client still waits for its router raises OpenCancelled."""
         super().__init__(prefix=prefix)
         self._pid = os.getpid()
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._entities: set[Subscription] = set()
         self._session: zenoh.Session | None = open_session(
-            config if config is not None else zenoh.Config()
+            config if config is not None else zenoh.Config(), cancelled
         )
         _close_at_exit(self)
         # Start watching now: tokens already up are reported by the time they're asked for.
         self._ensure_liveliness_watch()
 
     @classmethod
-    def from_args(cls, args: argparse.Namespace, *, prefix: str = "") -> "ZenohBus":
+    def from_args(
+        cls,
+        args: argparse.Namespace,
+        *,
+        prefix: str = "",
+        cancelled: Callable[[], bool] | None = None,
+    ) -> "ZenohBus":
         """A bus configured by the flags of ``add_zenoh_arguments`` (or ``$ZENOH_CONFIG``)."""
-        return cls(zenoh_config_from_args(args), prefix=prefix)
+        return cls(zenoh_config_from_args(args), prefix=prefix, cancelled=cancelled)
 
     @property
     def session(self) -> zenoh.Session:

@@ -7,6 +7,11 @@ class BusError(RailstepError):
     """The bus could not be opened, configured or used (wraps zenoh's ZError)."""
 
 
+class OpenCancelled(BusError):
+    """A stop was asked while the zenoh session was still opening (a client waiting for its
+    router): the session is abandoned, closed if it opens later."""
+
+
 class ZenohConfigError(BusError, ValueError):
     """A zenoh configuration flag, key or value was refused."""
 

@@ -15,13 +15,15 @@ import logging
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from types import FrameType, TracebackType
 from typing import Self
 
-from services.common.bus import Bus, Subscription, ZenohBus
+from services.common.bus import Bus, InMemoryBus, Subscription, ZenohBus
 from services.common.bus_log import BusLogHandler
 from services.common.cli import LogLevelError, log_level
+from services.common.errors import OpenCancelled
 
 
 def configure_logging(service: str, args: argparse.Namespace | None = None) -> logging.Logger:
@@ -47,7 +49,12 @@ def configure_logging(service: str, args: argparse.Namespace | None = None) -> l
 
 
 class ServiceProcess:
-    """One service process: its one bus, its liveliness token, its stop flag."""
+    """One service process: its one bus, its liveliness token, its stop flag.
+
+    A stop asked while the bus is still opening (a client waiting for its router) abandons the
+    opening: the service then runs on a stand-in bus that reaches nobody, with `running`
+    already False and `opened` False, so its loop ends at once and it exits 0.
+    """
 
     def __init__(
         self,
@@ -56,18 +63,34 @@ class ServiceProcess:
         bus: Bus | None = None,
         *,
         announce: bool = True,
+        stop: threading.Event | None = None,
+        log_clock: Callable[[], float] = time.time,
+        bus_log_level: int = logging.WARNING,
     ) -> None:
         """``announce=False``: the liveliness token waits for ``announce()``, for a service
-        whose token must mean "subscribed and ready" (others react to its appearing)."""
+        whose token must mean "subscribed and ready" (others react to its appearing).
+        ``stop``: an event that stops the service when set (for a service run on a thread of
+        a test; signals are trapped only on the main thread). Log records from
+        ``bus_log_level`` up go to ``railstep/log/<service>`` stamped by ``log_clock`` (s:
+        wall time by default, the robot's simulated time for the robot)."""
         self.service = service
         self._announce_on_enter = announce
         self._token: Subscription | None = None
         self.log = configure_logging(service, args)
         self._args = args
         self._bus = bus
-        self._stop = threading.Event()
+        self._stop = stop if stop is not None else threading.Event()
         self._on_stop: list[Callable[[], None]] = []
         self._handler: BusLogHandler | None = None
+        self._log_clock = log_clock
+        self._bus_log_level = bus_log_level
+        self._previous_handlers: dict[int, object] = {}
+        self.opened = False  # the real bus opened (False: stopped before it did)
+        # Trapped from here, not from __enter__: a stop during the service's own setup
+        # between the two (the robot's backend) must end it cleanly, not kill it.
+        if threading.current_thread() is threading.main_thread():  # only there can Python trap
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
 
     @property
     def bus(self) -> Bus:
@@ -103,14 +126,20 @@ class ServiceProcess:
             hook()
 
     def __enter__(self) -> Self:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._on_signal)
         self.log.info("starting with %s", _printable(self._args))
         if self._bus is None:
-            self._bus = ZenohBus.from_args(self._args)
+            try:
+                self._bus = ZenohBus.from_args(self._args, cancelled=self._stop.is_set)
+            except OpenCancelled:
+                self.log.info("stopped before the bus opened")
+                self._bus = InMemoryBus()  # reaches nobody: the loop ends before it is used
+                return self
+        self.opened = True
         if self._announce_on_enter:
             self.announce()
-        self._handler = BusLogHandler(self._bus, self.service, level=logging.WARNING)
+        self._handler = BusLogHandler(
+            self._bus, self.service, clock=self._log_clock, level=self._bus_log_level
+        )
         logging.getLogger("railstep").addHandler(self._handler)
         return self
 
@@ -124,7 +153,9 @@ class ServiceProcess:
             logging.getLogger("railstep").removeHandler(self._handler)
         if self._token is not None:
             self._token.close()
-        self.bus.close()
+        self.bus.close()  # joins the bus's threads and closes the zenoh session
+        for sig, previous in self._previous_handlers.items():
+            signal.signal(sig, previous)  # type: ignore[arg-type]
         self.log.info("stopped")
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:

@@ -11,12 +11,12 @@ import argparse
 import json
 import os
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import zenoh
 
-from services.common.errors import BusError, ZenohConfigError
+from services.common.errors import BusError, OpenCancelled, ZenohConfigError
 
 MODES = ("peer", "client", "router")
 DEFAULT_MODE = "peer"
@@ -169,15 +169,20 @@ class _SessionOpener:
             self._abandoned = True
 
 
-def open_session(config: zenoh.Config) -> zenoh.Session:
+def open_session(
+    config: zenoh.Config, cancelled: Callable[[], bool] | None = None
+) -> zenoh.Session:
     """``zenoh.open`` with its ZError wrapped; blocks while a client waits for its router,
-    interruptibly (Ctrl-C raises KeyboardInterrupt here)."""
+    interruptibly: Ctrl-C raises KeyboardInterrupt here, and ``cancelled()`` turning true
+    (looked at every ``_OPEN_POLL_S`` s; a SIGTERM handler's flag) raises OpenCancelled."""
     opener = _SessionOpener(config)
     thread = threading.Thread(target=opener.run, name="zenoh-open", daemon=True)
     thread.start()
     try:
         while thread.is_alive():
             thread.join(_OPEN_POLL_S)
+            if cancelled is not None and cancelled() and thread.is_alive():
+                raise OpenCancelled("stopped while the zenoh session was opening")
     except BaseException:
         opener.abandon()
         raise
