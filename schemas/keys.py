@@ -22,6 +22,12 @@ ROBOT_STATE_KEY = "railstep/robot/state"
 JOINT_COMMAND_KEY = "railstep/joint/command"
 JOINT_STATE_KEY = "railstep/joint/state"
 
+# Latched keys: latches (Bus.latch) in other processes hold the newest message on each and
+# answer a query on that same key with it (Bus.get_latest), so a process that (re)starts reads
+# what it last published. The robot state: a robot killed and restarted respawns where it
+# was, its clock going on. Latched by the api and the recorder (either one suffices).
+LATCHED_KEYS = (ROBOT_STATE_KEY,)
+
 # Per-service keys: railstep/log/<service>, railstep/alive/<service>.
 LOG_KEY_ROOT = "railstep/log"
 ALIVE_KEY_ROOT = "railstep/alive"

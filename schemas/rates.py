@@ -29,6 +29,9 @@ HEARTBEAT_TIMEOUT_S = 0.5
 STEER_MAX_RATE_HZ = 50
 STEER_TIMEOUT_S = 0.5
 
+# Latched keys: how long a (re)starting process waits for the latches' answers.
+LATCH_QUERY_TIMEOUT_S = 1.0
+
 # Liveliness: a token appearing or vanishing is reported to subscribers within this delay.
 LIVELINESS_UPDATE_S = 0.1
 

@@ -10,10 +10,13 @@ import pytest
 
 from schemas import (
     HEARTBEAT_KEY,
+    ROBOT_STATE_KEY,
     STOP_KEY,
     TARGET_KEY,
+    Contacts,
     Heartbeat,
     MessageError,
+    RobotState,
     StopCommand,
     Target,
 )
@@ -437,3 +440,43 @@ def test_closing_the_bus_ends_its_threads_before_it_returns():
             flooder.join()
         receiver.close()
         sender.close()
+
+
+def robot_state(t: float) -> RobotState:
+    """A standing robot state at robot time t (s)."""
+    return RobotState(
+        t=t,
+        base=(0.0, 0.0, 0.3, 0.0, 0.0, 0.0),
+        left_foot=(0.0, 0.05, 0.0, 0.0),
+        right_foot=(0.0, -0.05, 0.0, 0.0),
+        contacts=Contacts(left=True, right=True),
+        cop=(0.0, 0.0),
+        walking=False,
+        step=0,
+        fallen=False,
+    )
+
+
+def test_a_latched_key_hands_its_newest_message_to_whoever_asks(connect):
+    """Two latches hold the newest robot state they heard; a process that starts later asks
+    and gets the newest of their answers; nothing latched, or no latch, is None."""
+    publisher, early, late = connect(), connect(), connect()
+    assert late.get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None  # nobody latches it yet
+    inbox = Inbox()
+    early.subscribe(ROBOT_STATE_KEY, inbox)
+    holders = [early.latch(ROBOT_STATE_KEY), late.latch(ROBOT_STATE_KEY)]
+    assert late.get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None  # latched, nothing heard
+    assert wait_until(lambda: publisher.publish(ROBOT_STATE_KEY, robot_state(0.0)) or inbox.items)
+    for step in range(1, 201):
+        publisher.publish(ROBOT_STATE_KEY, robot_state(step * 0.005))
+    newest = robot_state(200 * 0.005)
+    assert wait_until(lambda: late.get_latest(ROBOT_STATE_KEY, timeout_s=0.5) == newest)
+    asker = connect()
+    assert asker.get_latest(ROBOT_STATE_KEY, timeout_s=0.5) == newest
+    for holder in holders:
+        holder.close()
+    assert asker.get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None  # gone with its latches
+    holder = late.latch(ROBOT_STATE_KEY)
+    publisher.publish_raw(ROBOT_STATE_KEY, b"{not a state")  # held as it came, refused on use
+    assert wait_until(lambda: asker.get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None)
+    holder.close()

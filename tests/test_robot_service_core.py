@@ -336,3 +336,26 @@ def test_a_fall_is_reported_once(caplog) -> None:
     assert out.robot_state.fallen
     falls = [r for r in caplog.records if "fell" in r.getMessage()]
     assert len(falls) == 1
+
+
+def test_a_respawned_robot_stands_where_told_on_a_clock_that_goes_on(backend) -> None:
+    """Respawned where a killed robot was: standing on those soles, its clock going on from
+    the last state's, held by the watchdog (so a pattern generator starts afresh), refusing
+    commands that answered the dead robot, and handing over at once to one that answers it."""
+    left, right = Pose2(1.2, 0.45, 0.6), Pose2(1.25, 0.35, 0.6)  # soles walked to, world
+    core = RobotCore(backend, (left, right), clock_start=42.0, respawn=True)
+    assert core.t == pytest.approx(42.0)
+    first = core.tick(None)
+    assert first.robot_state.t == pytest.approx(42.0 + 0.005)
+    assert first.robot_state.holding and not first.robot_state.fallen
+    for sole, (x, y, _, yaw) in (
+        (left, first.robot_state.left_foot),
+        (right, first.robot_state.right_foot),
+    ):
+        assert (x, y, yaw) == pytest.approx(tuple(sole), abs=2e-3)
+    standing = first.targets
+    assert not core.offer(command(standing, t=41.99))  # answers the dead robot: stale
+    assert core.counters.stale == 1
+    assert core.offer(command(standing, t=first.robot_state.t))  # answers this one: at once
+    after = core.tick(None)
+    assert not after.robot_state.holding and core.counters.deferred == 0

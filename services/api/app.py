@@ -13,7 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
-from schemas.keys import NAVIGATOR_SERVICE
+from schemas.keys import LATCHED_KEYS, NAVIGATOR_SERVICE
 from services.api.docs_ui import install_offline_docs
 from services.api.errors import (
     StrictJSONRoute,
@@ -105,6 +105,8 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
             for key in WATCHED_KEYS
         ]
         subscriptions.append(bus.watch_liveliness(on_liveliness))
+        # What a restarting robot reads to respawn where it was (schemas.keys.LATCHED_KEYS).
+        subscriptions.extend(bus.latch(key) for key in LATCHED_KEYS)
         try:
             yield
         finally:

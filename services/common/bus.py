@@ -90,6 +90,34 @@ class _Undeclarer(Subscription):
         self._on_close()
 
 
+class _Pair(Subscription):
+    """Two entities closed as one, first then second."""
+
+    def __init__(self, first: Subscription, second: Subscription) -> None:
+        self._first, self._second = first, second
+
+    def close(self) -> None:
+        self._first.close()
+        self._second.close()
+
+
+class _NewestPayload:
+    """The newest payload a latch received (bytes as they came), guarded for two threads."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._payload: bytes | None = None
+
+    def put(self, _wire_key: str, payload: bytes) -> None:
+        if len(payload) <= MAX_PAYLOAD_BYTES:  # never hand on what no subscriber would take
+            with self._lock:
+                self._payload = payload
+
+    def get(self) -> bytes | None:
+        with self._lock:
+            return self._payload
+
+
 class Bus(ABC):
     """Publish/subscribe of railstep messages, liveliness of services."""
 
@@ -111,6 +139,15 @@ class Bus(ABC):
 
     @abstractmethod
     def _declare_token(self, wire_key: str) -> Subscription: ...
+
+    @abstractmethod
+    def _declare_queryable(
+        self, wire_key: str, answer: Callable[[], bytes | None]
+    ) -> Subscription: ...
+
+    @abstractmethod
+    def _query_raw(self, wire_key: str, timeout_s: float) -> list[bytes]:
+        """The payloads every queryable on ``wire_key`` answered within ``timeout_s``."""
 
     @abstractmethod
     def _watch_tokens(
@@ -175,6 +212,35 @@ class Bus(ABC):
                 logger.exception("subscriber callback failed on %s", wire_key)
 
         return self._subscribe_raw(wire_key_expr, deliver, "batches")
+
+    def latch(self, key: str) -> Subscription:
+        """Hold the newest message published on canonical ``key`` (one key, no wildcard) and
+        answer queries on ``key`` with it: ``key`` becomes latched for whoever asks with
+        ``get_latest`` (a process that restarts). The payload is held as it came, not
+        decoded, and only the newest is taken (a one-slot ring): latching a 200 Hz stream costs
+        a copy per sample. Closing the subscription ends both."""
+        wire_key = keys.with_prefix(key, self.prefix)
+        newest = _NewestPayload()
+        subscription = self._subscribe_raw(wire_key, newest.put, "latest")
+        try:
+            queryable = self._declare_queryable(wire_key, newest.get)
+        except BaseException:
+            subscription.close()
+            raise
+        return _Pair(queryable, subscription)
+
+    def get_latest(self, key: str, timeout_s: float) -> Message | None:
+        """The newest message the latches of canonical ``key`` hold: of their answers within
+        ``timeout_s`` (s), the valid one with the largest ``t``; None when none answered. An
+        answer that is not ``key``'s model is dropped with one log line."""
+        wire_key = keys.with_prefix(key, self.prefix)
+        messages = []
+        for payload in self._query_raw(wire_key, timeout_s):
+            try:
+                messages.append(decode(key, payload))
+            except MessageError as error:
+                logger.warning("dropped latched answer on %s: %s", wire_key, error)
+        return max(messages, key=lambda message: message.t, default=None)
 
     def declare_liveliness(self, service: str) -> Subscription:
         """Announce ``service`` as up until the returned token (or the bus) is closed."""
@@ -407,6 +473,34 @@ class ZenohBus(Bus):
             raise BusError(f"cannot declare liveliness {wire_key}: {error}") from error
         return self._track(token.undeclare)
 
+    def _declare_queryable(self, wire_key: str, answer: Callable[[], bytes | None]) -> Subscription:
+        def on_query(query: zenoh.Query) -> None:
+            payload = answer()
+            try:
+                if payload is not None:
+                    query.reply(wire_key, payload)
+            except zenoh.ZError as error:  # the querier went away, or the session closes
+                logger.debug("cannot answer a query on %s: %s", wire_key, error)
+
+        try:
+            queryable = self.session.declare_queryable(wire_key, on_query)
+        except zenoh.ZError as error:
+            raise BusError(f"cannot latch {wire_key}: {error}") from error
+        return self._track(queryable.undeclare)
+
+    def _query_raw(self, wire_key: str, timeout_s: float) -> list[bytes]:
+        try:
+            replies = self.session.get(
+                wire_key,
+                # Every latch, and every answer: the newest is chosen by t, not by zenoh.
+                target=zenoh.QueryTarget.ALL,
+                consolidation=zenoh.ConsolidationMode.NONE,
+                timeout=timeout_s,
+            )
+            return [reply.ok.payload.to_bytes() for reply in replies if reply.ok is not None]
+        except zenoh.ZError as error:
+            raise BusError(f"cannot query {wire_key}: {error}") from error
+
     def _watch_tokens(
         self, wire_key_expr: str, deliver: Callable[[str, bool], None]
     ) -> Subscription:
@@ -480,6 +574,7 @@ class InMemoryNetwork:
         self._subscribers: dict[int, tuple[zenoh.KeyExpr, Callable[[str, bytes], None]]] = {}
         self._tokens: dict[int, str] = {}
         self._watchers: dict[int, tuple[zenoh.KeyExpr, Callable[[str, bool], None]]] = {}
+        self._queryables: dict[int, tuple[zenoh.KeyExpr, Callable[[], bytes | None]]] = {}
         self._next_id = 0
 
     def _new_id(self) -> int:
@@ -539,6 +634,23 @@ class InMemoryNetwork:
         with self._lock:
             self._watchers.pop(handle, None)
 
+    def add_queryable(self, wire_key: str, answer: Callable[[], bytes | None]) -> int:
+        with self._lock:
+            handle = self._new_id()
+            self._queryables[handle] = (_key_expr(wire_key), answer)
+            return handle
+
+    def remove_queryable(self, handle: int) -> None:
+        with self._lock:
+            self._queryables.pop(handle, None)
+
+    def query(self, wire_key: str) -> list[bytes]:
+        """What every queryable intersecting ``wire_key`` answers (None answers left out)."""
+        key_expr = _key_expr(wire_key)
+        with self._lock:
+            answers = [a for expr, a in self._queryables.values() if expr.intersects(key_expr)]
+        return [payload for answer in answers if (payload := answer()) is not None]
+
     def _tokens_except(self, handle: int) -> set[str]:
         return {key for other, key in self._tokens.items() if other != handle}
 
@@ -589,6 +701,15 @@ class InMemoryBus(Bus):
         self._check_open()
         handle = self.network.add_token(wire_key)
         return self._track(lambda: self.network.remove_token(handle))
+
+    def _declare_queryable(self, wire_key: str, answer: Callable[[], bytes | None]) -> Subscription:
+        self._check_open()
+        handle = self.network.add_queryable(wire_key, answer)
+        return self._track(lambda: self.network.remove_queryable(handle))
+
+    def _query_raw(self, wire_key: str, timeout_s: float) -> list[bytes]:
+        self._check_open()
+        return self.network.query(wire_key)
 
     def _watch_tokens(
         self, wire_key_expr: str, deliver: Callable[[str, bool], None]

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from schemas.errors import KeyExprError, MessageError
-from schemas.keys import ALL_KEY_EXPR, check_prefix
+from schemas.keys import ALL_KEY_EXPR, LATCHED_KEYS, check_prefix
 from schemas.rates import MCAP_FLUSH_PERIOD_S
 from schemas.registry import decode
 from services.common.allocator import allocator_in_use
@@ -206,11 +206,15 @@ def run(args: argparse.Namespace) -> int:
             log_allocator(proc.log)
             inbox = Inbox(recorder)
             subscription = proc.bus.subscribe_payloads(ALL_KEY_EXPR, inbox)
+            # The recorder holds the latched keys too (a restarting robot reads them).
+            latches = [proc.bus.latch(key) for key in LATCHED_KEYS]
             try:
                 while not proc.wait(TICK_S):
                     recorder.tick()
                     inbox.watch_backlog()
             finally:
+                for latch in latches:
+                    latch.close()
                 subscription.close()
                 inbox.close()
                 files = recorder.close()

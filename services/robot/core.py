@@ -1,7 +1,8 @@
 """The robot process's pure core: joint commands in, backend stepped, measured messages out.
 
 No Zenoh, no clock, no sleeping: the shell hands `RobotCore.tick` the command that arrived since
-the previous tick (or None) and dt; time is the backend's simulated time (s since reset).
+the previous tick (or None) and dt; time is the robot's clock: the backend's simulated time
+since reset, plus `clock_start` for a robot respawned where another left off (see RobotCore).
 
 Watchdog: when no fresh command has been accepted for `command_timeout` s of robot time, the
 robot stands on its own, never freezing mid-swing: it sets a lifted sole straight down where it
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -111,7 +112,12 @@ class _Throttle:
 class RobotCore:
     """Steps `backend` with the latest accepted joint command and builds the measured messages.
 
-    Joint arrays are rad in `model.JOINT_NAMES` order; times are robot (simulated) seconds.
+    Joint arrays are rad in `model.JOINT_NAMES` order; times are robot (simulated) seconds:
+    `clock_start` plus the backend's time since its reset. A respawned robot (`respawn`:
+    standing on the soles where the robot it replaces last was, `clock_start` that robot's last
+    time) starts as the watchdog's standing hold, settled: a pattern generator that drove the
+    dead robot mid-step sees `holding` and starts afresh from the measured soles, as after any
+    hold, instead of commanding on the step it was in.
     """
 
     def __init__(
@@ -121,12 +127,17 @@ class RobotCore:
         command_timeout: float = COMMAND_TIMEOUT_S,
         land_time: float = LAND_S,
         settle_time: float = SETTLE_S,
+        *,
+        clock_start: float = 0.0,
+        respawn: bool = False,
     ) -> None:
         self.backend = backend
         self.stance = stance or default_stance()
         self.command_timeout = command_timeout
         self.land_time = land_time
         self.settle_time = settle_time
+        self.clock_start = clock_start
+        self.respawn = respawn
         self.counters = Counters()
         self._rejects = _Throttle(LOG_EVERY_S)
         self._stales = _Throttle(LOG_EVERY_S)
@@ -134,13 +145,14 @@ class RobotCore:
 
     @property
     def t(self) -> float:
-        """Robot time (s since reset)."""
+        """Robot time (s): `clock_start` plus the simulated time since reset."""
         return self.obs.t
 
     def reset(self) -> Observation:
-        """Stand on `stance`; the hold posture becomes the standing posture."""
+        """Stand on `stance`; the hold posture becomes the standing posture (held by the
+        watchdog, settled, when `respawn`)."""
         left, right = self.stance
-        self.obs = self.backend.reset(left, right)
+        self.obs = self._on_clock(self.backend.reset(left, right))
         self._standing = standing_joint_angles(tuple(left), tuple(right))
         self._targets = self._standing.copy()  # what the servos were last given
         self._landed = self._standing  # hold, first: the lifted sole set down
@@ -151,7 +163,14 @@ class RobotCore:
         self._holding = False
         self._ramp_from = self._targets
         self._ramp_t0 = 0.0
+        if self.respawn:  # standing already: a hold whose landing and settling are over
+            self._holding = True
+            self._ramp_t0 = self.obs.t - self.land_time - self.settle_time
         return self.obs
+
+    def _on_clock(self, obs: Observation) -> Observation:
+        """`obs` stamped on the robot's clock (the backend's time counts from its reset)."""
+        return obs if self.clock_start == 0.0 else replace(obs, t=obs.t + self.clock_start)
 
     # --- commands ---------------------------------------------------------------------------
 
@@ -166,7 +185,8 @@ class RobotCore:
             self.counters.rejected += 1
             self._rejects.log(t, logging.WARNING, f"rejected joint command seq {cmd.seq}: {reason}")
             return False
-        oldest = t - self.command_timeout
+        # A respawned robot never runs a command answering the robot it replaces.
+        oldest = max(t - self.command_timeout, self.clock_start if self.respawn else -math.inf)
         if cmd.t < oldest or (self._last is not None and cmd.t < self._last.t):
             self.counters.stale += 1
             text = f"dropped stale joint command stamped {cmd.t:.3f} s at robot time {t:.3f} s"
@@ -207,7 +227,7 @@ class RobotCore:
         else:
             targets = self._standing if self._last is None else np.array(self._last.positions)
         was_fallen = self.obs.fallen
-        self.obs = self.backend.step(targets, dt)
+        self.obs = self._on_clock(self.backend.step(targets, dt))
         if self.obs.fallen and not was_fallen:
             logger.error("robot fell at %.3f s (base %s)", self.obs.t, _fmt(self.obs.base))
         self._targets = targets

@@ -85,6 +85,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "to the state this many ticks before the last, so the physics step overlaps the pattern "
         f"generator's work; 0 = strict lockstep (default {COMMAND_LAG_TICKS})",
     )
+    parser.add_argument(
+        "--no-resume",
+        action="store_true",
+        help="start at --initial-stance with the clock at 0, even when the bus remembers where "
+        "a robot was (by default a robot that (re)starts respawns on the last published soles, "
+        "standing, its clock going on)",
+    )
     add_zenoh_arguments(parser)
 
 
@@ -101,6 +108,7 @@ def add_command_lag_argument(parser: argparse.ArgumentParser, help_text: str) ->
 
 
 def stance_of(args: argparse.Namespace) -> tuple[Pose2, Pose2]:
+    """The soles (x, y m, yaw rad, world) `--initial-stance` asks for, else the default."""
     values = getattr(args, "initial_stance", None)
     if values is None:
         return default_stance()

@@ -4,6 +4,11 @@ One zenoh session; liveliness `railstep/alive/robot` once subscribed; latest
 `railstep/joint/command` kept; `railstep/robot/state` and `railstep/joint/state` published
 every 5 ms tick of robot time. Log records from INFO up go to `railstep/log/robot` stamped with
 robot time. SIGINT/SIGTERM (or `stop`) end the loop; ServiceProcess closes the bus.
+
+At start, unless `--no-resume`, the robot asks the bus for the last robot state (a latched key,
+see `schemas.keys.LATCHED_KEYS`): if a robot ran before (killed, restarted), this one respawns
+standing on its soles with the clock going on, so the walk resumes from where it was rather than
+from the origin at time 0.
 """
 
 from __future__ import annotations
@@ -14,8 +19,10 @@ import sys
 import threading
 import time
 
+from planar import Pose2, wrap_angle
 from robot_sim.registry import make_backend
-from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY
+from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY, RobotState
+from schemas.rates import LATCH_QUERY_TIMEOUT_S
 from services.common.bus import Bus
 from services.common.process import ServiceProcess
 from services.robot.core import TICK_S, RobotCore
@@ -67,6 +74,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             if not proc.opened:
                 print("railstep robot: stopped before the bus opened", flush=True)
                 return 0
+            if not args.no_resume:
+                core = respawned(proc, core) or core  # the log clock follows: it reads `core`
             wall = _loop(proc, core, pacer, args.command_wait, args.command_lag)
         c = core.counters
         print(
@@ -80,6 +89,39 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
         return 0
     finally:
         backend.close()
+
+
+def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
+    """A core standing where the last robot was, if the bus remembers one (the latched
+    `railstep/robot/state`): on its soles' x, y, yaw (world; a lifted sole set down), its clock
+    going on from that state's t; None when nobody answers or the robot cannot stand there."""
+    last = proc.bus.get_latest(ROBOT_STATE_KEY, LATCH_QUERY_TIMEOUT_S)
+    if not isinstance(last, RobotState):
+        return None
+    left, right = (
+        Pose2(x, y, wrap_angle(yaw)) for x, y, _z, yaw in (last.left_foot, last.right_foot)
+    )
+    try:
+        new = RobotCore(
+            core.backend,
+            (left, right),
+            command_timeout=core.command_timeout,
+            clock_start=last.t,
+            respawn=True,
+        )
+    except ValueError as error:  # UnreachableError: the legs cannot stand on those soles
+        proc.log.warning("cannot stand where the last robot was (%s): starting afresh", error)
+        core.reset()
+        return None
+    proc.log.warning(
+        "respawned where the last robot was at t=%.3f s: base (%.3f, %.3f) m, yaw %.3f rad%s",
+        last.t,
+        last.base[0],
+        last.base[1],
+        last.base[5],
+        " (it had fallen: standing it up)" if last.fallen else "",
+    )
+    return new
 
 
 def _loop(
