@@ -86,6 +86,7 @@ class ServiceProcess:
         self._bus_log_level = bus_log_level
         self._previous_handlers: dict[int, object] = {}
         self.opened = False  # the real bus opened (False: stopped before it did)
+        self._signal: int | None = None  # the signal that asked the stop, logged at exit
         # Trapped from here, not from __enter__: a stop during the service's own setup
         # between the two (the robot's backend) must end it cleanly, not kill it.
         if threading.current_thread() is threading.main_thread():  # only there can Python trap
@@ -149,6 +150,8 @@ class ServiceProcess:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
+        if self._signal is not None:
+            self.log.info("%s: stopping", signal.Signals(self._signal).name)
         if self._handler is not None:
             logging.getLogger("railstep").removeHandler(self._handler)
         if self._token is not None:
@@ -159,7 +162,10 @@ class ServiceProcess:
         self.log.info("stopped")
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        self.log.info("%s: stopping", signal.Signals(signum).name)
+        # Flags only, no logging: the handler runs on the main thread between any two
+        # bytecodes, perhaps inside the bus's publisher lock, and a log record the bus
+        # forwards would publish and wait for that lock forever (a robot hung on SIGTERM).
+        self._signal = signum
         self.stop()
 
 
