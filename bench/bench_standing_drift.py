@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from schemas import Target
@@ -50,6 +51,7 @@ class StandingDrift:
     steps_while_standing: int  # steps the pattern generator started after the walk
     fallen: bool
     wall: float  # s of wall time for the standing part
+    windows: tuple[tuple[float, float], ...] = ()  # per window: yaw (deg/min), position (mm/min)
 
 
 def _sole_changes(a: tuple, b: tuple) -> tuple[float, float]:
@@ -66,10 +68,13 @@ def standing_drift(
     window: float = 60.0,
     friction_anchor: bool = True,
     walk_timeout: float = 30.0,
+    on_window: Callable[[float, float, float], None] | None = None,
 ) -> StandingDrift:
     """Walk to the robot-frame target (x, y in m, heading in deg) from the canonical stance,
     stand `minutes` minutes of robot time, and measure the soles' drift over `window` s windows.
-    friction_anchor: passed to the PyBullet backend (False: the creep before the fix)."""
+    friction_anchor: passed to the PyBullet backend (False: the creep before the fix).
+    on_window(t, yaw rate, position rate): called after each window (robot time s, deg/min,
+    mm/min; worst sole)."""
     from robot_sim.pybullet_backend import PyBulletBackend
     from tests.lockstep import Lockstep
 
@@ -92,17 +97,22 @@ def standing_drift(
             raise RuntimeError(f"the walk to {heading_deg} deg did not end standing")
         steps0 = stack.pgn.pg.steps_started
         start = prev = (state.left_foot, state.right_foot)
-        yaw_rate = position_rate = total_yaw = total_position = 0.0
+        total_yaw = total_position = 0.0
+        windows: list[tuple[float, float]] = []
         t0 = time.perf_counter()
         for _ in range(max(1, round(minutes * 60.0 / window))):
             state = stack.run(window)
             now = (state.left_foot, state.right_foot)
+            yaw_rate = position_rate = 0.0
             for a, b, s in zip(prev, now, start, strict=True):
                 dyaw, dpos = _sole_changes(a, b)
                 yaw_rate = max(yaw_rate, dyaw * 60.0 / window)
                 position_rate = max(position_rate, dpos * 60.0 / window)
                 tyaw, tpos = _sole_changes(s, b)
                 total_yaw, total_position = max(total_yaw, tyaw), max(total_position, tpos)
+            windows.append((yaw_rate, position_rate))
+            if on_window is not None:
+                on_window(state.t, yaw_rate, position_rate)
             prev = now
             if state.fallen:
                 break
@@ -110,13 +120,14 @@ def standing_drift(
             heading_deg=heading_deg,
             minutes=minutes,
             window=window,
-            yaw_rate=yaw_rate,
-            position_rate=position_rate,
+            yaw_rate=max(w[0] for w in windows),
+            position_rate=max(w[1] for w in windows),
             total_yaw=total_yaw,
             total_position=total_position,
             steps_while_standing=stack.pgn.pg.steps_started - steps0,
             fallen=state.fallen,
             wall=time.perf_counter() - t0,
+            windows=tuple(windows),
         )
     finally:
         backend.close()
@@ -132,11 +143,17 @@ def report(d: StandingDrift, label: str) -> str:
     )
 
 
+def _print_window(t: float, yaw_rate: float, position_rate: float) -> None:
+    print(f"  t {t:7.1f} s: yaw {yaw_rate:.4f} deg/min, position {position_rate:.4f} mm/min",
+          flush=True)  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m bench.bench_standing_drift", description=__doc__)
     ap.add_argument("--minutes", type=float, default=2.0, help="standing time (robot minutes)")
     ap.add_argument("--window", type=float, default=60.0, help="s per rate window")
     ap.add_argument("--walk", choices=list(WALKS), action="append", help="default: all")
+    ap.add_argument("--verbose", action="store_true", help="print every window's rates")
     ap.add_argument(
         "--anchor",
         choices=("both", "on", "off"),
@@ -149,7 +166,8 @@ def main(argv: list[str] | None = None) -> None:
     for name in args.walk or list(WALKS):
         x, y, heading = WALKS[name]
         for anchor in anchors:
-            d = standing_drift(x, y, heading, args.minutes, args.window, friction_anchor=anchor)
+            d = standing_drift(x, y, heading, args.minutes, args.window, friction_anchor=anchor,
+                               on_window=_print_window if args.verbose else None)  # fmt: skip
             print(report(d, "anchored" if anchor else "no anchor"), flush=True)
 
 
