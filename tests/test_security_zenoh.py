@@ -384,3 +384,36 @@ def test_a_replay_reaches_the_replay_tree_and_never_the_live_one(router, secrets
         replayed_states = "replay/" + ROBOT_STATE_KEY
         assert heard.wait_for(lambda items: sum(k == replayed_states for k, _ in items) == 51)
     assert {key.split("/")[0] for key, _ in heard.items} == {"replay"}
+
+
+def test_the_latched_robot_state_is_held_by_api_and_recorder_and_asked_by_the_robot(
+    router, secrets_dir
+):
+    """A robot that restarts reads where the last one was through the secured router: the
+    api's and the recorder's latches answer it; a viewer can neither hold nor ask."""
+    from schemas import ROBOT_STATE_KEY
+    from services.common.bus import ZenohBus
+    from tests.test_bus import robot_state, wait_until
+
+    buses = {
+        user: ZenohBus(client_config(secrets_dir, user, router))
+        for user in ("api", "recorder", "robot", "viewer")
+    }
+    try:
+        latches = [buses[user].latch(ROBOT_STATE_KEY) for user in ("api", "recorder")]
+        state = robot_state(7.5)
+        assert wait_until(
+            lambda: (
+                buses["robot"].publish(ROBOT_STATE_KEY, state)
+                or buses["robot"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) == state
+            )
+        )
+        assert buses["viewer"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None  # may not ask
+        for latch in latches:
+            latch.close()
+        with buses["viewer"].latch(ROBOT_STATE_KEY):  # it holds the state, may not answer
+            buses["robot"].publish(ROBOT_STATE_KEY, state)
+            assert buses["robot"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None
+    finally:
+        for bus in buses.values():
+            bus.close()
