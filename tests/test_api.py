@@ -430,14 +430,7 @@ BAD_TARGETS: list[tuple[str, bytes, dict[str, str], tuple[str, ...]]] = [
         JSON,
         ("workspace", "inf"),
     ),
-    (
-        "form encoded",
-        b"x=1&y=2",
-        {"content-type": "application/x-www-form-urlencoded"},
-        ("application/json",),
-    ),
-    ("text/plain", b'{"x": 1, "y": 2}', {"content-type": "text/plain"}, ("application/json",)),
-    ("no content type", b'{"x": 1, "y": 2}', {}, ("Content-Type",)),
+    # Bodies that are not application/json are 415: tests/test_security_http.py.
 ]
 
 

@@ -33,6 +33,7 @@ from services.api.models import (
     WorldTarget,
 )
 from services.api.monitor import monitor_router
+from services.api.origin import RequestPolicy
 from services.api.settings import SERVICE_NAME, ApiSettings
 from services.api.state import (
     WATCHED_KEYS,
@@ -52,6 +53,7 @@ logger = logging.getLogger("railstep.api")
 
 _ERRORS_422 = {422: {"model": ValidationReport, "description": "invalid request"}}
 _ERROR_413 = {413: {"model": ErrorReport, "description": "body over the size limit"}}
+_ERROR_415 = {415: {"model": ErrorReport, "description": "a body that is not application/json"}}
 _ERROR_503 = {503: {"model": ErrorReport, "description": "the bus is unavailable"}}
 
 
@@ -123,6 +125,12 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
     )
     install_offline_docs(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    # Added last, so outermost: a foreign Host or Origin is refused before anything is read.
+    app.add_middleware(
+        RequestPolicy,
+        allowed_hosts=settings.allowed_hosts,
+        allowed_origins=settings.allowed_origins,
+    )
     app.add_exception_handler(RequestValidationError, validation_error_handler)
     app.add_exception_handler(Exception, unexpected_error_handler)
     app.state.cache = cache
@@ -169,6 +177,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
             409: {"model": ErrorReport, "description": "no robot state for a robot-frame target"},
             **_ERRORS_422,
             **_ERROR_413,
+            **_ERROR_415,
             **_ERROR_503,
         },
     )
@@ -185,7 +194,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
         "/stop",
         status_code=202,
         response_model=StopAccepted,
-        responses={**_ERROR_413, **_ERROR_503},
+        responses={**_ERROR_413, **_ERROR_415, **_ERROR_503},
     )
     def post_stop() -> StopAccepted:
         """Stop: the robot finishes its step and stands in the canonical stance where it is."""

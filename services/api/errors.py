@@ -51,7 +51,10 @@ def json_safe(value: object, depth: int = 0) -> object:
 
 
 def _shorten(text: str) -> str:
-    return text if len(text) <= _MAX_ECHO_CHARS else text[:_MAX_ECHO_CHARS] + "..."
+    """``text`` cut to ``_MAX_ECHO_CHARS``, lone surrogates (which JSON parses but UTF-8
+    cannot encode) written as ``\\udXXX`` escapes."""
+    text = text if len(text) <= _MAX_ECHO_CHARS else text[:_MAX_ECHO_CHARS] + "..."
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def describe_error(error: dict[str, Any]) -> dict[str, Any]:

@@ -10,8 +10,6 @@ import argparse
 import math
 import sys
 
-import uvicorn
-
 from schemas import WORKSPACE_RADIUS_M, KeyExprError, check_service_name
 from services.api.app import create_app
 from services.api.auth import (
@@ -22,6 +20,7 @@ from services.api.auth import (
     is_loopback_host,
     load_token,
 )
+from services.api.server import HttpLimits, api_server
 from services.api.settings import (
     DEFAULT_EXPECTED_SERVICES,
     DEFAULT_MAX_BODY_BYTES,
@@ -101,7 +100,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="refuse to start without a token even on loopback",
     )
+    parser.add_argument(
+        "--trusted-proxy",
+        action="append",
+        default=[],
+        metavar="ADDR",
+        help="a reverse proxy whose X-Forwarded-For names the client (repeatable); by "
+        "default none is trusted and a client is its connection's address",
+    )
+    parser.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a name accepted in the Host header beside localhost, 127.0.0.1 and [::1] "
+        "(repeatable): the name clients reach the api by",
+    )
+    parser.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="a browser origin (https://ops.example) that may command the api beside its own "
+        "pages (repeatable)",
+    )
     add_zenoh_arguments(parser)
+
+
+def allowed_hosts_of(args: argparse.Namespace) -> tuple[str, ...]:
+    """The --allow-host names, and the --host address itself unless it is a wildcard."""
+    names = list(getattr(args, "allow_host", []))
+    if args.host not in ("0.0.0.0", "::", ""):
+        names.append(args.host)
+    return tuple(dict.fromkeys(names))
 
 
 def settings_from_args(args: argparse.Namespace, api_token: str | None = None) -> ApiSettings:
@@ -112,6 +143,8 @@ def settings_from_args(args: argparse.Namespace, api_token: str | None = None) -
         expected_services=tuple(dict.fromkeys(args.expect)),
         max_body_bytes=DEFAULT_MAX_BODY_BYTES,
         api_token=api_token,
+        allowed_hosts=allowed_hosts_of(args),
+        allowed_origins=tuple(getattr(args, "allow_origin", [])),
     )
 
 
@@ -136,16 +169,16 @@ def run(args: argparse.Namespace) -> int:
             if not process.running:  # a signal came while the bus was opening
                 return 0
             _log_auth(process, args.host, token)
-            config = uvicorn.Config(
+            server = api_server(
                 create_app(process.bus, settings),
-                host=args.host,
-                port=args.port,
+                args.host,
+                args.port,
+                HttpLimits(trusted_proxies=tuple(getattr(args, "trusted_proxy", []))),
                 lifespan="on",
                 log_level="debug" if args.verbose else "info",
                 access_log=args.verbose,  # a monitor polling /state must not flood the log
                 timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
             )
-            server = uvicorn.Server(config)
             # A signal before uvicorn takes the signals over (or after it hands them back)
             # reaches the ServiceProcess handler: it must stop uvicorn too, or it serves on.
             process.on_stop(lambda: setattr(server, "should_exit", True))

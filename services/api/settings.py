@@ -40,7 +40,9 @@ class ApiSettings:
     ``clock`` stamps published messages and /state (s, the sender clock of the contract);
     ``monotonic`` times message ages (s) and rate limits, and is never sent. ``api_token``,
     when set, is required as a bearer token on every command (kept out of the repr: it
-    must not reach a log).
+    must not reach a log). ``allowed_hosts`` are the names accepted in ``Host`` beside the
+    loopback ones, ``allowed_origins`` the browser origins that may command the api beside
+    its own (``services.api.origin``).
     """
 
     workspace_radius_m: float = WORKSPACE_RADIUS_M
@@ -52,6 +54,8 @@ class ApiSettings:
     stop_rate: RateLimit = DEFAULT_STOP_RATE
     steer_rate: RateLimit = DEFAULT_STEER_RATE
     refusal_rate: RateLimit = DEFAULT_REFUSAL_RATE
+    allowed_hosts: tuple[str, ...] = ()
+    allowed_origins: tuple[str, ...] = ()
     clock: Callable[[], float] = field(default=time.time, compare=False)
     monotonic: Callable[[], float] = field(default=time.monotonic, compare=False)
 

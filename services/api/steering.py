@@ -87,6 +87,7 @@ def steer_router(bus: Bus, cache: StateCache, settings: ApiSettings) -> APIRoute
         responses={
             422: {"model": ValidationReport, "description": "invalid stick"},
             413: {"model": ErrorReport, "description": "body over the size limit"},
+            415: {"model": ErrorReport, "description": "a body that is not application/json"},
             503: {"model": ErrorReport, "description": "the bus is unavailable"},
         },
     )
