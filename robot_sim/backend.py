@@ -23,6 +23,8 @@ FALL_TILT = 0.7
 
 
 class Contacts(NamedTuple):
+    """Which sole touches the ground."""
+
     left: bool
     right: bool
 
@@ -51,6 +53,9 @@ class Observation:
 
 @runtime_checkable
 class RobotBackend(Protocol):
+    """A simulated robot: reset standing, stepped with joint position targets, observed (world
+    frame, SI units). Built by name with `robot_sim.registry.make_backend`."""
+
     def reset(self, left_sole: Pose2, right_sole: Pose2) -> Observation:
         """Put the robot standing, settled, with its soles at these poses; t restarts at 0."""
         ...
