@@ -13,6 +13,7 @@ import time
 import urllib.error
 import urllib.request
 
+from schemas.dataflow import up_services
 from services.common.allocator import jemalloc_environment
 from services.common.cli import LOG_LEVEL_ENV, level_name, log_level
 from services.common.process import configure_logging
@@ -42,6 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
+    """The router, then the services the dataflow contract has `railstep up` start, in its
+    order (`schemas.dataflow.up_services`), each a zenoh client of the router."""
     client = ["--mode", "client", "--connect", args.router, "--no-multicast-scouting"]
 
     def service(name: str, *extra: str, stop_last: bool = False, **env: str) -> ProcessSpec:
@@ -50,6 +53,12 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
 
     robot = ["--speed", str(args.speed), "--command-lag", str(args.command_lag)]
     robot += ["--gui"] if args.gui else []
+    wanted = {"recorder": not args.no_recorder, "foxglove": bool(args.foxglove_port)}
+    started = [flow for flow in up_services() if wanted.get(flow.name, True)]
+    # /health requires the services started here that a walk needs (the api's own included).
+    expected = [flow.name for flow in started if flow.health]
+    api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
+    bridge = ["--host", FOXGLOVE_HOST, "--port", str(args.foxglove_port)]
     specs = [
         ProcessSpec(
             "router",
@@ -57,17 +66,14 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
             stop_last=True,
         )
     ]
-    if not args.no_recorder:
-        allocator = jemalloc_environment(os.environ)  # see services.common.allocator
-        specs.append(service("recorder", "--log-dir", args.log_dir, stop_last=True, **allocator))
-    specs += [service("robot", *robot), service("pattern-generator"), service("navigator")]
-    expected = [spec.name for spec in specs if spec.name != "router"] + ["api"]
-    if args.foxglove_port:
-        # a viewer, not needed to walk: /health does not wait for it
-        bridge = ["--host", FOXGLOVE_HOST, "--port", str(args.foxglove_port)]
-        specs.append(service("foxglove", *bridge))
-    api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
-    return [*specs, service("api", *api)]
+    extra = {"robot": robot, "api": api, "foxglove": bridge}
+    for flow in started:
+        if flow.name == "recorder":
+            allocator = jemalloc_environment(os.environ)  # see services.common.allocator
+            specs.append(service(flow.name, "--log-dir", args.log_dir, stop_last=True, **allocator))
+        else:
+            specs.append(service(flow.name, *extra.get(flow.name, [])))
+    return specs
 
 
 def run(args: argparse.Namespace) -> int:
