@@ -76,7 +76,7 @@ NAVIGATOR = ServiceFlow(
         keys.STEP_REQUEST_KEY,
         keys.ROBOT_STATE_KEY,
     ),
-    outputs=(keys.MILESTONE_KEY, keys.STOP_KEY),
+    outputs=(keys.MILESTONE_KEY, keys.STOP_KEY, keys.PLAN_KEY),
     period_s=0.02,
     summary="goals and sticks to footstep milestones (Kobayashi & Sugihara); the dead-man",
 )
@@ -85,11 +85,11 @@ API = ServiceFlow(
     inputs=(
         keys.ROBOT_STATE_KEY,
         keys.MILESTONE_KEY,
+        keys.PLAN_KEY,
         keys.TARGET_KEY,
         keys.STOP_KEY,
         keys.STEER_KEY,
         keys.HEARTBEAT_KEY,
-        keys.STEP_REQUEST_KEY,
         keys.LOG_KEY_EXPR,
     ),
     outputs=(keys.TARGET_KEY, keys.STOP_KEY, keys.STEER_KEY),

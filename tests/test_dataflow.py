@@ -94,6 +94,11 @@ def _required(flow: ServiceFlow) -> set[str]:
     return set(flow.inputs) - set(flow.on_demand)
 
 
+def _missing(flows, seen) -> dict[str, set[str]]:  # type: ignore[no-untyped-def]
+    """Per service, the inputs it has not subscribed to (yet)."""
+    return {f.name: _required(f) - seen.get(f.name, {}).get("subscriber", set()) for f in flows}
+
+
 def _answers(url: str) -> bool:
     try:
         with urllib.request.urlopen(url, timeout=1.0):
@@ -140,7 +145,7 @@ def test_each_service_subscribes_to_its_inputs_and_publishes_only_its_outputs(tm
                     seen = _by_service(router)
                     return all(_required(f) <= seen[f.name]["subscriber"] for f in flows)
 
-                assert wait_until(inputs_declared, PATIENCE_S), _by_service(router)
+                assert wait_until(inputs_declared, PATIENCE_S), _missing(flows, _by_service(router))
                 seen = _by_service(router)
         finally:
             stop(processes)
