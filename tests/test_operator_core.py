@@ -5,16 +5,6 @@ import math
 import pytest
 
 from operator_cli.heartbeat import heartbeat
-from operator_cli.keyboard.bindings import (
-    ANGULAR_STEP_INCREMENT_RAD,
-    DEFAULT_STEP_LEVEL,
-    LINEAR_STEP_INCREMENT_M,
-    MAX_LEAD_M,
-    MAX_STEP_LEVEL,
-    MIN_STEP_LEVEL,
-    Command,
-    command_for,
-)
 from operator_cli.keyboard.core import OperatorCore
 from operator_cli.keyboard.decoding import KeyDecoder
 from operator_cli.keyboard.screen import NO_TARGET_TEXT, render
@@ -29,6 +19,16 @@ from schemas import (
     Target,
     decode,
     encode,
+)
+from services.common.key_bindings import (
+    ANGULAR_STEP_INCREMENT_RAD,
+    DEFAULT_STEP_LEVEL,
+    LINEAR_STEP_INCREMENT_M,
+    MAX_LEAD_M,
+    MAX_STEP_LEVEL,
+    MIN_STEP_LEVEL,
+    Command,
+    command_for,
 )
 
 YAW = math.pi / 2  # the robot faces world +y: robot forward = world +y, robot left = world -x

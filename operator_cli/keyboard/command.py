@@ -24,12 +24,6 @@ from operator_cli.joystick.mapping import (
     JoystickMapping,
 )
 from operator_cli.joystick.shell import JoystickShell
-from operator_cli.keyboard.bindings import (
-    DEFAULT_STEP_LEVEL,
-    LINEAR_STEP_INCREMENT_M,
-    MAX_STEP_LEVEL,
-    MIN_STEP_LEVEL,
-)
 from operator_cli.keyboard.core import SOURCE, OperatorCore, OperatorView
 from operator_cli.keyboard.hold import (
     DEFAULT_KEY_TIMEOUT_S,
@@ -45,6 +39,12 @@ from operator_cli.keyboard.terminal import is_terminal
 from services.common.bus import ZenohBus
 from services.common.cli import LogLevelError, command_parser, log_level
 from services.common.errors import BusError
+from services.common.key_bindings import (
+    DEFAULT_STEP_LEVEL,
+    LINEAR_STEP_INCREMENT_M,
+    MAX_STEP_LEVEL,
+    MIN_STEP_LEVEL,
+)
 from services.common.zenoh_config import add_zenoh_arguments
 
 DESCRIPTION = (

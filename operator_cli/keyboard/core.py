@@ -1,8 +1,8 @@
 """The keyboard operator's state: what it believes of the robot and reacts with to keys.
 
 ``OperatorCore`` is the goal-nudging operator (keys shift a pose target); the hold-to-walk
-operator (hold.py) builds on it. The key bindings are in bindings.py, the byte decoding in
-decoding.py, the status screen in screen.py.
+operator (hold.py) builds on it. The key bindings are in services/common/key_bindings.py (the
+web monitor offers them too), the byte decoding in decoding.py, the status screen in screen.py.
 
 No I/O and no clock: the shell passes in every byte read, every message received and every
 time stamp, and publishes what the core hands back. Everything here is therefore testable
@@ -19,17 +19,6 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from operator_cli.keyboard.bindings import (
-    ANGULAR_STEP_INCREMENT_RAD,
-    DEFAULT_STEP_LEVEL,
-    LINEAR_STEP_INCREMENT_M,
-    MAX_LEAD_M,
-    MAX_STEP_LEVEL,
-    MIN_STEP_LEVEL,
-    MOVES,
-    Command,
-    command_for,
-)
 from planar import Pose2, compose
 from schemas import (
     STOP_KEY,
@@ -40,6 +29,17 @@ from schemas import (
     Target,
 )
 from schemas.messages import Message
+from services.common.key_bindings import (
+    ANGULAR_STEP_INCREMENT_RAD,
+    DEFAULT_STEP_LEVEL,
+    LINEAR_STEP_INCREMENT_M,
+    MAX_LEAD_M,
+    MAX_STEP_LEVEL,
+    MIN_STEP_LEVEL,
+    MOVES,
+    Command,
+    command_for,
+)
 from services.common.targets import TargetRefused, body_pose, world_pose
 
 SOURCE = "operator"

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import math
 
-from operator_cli.keyboard.bindings import MAX_LEAD_M, STALE_STATE_S
 from operator_cli.keyboard.core import OperatorCore, OperatorView
 from operator_cli.keyboard.hold import HoldCore
 from planar import Pose2
 from schemas import HEARTBEAT_RATE_HZ
+from services.common.key_bindings import MAX_LEAD_M, STALE_STATE_S
 from services.common.targets import body_pose
 
 

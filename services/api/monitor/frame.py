@@ -9,8 +9,8 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from operator_cli.keyboard import bindings as keys
 from services.api.monitor.scene import MonitorHistory, build_scene, log_lines
+from services.common import key_bindings as keys
 from services.navigator.params import FootShape, NavigatorParams
 
 # The humanoid's sole when the parameters name none (robot_sim's is 0.1 x 0.065 m).

@@ -1,6 +1,7 @@
 """The goal-nudging keys (``railstep operator --nudge``) and their step sizes.
 
-Shared with the web monitor, which offers the same keys: a key names a Command; a move
+A neutral module, so that the keyboard operator (operator_cli) and the web monitor (the api)
+offer the same keys without the api importing the operator: a key names a Command; a move
 command shifts the goal by (forward, left, turn) steps in the robot's frame; the step size
 is a level times LINEAR_STEP_INCREMENT_M (m) and ANGULAR_STEP_INCREMENT_RAD (rad).
 """
