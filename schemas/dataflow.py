@@ -32,6 +32,8 @@ class ServiceFlow:
     publishes (its log key aside). ``period_s``: its loop period (s), None when it only reacts
     to messages. ``watches_liveliness``: it follows the others' ``railstep/alive/*`` tokens.
     ``on_demand``: those of its inputs it subscribes to only while someone watches them.
+    ``latches``: keys whose newest message it keeps and answers queries with
+    (`schemas.keys.LATCHED_KEYS`, read by a restarting robot); a latch is a subscription too.
     ``in_up``: ``railstep up`` starts it; ``health``: the api's /health requires it there.
     ``summary``: what it does, one line.
     """
@@ -43,6 +45,7 @@ class ServiceFlow:
     summary: str
     watches_liveliness: bool = False
     on_demand: tuple[str, ...] = ()
+    latches: tuple[str, ...] = ()
     in_up: bool = True
     health: bool = True
 
@@ -96,6 +99,7 @@ API = ServiceFlow(
     period_s=None,
     summary="REST, WebSocket steering and the browser monitor; resumes a restarted navigator",
     watches_liveliness=True,
+    latches=keys.LATCHED_KEYS,
 )
 RECORDER = ServiceFlow(
     "recorder",
@@ -103,6 +107,7 @@ RECORDER = ServiceFlow(
     outputs=(),
     period_s=rates.MCAP_FLUSH_PERIOD_S,
     summary="everything on railstep/** into MCAP files, flushed every period",
+    latches=keys.LATCHED_KEYS,
 )
 FOXGLOVE = ServiceFlow(
     "foxglove",
@@ -179,6 +184,7 @@ def markdown() -> str:
             for key in flow.inputs
         )
         inputs += ", `railstep/alive/*`" * flow.watches_liveliness
+        inputs += "".join(f"; latches `{key}`" for key in flow.latches)
         up = ("yes" if flow.health else "yes, not awaited by /health") if flow.in_up else "no"
         lines.append(
             f"| `{flow.name}` | {inputs or '-'} | {_keys_text(flow.outputs)} | {period} | {up} |"

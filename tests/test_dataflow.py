@@ -91,7 +91,7 @@ def _by_service(router: zenoh.Session) -> dict[str, dict[str, set[str]]]:
 
 def _required(flow: ServiceFlow) -> set[str]:
     """The inputs a service subscribes to with nobody watching (no Foxglove client here)."""
-    return set(flow.inputs) - set(flow.on_demand)
+    return (set(flow.inputs) - set(flow.on_demand)) | set(flow.latches)
 
 
 def _missing(flows, seen) -> dict[str, set[str]]:  # type: ignore[no-untyped-def]
@@ -152,7 +152,7 @@ def test_each_service_subscribes_to_its_inputs_and_publishes_only_its_outputs(tm
     for flow in flows:
         declared = seen[flow.name]
         subscribed = {key for key in declared["subscriber"] if not key.startswith("@")}
-        assert _required(flow) <= subscribed <= set(flow.inputs), flow.name
+        assert _required(flow) <= subscribed <= {*flow.inputs, *flow.latches}, flow.name
         assert declared["publisher"] <= {*flow.outputs, flow.log_key}, flow.name
     # What the short walk exercised: the robot and pattern-generator loop, a milestone.
     for name in ("robot", "pattern-generator"):
