@@ -33,7 +33,7 @@ def landing_setups(draw) -> NavigatorParams:
         (cy - ext[2], cy + ext[3]),
         (max(-math.pi, ctheta - turn[0]), min(math.pi, ctheta + turn[1])),
     )
-    assume(FootOverlap(foot).gap(Pose2(cx, cy, ctheta)) > 0.0)  # soles apart, not touching
+    assume(FootOverlap(foot).gap(Pose2(cx, cy, ctheta)) > 1e-3)  # soles a millimetre apart
     return NavigatorParams(p_fc=(0.0, half_width), theta_fb=theta_fb, landing_area=area, foot=foot)
 
 

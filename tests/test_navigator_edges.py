@@ -99,6 +99,15 @@ def test_soles_that_touch_in_the_canonical_stance_are_refused():
         Navigator(params)
 
 
+def test_soles_a_rounding_error_apart_are_refused_too():
+    """Found by hypothesis: feet 0.08 m apart, soles 0.08 m wide give a clearance of 1e-17 m,
+    and a turn in place deadlocked."""
+    p_fc = (0.0, 0.04000000000000001)
+    with pytest.raises(ConfigError, match=r"^foot: .*touch.*more than 4e-10 m"):
+        Navigator(NavigatorParams(p_fc=p_fc, foot=FootShape(0.125, 0.07999999999999999)))
+    check_canonical_stance(NavigatorParams(p_fc=p_fc, foot=FootShape(0.125, 0.0799999)))
+
+
 def test_the_sole_gap_is_the_distance_between_the_rectangles():
     overlap = FootOverlap(FootShape(0.10, 0.065))
     assert overlap.gap(Pose2(0.0, 0.10, 0.0)) == pytest.approx(0.035, abs=1e-12)

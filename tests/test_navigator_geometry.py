@@ -33,7 +33,7 @@ def test_wrap_of_minus_pi_is_pi_and_the_mean_yaw_is_circular():
     assert abs(midpoint(a, b).theta) == pytest.approx(math.pi)
 
 
-@settings(max_examples=400)
+@settings(max_examples=400, deadline=None)  # a loaded CI machine is slow, not wrong
 @given(
     finite,
     finite,
@@ -60,6 +60,7 @@ def test_the_sinusoid_band_is_exact_against_a_dense_scan(a, b, m, phase, w, lo, 
             assert lo - 1e-9 <= g <= hi + 1e-9
 
 
+@settings(deadline=None)
 @given(st.floats(-7, 7), st.floats(-math.pi, math.pi), st.floats(-math.pi, 0), st.floats(0, 3))
 def test_the_wrapped_yaw_band_is_exact(c, w, lo, width):
     """Angles compare modulo 2 pi: a yaw of pi lies in a range that starts at -pi."""
@@ -118,7 +119,7 @@ def runs_of_consecutive(values: list[float], spacing: float) -> list[list[float]
     return runs
 
 
-@settings(max_examples=500)
+@settings(max_examples=500, deadline=None)
 @given(st.floats(-0.15, 0.15), st.floats(-0.15, 0.15), st.floats(-math.pi, math.pi))
 def test_the_overlap_test_agrees_with_sampled_sole_points(x, y, theta):
     foot = FootShape(0.10, 0.065)

@@ -17,6 +17,10 @@ def _check_range(name: str, bounds: tuple[float, float]) -> None:
         raise ConfigError(f"{name}: empty range, lower {lo} is not below upper {hi}")
 
 
+# Lengths under this fraction of a step's scale (`NavigatorParams.step_scale`) are no motion.
+LENGTH_FRACTION = 1e-8
+
+
 @dataclass(frozen=True)
 class LandingArea:
     """Box of feasible LEFT-foot poses in the RIGHT foot's frame (m, m, rad).
@@ -118,3 +122,9 @@ class NavigatorParams:
         if self.landing_area is None:
             return self.yaw_radius
         return self.landing_area.size
+
+    @property
+    def length_tol(self) -> float:
+        """Lengths (m) under LENGTH_FRACTION of `step_scale` are no motion: a step that moves a
+        foot less is no step, and the canonical stance needs more clearance than this."""
+        return LENGTH_FRACTION * self.step_scale

@@ -26,12 +26,8 @@ from services.navigator.rail import VirtualRail
 from services.navigator.stance_check import coordinate_rounding, step_is_feasible
 
 # A stance this close to the target's canonical stance is in it (m, rad); at least the length
-# tolerance below.
+# tolerance (`length_tolerance`).
 ARRIVAL_TOL = 1e-9
-# Lengths under this fraction of the step's scale (`NavigatorParams.step_scale`, the landing
-# area's smaller extent) are no motion: a step that moves the foot less is no step. At least the
-# rounding of coordinates that large (`coordinate_rounding`).
-LENGTH_FRACTION = 1e-8
 # A rail parameter at or below this is the "zero" of Sec. III's deadlock; on a rail so long that
 # it would already be a real stride, the length tolerance along the rail instead.
 S_EPS = 1e-9
@@ -96,9 +92,9 @@ def self_consistent_step(
 
 
 def length_tolerance(params: NavigatorParams, poses: Sequence[Pose2]) -> float:
-    """Lengths (m) below which the feet do not move: LENGTH_FRACTION of the step's scale, or
-    the rounding of world coordinates as large as `poses` when that is coarser."""
-    return max(LENGTH_FRACTION * params.step_scale, coordinate_rounding(poses))
+    """Lengths (m) below which the feet do not move: `params.length_tol` (a fraction of the
+    step's scale), or the rounding of world coordinates as large as `poses` when coarser."""
+    return max(params.length_tol, coordinate_rounding(poses))
 
 
 def rail_zero(rail: VirtualRail, params: NavigatorParams, tol: float) -> float:

@@ -113,16 +113,19 @@ def check_canonical_stance(params: NavigatorParams, overlap: FootOverlap | None 
     at the canonical stance"): each foot of the canonical stance lies strictly inside the landing
     area seen from the other (mirrored for the right foot), and the soles there are apart with a
     clearance. Otherwise the deadlock escape is not guaranteed: the walk starts, then stalls.
-    Raises ConfigError naming the field (landing_area.x / .y / .theta, or foot). overlap: the
-    sole test of `params.foot`, if the caller has one already."""
+    "Strictly" and "apart" mean by more than `params.length_tol` (1e-8 of the step's scale):
+    soles 1e-17 m apart deadlock on a turn. Raises ConfigError naming the field
+    (landing_area.x / .y / .theta, or foot). overlap: the sole test of `params.foot`, if the
+    caller has one already."""
     stance = canonical_stance(Pose2(0.0, 0.0, 0.0), params.p_fc, params.theta_fb)
     area = params.landing_area
+    clearance = params.length_tol  # less than this is no room at all: no step could move
     if area is not None:
         for swing in SIDES:
             seen = mirrored_in_support(stance, swing)
             for name, value in zip(("x", "y", "theta"), seen, strict=True):
                 lo, hi = getattr(area, name)
-                if not lo < value < hi:
+                if not lo + clearance < value < hi - clearance:
                     mirrored = ", mirrored," if swing == "right" else ""
                     raise ConfigError(
                         f"landing_area.{name}: must hold the canonical stance inside, but the "
@@ -133,9 +136,10 @@ def check_canonical_stance(params: NavigatorParams, overlap: FootOverlap | None 
         if overlap is None:
             overlap = FootOverlap(params.foot)
         gap = overlap.gap(relative_pose(stance.left, stance.right))
-        if gap <= 0.0:
+        if gap <= clearance:
             contact = "overlap" if gap < 0.0 else "touch"
             raise ConfigError(
                 f"foot: the soles ({params.foot.length:g} x {params.foot.width:g} m) {contact} in "
-                f"the canonical stance (clearance {gap:.3g} m); they need a gap to step and turn"
+                f"the canonical stance (clearance {gap:.3g} m); they need a gap of more than "
+                f"{clearance:.3g} m to step and turn"
             )
