@@ -1,6 +1,11 @@
 """`railstep up`: the embedded default. A zenoh router on loopback and every service as its own
 process connected to it (robot headless unless --gui, recorder writing into logs/); Ctrl-C
-stops everything in order, leaving a complete MCAP file."""
+stops everything in order, leaving a complete MCAP file.
+
+The bus is authenticated: on first start, per-service passwords are written into the state
+directory (services.common.credentials); the router checks them and applies the ACL of
+deploy/zenoh/router.json5, and each service reads its own from there (``--state-dir`` on its
+command line, never a password). ``--insecure`` runs today's open bus, with a warning."""
 
 from __future__ import annotations
 
@@ -16,8 +21,16 @@ import urllib.request
 from schemas.dataflow import up_services
 from services.common.allocator import jemalloc_environment
 from services.common.cli import LOG_LEVEL_ENV, level_name, log_level
+from services.common.credentials import ensure_credentials
+from services.common.errors import ZenohConfigError
 from services.common.process import configure_logging
-from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT
+from services.common.zenoh_config import (
+    CREDENTIALS_FILE,
+    DEFAULT_ROUTER_ENDPOINT,
+    STATE_DIR_ENV,
+    credentials_dir,
+    state_dir,
+)
 from services.foxglove_bridge.options import FOXGLOVE_HOST, FOXGLOVE_PORT, foxglove_port
 from services.robot.options import COMMAND_LAG_TICKS, add_command_lag_argument
 from services.supervisor.supervisor import ProcessSpec, Supervisor
@@ -40,12 +53,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"Foxglove WebSocket on {FOXGLOVE_HOST} (default {FOXGLOVE_PORT}; 0 = off)",
     )
     add_command_lag_argument(parser, f"the robot's --command-lag (default {COMMAND_LAG_TICKS})")
+    parser.add_argument(
+        "--state-dir",
+        default=None,
+        help=f"where the bus credentials are kept (default ${STATE_DIR_ENV}, else "
+        "$XDG_STATE_HOME/railstep, else ~/.local/state/railstep)",
+    )
+    parser.add_argument(
+        "--insecure",
+        action="store_true",
+        help="open bus: no authentication, no ACL (development only)",
+    )
+
+
+INSECURE_BANNER = """
+################################################################################
+WARNING: railstep up --insecure: the bus has NO authentication and NO access control.
+Any process that reaches {router} can drive the robot (joint commands, targets) and
+fake its state. For development only; drop --insecure to secure it.
+################################################################################"""
 
 
 def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
     """The router, then the services the dataflow contract has `railstep up` start, in its
     order (`schemas.dataflow.up_services`), each a zenoh client of the router."""
     client = ["--mode", "client", "--connect", args.router, "--no-multicast-scouting"]
+    state = state_dir(args.state_dir)
+    # a path, not a password: each service reads its own from there
+    client += ["--insecure"] if args.insecure else ["--state-dir", str(state)]
+    router = [sys.executable, "-m", "services.router", "--listen", args.router]
+    if not args.insecure:
+        router += ["--dictionary", str(credentials_dir(state) / CREDENTIALS_FILE)]
 
     def service(name: str, *extra: str, stop_last: bool = False, **env: str) -> ProcessSpec:
         argv = [sys.executable, "-m", "operator_cli.cli", name, *extra, *client]
@@ -59,13 +97,7 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
     expected = [flow.name for flow in started if flow.health]
     api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
     bridge = ["--host", FOXGLOVE_HOST, "--port", str(args.foxglove_port)]
-    specs = [
-        ProcessSpec(
-            "router",
-            [sys.executable, "-m", "services.router", "--listen", args.router],
-            stop_last=True,
-        )
-    ]
+    specs = [ProcessSpec("router", router, stop_last=True)]
     extra = {"robot": robot, "api": api, "foxglove": bridge}
     for flow in started:
         if flow.name == "recorder":
@@ -80,6 +112,15 @@ def run(args: argparse.Namespace) -> int:
     log = configure_logging("up", args)
     if args.verbose or args.quiet:  # the services inherit the environment: same verbosity
         os.environ[LOG_LEVEL_ENV] = level_name(log_level(args))
+    if args.insecure:
+        log.warning(INSECURE_BANNER.format(router=args.router))
+    else:
+        try:
+            dictionary, made = ensure_credentials(state_dir(args.state_dir))
+        except ZenohConfigError as error:
+            log.error("%s (or pass --state-dir DIR, or --insecure)", error)
+            return 2
+        log.info("bus credentials %s %s", "written to" if made else "from", dictionary)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -118,9 +159,21 @@ railstep is up (robot at {args.speed:g}x real time{", GUI" if args.gui else ""})
   REST:     {url}   (API docs: {url}/docs, state: {url}/state)
   walk:     curl -X POST {url}/target -H 'content-type: application/json' \\
                  -d '{{"x": 0.3, "y": 0.0, "theta": 1.57}}'
-  keyboard: railstep operator --mode client --connect {args.router} --no-multicast-scouting
+  keyboard: {operator_command(args)}
 {foxglove_line(args)}  logs:     {args.log_dir}/ (MCAP)        Ctrl-C stops everything.
 """
+
+
+def operator_command(args: argparse.Namespace) -> str:
+    """How to start the keyboard operator on this stack (its defaults where they fit)."""
+    words = ["railstep operator"]
+    if args.router != DEFAULT_ROUTER_ENDPOINT:
+        words += ["--connect", args.router]
+    if args.insecure:
+        words.append("--insecure")
+    elif args.state_dir:
+        words += ["--state-dir", args.state_dir]
+    return " ".join(words)
 
 
 def foxglove_line(args: argparse.Namespace) -> str:

@@ -12,6 +12,7 @@ import pytest
 from services.common.errors import ZenohConfigError
 from services.common.zenoh_config import (
     CONNECT_RETRY,
+    MAX_MESSAGE_BYTES,
     add_zenoh_arguments,
     build_zenoh_config,
     parse_cfg_flag,
@@ -58,12 +59,39 @@ def test_flags_reach_the_zenoh_config(monkeypatch):
     assert get(config, "scouting/gossip/enabled") is False
 
 
-def test_defaults_are_a_peer_with_scouting(monkeypatch):
+def test_defaults_are_a_client_of_the_loopback_router_without_scouting(monkeypatch):
+    """A standalone service neither listens nor scouts: it joins `railstep up`'s router."""
     monkeypatch.delenv("ZENOH_CONFIG", raising=False)
     config = zenoh_config_from_args(parse())
-    assert get(config, "mode") == "peer"
-    assert get(config, "connect/endpoints") == []
-    assert get(config, "scouting/multicast/enabled") in (None, True)
+    assert get(config, "mode") == "client"
+    assert get(config, "connect/endpoints") == ["tcp/127.0.0.1:7447"]
+    assert not get(config, "listen/endpoints").get("client")  # per mode; a client's: none
+    assert get(config, "scouting/multicast/enabled") is False
+    [size_filter] = get(config, "low_pass_filter")
+    assert size_filter["size_limit"] == MAX_MESSAGE_BYTES and size_filter["key_exprs"] == ["**"]
+    peer = zenoh_config_from_args(parse("--mode", "peer", "--multicast-scouting"))
+    assert get(peer, "mode") == "peer" and get(peer, "connect/endpoints") == []
+    assert get(peer, "scouting/multicast/enabled") in (None, True)
+
+
+def test_a_service_presents_its_users_password_from_the_state_dir(tmp_path, monkeypatch):
+    monkeypatch.delenv("ZENOH_CONFIG", raising=False)
+    (tmp_path / "zenoh").mkdir()
+    (tmp_path / "zenoh" / "credentials.txt").write_text("api:secret-a\nrobot:secret-r\n")
+
+    def parse_as(user: str, *argv: str) -> argparse.Namespace:
+        parser = argparse.ArgumentParser()
+        add_zenoh_arguments(parser, user=user)
+        return parser.parse_args(argv)
+
+    config = zenoh_config_from_args(parse_as("robot", "--state-dir", str(tmp_path)))
+    assert get(config, "transport/auth/usrpwd/user") == "robot"
+    assert get(config, "transport/auth/usrpwd/password") == "secret-r"
+    monkeypatch.setenv("RAILSTEP_STATE_DIR", str(tmp_path))  # the same, found by env
+    config = zenoh_config_from_args(parse_as("api"))
+    assert get(config, "transport/auth/usrpwd/password") == "secret-a"
+    for unknown in (parse_as("api", "--insecure"), parse_as("viewer"), parse()):
+        assert get(zenoh_config_from_args(unknown), "transport/auth/usrpwd/user") is None
 
 
 def test_zenoh_config_file_is_the_base(tmp_path, monkeypatch):

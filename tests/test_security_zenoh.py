@@ -267,7 +267,8 @@ def test_the_router_drops_oversized_messages_and_keeps_the_link(sessions):
             return samples.wait_for(lambda items: (TARGET_KEY, marker) in items, timeout_s=0.2)
 
         assert wait_until(lambda: delivered(b"before"))
-        api.put(TARGET_KEY, b"x" * (2 << 20))  # 2 MiB, over the router's 1 MiB
+        for _ in range(5):  # 2 MiB, over the router's 1 MiB (rx/max_message_size let 5 of 5 by)
+            api.put(TARGET_KEY, b"x" * (2 << 20))
         assert wait_until(lambda: delivered(b"after"))  # same session, same link: in order
         assert all(len(payload) < 1 << 20 for payload in samples.payloads())
         assert list(api.info.routers_zid())  # still connected

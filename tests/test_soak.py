@@ -22,7 +22,6 @@ import pytest
 from schemas import ROBOT_STATE_KEY
 from services.common.bus import ZenohBus
 from services.common.mcap_log import is_complete
-from services.common.zenoh_config import build_zenoh_config
 from tests.test_stack_e2e import Stack
 
 SOAK_S = float(os.environ.get("RAILSTEP_SOAK_S", "3600"))
@@ -71,8 +70,7 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
     try:
         stack.wait_healthy()
         pids = stack.children()
-        config = build_zenoh_config(mode="client", connect=[stack.router], multicast_scouting=False)
-        with ZenohBus(config) as bus:
+        with ZenohBus(stack.bus_config("viewer")) as bus:
             bus.subscribe(ROBOT_STATE_KEY, latest)
             stack.wait(lambda: latest.t >= 0.0)
             rng = random.Random(20261213)

@@ -30,7 +30,7 @@ from schemas import (
     Heartbeat,
 )
 from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
+from services.common.zenoh_config import build_zenoh_config, with_credentials
 from tests.test_api import BAD_TARGETS
 from tests.test_bus import Inbox, free_tcp_endpoint
 
@@ -46,6 +46,7 @@ class Stack:
         self.foxglove_port = int(free_tcp_endpoint().rsplit(":", 1)[1])
         self.url = f"http://127.0.0.1:{self.port}"
         self.log_dir = tmp / "logs"
+        self.state_dir = tmp / "state"  # the secure default: credentials made there at start
         self.process = subprocess.Popen(
             [
                 sys.executable,
@@ -62,6 +63,8 @@ class Stack:
                 str(self.log_dir),
                 "--foxglove-port",
                 str(self.foxglove_port),
+                "--state-dir",
+                str(self.state_dir),
             ],
             stdout=subprocess.PIPE,
             stderr=(tmp / "up.err").open("w"),
@@ -69,6 +72,12 @@ class Stack:
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
         self.bus = None
+
+    def bus_config(self, user: str = "operator"):
+        """A client of the stack's router presenting ``user``'s password (the operator's puts
+        heartbeats and targets)."""
+        config = build_zenoh_config(mode="client", connect=[self.router], multicast_scouting=False)
+        return with_credentials(config, user, self.state_dir)
 
     def request(
         self,
@@ -143,8 +152,7 @@ def stack(tmp_path_factory):
     stack = Stack(tmp_path_factory.mktemp("stack"))
     try:
         stack.wait_healthy()
-        config = build_zenoh_config(mode="client", connect=[stack.router], multicast_scouting=False)
-        stack.bus = ZenohBus(config)
+        stack.bus = ZenohBus(stack.bus_config())
         yield stack
     finally:
         if stack.bus is not None:

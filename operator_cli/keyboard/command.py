@@ -128,7 +128,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="joystick button number that stops the robot (default %(default)s)",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="operator")
 
 
 def _axis_list(text: str) -> frozenset[str]:

@@ -66,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--delay", type=float, default=0.3, metavar="S",
                         help="wait before playing, for subscriptions to propagate")  # fmt: skip
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="replay")
 
 
 def _check(args: argparse.Namespace) -> None:

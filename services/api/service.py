@@ -124,7 +124,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a browser origin (https://ops.example) that may command the api beside its own "
         "pages (repeatable)",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="api")
 
 
 def allowed_hosts_of(args: argparse.Namespace) -> tuple[str, ...]:

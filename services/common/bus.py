@@ -9,8 +9,9 @@ for ``subscribe_payloads``, joined when the subscription or the bus closes; the 
 thread for InMemoryBus), never the main thread, and
 two callbacks can run at once: messages arriving from two processes were seen delivered
 concurrently on two threads. Guard state shared between callbacks with a lock and keep
-callbacks short. A malformed payload is dropped with one log line naming the key and the
-reason, and an exception raised by a callback is logged, never raised into zenoh.
+callbacks short. A malformed or oversized payload is dropped and logged naming the key and the
+reason, one line per key per 10 s with a count (``services.common.rejections``), and an
+exception raised by a callback is logged, never raised into zenoh.
 """
 
 import argparse
@@ -30,7 +31,8 @@ from schemas.errors import MessageError
 from schemas.messages import Message
 from schemas.registry import check_key_for, decode, encode
 from services.common.errors import BusError
-from services.common.zenoh_config import open_session, zenoh_config_from_args
+from services.common.rejections import RejectionLog
+from services.common.zenoh_config import MAX_MESSAGE_BYTES, open_session, zenoh_config_from_args
 
 logger = logging.getLogger("railstep.bus")
 
@@ -42,8 +44,9 @@ PayloadCallback = Callable[[str, bytes], None]
 LivelinessCallback = Callable[[str, bool], None]
 
 # The largest railstep message is a few kB (a JointState); anything past this is an attack or a
-# bug, and parsing it would stall the delivery thread. The secured router caps it too.
-MAX_PAYLOAD_BYTES = 1 << 20
+# bug, and parsing it would stall the delivery thread. Every session and the router cap the
+# messages they receive at the same size (zenoh_config.MAX_MESSAGE_BYTES).
+MAX_PAYLOAD_BYTES = MAX_MESSAGE_BYTES
 
 # Samples a ``subscribe_payloads`` subscriber may hold before zenoh's receive path waits for it
 # (congestion control then applies upstream): ~15 s of a whole stack's traffic at 5x.
@@ -123,6 +126,7 @@ class Bus(ABC):
 
     def __init__(self, *, prefix: str = "") -> None:
         self.prefix = keys.check_prefix(prefix)
+        self.rejections = RejectionLog(logger)
         self._alive: set[str] = set()
         self._alive_changed = threading.Condition()
         self._liveliness_watch: Subscription | None = None
@@ -297,21 +301,16 @@ class Bus(ABC):
         self.close()
 
     # -- shared machinery ---------------------------------------------------------------
-    @staticmethod
-    def _checked_key(wire_key: str, payload: bytes) -> str | None:
+    def _checked_key(self, wire_key: str, payload: bytes) -> str | None:
         """The canonical key of a payload worth decoding, or None (logged) if it is not."""
         if len(payload) > MAX_PAYLOAD_BYTES:
-            logger.warning(
-                "dropped message on %s: %d bytes, over the %d-byte limit",
-                wire_key,
-                len(payload),
-                MAX_PAYLOAD_BYTES,
-            )
+            reason = f"{len(payload)} bytes, over the {MAX_PAYLOAD_BYTES}-byte limit"
+            self.rejections.reject(wire_key, reason)
             return None
         try:
             return keys.canonical_key(wire_key)
         except MessageError as error:
-            logger.warning("dropped message on %s: %s", wire_key, error)
+            self.rejections.reject(wire_key, str(error))
             return None
 
     def _deliver(self, wire_key: str, payload: bytes, callback: MessageCallback) -> None:
@@ -321,7 +320,7 @@ class Bus(ABC):
         try:
             message = decode(key, payload)
         except MessageError as error:
-            logger.warning("dropped message on %s: %s", wire_key, error)
+            self.rejections.reject(wire_key, str(error))
             return
         try:
             callback(key, message)

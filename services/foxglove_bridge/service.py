@@ -89,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="pose goals farther than this from the world origin are refused; "
         f"default {WORKSPACE_RADIUS_M:g} m",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="foxglove")
 
 
 class Bridge(ServerListener):

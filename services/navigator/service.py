@@ -54,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--deadman-timeout", type=float, default=HEARTBEAT_TIMEOUT_S, help="s of operator silence"
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="navigator")
 
 
 def run(args: argparse.Namespace) -> int:

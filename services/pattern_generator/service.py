@@ -32,7 +32,7 @@ POLL_S = 0.05  # how long the loop waits for a message before checking for a sto
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The service's options: the Zenoh connection."""
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="pattern-generator")
 
 
 def run(args: argparse.Namespace) -> int:

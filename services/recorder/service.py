@@ -30,6 +30,7 @@ from services.common.errors import RailstepError
 from services.common.mcap_log import McapLogWriter
 from services.common.mcap_recover import recover_in_place, unfinished_recordings
 from services.common.process import ServiceProcess
+from services.common.rejections import RejectionLog
 from services.common.zenoh_config import add_zenoh_arguments
 from services.recorder.core import Recorder, RotationPolicy
 from services.recorder.run_info import run_attachments, run_metadata
@@ -73,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="",
         help="record PREFIX/railstep/** instead (e.g. 'replay'); topics are stored without it",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="recorder")
 
 
 def _check(args: argparse.Namespace) -> str | None:
@@ -113,6 +114,7 @@ class Inbox:
         self._thread = threading.Thread(target=self._drain, name="recorder-writer", daemon=True)
         self._warn_at = BACKLOG_WARNING
         self.peak_backlog = 0
+        self._rejections = RejectionLog(logger)  # a flood of bad payloads: a few lines
         self._thread.start()
 
     def __call__(self, key: str, payload: bytes) -> None:
@@ -140,7 +142,7 @@ class Inbox:
             try:
                 message = decode(key, payload)
             except MessageError as error:
-                logger.warning("dropped message on %s: %s", key, error)
+                self._rejections.reject(key, str(error))
                 continue
             try:
                 self._recorder.record(key, message, received_ns)

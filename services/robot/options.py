@@ -92,7 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "a robot was (by default a robot that (re)starts respawns on the last published soles, "
         "standing, its clock going on)",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, user="robot")
 
 
 def add_command_lag_argument(parser: argparse.ArgumentParser, help_text: str) -> None:

@@ -1,30 +1,50 @@
-"""`python -m services.router --listen tcp/127.0.0.1:7447`: the router `railstep up` starts."""
+"""`python -m services.router --listen tcp/127.0.0.1:7447 --dictionary FILE`: the router
+`railstep up` starts. With ``--dictionary`` (its ``user:password`` file) every client must
+authenticate and the access-control list of deploy/zenoh/router.json5 applies; without it the
+bus is open to anyone who reaches the endpoint, and the router says so at start."""
 
 from __future__ import annotations
 
 import signal
 import sys
 import threading
+from pathlib import Path
 
 from services.common.cli import command_parser
-from services.common.errors import BusError
+from services.common.errors import BusError, ZenohConfigError
 from services.common.process import configure_logging
-from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT, start_router
+from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT, ROUTER_CONFIG, start_router
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = command_parser("railstep-router", __doc__)
     parser.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, help="zenoh endpoint")
+    parser.add_argument(
+        "--dictionary",
+        type=Path,
+        default=None,
+        help="user:password file: authentication and the ACL on (default: an open bus)",
+    )
     args = parser.parse_args(argv)
     log = configure_logging("router", args)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    if args.dictionary is not None and not args.dictionary.is_file():
+        log.error("no credentials dictionary at %s", args.dictionary)
+        return 2
     try:
-        with start_router(args.listen):
+        with start_router(args.listen, dictionary=args.dictionary):
             log.info("routing on %s", args.listen)
+            if args.dictionary is None:
+                log.warning("OPEN BUS: no authentication, no ACL (--dictionary FILE secures it)")
+            else:
+                log.info("authentication and the ACL of %s on", ROUTER_CONFIG)
             while not stop.wait(0.1):
                 pass
+    except ZenohConfigError as error:
+        log.error("cannot configure the router: %s", error)
+        return 2
     except BusError as error:
         log.error("cannot start the router on %s: %s", args.listen, error)
         return 1
