@@ -99,7 +99,8 @@ def test_a_token_bearing_target_walks_the_robot_through_the_acl(stack):
     def logs() -> str:
         return "\n".join(f"--- {user}\n{out.read_text()[-2000:]}" for user, _, out in processes)
 
-    assert viewer.wait_for_services(SERVICES, PATIENCE_S), logs()
+    # five interpreters importing at once: a loaded 2-core machine took over 15 s
+    assert viewer.wait_for_services(SERVICES, 4 * PATIENCE_S), logs()
     assert wait_until(lambda: isinstance(latest.get(ROBOT_STATE_KEY), RobotState)), logs()
     start = latest.get(ROBOT_STATE_KEY)
     assert isinstance(start, RobotState)

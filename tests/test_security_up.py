@@ -30,10 +30,13 @@ from schemas import (
     TARGET_KEY,
     JointCommand,
     LogRecord,
+    RobotState,
     Target,
 )
 from schemas.registry import encode
+from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config, read_credentials, with_credentials
+from tests.test_api import robot_state as robot_state_message
 from tests.test_bus import free_tcp_endpoint, wait_until
 from tests.test_security_zenoh import REFUSED_TIMEOUT_MS, Samples, insert
 
@@ -317,3 +320,22 @@ def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up,
         first = ROUTER_FIRST_FLOOD_KIB if name == "router" else MAX_RSS_GROWTH_KIB
         assert history[1] - history[0] < first, (name, history)
         assert history[-1] - history[1] < FLAT_KIB, (name, history)
+
+
+def test_a_respawning_robot_gets_its_last_state_from_the_latches_and_no_fake_one(up):
+    """The api and the recorder latch railstep/robot/state (a robot that restarts asks them
+    where it was); the navigator may not answer for it, so its fake pose never arrives."""
+    fake = robot_state_message((4.0, 0.0, 0.8, 0.0, 0.0, 0.0)).model_copy(update={"t": 1e9})
+    with (
+        ZenohBus(up.session_config("navigator")) as navigator,
+        ZenohBus(up.session_config("robot")) as robot,
+    ):
+        impostor = navigator.latch(ROBOT_STATE_KEY)
+        navigator.publish(ROBOT_STATE_KEY, fake)  # dropped by the router; heard locally
+        try:
+            assert wait_until(lambda: robot.get_latest(ROBOT_STATE_KEY, 1.0) is not None)
+            latest = robot.get_latest(ROBOT_STATE_KEY, 2.0)
+        finally:
+            impostor.close()
+    assert isinstance(latest, RobotState) and latest.t < fake.t, latest
+    assert abs(latest.base[0] - up.http("/state")[1]["base"][0]) < 0.05
