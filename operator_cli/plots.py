@@ -21,6 +21,8 @@ DEFAULT_FOOT = (0.10, 0.065)
 
 
 def foot_corners(pose: Pose2, length: float, width: float) -> list[tuple[float, float]]:
+    """Corners (x, y) m, world, of a length x width (m) sole centred on ``pose``,
+    counter-clockwise."""
     c, s = math.cos(pose.theta), math.sin(pose.theta)
     half = (
         (length / 2, width / 2),
@@ -32,6 +34,8 @@ def foot_corners(pose: Pose2, length: float, width: float) -> list[tuple[float, 
 
 
 def draw_plan(ax, scenario: PlannedScenario, steps: Sequence[tuple[int, Milestone]]) -> None:
+    """Draw the start stance, the planned footprints and the COM path of ``steps`` on ``ax`` (world
+    frame, m)."""
     foot = scenario.params.foot
     length, width = (foot.length, foot.width) if foot else DEFAULT_FOOT
     for side in ("left", "right"):
@@ -86,6 +90,8 @@ def plot_scenario(
     scenario: PlannedScenario,
     plans: Mapping[str, Sequence[tuple[int, Milestone]]],
 ) -> None:
+    """Write a PNG at ``path``: ``scenario``'s obstacles-free plane with each named plan drawn on
+    it."""
     fig, axes = plt.subplots(1, len(plans), figsize=(5 * len(plans), 4.6))
     for ax, (method, steps) in zip(axes, plans.items(), strict=True):
         draw_plan(ax, scenario, steps)

@@ -40,6 +40,7 @@ HEALTH_POLL_S = 0.5
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """`railstep up`'s flags: router endpoint, REST port, robot speed and lag, GUI, log dir."""
     parser.add_argument("--router", default=DEFAULT_ROUTER_ENDPOINT, help="zenoh router endpoint")
     parser.add_argument("--port", type=int, default=8000, help="REST port on 127.0.0.1")
     parser.add_argument("--speed", type=float, default=1.0, help="robot speed x real time")
@@ -109,6 +110,8 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Start the router and the services, print the banner once /health answers, stop all on
+    Ctrl-C."""
     log = configure_logging("up", args)
     if args.verbose or args.quiet:  # the services inherit the environment: same verbosity
         os.environ[LOG_LEVEL_ENV] = level_name(log_level(args))
@@ -145,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def healthy(url: str) -> bool:
+    """True when the api at ``url`` answers /health with 200 (every expected service alive)."""
     try:
         with urllib.request.urlopen(f"{url}/health", timeout=0.2) as response:
             return response.status == 200
@@ -153,6 +157,7 @@ def healthy(url: str) -> bool:
 
 
 def banner(url: str, args: argparse.Namespace) -> str:
+    """The text printed once the stack is up: where the monitor, REST and logs are."""
     return f"""
 railstep is up (robot at {args.speed:g}x real time{", GUI" if args.gui else ""}).
   monitor:  {url}/   (live top view in a browser: click-drag a target, keys, stop)

@@ -44,6 +44,8 @@ class KinematicBackend:
         self._obs: Observation | None = None
 
     def reset(self, left_sole: Pose2, right_sole: Pose2) -> Observation:
+        """Stand with the soles at these world poses (x, y m, yaw rad), COM above their midpoint; t
+        = 0."""
         sol = solve_whole_body(standing_target(tuple(left_sole), tuple(right_sole)))
         self._q = sol.q.copy()
         self._dq = np.zeros(model.NUM_JOINTS)
@@ -54,6 +56,8 @@ class KinematicBackend:
         return self._obs
 
     def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
+        """Take the 12 joint targets (rad) as reached after ``dt`` s, the support sole fixed;
+        observe."""
         q = np.array(joint_targets, dtype=float)
         if q.shape != (model.NUM_JOINTS,):
             raise ValueError(f"expected {model.NUM_JOINTS} joint targets, got {q.shape}")
@@ -77,11 +81,13 @@ class KinematicBackend:
         return self._obs
 
     def observation(self) -> Observation:
+        """The latest observation (no simulation)."""
         if self._obs is None:
             self._obs = self._measure()
         return self._obs
 
     def close(self) -> None:
+        """Nothing to release: the kinematic backend holds no simulator."""
         pass
 
     # --- internals --------------------------------------------------------------------------

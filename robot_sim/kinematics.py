@@ -94,16 +94,19 @@ class UnreachableError(RailstepError, ValueError):
 
 
 def rot_x(a: float) -> np.ndarray:
+    """Rotation matrix (3x3) about x by ``a`` rad."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rot_y(a: float) -> np.ndarray:
+    """Rotation matrix (3x3) about y by ``a`` rad."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rot_z(a: float) -> np.ndarray:
+    """Rotation matrix (3x3) about z by ``a`` rad."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

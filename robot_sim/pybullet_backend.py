@@ -173,11 +173,13 @@ class PyBulletBackend:
         return self._obs
 
     def observation(self) -> Observation:
+        """The latest observation (measured now if none yet; no simulation step)."""
         if self._obs is None:
             self._obs = self._measure()
         return self._obs
 
     def close(self) -> None:
+        """Disconnect from the PyBullet server."""
         if self.client >= 0:
             p.disconnect(physicsClientId=self.client)
             self.client = -1

@@ -149,6 +149,7 @@ class StateCache:
         self._own_target: Target | None = None
 
     def snapshot(self) -> Snapshot:
+        """The latest messages, an immutable Snapshot (taken under the lock)."""
         with self._lock:
             return self._snapshot
 
@@ -160,6 +161,7 @@ class StateCache:
             self._snapshot = replace(self._snapshot, target=target, target_at=now)
 
     def clear_target(self) -> None:
+        """Record that a stop was sent: no target any more, stamped on the monotonic clock."""
         now = self._monotonic()
         with self._lock:
             self._snapshot = replace(self._snapshot, target=None, stopped_at=now)

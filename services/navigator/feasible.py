@@ -49,9 +49,11 @@ class Sinusoid:
         self.tol = tol
 
     def value(self, s: float) -> float:
+        """a + b s + m cos(phase0 + w s) at ``s`` (the path parameter)."""
         return self.a + self.b * s + self.m * math.cos(self.phase0 + self.w * s)
 
     def slope(self, s: float) -> float:
+        """d value / ds at ``s``."""
         return self.b - self.m * self.w * math.sin(self.phase0 + self.w * s)
 
     def critical_points(self, s_lo: float, s_hi: float) -> list[float]:
@@ -159,6 +161,7 @@ def _wrapped_in(angle: float, lo: float, hi: float) -> bool:
 
 
 def intersect(a: list[Interval], b: list[Interval]) -> list[Interval]:
+    """The intersection of two sorted lists of disjoint closed intervals of s."""
     out, i, j = [], 0, 0
     while i < len(a) and j < len(b):
         lo, hi = max(a[i][0], b[j][0]), min(a[i][1], b[j][1])

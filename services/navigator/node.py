@@ -55,9 +55,11 @@ class DeadMan:
     last_beat: float | None = None
 
     def beat(self, now: float) -> None:
+        """An operator heartbeat at ``now`` (s, monotonic): armed, and the silence restarts."""
         self.last_beat = now
 
     def expired(self, now: float) -> bool:
+        """True once when armed and silent for over ``timeout`` s at ``now``; then disarmed."""
         if self.last_beat is None or now - self.last_beat <= self.timeout:
             return False
         self.last_beat = None  # disarmed until the operator is back
@@ -115,6 +117,7 @@ class NavigatorNode:
         return self._scale
 
     def on_robot_state(self, state: RobotState) -> None:
+        """The newest measured robot state (for robot-frame targets and stops between steps)."""
         self.robot = state
 
     def on_target(self, target: Target) -> list[Message]:
@@ -174,6 +177,7 @@ class NavigatorNode:
         return self._answer_pending()
 
     def on_heartbeat(self, _: Heartbeat, now: float) -> None:
+        """An operator heartbeat at ``now`` (s, monotonic): feeds the dead-man."""
         self.deadman.beat(now)
 
     def on_tick(self, now: float) -> list[Message]:
@@ -185,6 +189,8 @@ class NavigatorNode:
         return []
 
     def on_step_request(self, request: StepRequest) -> list[Message]:
+        """The pattern generator asks for step ``request.i`` from its stance: the answer, if a
+        target is set."""
         if self.pending is None or request.i != self.pending.i:
             self._answered_swing = None  # a new step: free to choose its foot
         self.pending = request

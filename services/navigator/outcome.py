@@ -14,11 +14,15 @@ REACHED_TOL = 1e-6
 
 @dataclass(frozen=True)
 class Outcome:
+    """How a plan ended: the first step indices of the events below (None: never)."""
+
     canonical_at: int | None  # first step from which the feet stand in the final canonical stance
     com_at_target_at: int | None  # first step whose COM equals the target of that step
     left_area_at: int | None  # first step that left the landing area
 
     def describe(self, steps: int) -> str:
+        """One line for a plan of ``steps`` steps: when it reached the canonical stance, left the
+        area."""
         parts = []
         if self.left_area_at is not None:
             parts.append(f"leaves area at i={self.left_area_at}")
@@ -34,6 +38,7 @@ class Outcome:
 def plan_outcome(
     params: NavigatorParams, targets: Sequence[Pose2], steps: Sequence[tuple[int, Milestone]]
 ) -> Outcome:
+    """The Outcome of ``steps`` planned towards ``targets`` (world, m, rad; the last is final)."""
     final = targets[-1].wrapped()
     goal = canonical_stance(final, params.p_fc, params.theta_fb)
     canonical_at = com_at = left_at = None

@@ -31,6 +31,7 @@ class FootOverlap:
         self._probe = pymunk.Poly.create_box(self._probe_body, (foot.length, foot.width))
 
     def overlaps(self, foot: Pose2, other: Pose2) -> bool:
+        """True when the soles at ``foot`` and ``other`` (world poses) overlap."""
         return self.overlaps_relative(relative_pose(foot, other))
 
     def overlaps_relative(self, foot_in_other: Pose2) -> bool:

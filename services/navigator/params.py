@@ -39,6 +39,7 @@ class LandingArea:
             raise ConfigError(f"landing_area.theta: must lie within [-pi, pi], got {self.theta}")
 
     def contains(self, left_in_right: Pose2, tol: float = 1e-9) -> bool:
+        """True when the left foot's pose in the right foot's frame (m, rad) is in the box."""
         x, y, theta = left_in_right
         return (
             self.x[0] - tol <= x <= self.x[1] + tol

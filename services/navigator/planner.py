@@ -56,6 +56,7 @@ class Navigator:
 
     @property
     def target(self) -> Pose2 | None:
+        """The world goal (m, rad) it steers to, None before the first."""
         return self._target
 
     def set_target(self, target: Pose2) -> None:

@@ -37,6 +37,9 @@ TIE_TOL = 1e-9
 
 @dataclass(frozen=True)
 class Candidate:
+    """One candidate step: swing side, path parameter s, landing foot and COM (world),
+    displacement."""
+
     side: str
     s: float
     foot: Pose2

@@ -48,6 +48,7 @@ REPLY_KEYS: dict[type[Message], str] = {Milestone: MILESTONE_KEY, StopCommand: S
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The navigator's flags: workspace radius (m), dead-man timeout (s), zenoh's."""
     parser.add_argument(
         "--workspace-radius", type=float, default=WORKSPACE_RADIUS_M, help="m from the origin"
     )
@@ -58,6 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Serve until SIGINT/SIGTERM: the node's inputs from the bus, its milestones and stops out."""
     node = NavigatorNode(
         robot_navigator_params(), args.workspace_radius, DeadMan(args.deadman_timeout)
     )
@@ -112,6 +114,7 @@ class PlanPublisher:
         self._thread.start()
 
     def submit(self, source: PlanInput | None) -> None:
+        """Plan from ``source`` on the planning thread (the newest wins; None: nothing to plan)."""
         if source is None:
             return
         with self._changed:
@@ -119,6 +122,7 @@ class PlanPublisher:
             self._changed.notify()
 
     def close(self) -> None:
+        """Stop the planning thread (waits up to 2 s)."""
         with self._changed:
             self._closed = True
             self._changed.notify()

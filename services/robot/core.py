@@ -67,6 +67,9 @@ class Counters:
 
 @dataclass(frozen=True)
 class TickResult:
+    """What one tick produced: the messages to publish, whether the watchdog holds, the targets
+    (rad)."""
+
     robot_state: RobotState
     joint_state: JointState
     holding: bool

@@ -28,6 +28,7 @@ def robot_state_message(
 
 
 def joint_state_message(obs: Observation) -> JointState:
+    """The JointState (rad, rad/s, JOINT_NAMES order) of an observation, stamped with its t (s)."""
     return JointState(
         t=float(obs.t),
         names=model.JOINT_NAMES,
@@ -39,6 +40,7 @@ def joint_state_message(obs: Observation) -> JointState:
 def joint_command_message(
     t: float, positions, seq: int, *, step: int = 0, walking: bool = False
 ) -> JointCommand:
+    """A JointCommand of 12 positions (rad, JOINT_NAMES order) at ``t`` (s), numbered ``seq``."""
     return JointCommand(
         t=float(t),
         names=model.JOINT_NAMES,

@@ -31,6 +31,8 @@ class FrameBuilder:
         self.seq = 0
 
     def frame(self) -> dict[str, Any]:
+        """One monitor frame: the /state report, the scene (world frame, m and rad), logs;
+        numbered."""
         report = self.state().model_dump(mode="json")
         history = self.history.snapshot()
         self.seq += 1
@@ -46,6 +48,7 @@ class FrameBuilder:
 
     def frame_text(self) -> str:
         # allow_nan=False: every message is finite by schema; a NaN here is a bug to see.
+        """`frame` as compact JSON text, as sent on /ws."""
         return json.dumps(self.frame(), separators=(",", ":"), allow_nan=False)
 
 

@@ -45,6 +45,7 @@ def _r(value: float) -> float:
 
 
 def pose_list(pose: Sequence[float]) -> Point:
+    """A pose or point as a JSON list, rounded for the page (m, rad)."""
     return [_r(v) for v in pose]
 
 
@@ -56,6 +57,7 @@ def rectangle(pose: Pose2, length: float, width: float) -> Polygon:
 
 
 def sole_polygon(pose: Pose2, foot: FootShape) -> Polygon:
+    """Corners (world, m) of the sole outline at ``pose``."""
     return rectangle(pose, foot.length, foot.width)
 
 
@@ -137,6 +139,8 @@ class MonitorHistory:
         self._plan: NavigatorPlan | None = None
 
     def on_message(self, _key: str, message: Message) -> None:
+        """Bus callback: keep the newest robot state, the milestones, the plan, the base path,
+        logs."""
         with self._lock:
             if isinstance(message, RobotState):
                 self._robot_state = message
@@ -149,6 +153,7 @@ class MonitorHistory:
                 self._plan = message
 
     def snapshot(self) -> History:
+        """An immutable copy of what the monitor draws from (taken under the lock)."""
         with self._lock:
             return History(
                 milestones=tuple(self._milestones[i] for i in sorted(self._milestones)),
