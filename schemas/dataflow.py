@@ -119,7 +119,7 @@ FOXGLOVE = ServiceFlow(
         keys.LOG_KEY_EXPR,
     ),
     outputs=(keys.TARGET_KEY, keys.STEER_KEY),
-    period_s=None,
+    period_s=rates.STEER_REPEAT_PERIOD_S / 2,  # held-stick repeats, the periodic robot body
     summary="Foxglove live bridge: the scene to Foxglove, its clicks and sticks back as goals",
     on_demand=(keys.ROBOT_STATE_KEY, keys.JOINT_STATE_KEY),
     health=False,

@@ -28,6 +28,9 @@ HEARTBEAT_TIMEOUT_S = 0.5
 # means stop (a lost stream is a released stick).
 STEER_MAX_RATE_HZ = 50
 STEER_TIMEOUT_S = 0.5
+# A relay of a slower stick stream (the Foxglove bridge: Teleop sends a held button at 1 Hz)
+# repeats the held stick this often, well inside the timeout; its loop runs twice as often.
+STEER_REPEAT_PERIOD_S = STEER_TIMEOUT_S / 5
 
 # Latched keys: how long a (re)starting process waits for the latches' answers.
 LATCH_QUERY_TIMEOUT_S = 1.0

@@ -23,8 +23,8 @@ from schemas import (
     Target,
     log_key,
 )
+from schemas.rates import STEER_REPEAT_PERIOD_S
 from services.foxglove_bridge.core import (
-    STEER_REPEAT_PERIOD_S,
     ClientChannels,
     ClientMessageError,
     RateLimitedLog,

@@ -30,21 +30,19 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from schemas.dataflow import FOXGLOVE
 from schemas.errors import MessageError
-from schemas.keys import JOINT_STATE_KEY, LOG_KEY_EXPR, MILESTONE_KEY, ROBOT_STATE_KEY, TARGET_KEY
 from schemas.messages import Steer, Target
-from schemas.rates import STEER_TIMEOUT_S
+from schemas.rates import STEER_REPEAT_PERIOD_S
 from services.common.targets import TargetRefused, world_target
 
 SOURCE = "foxglove"  # the ``source`` of every command the bridge publishes
 
-# What the scene is derived from (services.recorder.core.FoxgloveDeriver reads these).
-SCENE_INPUT_KEYS = (ROBOT_STATE_KEY, JOINT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, LOG_KEY_EXPR)
-# Of those, the streams of which only the newest matters, followed only while a client watches.
-STATE_KEYS = (ROBOT_STATE_KEY, JOINT_STATE_KEY)
-
-# A held stick is repeated this often: well inside the navigator's STEER_TIMEOUT_S.
-STEER_REPEAT_PERIOD_S = STEER_TIMEOUT_S / 5
+# What the scene is derived from (services.recorder.core.FoxgloveDeriver reads these), as the
+# dataflow contract says; of those, the state streams of which only the newest matters are
+# followed only while a client watches.
+SCENE_INPUT_KEYS = FOXGLOVE.inputs
+STATE_KEYS = FOXGLOVE.on_demand
 # How long after a client's last Twist its stick still holds: Foxglove's Teleop panel
 # publishes a held button at 1 Hz by default, so a hold shorter than 1 s would stutter.
 DEFAULT_TWIST_HOLD_S = 1.5

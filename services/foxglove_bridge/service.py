@@ -28,6 +28,7 @@ from foxglove.websocket import (
 )
 
 from schemas import WORKSPACE_RADIUS_M
+from schemas.dataflow import FOXGLOVE
 from schemas.keys import STEER_KEY, TARGET_KEY
 from schemas.messages import Message, Steer
 from services.common.bus import Bus, Subscription
@@ -39,7 +40,6 @@ from services.foxglove_bridge.core import (
     DEFAULT_TWIST_HOLD_S,
     SCENE_INPUT_KEYS,
     STATE_KEYS,
-    STEER_REPEAT_PERIOD_S,
     SUPPORTED_ENCODINGS,
     ClientChannels,
     ClientMessageError,
@@ -51,7 +51,7 @@ from services.recorder.core import FOXGLOVE_TOPICS, Derived, FoxgloveDeriver
 from services.recorder.foxglove_schemas import foxglove_schema
 
 SERVICE = "foxglove"
-TICK_S = STEER_REPEAT_PERIOD_S / 2  # the loop: held-stick repeats and the periodic robot body
+TICK_S = FOXGLOVE.period_s  # the loop: held-stick repeats and the periodic robot body
 
 
 def _positive(text: str) -> float:
