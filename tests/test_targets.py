@@ -5,7 +5,7 @@ import math
 import pytest
 
 from planar import Pose2
-from schemas import WORKSPACE_RADIUS_M, Contacts, RobotState, Target
+from schemas import WORKSPACE_RADIUS_M, RobotState, Target
 from services.common.targets import (
     TargetRefused,
     body_pose,
@@ -13,19 +13,12 @@ from services.common.targets import (
     world_pose,
     world_target,
 )
+from tests.test_operator_core import robot_state as operator_robot_state
 
 
 def robot_state(x: float = 1.0, y: float = 1.0, yaw: float = math.pi / 2) -> RobotState:
-    return RobotState(
-        t=1.0,
-        base=(x, y, 0.8, 0.0, 0.0, yaw),
-        left_foot=(x, y + 0.1, 0.0, yaw),
-        right_foot=(x, y - 0.1, 0.0, yaw),
-        contacts=Contacts(left=True, right=True),
-        cop=(x, y),
-        fallen=False,
-        step=0,
-    )
+    """Standing at (x, y) m facing yaw rad."""
+    return operator_robot_state(x, y, yaw)
 
 
 def target(x: float, y: float, theta: float = 0.0, frame: str = "world") -> Target:
