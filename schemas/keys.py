@@ -19,6 +19,8 @@ MILESTONE_KEY = "railstep/milestone"
 STEP_REQUEST_KEY = "railstep/navigator/request"
 PLAN_KEY = "railstep/navigator/plan"
 ROBOT_STATE_KEY = "railstep/robot/state"
+# The same RobotState decimated to ROBOT_VIEW_RATE_HZ for consumers that need no 200 Hz.
+ROBOT_VIEW_KEY = "railstep/robot/view"
 JOINT_COMMAND_KEY = "railstep/joint/command"
 JOINT_STATE_KEY = "railstep/joint/state"
 

@@ -15,6 +15,12 @@ JOINT_STATE_PERIOD_S = 1.0 / JOINT_STATE_RATE_HZ
 ROBOT_STATE_RATE_HZ = 100
 ROBOT_STATE_PERIOD_S = 1.0 / ROBOT_STATE_RATE_HZ
 
+# The robot state's decimated view (railstep/robot/view): the api, monitor, navigator and
+# operator follow the robot at this rate of robot time instead of every 5 ms tick; the pattern
+# generator and the recorder keep the full stream.
+ROBOT_VIEW_RATE_HZ = 40
+ROBOT_VIEW_PERIOD_S = 1.0 / ROBOT_VIEW_RATE_HZ
+
 # One footstep per step period; the navigator publishes one milestone per step.
 STEP_PERIOD_S = 0.5
 MILESTONE_RATE_HZ = 1.0 / STEP_PERIOD_S

@@ -49,6 +49,7 @@ TOPICS: tuple[Topic, ...] = (
     Topic(keys.STEP_REQUEST_KEY, StepRequest, rates.MILESTONE_RATE_HZ, "pattern generator asks"),
     Topic(keys.PLAN_KEY, NavigatorPlan, None, "navigator's plan: steps ahead, rail, landing area"),
     Topic(keys.ROBOT_STATE_KEY, RobotState, rates.ROBOT_STATE_RATE_HZ, "robot measured state"),
+    Topic(keys.ROBOT_VIEW_KEY, RobotState, rates.ROBOT_VIEW_RATE_HZ, "robot state, decimated"),
     Topic(keys.JOINT_COMMAND_KEY, JointCommand, rates.JOINT_COMMAND_RATE_HZ, "joint targets"),
     Topic(keys.JOINT_STATE_KEY, JointState, rates.JOINT_STATE_RATE_HZ, "joint measurements"),
     Topic(keys.LOG_KEY_EXPR, LogRecord, None, "log lines, one key per service"),

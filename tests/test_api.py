@@ -18,7 +18,7 @@ from pydantic import BaseModel, Field
 
 from schemas import (
     MILESTONE_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STOP_KEY,
     TARGET_KEY,
     Contacts,
@@ -192,7 +192,7 @@ def test_theta_and_frame_default_and_theta_wraps(api):
 
 def test_robot_frame_target_is_relative_to_the_measured_base(api):
     yaw = math.pi / 2
-    api.bus.publish(ROBOT_STATE_KEY, robot_state((1.0, 2.0, 0.8, 0.01, -0.02, yaw)))
+    api.bus.publish(ROBOT_VIEW_KEY, robot_state((1.0, 2.0, 0.8, 0.01, -0.02, yaw)))
     response = api.post("/target", {"x": 1.0, "y": 0.5, "theta": 3.0, "frame": "robot"})
     assert response.status_code == 202, response.text
     body = response.json()
@@ -215,7 +215,7 @@ def test_robot_frame_target_without_robot_state_is_a_conflict(api):
 
 
 def test_workspace_applies_to_the_world_frame_result(api):
-    api.bus.publish(ROBOT_STATE_KEY, robot_state((9.0, 0.0, 0.8, 0.0, 0.0, 0.0)))
+    api.bus.publish(ROBOT_VIEW_KEY, robot_state((9.0, 0.0, 0.8, 0.0, 0.0, 0.0)))
     assert api.post("/target", {"x": 2.0, "y": 0.0}).status_code == 202  # 2 m from the origin
     response = api.post("/target", {"x": 2.0, "y": 0.0, "frame": "robot"})  # 11 m
     assert response.status_code == 422
@@ -273,7 +273,7 @@ def test_state_before_anything_is_heard(api):
 
 def test_state_reflects_robot_state_and_milestone(api):
     measured = robot_state((0.3, -0.2, 0.79, 0.0, 0.0, 0.25), step=7, walking=True)
-    api.bus.publish(ROBOT_STATE_KEY, measured)
+    api.bus.publish(ROBOT_VIEW_KEY, measured)
     api.bus.publish(MILESTONE_KEY, milestone())
     api.post("/target", {"x": 2, "y": 1, "theta": 0.1})
     api.monotonic.now += 0.25
@@ -293,12 +293,12 @@ def test_state_reflects_robot_state_and_milestone(api):
 
 
 def test_mode_follows_the_robot_state(api):
-    api.bus.publish(ROBOT_STATE_KEY, robot_state(walking=False))
+    api.bus.publish(ROBOT_VIEW_KEY, robot_state(walking=False))
     api.bus.publish(MILESTONE_KEY, milestone("left"))  # the robot's word wins
     assert api.client.get("/state").json()["mode"] == "standing"
-    api.bus.publish(ROBOT_STATE_KEY, robot_state(walking=True))
+    api.bus.publish(ROBOT_VIEW_KEY, robot_state(walking=True))
     assert api.client.get("/state").json()["mode"] == "walking"
-    api.bus.publish(ROBOT_STATE_KEY, robot_state(walking=True, fallen=True))
+    api.bus.publish(ROBOT_VIEW_KEY, robot_state(walking=True, fallen=True))
     assert api.client.get("/state").json()["mode"] == "fallen"
 
 
@@ -326,7 +326,7 @@ def test_targets_of_other_senders_show_in_state(api):
     api.bus.publish(TARGET_KEY, Target(t=1, x=3, y=4, theta=0.2, source="operator"))
     assert api.client.get("/state").json()["target"]["source"] == "operator"
     # Robot-frame ones are resolved against the measured pose, as the navigator does.
-    api.bus.publish(ROBOT_STATE_KEY, robot_state((1.0, 1.0, 0.8, 0.0, 0.0, math.pi)))
+    api.bus.publish(ROBOT_VIEW_KEY, robot_state((1.0, 1.0, 0.8, 0.0, 0.0, math.pi)))
     api.bus.publish(TARGET_KEY, Target(t=2, x=1, y=0, frame="robot", source="operator"))
     target = api.client.get("/state").json()["target"]
     assert (target["x"], target["y"], target["frame"]) == pytest.approx((0.0, 1.0, "world"))
@@ -438,7 +438,7 @@ BAD_TARGETS: list[tuple[str, bytes, dict[str, str], tuple[str, ...]]] = [
 def shared_api() -> Iterator[Api]:
     """One server for the table of bad inputs: nothing there changes the api's state."""
     with running_api() as api:
-        api.bus.publish(ROBOT_STATE_KEY, robot_state((1.0, 0.0, 0.8, 0.0, 0.0, 0.3)))
+        api.bus.publish(ROBOT_VIEW_KEY, robot_state((1.0, 0.0, 0.8, 0.0, 0.0, 0.3)))
         yield api
 
 

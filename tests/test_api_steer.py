@@ -12,7 +12,7 @@ from websockets.sync.client import connect
 from planar import Pose2, compose
 from schemas import (
     PLAN_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEER_KEY,
     STOP_KEY,
     Contacts,
@@ -190,20 +190,20 @@ def test_standing_waits_for_the_robot_to_settle_and_arrived_for_the_canonical_st
         return api.client.get("/state").json()
 
     # the last touchdown: no step in progress, but the base still 3 cm off the midpoint
-    api.bus.publish(ROBOT_STATE_KEY, standing(0.5, 0.2, 0.3, t=10.0, base_dx=0.03))
+    api.bus.publish(ROBOT_VIEW_KEY, standing(0.5, 0.2, 0.3, t=10.0, base_dx=0.03))
     assert wait_until(lambda: report()["step"] == 5)
     assert (report()["mode"], report()["arrived"]) == ("walking", False)
     # over the midpoint, but moving: 3 cm in 10 ms
-    api.bus.publish(ROBOT_STATE_KEY, standing(0.5, 0.2, 0.3, t=10.01))
+    api.bus.publish(ROBOT_VIEW_KEY, standing(0.5, 0.2, 0.3, t=10.01))
     assert wait_until(lambda: report()["left_foot"] is not None)
     assert report()["mode"] == "walking"
     for k in range(2, 40):  # at rest: the smoothed speed decays
-        api.bus.publish(ROBOT_STATE_KEY, standing(0.5, 0.2, 0.3, t=10.0 + 0.01 * k))
+        api.bus.publish(ROBOT_VIEW_KEY, standing(0.5, 0.2, 0.3, t=10.0 + 0.01 * k))
     assert wait_until(lambda: report()["mode"] == "standing")
     assert report()["arrived"] is True
     # 2 cm short of the target: standing, not arrived
     for k in range(40, 80):
-        api.bus.publish(ROBOT_STATE_KEY, standing(0.48, 0.2, 0.3, t=10.0 + 0.01 * k))
+        api.bus.publish(ROBOT_VIEW_KEY, standing(0.48, 0.2, 0.3, t=10.0 + 0.01 * k))
     assert wait_until(lambda: report()["base"][0] == pytest.approx(0.48))
     assert (report()["mode"], report()["arrived"]) == ("standing", False)
     api.post("/stop")

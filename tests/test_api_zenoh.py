@@ -14,7 +14,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
+from schemas import ROBOT_VIEW_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
 from services.api import DEFAULT_EXPECTED_SERVICES
 from services.api.service import add_arguments, settings_from_args
 from services.common.bus import ZenohBus
@@ -87,7 +87,7 @@ def test_api_process_over_zenoh(test_bus, tmp_path, stop_signal):
             assert (target.x, target.y, target.theta) == (1.0, 2.0, 0.5)
             assert (target.frame, target.source) == ("world", "api")
 
-            bus.publish(ROBOT_STATE_KEY, robot_state((1.0, 0.0, 0.8, 0.0, 0.0, math.pi / 2)))
+            bus.publish(ROBOT_VIEW_KEY, robot_state((1.0, 0.0, 0.8, 0.0, 0.0, math.pi / 2)))
             assert wait_until(lambda: client.get("/state").json()["base"] is not None)
             response = client.post("/target", json={"x": 2.0, "y": 0.0, "frame": "robot"})
             assert response.status_code == 202, response.text

@@ -29,6 +29,7 @@ from schemas import (
     MILESTONE_KEY,
     PLAN_KEY,
     ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEER_KEY,
     STEP_REQUEST_KEY,
     STOP_KEY,
@@ -325,7 +326,7 @@ STEP5_START = Stance(Pose2(0.2, 0.15, 0.3), Pose2(0.2, 0.05, 0.3))
 
 def walk(bus: InMemoryBus) -> None:
     """A robot at (0.2, 0.1) walking step 5 of a plan, and two log lines."""
-    bus.publish(ROBOT_STATE_KEY, robot_state(0.2, 0.1, 0.3, step=5))
+    bus.publish(ROBOT_VIEW_KEY, robot_state(0.2, 0.1, 0.3, step=5))
     bus.publish(
         STEP_REQUEST_KEY, StepRequest(t=1.0, i=5, left=(0.2, 0.15, 0.3), right=(0.2, 0.05, 0.3))
     )
@@ -409,7 +410,7 @@ def test_frames_agree_with_get_state_and_carry_the_plan_and_logs(monitor):
 def test_feet_follow_new_robot_states(monitor):
     with connect(monitor.ws_url) as ws:
         for x in (0.0, 0.5, 1.0):
-            monitor.bus.publish(ROBOT_STATE_KEY, robot_state(x, 0.0, 0.0))
+            monitor.bus.publish(ROBOT_VIEW_KEY, robot_state(x, 0.0, 0.0))
             frame = monitor.frame_where(
                 ws, lambda f, x=x: f["scene"]["base"] is not None and f["scene"]["base"][0] == x
             )
@@ -507,7 +508,9 @@ def test_a_replayed_recording_shows_with_no_robot(monitor, tmp_path):
         ),
         (TARGET_KEY, Target(t=1.0, x=1.0, y=0.2, theta=0.3, source="operator")),
         (log_key("navigator"), log("replanned")),
-        (ROBOT_STATE_KEY, robot_state(0.25, 0.1, 0.3, step=5)),
+        # 50 ms of robot time later: a state the robot view (derived by the replay of this
+        # recording, which has none) repeats
+        (ROBOT_STATE_KEY, robot_state(0.25, 0.1, 0.3, step=5).model_copy(update={"t": 10.05})),
     ]
     for k, (key, message) in enumerate(messages):
         writer.write(key, message, log_time_ns=1_000_000_000 + k * 10_000_000)

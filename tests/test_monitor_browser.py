@@ -22,7 +22,7 @@ from planar import Pose2, Stance, canonical_stance, midpoint
 from schemas import (
     MILESTONE_KEY,
     PLAN_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEP_REQUEST_KEY,
     Contacts,
     Milestone,
@@ -177,7 +177,7 @@ def publish_walk(bus: InMemoryBus, target: Pose2, walked: int) -> Stance:
             )
             bus.publish(PLAN_KEY, plan)
         if i <= walked:
-            bus.publish(ROBOT_STATE_KEY, state_at(stance, i))
+            bus.publish(ROBOT_VIEW_KEY, state_at(stance, i))
             measured = stance
         stance = step.stance
     return measured
@@ -199,13 +199,13 @@ def targets(monitor: Monitor) -> list[Target]:
 
 def test_feet_move_with_the_robot_state(page, monitor):
     stance = canonical_stance(Pose2(0.0, 0.0, 0.0), PARAMS.p_fc, PARAMS.theta_fb)
-    monitor.bus.publish(ROBOT_STATE_KEY, state_at(stance, 0))
+    monitor.bus.publish(ROBOT_VIEW_KEY, state_at(stance, 0))
     page.wait_for_function(
         "() => document.querySelector('#foot-left').dataset.x !== undefined", timeout=TIMEOUT_MS
     )
     assert drawn_left_foot(page) == pytest.approx((stance.left.x, stance.left.y), abs=1e-4)
     moved = canonical_stance(Pose2(0.3, 0.1, 0.4), PARAMS.p_fc, PARAMS.theta_fb)
-    monitor.bus.publish(ROBOT_STATE_KEY, state_at(moved, 1))
+    monitor.bus.publish(ROBOT_VIEW_KEY, state_at(moved, 1))
     page.wait_for_function(
         f"() => Math.abs(+document.querySelector('#foot-left').dataset.x - {moved.left.x}) < 1e-3",
         timeout=TIMEOUT_MS,

@@ -22,7 +22,7 @@ import pytest
 from operator_cli.keyboard.terminal import ALT_SCREEN_OFF, ALT_SCREEN_ON, CURSOR_SHOW
 from schemas import (
     HEARTBEAT_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEER_KEY,
     STOP_KEY,
     TARGET_KEY,
@@ -193,7 +193,7 @@ def robot_state(x: float, y: float, yaw: float) -> RobotState:
 
 
 def publish_until_seen(
-    bus: ZenohBus, operator: PtyOperator, message: Message, text: str, key: str = ROBOT_STATE_KEY
+    bus: ZenohBus, operator: PtyOperator, message: Message, text: str, key: str = ROBOT_VIEW_KEY
 ) -> None:
     """Publish ``message`` until the screen shows ``text``: subscriptions propagate lazily."""
     deadline = time.monotonic() + PATIENCE_S

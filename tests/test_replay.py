@@ -30,7 +30,7 @@ from operator_cli.log_tools.replay_core import (
     parse_keys,
     select,
 )
-from schemas import HEARTBEAT_KEY, ROBOT_STATE_KEY, Heartbeat
+from schemas import HEARTBEAT_KEY, ROBOT_STATE_KEY, ROBOT_VIEW_KEY, Heartbeat
 from services.common.mcap_log import McapLogWriter
 from services.recorder.core import BODY_TOPIC
 from services.recorder.foxglove import robot_body
@@ -231,7 +231,10 @@ def test_rate_two_halves_the_wall_time_under_the_prefix_only(tmp_path, buses):
         assert [m.t for _, m in states] == [robot_state(s).t for s in range(101)]
         assert len(replay_inbox.of(HEARTBEAT_KEY)) == 11
         spans[rate] = states[-1][0] - states[0][0]
-        assert "replayed 112 messages" in stderr and "1 derived foxglove" in stderr
+        assert "replayed 153 messages" in stderr and "1 derived foxglove" in stderr
+        # a recording without the robot view gets it derived (101 states 10 ms apart: 41)
+        assert "41 robot views derived" in stderr
+        assert len(replay_inbox.of(ROBOT_VIEW_KEY)) == 41
     ratio = spans["2"] / spans["1"]
     print(f"replay wall spans: rate 1 {spans['1']:.3f} s, rate 2 {spans['2']:.3f} s, "
           f"ratio {ratio:.3f}")  # fmt: skip

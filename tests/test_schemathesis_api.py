@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, settings
 schemathesis = pytest.importorskip("schemathesis", reason="pip install schemathesis")
 from schemathesis.checks import positive_data_acceptance  # noqa: E402
 
-from schemas import ROBOT_STATE_KEY  # noqa: E402
+from schemas import ROBOT_VIEW_KEY  # noqa: E402
 from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app  # noqa: E402
 from services.api.ratelimit import RateLimit  # noqa: E402
 from services.common.bus import InMemoryBus, InMemoryNetwork  # noqa: E402
@@ -59,7 +59,7 @@ def api_url() -> Iterator[str]:
         # robot state, so robot-frame targets are accepted rather than all 409
         for service in DEFAULT_EXPECTED_SERVICES:
             robot.declare_liveliness(service)
-        robot.publish(ROBOT_STATE_KEY, robot_state())
+        robot.publish(ROBOT_VIEW_KEY, robot_state())
         yield url
         robot.close()
 

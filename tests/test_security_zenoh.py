@@ -47,6 +47,7 @@ STREAM_KEYS = (
     "railstep/navigator/request",
     "railstep/joint/command",
     "railstep/robot/state",
+    "railstep/robot/view",
     "railstep/joint/state",
 )
 REPLAYED_TARGET_KEY = "replay/" + TARGET_KEY  # what `railstep replay` puts, under its prefix
@@ -61,7 +62,7 @@ MAY_PUT: dict[str, set[str]] = {
     "api": {"railstep/target", "railstep/stop", "railstep/steer"},
     "navigator": {"railstep/milestone", "railstep/navigator/plan", "railstep/stop"},
     "pattern-generator": {"railstep/joint/command", "railstep/navigator/request"},
-    "robot": {"railstep/robot/state", "railstep/joint/state"},
+    "robot": {"railstep/robot/state", "railstep/robot/view", "railstep/joint/state"},
     "recorder": set(),
     "foxglove": {"railstep/target", "railstep/steer"},
     "viewer": set(),

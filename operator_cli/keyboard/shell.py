@@ -29,7 +29,7 @@ from operator_cli.keyboard.terminal import RawTerminal
 from schemas import (
     HEARTBEAT_TIMEOUT_S,
     LOG_KEY_EXPR,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STOP_KEY,
     TARGET_KEY,
     LogRecord,
@@ -141,7 +141,7 @@ class OperatorShell:
         entities: list[Subscription] = []
         beat = HeartbeatSender(self.bus, self.core.source, self._healthy)
         try:
-            robot = self.bus.subscribe(ROBOT_STATE_KEY, self._on_message, latest_only=True)
+            robot = self.bus.subscribe(ROBOT_VIEW_KEY, self._on_message, latest_only=True)
             entities.append(robot)
             entities.append(self.bus.subscribe(TARGET_KEY, self._on_message))
             entities.append(self.bus.subscribe(STOP_KEY, self._on_message))
@@ -234,7 +234,7 @@ class OperatorShell:
                 kind, payload, received_at = self._events.get_nowait()
             except queue.Empty:
                 return
-            if kind == ROBOT_STATE_KEY and isinstance(payload, RobotState):
+            if kind == ROBOT_VIEW_KEY and isinstance(payload, RobotState):
                 self.core.on_robot_state(payload, received_at)
             elif kind == TARGET_KEY and isinstance(payload, Target):
                 self.core.on_target(payload)

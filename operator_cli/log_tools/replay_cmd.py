@@ -32,7 +32,7 @@ from operator_cli.log_tools.replay_core import (
 from operator_cli.log_tools.replay_core import select as select_items
 from operator_cli.raw_terminal import RawMode
 from schemas.errors import RailstepError
-from schemas.keys import check_prefix
+from schemas.keys import ROBOT_VIEW_KEY, check_prefix
 from services.common.bus import Bus
 from services.common.errors import RecordingError
 from services.common.process import ServiceProcess
@@ -186,9 +186,12 @@ def run(args: argparse.Namespace) -> int:
         )
         return EXIT_BAD_INPUT
     skipped = sum(1 for item in items if not is_replayable(item.topic))
+    recorded_view = any(item.topic == ROBOT_VIEW_KEY for item in items)
+    views = 0 if recorded_view else sum(item.topic == ROBOT_VIEW_KEY for item in selection.items)
+    derived_views = f", {views} robot views derived from its states (older recording)" * bool(views)
     print(
         f"replaying {len(selection.items)} of {len(items)} messages "
-        f"({selection.duration_s:.3f} s, {skipped} derived foxglove/* left out) "
+        f"({selection.duration_s:.3f} s, {skipped} derived foxglove/* left out{derived_views}) "
         f"under {(args.prefix + '/') if args.prefix else ''}railstep/",
         file=sys.stderr,
     )

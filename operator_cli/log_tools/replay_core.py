@@ -12,12 +12,14 @@ message on any topic, as ``ros2 bag play --start-offset`` counts it.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from operator_cli.keyboard.decoding import KeyDecoder
-from schemas.keys import ROOT
+from schemas.keys import ROBOT_STATE_KEY, ROBOT_VIEW_KEY, ROOT
+from services.common.decimate import ViewDecimator
 
 RATE_MIN, RATE_MAX = 1 / 64, 64.0  # up/down keys stop doubling or halving here
 
@@ -72,6 +74,28 @@ class Selection:
         return max(0, self.end_ns - self.start_ns) / 1e9
 
 
+def with_robot_view(items: Sequence[Item]) -> list[Item]:
+    """``items`` plus, for a recording made before the decimated view existed (no
+    ``railstep/robot/view`` in it), that view derived from its robot states by the robot's own
+    rule (`ViewDecimator`), each right after the state it repeats: the monitor, navigator and
+    api of a replay follow the view. A recording that has the view is returned as it is."""
+    if any(item.topic == ROBOT_VIEW_KEY for item in items):
+        return list(items)
+    view = ViewDecimator()
+    out: list[Item] = []
+    for item in items:
+        out.append(item)
+        if item.topic != ROBOT_STATE_KEY:
+            continue
+        try:
+            t = float(json.loads(item.data)["t"])
+        except (ValueError, KeyError, TypeError):  # not a state: replayed as recorded, no view
+            continue
+        if view.due(t):
+            out.append(Item(ROBOT_VIEW_KEY, item.data, item.time_ns))
+    return out
+
+
 def select(
     items: Iterable[Item],
     *,
@@ -81,8 +105,10 @@ def select(
     duration_s: float | None = None,
 ) -> Selection:
     """The replayable items inside the window, filtered by key expressions (``topics`` empty =
-    every railstep key; ``exclude`` wins over ``topics``)."""
-    everything = sorted(items, key=lambda item: item.time_ns)  # stable: ties keep file order
+    every railstep key; ``exclude`` wins over ``topics``). An old recording's robot states are
+    joined by their decimated view (`with_robot_view`)."""
+    # stable: ties keep file order
+    everything = sorted(with_robot_view(list(items)), key=lambda item: item.time_ns)
     if not everything:
         return Selection((), 0, 0)
     start = everything[0].time_ns + round(start_offset_s * 1e9)

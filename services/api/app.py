@@ -12,7 +12,7 @@ from fastapi import APIRouter, Depends, FastAPI, HTTPException
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from schemas import ROBOT_STATE_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
+from schemas import ROBOT_VIEW_KEY, STOP_KEY, TARGET_KEY, StopCommand, Target
 from schemas.keys import LATCHED_KEYS, NAVIGATOR_SERVICE
 from services.api.docs_ui import install_offline_docs
 from services.api.errors import (
@@ -103,7 +103,7 @@ def create_app(bus: Bus, settings: ApiSettings | None = None) -> FastAPI:
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         # Only the newest robot state is reported: a busy api skips states, never queues them.
         subscriptions: list[Subscription] = [
-            bus.subscribe(key, cache.on_message, latest_only=key == ROBOT_STATE_KEY)
+            bus.subscribe(key, cache.on_message, latest_only=key == ROBOT_VIEW_KEY)
             for key in WATCHED_KEYS
         ]
         subscriptions.append(bus.watch_liveliness(on_liveliness))

@@ -15,7 +15,7 @@ from schemas import (
     HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
     PLAN_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEER_KEY,
     STOP_KEY,
     TARGET_KEY,
@@ -32,7 +32,7 @@ from services.api.models import Mode
 from services.common.targets import world_pose
 
 WATCHED_KEYS: tuple[str, ...] = (
-    ROBOT_STATE_KEY, MILESTONE_KEY, PLAN_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
+    ROBOT_VIEW_KEY, MILESTONE_KEY, PLAN_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
 )  # fmt: skip
 
 

@@ -15,7 +15,7 @@ from schemas import (
     HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
     PLAN_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEER_KEY,
     STEP_REQUEST_KEY,
     STOP_KEY,
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     with ServiceProcess(NAVIGATOR_SERVICE, args, announce=False) as proc:
         for key in (TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY):
             proc.bus.subscribe(key, lambda k, m: events.put((k, m)))
-        proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: node.on_robot_state(m), latest_only=True)
+        proc.bus.subscribe(ROBOT_VIEW_KEY, lambda _k, m: node.on_robot_state(m), latest_only=True)
         # The plan thread would hold the GIL in 5 ms slices (the default): a stick's answer
         # must not wait behind it.
         sys.setswitchinterval(PLAN_THREAD_SLICE_S)

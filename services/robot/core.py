@@ -54,7 +54,9 @@ _UPRIGHT = np.eye(3)
 @dataclass
 class Counters:
     """Commands accepted / stale / rejected / deferred (while the watchdog stands the robot up);
-    watchdog engagements (holds) and ticks in hold."""
+    watchdog engagements (holds) and ticks in hold; ticks that executed a pattern generator's
+    command (commanded), and those of them whose command answered a state at most one tick
+    old (fresh: stamped no earlier than robot time minus one tick)."""
 
     accepted: int = 0
     stale: int = 0
@@ -63,6 +65,13 @@ class Counters:
     holds: int = 0
     hold_ticks: int = 0
     ticks: int = 0
+    commanded: int = 0
+    fresh: int = 0
+
+    @property
+    def fresh_share(self) -> float:
+        """fresh / commanded (1.0 before any command)."""
+        return self.fresh / self.commanded if self.commanded else 1.0
 
 
 @dataclass(frozen=True)
@@ -227,8 +236,15 @@ class RobotCore:
         if self._holding:
             targets = self._hold_targets(t - self._ramp_t0)
             self.counters.hold_ticks += 1
+        elif self._last is None:
+            targets = self._standing
         else:
-            targets = self._standing if self._last is None else np.array(self._last.positions)
+            targets = np.array(self._last.positions)
+            self.counters.commanded += 1
+            # Stamped with the time of the state it answers: age 0 in lockstep, 1 tick with
+            # one tick of command lag.
+            if t - self._last.t <= TICK_S + 1e-9:
+                self.counters.fresh += 1
         was_fallen = self.obs.fallen
         self.obs = self._on_clock(self.backend.step(targets, dt))
         if self.obs.fallen and not was_fallen:

@@ -2,7 +2,8 @@
 
 One zenoh session; liveliness `railstep/alive/robot` once subscribed; latest
 `railstep/joint/command` kept; `railstep/robot/state` and `railstep/joint/state` published
-every 5 ms tick of robot time. Log records from INFO up go to `railstep/log/robot` stamped with
+every 5 ms tick of robot time, the same state on `railstep/robot/view` at ROBOT_VIEW_RATE_HZ
+(the decimated view). Log records from INFO up go to `railstep/log/robot` stamped with
 robot time. SIGINT/SIGTERM (or `stop`) end the loop; ServiceProcess closes the bus.
 
 At start, unless `--no-resume`, the robot asks the bus for the last robot state (a latched key,
@@ -21,9 +22,10 @@ import time
 
 from planar import Pose2, wrap_angle
 from robot_sim.registry import make_backend
-from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY, RobotState
+from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY, ROBOT_VIEW_KEY, RobotState
 from schemas.rates import LATCH_QUERY_TIMEOUT_S
 from services.common.bus import Bus
+from services.common.decimate import ViewDecimator
 from services.common.process import ServiceProcess
 from services.robot.core import TICK_S, RobotCore
 from services.robot.options import DESCRIPTION, add_arguments, gui_problem, stance_of
@@ -82,7 +84,8 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             f"railstep robot: stopped at t={core.t:.3f} s after {c.ticks} ticks in {wall:.2f} s "
             f"({c.ticks / max(wall, 1e-9):.0f} ticks/s); commands accepted={c.accepted} "
             f"stale={c.stale} rejected={c.rejected} deferred={c.deferred}; "
-            f"watchdog holds={c.holds}; "
+            f"watchdog holds={c.holds}; fresh commands {c.fresh}/{c.commanded} ticks "
+            f"({100 * c.fresh_share:.2f}%, state at most one tick old); "
             f"fell behind the pace {pacer.overruns} times",
             flush=True,
         )
@@ -134,6 +137,7 @@ def _loop(
     at lag 0)."""
     bus: Bus = proc.bus
     slot = LatestSlot()
+    view = ViewDecimator()
     bus.subscribe(JOINT_COMMAND_KEY, slot.put)
     proc.announce()  # only now: "robot alive" means it hears commands
     start = time.monotonic()
@@ -141,6 +145,8 @@ def _loop(
         out = core.tick(slot.take(), TICK_S)
         bus.publish(ROBOT_STATE_KEY, out.robot_state)
         bus.publish(JOINT_STATE_KEY, out.joint_state)
+        if view.due(out.robot_state.t):
+            bus.publish(ROBOT_VIEW_KEY, out.robot_state)
         delay = pacer.delay(core.t, time.monotonic())
         if delay > 0:
             proc.wait(delay)

@@ -18,14 +18,14 @@ from fastapi import APIRouter, FastAPI, HTTPException, WebSocket
 from fastapi.responses import HTMLResponse, Response
 from pydantic import BaseModel
 
-from schemas import LOG_KEY_EXPR, MILESTONE_KEY, PLAN_KEY, ROBOT_STATE_KEY
+from schemas import LOG_KEY_EXPR, MILESTONE_KEY, PLAN_KEY, ROBOT_VIEW_KEY
 from services.api.monitor.frame import FrameBuilder, page_config
 from services.api.monitor.scene import MonitorHistory
 from services.api.monitor.stream import Broadcaster
 from services.common.bus import Bus, Subscription
 from services.navigator.params import NavigatorParams
 
-MONITOR_KEYS: tuple[str, ...] = (ROBOT_STATE_KEY, MILESTONE_KEY, PLAN_KEY, LOG_KEY_EXPR)
+MONITOR_KEYS: tuple[str, ...] = (ROBOT_VIEW_KEY, MILESTONE_KEY, PLAN_KEY, LOG_KEY_EXPR)
 DEFAULT_RATE_HZ = 30.0  # the issue asks >= 20 updates/s; 30 leaves room for a late tick
 DEFAULT_SEND_TIMEOUT_S = 2.0  # a client whose socket takes longer than this is dropped
 CLOSE_TIMEOUT_S = 1.0
@@ -79,7 +79,7 @@ def monitor_router(
         subscriptions: list[Subscription] = [
             # the newest robot state is enough for the scene and the path (a busy api keeps
             # its points further apart than PATH_SPACING_M)
-            bus.subscribe(key, history.on_message, latest_only=key == ROBOT_STATE_KEY)
+            bus.subscribe(key, history.on_message, latest_only=key == ROBOT_VIEW_KEY)
             for key in MONITOR_KEYS
         ]
         broadcaster.start()
