@@ -13,8 +13,11 @@ COPY schemas ./schemas
 COPY services ./services
 COPY robot_sim ./robot_sim
 COPY operator_cli ./operator_cli
+# the router's ACL and the client templates: compose's secrets service runs make_secrets.py
+COPY deploy/zenoh ./deploy/zenoh
 RUN pip install .
 
-RUN useradd --create-home railstep && mkdir -p /logs && chown railstep /logs
+# /secrets: a fresh named volume mounted there takes this owner (the secrets service writes it)
+RUN useradd --create-home railstep && mkdir -p /logs /secrets && chown railstep /logs /secrets
 USER railstep
 ENTRYPOINT ["railstep"]

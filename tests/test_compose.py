@@ -39,9 +39,12 @@ def test_compose_file_is_valid_and_runs_every_service_through_the_router():
     config = compose_config()
     services = config["services"]
     assert set(services) == {
-        "zenoh", "robot", "pattern-generator", "navigator", "api", "recorder", "foxglove"
+        "secrets", "zenoh", "robot", "pattern-generator", "navigator", "api", "recorder",
+        "foxglove",
     }  # fmt: skip
     for name, service in services.items():
+        if name == "secrets":  # a one-shot init step (tests/test_security_compose.py)
+            continue
         assert service.get("init") is True and service.get("restart"), name
         if name == "zenoh":
             continue
@@ -50,7 +53,7 @@ def test_compose_file_is_valid_and_runs_every_service_through_the_router():
         joined = " ".join(command)
         assert "--mode client" in joined and "--connect tcp/zenoh:7447" in joined, name
         assert "--no-multicast-scouting" in command, name
-    assert any(p["target"] == 8000 for p in services["api"]["ports"])
+    assert [port_binding(p) for p in services["api"]["ports"]] == [("127.0.0.1", "8000", "8000")]
     assert services["recorder"]["volumes"], "logs go to a volume"
     # the Foxglove bridge takes commands without a token: published on the host's loopback only
     [foxglove_port] = services["foxglove"]["ports"]

@@ -4,7 +4,9 @@ Into ``secrets/`` beside this file (or ``--out DIR``): ``credentials.txt``, the 
 dictionary (``user:password`` per line), and ``<user>.json5``, each client template of
 ``clients/`` with its password filled in. Passwords are 32 random URL-safe characters
 (``secrets.token_urlsafe``); files are created mode 0600, the directory 0700. Existing files
-are kept unless ``--force``: rotating passwords means restarting every client. ``--uid``
+are kept unless ``--force`` (an error, exit 2, unless ``--keep``: then nothing is written and it
+exits 0, as the compose ``secrets`` service does on every start): rotating passwords means
+restarting every client. ``--uid``
 hands the files to the user the containers run as (the image's ``railstep`` user is uid 1000):
 mode 0600 files are readable by their owner only.
 
@@ -61,8 +63,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=HERE / "secrets", help="default ./secrets")
     parser.add_argument("--force", action="store_true", help="replace existing passwords")
+    parser.add_argument("--keep", action="store_true", help="existing passwords: keep, exit 0")
     parser.add_argument("--uid", type=int, default=None, help="owner of the files (needs root)")
     args = parser.parse_args(argv)
+    if args.keep and not args.force and (args.out / "credentials.txt").exists():
+        print(f"kept the credentials in {args.out}")
+        return 0
     try:
         dictionary = make_secrets(args.out, force=args.force, uid=args.uid)
     except (OSError, ValueError) as error:
