@@ -58,7 +58,7 @@ class ServiceFlow:
 ROBOT = ServiceFlow(
     "robot",
     inputs=(keys.JOINT_COMMAND_KEY,),
-    outputs=(keys.ROBOT_STATE_KEY, keys.JOINT_STATE_KEY),
+    outputs=(keys.ROBOT_STATE_KEY, keys.JOINT_STATE_KEY, keys.ROBOT_VIEW_KEY),
     period_s=rates.JOINT_COMMAND_PERIOD_S,
     summary="simulated humanoid (PyBullet): one physics step per tick of robot time",
 )
@@ -77,7 +77,7 @@ NAVIGATOR = ServiceFlow(
         keys.STEER_KEY,
         keys.HEARTBEAT_KEY,
         keys.STEP_REQUEST_KEY,
-        keys.ROBOT_STATE_KEY,
+        keys.ROBOT_VIEW_KEY,
     ),
     outputs=(keys.MILESTONE_KEY, keys.STOP_KEY, keys.PLAN_KEY),
     period_s=0.02,
@@ -86,7 +86,7 @@ NAVIGATOR = ServiceFlow(
 API = ServiceFlow(
     "api",
     inputs=(
-        keys.ROBOT_STATE_KEY,
+        keys.ROBOT_VIEW_KEY,
         keys.MILESTONE_KEY,
         keys.PLAN_KEY,
         keys.TARGET_KEY,
@@ -126,7 +126,7 @@ FOXGLOVE = ServiceFlow(
 )
 OPERATOR = ServiceFlow(
     "operator",
-    inputs=(keys.ROBOT_STATE_KEY, keys.TARGET_KEY, keys.STOP_KEY, keys.LOG_KEY_EXPR),
+    inputs=(keys.ROBOT_VIEW_KEY, keys.TARGET_KEY, keys.STOP_KEY, keys.LOG_KEY_EXPR),
     outputs=(keys.TARGET_KEY, keys.STOP_KEY, keys.STEER_KEY, keys.HEARTBEAT_KEY),
     period_s=rates.HEARTBEAT_PERIOD_S,
     summary="keyboard or joystick operator in a terminal; its heartbeats are the dead-man",
