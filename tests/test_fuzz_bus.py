@@ -30,6 +30,7 @@ from schemas import (
     JOINT_STATE_KEY,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,
     STEP_REQUEST_KEY,
     STOP_KEY,
     TARGET_KEY,
@@ -61,6 +62,7 @@ FUZZ_KEYS = (
     MILESTONE_KEY,
     JOINT_COMMAND_KEY,
     ROBOT_STATE_KEY,
+    ROBOT_VIEW_KEY,  # the 40 Hz view the navigator and the api read
     "railstep/log/fuzzer",  # the api's monitor, the recorder and the operator read logs
 )
 VALID_SAMPLES: tuple[Message, ...] = (
@@ -234,7 +236,7 @@ SPECS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # liveliness name: (module and its flags, keys it subscribes to)
     "navigator": (
         ("services.navigator",),
-        (TARGET_KEY, STOP_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY, ROBOT_STATE_KEY),
+        (TARGET_KEY, STOP_KEY, HEARTBEAT_KEY, STEP_REQUEST_KEY, ROBOT_VIEW_KEY),
     ),
     "robot": (
         ("services.robot", "--backend", "kinematic", "--speed", "0"),
@@ -243,7 +245,7 @@ SPECS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "pattern-generator": (("services.pattern_generator",), (ROBOT_STATE_KEY, MILESTONE_KEY)),
     "api": (
         ("services.api", "--expect", "api"),
-        (ROBOT_STATE_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY),
+        (ROBOT_VIEW_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY),
     ),
     "recorder": (("services.recorder",), FUZZ_KEYS),
 }
@@ -360,7 +362,7 @@ def api_answers(service: Service, probe: int) -> bool:
     with httpx.Client(base_url=f"http://127.0.0.1:{service.port}", timeout=PATIENCE_S) as client:
 
         def answered() -> bool:
-            service.bus.publish(ROBOT_STATE_KEY, state)
+            service.bus.publish(ROBOT_VIEW_KEY, state)
             try:
                 base = client.get("/state").json()["base"]
             except httpx.TransportError:
@@ -424,6 +426,8 @@ def test_every_service_survives_fuzzed_payloads_and_logs_them(services):
         assert_healthy(service, probe=2)
         drops = sum("dropped message on" in record.message for record in service.heard.logs)
         print(f"{service.name}: {drops} rejections logged")
+        # one line per key, then one per 10 s with a count: not one per message (~3.7 before)
+        assert drops <= 4 * len(FUZZ_KEYS), f"{service.name}: {drops} rejection lines"
         for key in service.keys:
             # Sent again until heard: periodic keys drop under congestion, like the robot's.
             def rejection_logged(key: str = key, service: Service = service) -> bool:
