@@ -266,10 +266,13 @@ def held_connections(port: int, count: int, sent: bytes = b"") -> Iterator[list[
 
 
 def timed_stop(url: str) -> tuple[int, float]:
+    """POST /stop on a fresh connection, raw (no client library's set-up in the time):
+    the status and the seconds from connect to the status line."""
     start = time.monotonic()
-    with httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
-        status = client.post("/stop").status_code
-    return status, time.monotonic() - start
+    with socket.create_connection(("127.0.0.1", port_of(url)), timeout=PATIENCE_S) as sock:
+        sock.sendall(b"POST /stop HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+        answer = sock.recv(64)
+    return int(answer.split(b" ", 2)[1]), time.monotonic() - start
 
 
 def test_stop_answers_with_1000_connections_held():
