@@ -327,7 +327,7 @@ def test_the_process_requires_the_token_and_never_logs_it(tmp_path):
     listen = f"tcp/127.0.0.1:{free_port()}"
     command = api_command(
         "--port", str(port), "--require-token", "--verbose", "--expect", "api",
-        "--listen", listen,
+        "--mode", "peer", "--listen", listen,  # a peer alone: no router to reach
     )  # fmt: skip
     with log.open("wb") as out:
         process = subprocess.Popen(
