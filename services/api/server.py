@@ -14,14 +14,10 @@ limit is counted under. ``api_server`` serves an app with:
   without sending a complete request is closed to make room (a flood of idle connections costs
   the attacker its own connections, never a stop's), and if none is waiting the new one is
   refused at once;
-- accept failures (EMFILE) logged as one line per ``ACCEPT_ERROR_LOG_PERIOD_S`` with a count;
-- once a crowd of connections is gone, the memory it took handed back to the system
-  (glibc keeps freed heap otherwise, and the api would stay at its peak after a flood).
+- accept failures (EMFILE) logged as one line per ``ACCEPT_ERROR_LOG_PERIOD_S`` with a count.
 """
 
 import asyncio
-import ctypes
-import ctypes.util
 import logging
 import resource
 import time
@@ -101,46 +97,10 @@ class _Waiting:
         return next(iter(self.protocols.values()), None)
 
 
-# A crowd: this many connections at once; gone: down to a tenth of its peak.
-CROWD_CONNECTIONS = 256
-_TRIM_DELAY_S = 1.0
-
-
-def _malloc_trim() -> None:
-    """Hand the heap's free memory back to the system (glibc only; elsewhere a no-op)."""
-    name = ctypes.util.find_library("c")
-    try:
-        trim = ctypes.CDLL(name).malloc_trim if name else None
-    except (OSError, AttributeError):
-        trim = None
-    if trim is not None:
-        trim(0)
-
-
-class _CrowdWatch:
-    """Trims the heap once, ``_TRIM_DELAY_S`` after a crowd of connections has left."""
-
-    def __init__(self) -> None:
-        self.peak = 0
-        self.pending: asyncio.TimerHandle | None = None
-
-    def seen(self, connections: int, loop: asyncio.AbstractEventLoop) -> None:
-        self.peak = max(self.peak, connections)
-        crowd_gone = self.peak >= CROWD_CONNECTIONS and connections <= self.peak // 10
-        if crowd_gone and self.pending is None:
-            self.pending = loop.call_later(_TRIM_DELAY_S, self._trim)
-
-    def _trim(self) -> None:
-        self.pending = None
-        self.peak = 0
-        _malloc_trim()
-
-
 def guarded_protocol(limits: HttpLimits, cap: int) -> type[H11Protocol]:
     """An H11Protocol class enforcing ``limits``' read timeouts and the cap of ``cap``
     connections (one class per server: the waiting list is the server's)."""
     waiting = _Waiting()
-    crowd = _CrowdWatch()
     refused = _CountedLog("refused %d connections over the cap of %d", ACCEPT_ERROR_LOG_PERIOD_S)
 
     class GuardedH11Protocol(H11Protocol):
@@ -156,7 +116,6 @@ def guarded_protocol(limits: HttpLimits, cap: int) -> type[H11Protocol]:
                 transport.abort()
                 return
             waiting.add(self)
-            crowd.seen(len(self.connections), self.loop)
             self._arm(limits.header_timeout_s)
 
         def _over_cap(self) -> bool:
@@ -200,7 +159,6 @@ def guarded_protocol(limits: HttpLimits, cap: int) -> type[H11Protocol]:
             self._disarm()
             waiting.discard(self)
             super().connection_lost(exc)
-            crowd.seen(len(self.connections), self.loop)
 
         def _arm(self, timeout_s: float) -> None:
             self._disarm()
