@@ -259,6 +259,36 @@ def test_topic_filter_offset_and_duration(tmp_path, buses):
     assert replay_inbox.of(ROBOT_STATE_KEY) == []
 
 
+def test_as_fast_as_possible_delivers_every_message_in_order(tmp_path):
+    """--rate 0 blocks on a congested link instead of dropping: every one of 30,000 robot
+    states reaches a subscriber on another session, in order, through a router."""
+    from services.common.bus import ZenohBus
+    from services.common.zenoh_config import build_zenoh_config, start_router
+
+    count = 30_000
+    path = tmp_path / "burst.mcap"
+    with McapLogWriter(path) as writer:
+        for step in range(count):
+            writer.write(ROBOT_STATE_KEY, robot_state(step), log_time_ns=T0 + step * MS)
+    endpoint = free_tcp_endpoint()
+    inbox = TimedInbox()
+    with start_router(endpoint):
+        config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
+        with ZenohBus(config, prefix="replay") as replayed:
+            replayed.subscribe(ROBOT_STATE_KEY, inbox)
+            stderr = replay(path, endpoint, "--rate", "0", "--quiet")
+            delivered = wait_until(lambda: len(inbox.of(ROBOT_STATE_KEY)) >= count, 30)
+            got = [round(m.t * 100) for _, m in inbox.of(ROBOT_STATE_KEY)]
+            missing = sorted(set(range(count)) - set(got))
+            assert delivered, (
+                f"{len(got)} of {count} delivered, missing {missing[:3]}..{missing[-3:]}; {stderr}"
+            )
+    steps = [round(m.t * 100) for _, m in inbox.of(ROBOT_STATE_KEY)]  # robot_state(s).t = s/100
+    assert steps == list(range(count))
+    assert f"replayed {count} messages" in stderr
+    assert "the last came back through the router" in stderr
+
+
 def test_loop_until_sigterm_then_exits_cleanly(tmp_path, buses):
     endpoint, _, replay_inbox = buses
     path = write_recording(tmp_path / "run.mcap", seconds=0.2)

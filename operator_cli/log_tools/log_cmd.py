@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from operator_cli.log_tools.reading import EXIT_BAD_INPUT, LogToolError, Reading
+from services.common.cli import command_parser
 from services.common.errors import RecordingError
 
 
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="railstep log", description=__doc__)
+    parser = command_parser("railstep log", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

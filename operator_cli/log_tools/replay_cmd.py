@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from operator_cli.log_tools.delivery import DeliveryWatch
 from operator_cli.log_tools.reading import EXIT_BAD_INPUT, LogToolError, Reading
 from operator_cli.log_tools.replay_core import (
     QUIT,
@@ -32,8 +33,9 @@ from operator_cli.log_tools.replay_core import (
 from operator_cli.log_tools.replay_core import select as select_items
 from operator_cli.raw_terminal import RawMode
 from schemas.errors import RailstepError
-from schemas.keys import ROBOT_VIEW_KEY, check_prefix
+from schemas.keys import ALL_KEY_EXPR, ROBOT_VIEW_KEY, check_prefix
 from services.common.bus import Bus
+from services.common.cli import command_parser
 from services.common.errors import RecordingError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -126,16 +128,34 @@ class ProgressLine:
             self.stream.flush()
 
 
+# How long a replay waits, after its last message, to hear it back through the router (s), and
+# how long a new subscription may take to reach the router before sending starts.
+DELIVERY_TIMEOUT_S = 10.0
+SUBSCRIPTION_SETTLE_S = 0.3
+
+
 def play(
-    player: Player, bus: Bus, proc: ServiceProcess, keys: KeyReader, progress: ProgressLine
+    player: Player,
+    bus: Bus,
+    proc: ServiceProcess,
+    keys: KeyReader,
+    progress: ProgressLine,
+    watch: DeliveryWatch | None = None,
 ) -> None:
-    """The loop: send what is due, sleep until the next one, read keys, show progress."""
+    """The loop: send what is due, sleep until the next one, read keys, show progress; each
+    message sent is noted in ``watch``."""
     clock = time.monotonic
+
+    def send(topic: str, data: bytes) -> None:
+        bus.publish_raw(topic, data)
+        if watch is not None:
+            watch.sent(topic, data)
+
     while proc.running:
         now = clock()
         action = player.poll(now)
         if isinstance(action, Send):
-            bus.publish_raw(action.item.topic, action.item.data)
+            send(action.item.topic, action.item.data)
             progress.show(player.progress(now).line(), now)
             continue
         if isinstance(action, Done):
@@ -154,7 +174,7 @@ def play(
                 break
             stepped = apply_key(player, command, now)
             if stepped is not None:
-                bus.publish_raw(stepped.topic, stepped.data)
+                send(stepped.topic, stepped.data)
         progress.show(player.progress(now).line(), now, force=bool(typed))
 
 
@@ -198,12 +218,20 @@ def run(args: argparse.Namespace) -> int:
     if not args.prefix:
         print("warning: --prefix '' replays onto the live railstep root", file=sys.stderr)
     try:
-        bus = ZenohBus.from_args(args, prefix=args.prefix)
+        # Every message read is delivered: on a congested link a put waits (the replay slows
+        # down) rather than being dropped, as the live periodic streams are; a second session
+        # hears them back through the router (see DeliveryWatch).
+        bus = ZenohBus.from_args(args, prefix=args.prefix, deliver_all=True)
+        echo = ZenohBus.from_args(args, prefix=args.prefix)
     except RailstepError as error:
         print(f"railstep replay: {error}", file=sys.stderr)
         return 1
+    watch = DeliveryWatch()
+    echo_subscription = echo.subscribe_payloads(ALL_KEY_EXPR, watch.heard)
     started = time.monotonic()
-    with ServiceProcess("replay", args, bus=bus) as proc:
+    with echo, ServiceProcess("replay", args, bus=bus) as proc:
+        if proc.wait(SUBSCRIPTION_SETTLE_S):
+            return 0
         if args.delay and proc.wait(args.delay):
             return 0
         player = Player(
@@ -217,19 +245,31 @@ def run(args: argparse.Namespace) -> int:
         with KeyReader(sys.stdin.fileno() if sys.stdin else -1) as keys:
             if args.start_paused and not keys.active:
                 proc.log.warning("--start-paused without a terminal: only a signal ends it")
-            play(player, proc.bus, proc, keys, progress)
+            play(player, proc.bus, proc, keys, progress, watch)
+        through = watch.wait_last_heard(DELIVERY_TIMEOUT_S)
+        echo_subscription.close()
         progress.show(player.progress(time.monotonic()).line(), time.monotonic(), force=True)
         progress.end()
-        wall = time.monotonic() - started - args.delay
+        wall = time.monotonic() - started - args.delay - SUBSCRIPTION_SETTLE_S
         print(
-            f"replayed {player.total_sent} messages in {wall:.3f} s wall, {player.loops} loops",
+            f"replayed {player.total_sent} messages in {wall:.3f} s wall, {player.loops} loops"
+            + ("; the last came back through the router" if through else ""),
             file=sys.stderr,
         )
+        if not through:
+            proc.log.error(
+                "the last message did not come back through the router within %.0f s "
+                "(%d of %d heard): the end of the replay may not have reached the subscribers",
+                DELIVERY_TIMEOUT_S,
+                watch.heard_count,
+                watch.sent_count,
+            )
+            return 1
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="railstep replay", description=__doc__)
+    parser = command_parser("railstep replay", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -367,10 +367,15 @@ class ZenohBus(Bus):
         *,
         prefix: str = "",
         cancelled: Callable[[], bool] | None = None,
+        deliver_all: bool = False,
     ) -> None:
         """Open the session (``config``, else zenoh's defaults); ``cancelled()`` turning true
-        while a client still waits for its router raises OpenCancelled."""
+        while a client still waits for its router raises OpenCancelled. ``deliver_all``: every
+        put blocks while the link is congested instead of dropping (a replay as fast as
+        possible must deliver all it reads); by default only commands (targets, stops) block
+        and the periodic streams drop their stalest samples."""
         super().__init__(prefix=prefix)
+        self._deliver_all = deliver_all
         self._pid = os.getpid()
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -389,9 +394,15 @@ class ZenohBus(Bus):
         *,
         prefix: str = "",
         cancelled: Callable[[], bool] | None = None,
+        deliver_all: bool = False,
     ) -> "ZenohBus":
         """A bus configured by the flags of ``add_zenoh_arguments`` (or ``$ZENOH_CONFIG``)."""
-        return cls(zenoh_config_from_args(args), prefix=prefix, cancelled=cancelled)
+        return cls(
+            zenoh_config_from_args(args),
+            prefix=prefix,
+            cancelled=cancelled,
+            deliver_all=deliver_all,
+        )
 
     @property
     def session(self) -> zenoh.Session:
@@ -408,7 +419,7 @@ class ZenohBus(Bus):
         with self._lock:
             publisher = self._publishers.get(wire_key)
             if publisher is None:
-                blocking = keys.canonical_key(wire_key) in _BLOCKING_KEYS
+                blocking = self._deliver_all or keys.canonical_key(wire_key) in _BLOCKING_KEYS
                 publisher = session.declare_publisher(
                     wire_key,
                     encoding=zenoh.Encoding.APPLICATION_JSON,
