@@ -34,6 +34,7 @@ from schemas import (
 from schemas.keys import NAVIGATOR_SERVICE
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
+from services.navigator.errors import NavigatorError
 from services.navigator.node import DeadMan, NavigatorNode, TargetRejected
 from services.navigator.params import NavigatorParams
 from services.navigator.plan import PlanInput, build_plan
@@ -84,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
                 replies = handle(node, message, time.monotonic())
             except TargetRejected as error:
                 proc.log.warning("target refused: %s", error)
+                continue
+            except NavigatorError as error:  # e.g. measured feet no step could produce
+                proc.log.warning("cannot answer %s: %s", type(message).__name__, error)
                 continue
             for reply in replies:
                 proc.bus.publish(REPLY_KEYS[type(reply)], reply)
