@@ -70,6 +70,8 @@ def build_parser(command: str | None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``railstep``: dispatch ``argv`` to its subcommand; returns the exit status
+    (2 for a bad log level, 130 on Ctrl-C)."""
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command if command in SUBCOMMANDS else None).parse_args(argv)

@@ -25,10 +25,13 @@ FIGURES = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``railstep figures``'s ``--out`` directory argument to ``parser``."""
     parser.add_argument("--out", type=Path, default=Path("out"), help="directory for the PNGs")
 
 
 def run(args: argparse.Namespace) -> int:
+    """Plan each paper figure with the three methods, write its PNG under ``--out`` and print the
+    outcome table; exit status 0, or 2 if the directory cannot be created."""
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -61,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def format_table(rows: list[tuple[str, dict[str, str]]]) -> str:
+    """The outcome table as aligned text: one row per figure stem, one column per method."""
     header = ["scenario", *METHODS]
     table = [header] + [[stem, *(cells[m] for m in METHODS)] for stem, cells in rows]
     widths = [max(len(row[k]) for row in table) for k in range(len(header))]

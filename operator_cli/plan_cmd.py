@@ -14,12 +14,15 @@ from services.navigator.serialize import plan_document
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``railstep plan``'s arguments (scenario file, method, indent) to ``parser``."""
     parser.add_argument("scenario", help="scenario JSON file ('-' for standard input)")
     parser.add_argument("--method", choices=METHODS, default="self-consistent")
     parser.add_argument("--indent", type=int, default=None, help="pretty-print with this indent")
 
 
 def run(args: argparse.Namespace) -> int:
+    """Plan the scenario and print its milestones as one JSON document on stdout; exit status 0,
+    or 2 with one line on stderr for a bad scenario."""
     try:
         scenario = planned_scenario(load_scenario(args.scenario))
         steps = plan(

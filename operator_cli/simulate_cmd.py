@@ -33,6 +33,8 @@ def beyond_reach(area: LandingArea | None, reach: LandingArea) -> str | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``railstep simulate``'s arguments (scenario, output MCAP, summary, GUI, pacing, max
+    simulated time in s) to ``parser``."""
     parser.add_argument(
         "scenario",
         help="scenario JSON (the format of `railstep plan`; params "
@@ -46,6 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Simulate the scenario in PyBullet, record it to ``--out`` and print the summary; exit status
+    0, 1 if the robot fell, 2 on bad input or an unwritable output."""
     robot = robot_navigator_params()
     try:
         scenario = planned_scenario(load_scenario(args.scenario), robot)

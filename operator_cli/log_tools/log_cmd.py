@@ -17,6 +17,8 @@ from services.common.errors import RecordingError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``info``, ``recover``, ``export`` and ``plot`` actions and their arguments to
+    ``parser``."""
     sub = parser.add_subparsers(dest="log_command", required=True, metavar="ACTION")
     info = sub.add_parser("info", help="duration, topics with counts and rates, closed cleanly?")
     info.add_argument("recording", type=Path, metavar="RUN.mcap")
@@ -87,6 +89,7 @@ ACTIONS = {"info": _info, "recover": _recover, "export": _export, "plot": _plot}
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the chosen log action; exit status 0, or 2 with one line on stderr on bad input."""
     try:
         return ACTIONS[args.log_command](args)
     except (RecordingError, LogToolError) as error:
@@ -95,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``railstep log``: parse ``argv`` and run; returns the exit status."""
     parser = command_parser("railstep log", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))

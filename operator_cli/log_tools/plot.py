@@ -145,6 +145,9 @@ def plot_run(run: RunTrace, output: str | Path, title: str) -> None:
 
 
 def plot_recording(path: str | Path, output: str | Path) -> tuple[RunTrace, Reading]:
+    """Draw the recording at ``path`` as a top-view PNG at ``output`` (world frame, m); returns
+    the trace plotted and the reading (for its truncation note).
+    `LogToolError` if there is nothing to plot."""
     reading = Reading(Path(path))
     run = trace(reading)
     if not run.planned and not run.com:

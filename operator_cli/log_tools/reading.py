@@ -32,6 +32,9 @@ class Reading:
         self.complete = is_complete(self.path)
 
     def records(self, topics: Iterable[str] | None = None) -> Iterator[RawRecord]:
+        """The recording's raw records, in file order, optionally only ``topics``; a file cut short
+        ends at its last complete chunk and sets ``truncated_after`` and ``error``."""
+
         def on_truncated(count: int, error: BaseException) -> None:
             self.truncated_after = count
             self.error = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__

@@ -47,6 +47,8 @@ IDLE_POLL_S = 0.05  # longest sleep: keys and signals are seen this fast
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``railstep replay``'s arguments (recording, rate, window, topic filters, ...) to
+    ``parser``."""
     parser.add_argument("recording", type=Path, metavar="RUN.mcap")
     parser.add_argument("--rate", type=float, default=1.0, help="x recorded speed; 0 = max")
     parser.add_argument("--loop", action="store_true", help="start again at the end, forever")
@@ -113,6 +115,8 @@ class ProgressLine:
         self._last = -1e9
 
     def show(self, text: str, now_s: float, *, force: bool = False) -> None:
+        """Write ``text`` as the progress line at wall time ``now_s`` (s), at most once per period
+        unless ``force``."""
         if not self.enabled or (not force and now_s - self._last < self._period):
             return
         self._last = now_s
@@ -123,6 +127,7 @@ class ProgressLine:
         self.stream.flush()
 
     def end(self) -> None:
+        """Finish the self-overwriting line with a newline (terminal only)."""
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
@@ -179,6 +184,8 @@ def play(
 
 
 def run(args: argparse.Namespace) -> int:
+    """Replay the recording onto the bus under ``--prefix``; exit status 0, 1 if the last message
+    was not heard back through the router (or the bus failed), 2 on bad input."""
     from services.common.bus import ZenohBus
 
     try:
@@ -269,6 +276,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``railstep replay``: parse ``argv`` and run; returns the exit status."""
     parser = command_parser("railstep replay", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))

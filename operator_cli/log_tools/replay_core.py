@@ -71,6 +71,7 @@ class Selection:
 
     @property
     def duration_s(self) -> float:
+        """Length of the window (s of recording), 0 for an empty one."""
         return max(0, self.end_ns - self.start_ns) / 1e9
 
 
@@ -130,6 +131,8 @@ def select(
 
 @dataclass(frozen=True)
 class Send:
+    """The player's answer to a poll: send ``item`` now."""
+
     item: Item
 
 
@@ -142,6 +145,8 @@ class Wait:
 
 @dataclass(frozen=True)
 class Done:
+    """The player's answer to a poll: every item is sent and it does not loop."""
+
     pass
 
 
@@ -150,6 +155,9 @@ Action = Send | Wait | Done
 
 @dataclass(frozen=True)
 class Progress:
+    """Where playback stands: position and window length (s of recording), rate (0 = max),
+    messages sent in this loop of ``total``, and loops completed."""
+
     position_s: float  # playback position from the window start (s of recording)
     duration_s: float
     rate: float
@@ -159,6 +167,8 @@ class Progress:
     loops: int
 
     def line(self) -> str:
+        """One human line for the terminal, e.g.
+        ``playing    1.234 / 5.000 s  rate x2  sent 10/40  loop 0``."""
         rate = "max" if self.rate == 0 else f"x{self.rate:g}"
         state = "paused" if self.paused else "playing"
         return (
@@ -206,6 +216,8 @@ class Player:
 
     # -- playing ---------------------------------------------------------------------------
     def poll(self, now_s: float) -> Action:
+        """What to do at wall time ``now_s`` (s, monotonic): send the next due item, wait, or
+        stop; at the end of a looping selection it starts the next loop."""
         items = self.selection.items
         if self._index >= len(items):
             if not (self.loop and items):
@@ -238,10 +250,12 @@ class Player:
 
     @property
     def finished(self) -> bool:
+        """True once every item is sent and the player does not loop."""
         return self._index >= len(self.selection.items) and not (self.loop and self.selection.items)
 
     # -- keys ------------------------------------------------------------------------------
     def toggle_pause(self, now_s: float) -> None:
+        """Pause or resume at wall time ``now_s`` (s), keeping the playback position."""
         self._reanchor(now_s)
         self.paused = not self.paused
 
@@ -266,14 +280,17 @@ class Player:
         self.rate = rate
 
     def faster(self, now_s: float) -> None:
+        """Double the rate (up to ``RATE_MAX``); max speed (rate 0) stays as it is."""
         if self.rate > 0:
             self.set_rate(min(RATE_MAX, self.rate * 2), now_s)
 
     def slower(self, now_s: float) -> None:
+        """Halve the rate (down to ``RATE_MIN``); max speed (rate 0) stays as it is."""
         if self.rate > 0:
             self.set_rate(max(RATE_MIN, self.rate / 2), now_s)
 
     def progress(self, now_s: float) -> Progress:
+        """The `Progress` at wall time ``now_s`` (s), position clamped to the window."""
         selection = self.selection
         position = min(max(self.position_ns(now_s), selection.start_ns), selection.end_ns)
         return Progress(
