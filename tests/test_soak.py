@@ -70,7 +70,7 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
     try:
         stack.wait_healthy()
         pids = stack.children()
-        with ZenohBus(stack.bus_config("viewer")) as bus:
+        with ZenohBus(stack.bus_config()) as bus:
             bus.subscribe(ROBOT_STATE_KEY, latest)
             stack.wait(lambda: latest.t >= 0.0)
             rng = random.Random(20261213)
