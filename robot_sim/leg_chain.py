@@ -20,11 +20,13 @@ IDENTITY: Mat = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 def rz(a: float) -> Mat:
+    """Rotation by ``a`` (rad) about z, as a row-major 9-tuple."""
     c, s = math.cos(a), math.sin(a)
     return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 
 
 def mul(a: Mat, b: Mat) -> Mat:
+    """Matrix product a b of two row-major 3x3 rotations."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
     b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
     return (
@@ -58,6 +60,7 @@ def rot_axis(r: Mat, axis: str, a: float) -> Mat:
 
 
 def apply(r: Mat, v: Vec) -> Vec:
+    """r v: vector ``v`` rotated by ``r`` (frame to world, for a link rotation)."""
     x, y, z = v
     return (r[0] * x + r[1] * y + r[2] * z, r[3] * x + r[4] * y + r[5] * z,
             r[6] * x + r[7] * y + r[8] * z)  # fmt: skip
@@ -105,6 +108,7 @@ class Unreachable(RailstepError, ValueError):
 
 
 def hip(pelvis_pos: Vec, pelvis_rot: Mat, side: str) -> Vec:
+    """World position (m) of the ``side`` leg's hip point, given the pelvis pose in world."""
     o = apply(pelvis_rot, LEG_XYZ[side][0])
     return (pelvis_pos[0] + o[0], pelvis_pos[1] + o[1], pelvis_pos[2] + o[2])
 

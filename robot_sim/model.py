@@ -105,15 +105,20 @@ class Link:
 
     @property
     def com(self) -> tuple[float, float, float]:
+        """Centre of mass in the link's own frame (m): the shape centre."""
         return self.shape.xyz
 
     @property
     def inertia(self) -> tuple[float, float, float]:
+        """Principal moments of inertia (ixx, iyy, izz) about the COM, kg m^2."""
         return self.shape.inertia(self.mass)
 
 
 @dataclass(frozen=True)
 class Joint:
+    """A URDF joint: ``kind`` revolute or fixed, origin ``xyz`` in the parent link frame (m),
+    rotation ``axis`` (x, y or z of the child frame) and ``limits`` (lower, upper) in rad."""
+
     name: str
     kind: str  # "revolute" | "fixed"
     parent: str
@@ -185,10 +190,13 @@ def leg_joint_xyz(side: str) -> tuple[tuple[float, float, float], ...]:
 
 
 def all_links() -> tuple[Link, ...]:
+    """Every link of the robot: pelvis, upper body, then the left and right legs hip to sole."""
     return (PELVIS, *UPPER_LINKS, *leg_links("left"), *leg_links("right"))
 
 
 def all_joints() -> tuple[Joint, ...]:
+    """Every joint: the upper body's fixed joints, then per side the six leg joints hip to ankle
+    and the sole's fixed joint, each parent before child."""
     joints = [
         Joint(f"{u.name}_fixed", "fixed", "pelvis", u.name, UPPER_XYZ[u.name]) for u in UPPER_LINKS
     ]
@@ -214,14 +222,17 @@ def all_joints() -> tuple[Joint, ...]:
 
 
 def total_mass() -> float:
+    """The robot's whole mass, kg (the sole frame links included)."""
     return sum(link.mass for link in all_links())
 
 
 def sole_link_name(side: str) -> str:
+    """Name of the link carrying the sole frame of ``side`` ("left" or "right")."""
     return f"{side}_sole"
 
 
 def foot_link_name(side: str) -> str:
+    """Name of the foot box link (the colliding one) of ``side`` ("left" or "right")."""
     return f"{side}_foot"
 
 
@@ -356,6 +367,7 @@ URDF_PATH = Path(__file__).with_name("humanoid.urdf")
 
 
 def write_urdf(path: Path = URDF_PATH) -> Path:
+    """Write the URDF generated from this module's constants to ``path``; returns ``path``."""
     path.write_text(urdf_text())
     return path
 
