@@ -181,6 +181,7 @@ class RotationPolicy:
     max_duration_s: float | None = None
 
     def due(self, bytes_written: int, elapsed_s: float) -> bool:
+        """True when a part of ``bytes_written`` bytes, open ``elapsed_s`` s, is to be closed."""
         if self.max_bytes and bytes_written >= self.max_bytes:
             return True
         return bool(self.max_duration_s) and elapsed_s >= self.max_duration_s
@@ -198,12 +199,15 @@ class Writer(Protocol):
     path: Path
 
     @property
-    def bytes_written(self) -> int: ...
+    def bytes_written(self) -> int:
+        """Bytes written to the file so far."""
 
     @property
-    def message_count(self) -> int: ...
+    def message_count(self) -> int:
+        """Messages written to the file so far."""
 
-    def write(self, key: str, message: Message, *, log_time_ns: int | None = None) -> None: ...
+    def write(self, key: str, message: Message, *, log_time_ns: int | None = None) -> None:
+        """Write railstep ``message`` on canonical ``key``, logged at ``log_time_ns`` (wall, ns)."""
 
     def write_json(
         self,
@@ -214,9 +218,12 @@ class Writer(Protocol):
         *,
         log_time_ns: int,
         publish_time_ns: int,
-    ) -> None: ...
+    ) -> None:
+        """Write an already encoded JSON ``payload`` on ``topic`` with its JSON Schema (e.g. a
+        Foxglove channel); times in ns since the epoch."""
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Finish the file (summary and index) and close it."""
 
 
 class Recorder:
@@ -258,6 +265,7 @@ class Recorder:
 
     @property
     def current_path(self) -> Path | None:
+        """The file being written now, None once the recorder is closed."""
         with self._lock:
             return None if self._writer is None else self._writer.path
 

@@ -54,10 +54,12 @@ def stamp(time_ns: int) -> Json:
 
 
 def vector3(v: Sequence[float]) -> Json:
+    """Foxglove's ``Vector3`` {x, y, z} from the first three components of ``v`` (m)."""
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
 
 
 def colour(r: float, g: float, b: float, a: float = 1.0) -> Json:
+    """Foxglove's ``Color`` {r, g, b, a}, each component in [0, 1]."""
     return {"r": r, "g": g, "b": b, "a": a}
 
 
@@ -87,10 +89,13 @@ def quaternion(rotation: np.ndarray) -> Json:
 
 
 def yaw_quaternion(yaw: float) -> Json:
+    """Unit quaternion {x, y, z, w} of a rotation by ``yaw`` (rad) about z."""
     return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}
 
 
 def pose(position: Sequence[float], orientation: Json | None = None) -> Json:
+    """Foxglove's ``Pose``: ``position`` (m) in the entity's frame, ``orientation`` a quaternion
+    (identity when None)."""
     return {
         "position": vector3(position),
         "orientation": orientation or {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},

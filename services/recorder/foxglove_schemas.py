@@ -145,6 +145,7 @@ def frame_transform_schema() -> Schema:
 
 
 def frame_transforms_schema() -> Schema:
+    """``foxglove.FrameTransforms``: an array of parent-to-child transforms."""
     return _obj(
         FRAME_TRANSFORMS,
         "An array of FrameTransform messages",
@@ -261,6 +262,7 @@ def _primitives() -> dict[str, Schema]:
 
 
 def scene_update_schema() -> Schema:
+    """``foxglove.SceneUpdate``: entities (made of primitives) to add or replace, and deletions."""
     deletion = _obj(
         "foxglove.SceneEntityDeletion",
         "Command to remove previously published entities",
@@ -301,6 +303,7 @@ def scene_update_schema() -> Schema:
 
 
 def log_schema() -> Schema:
+    """``foxglove.Log``: one log line with its time, level, message and source."""
     return _obj(
         LOG,
         "A log message",

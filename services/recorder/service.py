@@ -41,6 +41,8 @@ TICK_S = 0.1  # duration rotation and the periodic robot body are checked this o
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the recorder's arguments (log directory, rotation size in MiB and duration in s,
+    compression, ...) to ``parser``."""
     parser.add_argument("--log-dir", type=Path, default=Path("logs"), help="default ./logs")
     parser.add_argument(
         "--rotate-size-mb",
@@ -151,6 +153,8 @@ class Inbox:
 
 
 def log_allocator(log: logging.Logger) -> None:
+    """Log which memory allocator the process runs on; a warning for glibc malloc, whose
+    fragmentation makes a long recording's memory creep."""
     allocator = allocator_in_use()
     if allocator == "glibc malloc":
         log.warning(
@@ -178,6 +182,9 @@ def recover_unfinished(log_dir: Path, log: logging.Logger) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Record every railstep key into rotating MCAP files under ``--log-dir`` until stopped,
+    recovering files an earlier recorder left unfinished; exit status 0, 1 on a bus error, 2 on bad
+    arguments."""
     problem = _check(args)
     if problem is not None:
         print(f"railstep recorder: {problem}", file=sys.stderr)
@@ -230,6 +237,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``railstep recorder``: parse ``argv`` and run; returns the exit status."""
     parser = command_parser("railstep recorder", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))
