@@ -328,6 +328,40 @@ def test_a_gamepad_steers_streams_while_off_centre_and_stops(browser, tmp_path):
     assert all(isinstance(s, Steer) for s in sticks(monitor))
 
 
+def test_a_gamepad_in_the_monitor_walks_the_real_stack_and_centring_it_stands_it(browser, tmp_path):
+    """The whole path: headless Chromium with a gamepad on the monitor of `railstep up`
+    (real zenoh, PyBullet, uvicorn): the left stick held forward walks the robot, centred it
+    stands in its canonical stance."""
+    from tests.test_stack_e2e import Stack, standing_still
+
+    stack = Stack(tmp_path)
+    context = None
+    try:
+        stack.wait_healthy()
+        start = stack.wait(standing_still(stack))
+        context = browser.new_context(viewport={"width": 1280, "height": 800})
+        context.add_init_script(FAKE_GAMEPAD)
+        page = context.new_page()
+        page.goto(stack.url + "/")
+        page.wait_for_function("() => window.railstepMonitor.gamepad", timeout=TIMEOUT_MS)
+        page.evaluate("() => { window.__pad.axes = [0, -1, 0, 0]; }")  # full forward
+        stack.wait(lambda: stack.state()["step"] >= start["step"] + 4, timeout=90)
+        assert page.evaluate("() => window.railstepMonitor.gamepad.sent") > 0
+        page.evaluate("() => { window.__pad.axes = [0, 0, 0, 0]; }")
+        released = stack.state()
+        final = stack.wait(standing_still(stack), timeout=90)
+    finally:
+        if context is not None:
+            context.close()
+        stack.stop()
+    x0, y0, _, _, _, yaw0 = start["base"]
+    x1, y1 = final["base"][:2]
+    forward = (x1 - x0) * math.cos(yaw0) + (y1 - y0) * math.sin(yaw0)
+    print(f"gamepad: {final['step'] - start['step']} steps, {forward:.3f} m forward")
+    assert forward > 0.1, (start["base"], final["base"])
+    assert final["step"] - released["step"] <= 3 and final["target"] is None
+
+
 def drag(page: Page, start: tuple[float, float], end: tuple[float, float]) -> None:
     """Press at world point ``start``, move to ``end``, release (world m)."""
     a = page.evaluate("([x, y]) => window.railstepMonitor.worldToClient(x, y)", list(start))
