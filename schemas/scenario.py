@@ -31,6 +31,8 @@ class LandingAreaSpec(_Strict):
 
 
 class FootSpec(_Strict):
+    """The sole rectangle the overlap test uses: length along the foot's x, width along y (m)."""
+
     length: Number = Field(gt=0.0)  # m
     width: Number = Field(gt=0.0)  # m
 
@@ -47,6 +49,9 @@ class ScenarioParams(_Strict):
 
 
 class InitialStance(_Strict):
+    """The feet the walk starts from: left and right sole poses in the world frame, x, y (m),
+    theta (rad)."""
+
     left: PoseList
     right: PoseList
 

@@ -46,6 +46,8 @@ class BusLogHandler(logging.Handler):
         self._publishing = threading.local()
 
     def emit(self, record: logging.LogRecord) -> None:
+        """Publish ``record`` on the service's log key, unless logged while publishing; a closing
+        bus drops it silently."""
         if getattr(self._publishing, "active", False):
             return
         self._publishing.active = True

@@ -44,6 +44,7 @@ class SpilledChunkIndexes:
         self._count = 0
 
     def append(self, index: ChunkIndex) -> None:
+        """Write ``index`` to the end of the file as an MCAP ChunkIndex record."""
         builder = RecordBuilder()
         index.write(builder)
         self._file.write(builder.end())
@@ -65,6 +66,7 @@ class SpilledChunkIndexes:
             self._file.seek(0, 2)
 
     def close(self) -> None:
+        """Close (and so delete) the temporary file."""
         self._file.close()
 
 

@@ -270,13 +270,19 @@ class _OverlapSearch:
         self.s_tol = s_tolerance(OVERLAP_TOL, self.speed)
 
     def depth(self, s: float) -> float:
+        """Penetration (m) of the rail foot at rail parameter ``s`` into the support sole, in the
+        support foot's frame (0 when clear)."""
         foot = self.rail.foot(self.side, s, self.params.p_fc, self.params.theta_fb)
         return self.overlap.penetration(relative_pose(foot, self.support))
 
     def proven_overlap(self, depth: float) -> float:
+        """The span of s (depth / speed) around a sample of penetration ``depth`` (m) that surely
+        overlaps too; infinite for a rail that does not move the foot."""
         return depth / self.speed if self.speed > 0.0 else math.inf
 
     def largest_clear(self, lo: float, hi: float) -> float | None:
+        """The largest s in [lo, hi] whose rail foot clears the support sole (to ``s_tol``), None
+        if the scan finds none."""
         s, s_bad = hi, None
         while True:
             depth = self.depth(s)

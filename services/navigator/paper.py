@@ -13,6 +13,7 @@ PAPER_SCENARIOS = ("fig9_upper", "fig9_lower", "fig11", "fig13", "fig13_robot")
 
 
 def paper_scenario_text(name: str) -> str:
+    """The JSON text of paper scenario ``name`` (one of ``PAPER_SCENARIOS``, else ValueError)."""
     if name not in PAPER_SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}, expected one of {', '.join(PAPER_SCENARIOS)}")
     return resources.files("services.navigator").joinpath(f"scenarios/{name}.json").read_text()

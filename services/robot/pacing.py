@@ -23,6 +23,8 @@ class LatestSlot:
         self.superseded = 0  # overwritten before a tick took them
 
     def put(self, _key: str, cmd: JointCommand) -> None:
+        """Bus callback: keep ``cmd`` as the newest command (superseding an untaken one), note its
+        arrival time and wake a waiting loop."""
         with self._lock:
             self.received += 1
             if self._cmd is not None:
@@ -43,6 +45,7 @@ class LatestSlot:
             return self._lock.wait_for(lambda: self._newest_t >= state_t - 1e-9, timeout)
 
     def take(self) -> JointCommand | None:
+        """The newest command not yet taken, or None; the slot is left empty."""
         with self._lock:
             cmd, self._cmd = self._cmd, None
             return cmd

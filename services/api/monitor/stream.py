@@ -24,12 +24,14 @@ class Mailbox:
         self.dropped = 0  # frames overwritten before they were sent: how slow the client is
 
     def put(self, item: str) -> None:
+        """Leave ``item`` for the sender, replacing (and counting in ``dropped``) any unread one."""
         if self._item is not None:
             self.dropped += 1
         self._item = item
         self._ready.set()
 
     async def get(self) -> str:
+        """Wait for an item and take it, leaving the mailbox empty."""
         await self._ready.wait()
         self._ready.clear()
         item, self._item = self._item, None
@@ -56,13 +58,16 @@ class Broadcaster:
 
     @property
     def client_count(self) -> int:
+        """Clients connected now."""
         return len(self._clients)
 
     def start(self) -> None:
+        """Start the producer task on the running loop (once; later calls do nothing)."""
         if self._task is None:
             self._task = asyncio.get_running_loop().create_task(self._run())
 
     async def stop(self) -> None:
+        """Cancel the producer task and wait for it to end."""
         task, self._task = self._task, None
         if task is not None:
             task.cancel()
@@ -70,12 +75,14 @@ class Broadcaster:
                 await task
 
     def join(self) -> Mailbox:
+        """A new client's mailbox, fed the latest frame from the next tick on."""
         mailbox = Mailbox()
         self._clients.add(mailbox)
         self._has_clients.set()
         return mailbox
 
     def leave(self, mailbox: Mailbox) -> None:
+        """Stop feeding ``mailbox``; the producer idles once no client is left."""
         self._clients.discard(mailbox)
         if not self._clients:
             self._has_clients.clear()
