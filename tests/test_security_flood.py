@@ -60,8 +60,8 @@ def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behin
     log_path = tmp_path / "api.log"
     log = log_path.open("wb")
     api = start(
-        "services.api", "--port", str(port), "--expect", "api", "--mode", "peer", "--listen", router,
-        "--no-multicast-scouting", stdout=log, stderr=subprocess.STDOUT,
+        "services.api", "--port", str(port), "--expect", "api", "--mode", "peer",
+        "--listen", router, "--no-multicast-scouting", stdout=log, stderr=subprocess.STDOUT,
     )  # fmt: skip
     flooders: list[subprocess.Popen] = []
     try:
