@@ -1,0 +1,1 @@
+"""What a person types: the railstep command, the keyboard and joystick operators, the log tools."""

@@ -60,6 +60,8 @@ def make_secrets(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Write the router's credentials dictionary and each user's client config with a fresh
+    password; exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=HERE / "secrets", help="default ./secrets")
     parser.add_argument("--force", action="store_true", help="replace existing passwords")

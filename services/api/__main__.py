@@ -7,6 +7,7 @@ from services.common.cli import command_parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: the command line) and run the api; its exit status."""
     parser = command_parser("python -m services.api", DESCRIPTION)
     add_arguments(parser)
     return run(parser.parse_args(argv))

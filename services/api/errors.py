@@ -186,6 +186,8 @@ class StrictJSONRequest(Request):
     """A Request whose ``json()`` is ``parse_json_strict``."""
 
     async def json(self) -> Any:
+        """The body parsed once by ``parse_json_strict`` (duplicate keys, NaN and lone surrogates
+        refused)."""
         if not hasattr(self, "_strict_json"):
             self._strict_json = parse_json_strict(await self.body())
         return self._strict_json
@@ -195,6 +197,7 @@ class StrictJSONRoute(APIRoute):
     """An APIRoute whose body is parsed by ``parse_json_strict``."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        """FastAPI's handler for the route, with the request wrapped as a StrictJSONRequest."""
         handler = super().get_route_handler()
 
         async def strict_handler(request: Request) -> Response:

@@ -88,12 +88,15 @@ class _Waiting:
         self.protocols: OrderedDict[int, H11Protocol] = OrderedDict()
 
     def add(self, protocol: H11Protocol) -> None:
+        """Note a connection waiting for its request."""
         self.protocols[id(protocol)] = protocol
 
     def discard(self, protocol: H11Protocol) -> None:
+        """Forget a connection (its request came, or it closed)."""
         self.protocols.pop(id(protocol), None)
 
     def oldest(self) -> H11Protocol | None:
+        """The connection that has waited longest, or None."""
         return next(iter(self.protocols.values()), None)
 
 
@@ -188,6 +191,7 @@ class _CountedLog:
         self.last = -float("inf")
 
     def note(self, *args: object) -> None:
+        """Count one event; log one line with the count at most once per period."""
         self.count += 1
         now = time.monotonic()
         if now - self.last >= self.period_s:
@@ -200,6 +204,7 @@ class _ApiServer(uvicorn.Server):
     """uvicorn.Server whose event loop logs accept failures (EMFILE) as counted lines."""
 
     async def startup(self, sockets: list[Any] | None = None) -> None:
+        """Start serving, with the connection cap and timeouts installed."""
         accept_errors = _CountedLog(
             "%d connections not accepted: %s (file limit reached?)", ACCEPT_ERROR_LOG_PERIOD_S
         )

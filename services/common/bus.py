@@ -82,6 +82,7 @@ class _Undeclarer(Subscription):
         self._lock = threading.Lock()
 
     def close(self) -> None:
+        """Undeclare the zenoh entity once."""
         with self._lock:
             undeclare, self._undeclare = self._undeclare, None
         if undeclare is None:
@@ -100,6 +101,7 @@ class _Pair(Subscription):
         self._first, self._second = first, second
 
     def close(self) -> None:
+        """Close both parts."""
         self._first.close()
         self._second.close()
 
@@ -112,11 +114,13 @@ class _NewestPayload:
         self._payload: bytes | None = None
 
     def put(self, _wire_key: str, payload: bytes) -> None:
+        """Keep ``item`` as the newest, replacing any not yet taken."""
         if len(payload) <= MAX_PAYLOAD_BYTES:  # never hand on what no subscriber would take
             with self._lock:
                 self._payload = payload
 
     def get(self) -> bytes | None:
+        """The newest item, waiting for one if none is held."""
         with self._lock:
             return self._payload
 
@@ -433,6 +437,8 @@ class ZenohBus(Bus):
             return publisher
 
     def publish_raw(self, key: str, payload: bytes) -> None:
+        """Put ``payload`` on canonical ``key`` (under the bus's prefix) with no validation;
+        BusError if zenoh refuses."""
         wire_key = keys.with_prefix(key, self.prefix)
         try:
             self._publisher(wire_key).put(payload)
@@ -592,6 +598,8 @@ class InMemoryNetwork:
         return self._next_id
 
     def put(self, wire_key: str, payload: bytes) -> None:
+        """Deliver ``payload`` to every subscriber whose key expression intersects ``wire_key``,
+        synchronously."""
         key_expr = _key_expr(wire_key)
         with self._lock:
             targets = [cb for expr, cb in self._subscribers.values() if expr.intersects(key_expr)]
@@ -599,16 +607,20 @@ class InMemoryNetwork:
             deliver(wire_key, payload)
 
     def add_subscriber(self, wire_key_expr: str, deliver: Callable[[str, bytes], None]) -> int:
+        """Register ``deliver`` for ``wire_key_expr``; returns the handle to remove it."""
         with self._lock:
             handle = self._new_id()
             self._subscribers[handle] = (_key_expr(wire_key_expr), deliver)
             return handle
 
     def remove_subscriber(self, handle: int) -> None:
+        """Forget the subscriber ``handle`` (unknown handles are ignored)."""
         with self._lock:
             self._subscribers.pop(handle, None)
 
     def add_token(self, wire_key: str) -> int:
+        """Declare a liveliness token on ``wire_key``; watchers hear it appear if it is its
+        key's first."""
         with self._lock:
             handle = self._new_id()
             self._tokens[handle] = wire_key
@@ -620,6 +632,7 @@ class InMemoryNetwork:
         return handle
 
     def remove_token(self, handle: int) -> None:
+        """Undeclare token ``handle``; watchers hear it vanish once no other token holds its key."""
         with self._lock:
             wire_key = self._tokens.pop(handle, None)
             if wire_key is None or wire_key in self._tokens.values():
@@ -629,6 +642,8 @@ class InMemoryNetwork:
             deliver(wire_key, False)
 
     def add_watcher(self, wire_key_expr: str, deliver: Callable[[str, bool], None]) -> int:
+        """Watch tokens on ``wire_key_expr``: those present are reported at once (zenoh's history),
+        then every change."""
         key_expr = _key_expr(wire_key_expr)
         with self._lock:
             handle = self._new_id()
@@ -641,16 +656,20 @@ class InMemoryNetwork:
         return handle
 
     def remove_watcher(self, handle: int) -> None:
+        """Stop the watcher ``handle``."""
         with self._lock:
             self._watchers.pop(handle, None)
 
     def add_queryable(self, wire_key: str, answer: Callable[[], bytes | None]) -> int:
+        """Answer queries on ``wire_key`` with ``answer()`` (None: no answer); returns the
+        handle."""
         with self._lock:
             handle = self._new_id()
             self._queryables[handle] = (_key_expr(wire_key), answer)
             return handle
 
     def remove_queryable(self, handle: int) -> None:
+        """Stop answering with queryable ``handle``."""
         with self._lock:
             self._queryables.pop(handle, None)
 
@@ -696,6 +715,8 @@ class InMemoryBus(Bus):
             raise BusError("bus is closed")
 
     def publish_raw(self, key: str, payload: bytes) -> None:
+        """Deliver ``payload`` on canonical ``key`` (under the bus's prefix) to every matching
+        subscriber at once, with no validation."""
         self._check_open()
         self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
 

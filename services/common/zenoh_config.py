@@ -277,6 +277,7 @@ class _SessionOpener:
         self.error: zenoh.ZError | None = None
 
     def run(self) -> None:
+        """Open the session (the thread's body), keeping the result or the error."""
         try:
             session = zenoh.open(self._config)
         except zenoh.ZError as error:
@@ -289,6 +290,7 @@ class _SessionOpener:
         session.close()
 
     def abandon(self) -> None:
+        """Give up waiting: a session opened after this is closed at once."""
         with self._lock:
             self._abandoned = True
 

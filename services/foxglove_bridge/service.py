@@ -286,6 +286,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: the command line) and run the bridge; its exit status."""
     parser = command_parser("railstep foxglove", __doc__)
     add_arguments(parser)
     return run(parser.parse_args(argv))

@@ -7,6 +7,7 @@ from services.robot.service import DESCRIPTION, add_arguments, run
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: the command line) and run the robot; its exit status."""
     parser = command_parser("python -m services.robot", DESCRIPTION)
     add_arguments(parser)
     return run(parser.parse_args(argv))

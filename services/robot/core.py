@@ -113,6 +113,8 @@ class _Throttle:
         self._suppressed = 0
 
     def log(self, t: float, level: int, text: str) -> None:
+        """Log ``message`` unless it was logged less than the period ago; the skipped ones are
+        counted."""
         if self._last is not None and t - self._last < self.period:
             self._suppressed += 1
             return

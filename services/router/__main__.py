@@ -17,6 +17,8 @@ from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT, ROUTER_CONFIG,
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv``, route on the listen endpoint until SIGINT/SIGTERM; exit status (1 if it
+    cannot listen)."""
     parser = command_parser("railstep-router", __doc__)
     parser.add_argument("--listen", default=DEFAULT_ROUTER_ENDPOINT, help="zenoh endpoint")
     parser.add_argument(

@@ -18,6 +18,9 @@ log = logging.getLogger("railstep.up")
 
 @dataclass
 class ProcessSpec:
+    """One process `railstep up` runs: its name, command line, whether it stops after the others,
+    and environment variables on top of the supervisor's own."""
+
     name: str
     argv: Sequence[str]
     stop_last: bool = False  # the router and the recorder outlive the others
@@ -26,6 +29,9 @@ class ProcessSpec:
 
 @dataclass
 class Supervised:
+    """A ProcessSpec with its running process (None while it waits to restart), when it started
+    (monotonic s), when it is due to restart, its restart count and back-off policy."""
+
     spec: ProcessSpec
     process: subprocess.Popen | None = None
     started_at: float = 0.0
@@ -35,6 +41,9 @@ class Supervised:
 
 
 class Supervisor:
+    """Starts every process of the stack, restarts one that dies after its policy's back-off, and
+    stops them all in order."""
+
     def __init__(self, specs: Sequence[ProcessSpec], env: dict[str, str] | None = None) -> None:
         self.children = [Supervised(spec) for spec in specs]
         self._env = {**os.environ, **(env or {}), "PYTHONUNBUFFERED": "1"}
