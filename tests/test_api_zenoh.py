@@ -118,8 +118,9 @@ def test_api_process_exits_1_when_its_port_is_taken(tmp_path):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
+        # A peer: a client would wait for its router before the port mattered.
         command = [
-            sys.executable, "-m", "services.api", "--port", str(port),
+            sys.executable, "-m", "services.api", "--port", str(port), "--mode", "peer",
             "--no-multicast-scouting", "--listen", "tcp/127.0.0.1:0",
         ]  # fmt: skip
         result = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=60)
