@@ -136,6 +136,7 @@ class ProgressLine:
 # How long a replay waits, after its last message, to hear it back through the router (s), and
 # how long a new subscription may take to reach the router before sending starts.
 DELIVERY_TIMEOUT_S = 10.0
+NONE_HEARD_TIMEOUT_S = 2.0
 SUBSCRIPTION_SETTLE_S = 0.3
 
 
@@ -253,7 +254,11 @@ def run(args: argparse.Namespace) -> int:
             if args.start_paused and not keys.active:
                 proc.log.warning("--start-paused without a terminal: only a signal ends it")
             play(player, proc.bus, proc, keys, progress, watch)
-        through = watch.wait_last_heard(DELIVERY_TIMEOUT_S)
+        # Nothing heard at all within a moment: the router refuses them (its ACL lets a replay
+        # put under replay/ only), so do not wait the full timeout for them.
+        through = watch.wait_last_heard(NONE_HEARD_TIMEOUT_S) or (
+            watch.heard_count > 0 and watch.wait_last_heard(DELIVERY_TIMEOUT_S)
+        )
         echo_subscription.close()
         progress.show(player.progress(time.monotonic()).line(), time.monotonic(), force=True)
         progress.end()
@@ -263,15 +268,20 @@ def run(args: argparse.Namespace) -> int:
             + ("; the last came back through the router" if through else ""),
             file=sys.stderr,
         )
-        if not through:
-            proc.log.error(
+        if not through and watch.heard_count == 0:
+            proc.log.warning(
+                "none of the %d messages came back through the router: it refused them (a "
+                "replay may put under replay/ only) or no router passes them on",
+                watch.sent_count,
+            )
+        elif not through:
+            proc.log.warning(
                 "the last message did not come back through the router within %.0f s "
                 "(%d of %d heard): the end of the replay may not have reached the subscribers",
                 DELIVERY_TIMEOUT_S,
                 watch.heard_count,
                 watch.sent_count,
             )
-            return 1
     return 0
 
 
