@@ -27,6 +27,7 @@ from services.api.settings import (
     SERVICE_NAME,
     ApiSettings,
 )
+from services.common.cli import port_number
 from services.common.errors import BusError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -39,16 +40,6 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
 # Requests still running when a stop is asked get this long (s) before their connection is cut.
 GRACEFUL_SHUTDOWN_S = 1.0
-
-
-def _port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
-    return port
 
 
 def _radius(text: str) -> float:
@@ -71,7 +62,9 @@ def _service(text: str) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The api's flags, zenoh's included."""
     parser.add_argument("--host", default=DEFAULT_HOST, help=f"default {DEFAULT_HOST}")
-    parser.add_argument("--port", type=_port, default=DEFAULT_PORT, help=f"default {DEFAULT_PORT}")
+    parser.add_argument(
+        "--port", type=port_number, default=DEFAULT_PORT, help=f"default {DEFAULT_PORT}"
+    )
     parser.add_argument(
         "--workspace-radius",
         type=_radius,

@@ -114,3 +114,14 @@ def command_parser(prog: str, description: str | None) -> argparse.ArgumentParse
     )
     add_logging_arguments(parser)
     return parser
+
+
+def port_number(text: str) -> int:
+    """A TCP port number in 0..65535 (argparse type); what 0 means is the caller's."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
+    return port
