@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import argparse  # noqa: F401 (kept for callers annotating with it)
-
 from services.common.cli import port_number
 
 FOXGLOVE_PORT = 8765  # Foxglove's own default for its WebSocket connections
