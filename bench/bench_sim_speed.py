@@ -37,7 +37,7 @@ def robot_rate(report: str) -> float:
 
 
 def client(router: str) -> list[str]:
-    return ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
+    return ["--mode", "client", "--connect", router, "--no-multicast-scouting", "--insecure"]
 
 
 def unpaced_pair(lag: int | None) -> float:
