@@ -87,7 +87,7 @@ def teleop_latency() -> None:
     started = [processes.start("services.router", "--listen", router)]
     bridge = processes.start(
         "services.foxglove_bridge",
-        *("--port", "0", *processes.client_flags(router)),
+        *("--port", "0", *processes.client_flags(router), "--insecure"),  # an open router
         stderr=stderr.open("w"),
     )
     started.append(bridge)

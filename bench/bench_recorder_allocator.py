@@ -60,7 +60,8 @@ def publish(router: str, seconds: float) -> None:
 def run(minutes: float, env: dict[str, str]) -> tuple[list[float], str]:
     """The recorder's RSS every 10 s (MiB), and its last log lines."""
     router = f"tcp/127.0.0.1:{free_port()}"
-    client = ["--mode", "client", "--connect", router, "--no-multicast-scouting"]
+    # The router below is open: the recorder must not present railstep up's credentials.
+    client = ["--mode", "client", "--connect", router, "--no-multicast-scouting", "--insecure"]
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
     with tempfile.TemporaryDirectory() as logs:
         started = [
