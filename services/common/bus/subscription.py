@@ -1,0 +1,58 @@
+"""What a bus hands back for each thing it declares: closing it undeclares that thing."""
+
+import logging
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import Self
+
+import zenoh
+
+logger = logging.getLogger("railstep.bus")
+
+
+class Subscription(ABC):
+    """A declared subscriber, token or watcher; ``close()`` undeclares it (idempotent)."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Undeclare what this subscription holds; a second call does nothing."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+class Undeclarer(Subscription):
+    """Closes a zenoh entity once, however often close() is called; ``on_close`` runs after."""
+
+    def __init__(self, undeclare: Callable[[], None], on_close: Callable[[], None]) -> None:
+        self._undeclare: Callable[[], None] | None = undeclare
+        self._on_close = on_close
+        self._lock = threading.Lock()
+
+    def close(self) -> None:
+        """Undeclare the zenoh entity once."""
+        with self._lock:
+            undeclare, self._undeclare = self._undeclare, None
+        if undeclare is None:
+            return
+        try:
+            undeclare()
+        except zenoh.ZError as error:  # the session may already be closed
+            logger.debug("undeclare after session close: %s", error)
+        self._on_close()
+
+
+class SubscriptionPair(Subscription):
+    """Two entities closed as one, first then second."""
+
+    def __init__(self, first: Subscription, second: Subscription) -> None:
+        self._first, self._second = first, second
+
+    def close(self) -> None:
+        """Close both parts."""
+        self._first.close()
+        self._second.close()
