@@ -22,6 +22,7 @@ import json
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -72,6 +73,8 @@ DEPLOY_ZENOH_DIR = Path(__file__).resolve().parents[2] / "deploy" / "zenoh"
 ROUTER_CONFIG = DEPLOY_ZENOH_DIR / "router.json5"
 # How often a blocked open looks up for a Ctrl-C; costs nothing measurable.
 _OPEN_POLL_S = 0.05
+# A client still not connected after this long (s) says why it may be waiting, once.
+OPEN_PATIENCE_S = 5.0
 
 logger = logging.getLogger("railstep.bus")
 
@@ -304,11 +307,15 @@ def open_session(
     opener = _SessionOpener(config)
     thread = threading.Thread(target=opener.run, name="zenoh-open", daemon=True)
     thread.start()
+    started, warned = time.monotonic(), False
     try:
         while thread.is_alive():
             thread.join(_OPEN_POLL_S)
             if cancelled is not None and cancelled() and thread.is_alive():
                 raise OpenCancelled("stopped while the zenoh session was opening")
+            if not warned and thread.is_alive() and time.monotonic() - started > OPEN_PATIENCE_S:
+                warned = True
+                logger.warning("%s", waiting_hint(config, OPEN_PATIENCE_S))
     except BaseException:
         opener.abandon()
         raise
@@ -317,6 +324,36 @@ def open_session(
     if opener.session is None:
         raise BusError("zenoh.open returned no session")
     return opener.session
+
+
+def waiting_hint(config: zenoh.Config, waited_s: float) -> str:
+    """Why a client may still wait for its router after ``waited_s`` s: the router is not up,
+    or it refuses this session's credentials (an open router refuses a client that presents
+    some; a secured one refuses a client that has none)."""
+    endpoints = ", ".join(_json_setting(config, "connect/endpoints") or ["(none)"])
+    user = _json_setting(config, "transport/auth/usrpwd/user")
+    if user:
+        why = (
+            f"as bus user {user}: if that router is open (railstep up --insecure, or "
+            "services.router without --dictionary) it refuses credentials: pass --insecure"
+        )
+    else:
+        why = (
+            "without credentials: if that router is railstep up's (secured) it refuses "
+            "them: drop --insecure, or give --state-dir where railstep up keeps them"
+        )
+    return (
+        f"still connecting to the router at {endpoints} after {waited_s:g} s {why}; "
+        "or is the router not running?"
+    )
+
+
+def _json_setting(config: zenoh.Config, key: str):
+    """The setting at ``key`` of ``config`` as a Python value (None when it is not set)."""
+    try:
+        return json.loads(config.get_json(key))
+    except (zenoh.ZError, ValueError, TypeError):
+        return None
 
 
 def router_config(
