@@ -24,6 +24,7 @@ from schemas import (
 )
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
+from services.pattern_generator.feed import CommandFeed
 from services.pattern_generator.node import PatternGeneratorNode
 
 SERVICE = "pattern-generator"
@@ -42,14 +43,21 @@ def run(args: argparse.Namespace) -> int:
     with ServiceProcess(SERVICE, args) as proc:
         proc.bus.subscribe(ROBOT_STATE_KEY, lambda _k, m: events.put(m))
         proc.bus.subscribe(MILESTONE_KEY, lambda _k, m: events.put(m))
-        while proc.running:
-            try:
-                first = events.get(timeout=POLL_S)
-            except queue.Empty:
-                continue
-            for out in handle(node, drain(first, events)):
-                key = JOINT_COMMAND_KEY if isinstance(out, JointCommand) else STEP_REQUEST_KEY
-                proc.bus.publish(key, out)
+        feed = CommandFeed(proc.bus)  # the commands for the others (feed.py)
+        try:
+            while proc.running:
+                try:
+                    first = events.get(timeout=POLL_S)
+                except queue.Empty:
+                    continue
+                for out in handle(node, drain(first, events)):
+                    if isinstance(out, JointCommand):
+                        proc.bus.publish(JOINT_COMMAND_KEY, out)  # the robot's
+                        feed.add(out)
+                    else:
+                        proc.bus.publish(STEP_REQUEST_KEY, out)
+        finally:
+            feed.close()
     return 0
 
 

@@ -22,12 +22,12 @@ import time
 
 from planar import Pose2, wrap_angle
 from robot_sim.registry import make_backend
-from schemas import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY, ROBOT_VIEW_KEY, RobotState
+from schemas import JOINT_COMMAND_KEY, ROBOT_STATE_KEY, RobotState
 from schemas.rates import LATCH_QUERY_TIMEOUT_S
 from services.common.bus import Bus
-from services.common.decimate import ViewDecimator
 from services.common.process import ServiceProcess
 from services.robot.core import TICK_S, RobotCore
+from services.robot.feed import StateFeed
 from services.robot.options import DESCRIPTION, add_arguments, gui_problem, stance_of
 from services.robot.pacing import LatestSlot, Pacer
 
@@ -137,19 +137,20 @@ def _loop(
     at lag 0)."""
     bus: Bus = proc.bus
     slot = LatestSlot()
-    view = ViewDecimator()
+    feed = StateFeed(bus)  # everything for the others (services/robot/feed.py)
     bus.subscribe(JOINT_COMMAND_KEY, slot.put)
     proc.announce()  # only now: "robot alive" means it hears commands
     start = time.monotonic()
-    while proc.running:
-        out = core.tick(slot.take(), TICK_S)
-        bus.publish(ROBOT_STATE_KEY, out.robot_state)
-        bus.publish(JOINT_STATE_KEY, out.joint_state)
-        if view.due(out.robot_state.t):
-            bus.publish(ROBOT_VIEW_KEY, out.robot_state)
-        delay = pacer.delay(core.t, time.monotonic())
-        if delay > 0:
-            proc.wait(delay)
-        if command_wait > 0 and slot.controller_live():  # someone answers: wait for it
-            slot.wait_for_answer(out.robot_state.t - command_lag * TICK_S, command_wait)
+    try:
+        while proc.running:
+            out = core.tick(slot.take(), TICK_S)
+            bus.publish(ROBOT_STATE_KEY, out.robot_state)  # the controller's
+            feed.tick(out)
+            delay = pacer.delay(core.t, time.monotonic())
+            if delay > 0:
+                proc.wait(delay)
+            if command_wait > 0 and slot.controller_live():  # someone answers: wait for it
+                slot.wait_for_answer(out.robot_state.t - command_lag * TICK_S, command_wait)
+    finally:
+        feed.close()
     return time.monotonic() - start
