@@ -2,10 +2,8 @@
 
 import json
 import math
-import socket
 import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Annotated
@@ -32,41 +30,19 @@ from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app
 from services.api.errors import json_safe, parse_json_strict, validation_error_handler
 from services.api.state import Snapshot, mode_of
 from services.common.bus import InMemoryBus, InMemoryNetwork
+from tests.servers import serve_in_thread
+from tests.waiting import PATIENCE_S, wait_until  # noqa: F401 - the api tests import it from here
 
-# A safety net for a broken build, not a performance claim.
-PATIENCE_S = 15.0
 LIMIT = 64 * 1024
-
-
-def wait_until(condition: Callable[[], bool], timeout_s: float = PATIENCE_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.005)
-    return condition()
 
 
 @contextmanager
 def serve(app: FastAPI) -> Iterator[str]:
-    """Run ``app`` under uvicorn on a free loopback port in a thread; yields its base URL."""
-    # proto=IPPROTO_TCP: asyncio sets TCP_NODELAY only on sockets that say so; with proto 0
-    # every response waits ~40 ms for the client's delayed ACK (Nagle).
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM, socket.IPPROTO_TCP)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, lifespan="on", log_level="warning"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    try:
-        assert wait_until(lambda: server.started or not thread.is_alive()), "uvicorn hung"
-        assert server.started, "uvicorn did not start"
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(PATIENCE_S)
-        sock.close()
-    assert not thread.is_alive(), "uvicorn did not stop"
+    """Run ``app`` under plain uvicorn on a free loopback port in a thread; yields its URL."""
+    with serve_in_thread(
+        lambda _port: uvicorn.Server(uvicorn.Config(app, lifespan="on", log_level="warning"))
+    ) as url:
+        yield url
 
 
 class Inbox:

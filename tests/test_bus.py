@@ -25,9 +25,7 @@ from schemas.registry import encode
 from services.common.bus import MAX_PAYLOAD_BYTES, Bus, InMemoryBus, InMemoryNetwork, ZenohBus
 from services.common.errors import BusError
 from services.common.zenoh_config import build_zenoh_config
-
-# A safety net for a broken build, not a performance claim: a healthy loopback answers in ms.
-PATIENCE_S = 15.0
+from tests.waiting import PATIENCE_S, wait_until
 
 
 def free_tcp_endpoint() -> str:
@@ -36,15 +34,6 @@ def free_tcp_endpoint() -> str:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     return f"tcp/127.0.0.1:{port}"
-
-
-def wait_until(condition: Callable[[], bool], timeout_s: float = PATIENCE_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.005)
-    return condition()
 
 
 class Inbox:

@@ -3,7 +3,6 @@
 JSON-only commands, read timeouts and the connection cap."""
 
 import socket
-import threading
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -28,6 +27,7 @@ from services.api.server import (
     connection_cap,
 )
 from services.common.bus import InMemoryBus, InMemoryNetwork
+from tests.servers import serve_in_thread
 from tests.test_api import PATIENCE_S, FakeClock, Inbox, wait_until
 
 TARGET = {"x": 0.5, "y": 0.0}
@@ -38,21 +38,10 @@ QUICK = HttpLimits(header_timeout_s=1.0, body_timeout_s=1.0, idle_timeout_s=1.0)
 @contextmanager
 def serve_guarded(app, limits: HttpLimits = QUICK) -> Iterator[str]:
     """``app`` under ``api_server`` on a free loopback port in a thread; yields its URL."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM, socket.IPPROTO_TCP)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = api_server(app, "127.0.0.1", port, limits, lifespan="on", log_level="warning")
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    try:
-        assert wait_until(lambda: server.started or not thread.is_alive()), "uvicorn hung"
-        assert server.started, "uvicorn did not start"
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(PATIENCE_S)
-        sock.close()
-    assert not thread.is_alive(), "uvicorn did not stop"
+    with serve_in_thread(
+        lambda port: api_server(app, "127.0.0.1", port, limits, lifespan="on", log_level="warning")
+    ) as url:
+        yield url
 
 
 @contextmanager
