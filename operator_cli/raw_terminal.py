@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import os
 import termios
-from types import TracebackType
 from typing import Self
 
 
@@ -73,12 +72,7 @@ class RawMode:
         self.active = True
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *_exc: object) -> None:
         self.restore()
 
     def restore(self) -> None:

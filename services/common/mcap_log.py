@@ -22,19 +22,20 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Literal, NamedTuple, Self
+from typing import IO, Literal, NamedTuple
 
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Schema
+from mcap.records import Channel, Schema
+from mcap.records import Message as McapMessage
 from mcap.writer import CompressionType, Writer
 
 from schemas.errors import MessageError
 from schemas.messages import SCHEMA_NAMESPACE, Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
 from schemas.registry import check_key_for, decode, encode, json_schema, schema_name
+from services.common.closing import Closing
 from services.common.errors import RecordingError
 from services.common.mcap_chunk_index_spill import spill_chunk_indexes
 
@@ -75,7 +76,7 @@ def seconds_to_ns(seconds: float) -> int:
     return round(seconds * 1e9)
 
 
-class McapLogWriter:
+class McapLogWriter(Closing):
     """Writes railstep messages to an MCAP file; thread-safe; close() finishes the file.
 
     Every message is on disk (in the OS, not fsynced unless ``fsync``) within
@@ -238,17 +239,6 @@ class McapLogWriter:
                 if self._chunk_indexes is not None:
                     self._chunk_indexes.close()
             self._flushed = self._written
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _channel_for(self, key: str, model: type[Message]) -> int:
         channel_id = self._channel_ids.get(key)
@@ -420,34 +410,30 @@ def iter_raw_records(
     wanted = None if topics is None else list(topics)
     if is_complete(path):
         with _open_recording(path) as stream:
-            for schema, channel, record in SeekingReader(stream).iter_messages(topics=wanted):
-                name = schema.name if schema is not None else ""
-                yield RawRecord(
-                    channel.topic,
-                    name,
-                    record.data,
-                    record.log_time,
-                    record.publish_time,
-                    channel.message_encoding,
-                )
+            for parts in SeekingReader(stream).iter_messages(topics=wanted):
+                yield _raw_record(*parts)
         return
     count = 0
     with _open_recording(path) as stream:
         records = NonSeekingReader(stream).iter_messages(topics=wanted, log_time_order=False)
         try:
-            for schema, channel, record in records:
-                name = schema.name if schema is not None else ""
-                yield RawRecord(
-                    channel.topic,
-                    name,
-                    record.data,
-                    record.log_time,
-                    record.publish_time,
-                    channel.message_encoding,
-                )
+            for parts in records:
+                yield _raw_record(*parts)
                 count += 1
         except _TRUNCATION_ERRORS as error:
             if on_truncated is None:
                 logger.warning("%s is truncated after %d messages: %r", path, count, error)
             else:
                 on_truncated(count, error)
+
+
+def _raw_record(schema: Schema | None, channel: Channel, record: McapMessage) -> RawRecord:
+    """One message as the mcap readers yield it (schema, channel, record), as a RawRecord."""
+    return RawRecord(
+        channel.topic,
+        schema.name if schema is not None else "",
+        record.data,
+        record.log_time,
+        record.publish_time,
+        channel.message_encoding,
+    )

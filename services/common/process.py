@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from types import FrameType, TracebackType
+from types import FrameType
 from typing import Self
 
 from services.common.bus import Bus, InMemoryBus, Subscription, ZenohBus
@@ -144,12 +144,7 @@ class ServiceProcess:
         logging.getLogger("railstep").addHandler(self._handler)
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *_exc: object) -> None:
         if self._signal is not None:
             self.log.info("%s: stopping", signal.Signals(self._signal).name)
         if self._handler is not None:

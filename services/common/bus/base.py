@@ -5,10 +5,9 @@ implement"; everything a service calls is here, once, on top of them.
 """
 
 import logging
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections.abc import Callable, Iterable
-from types import TracebackType
-from typing import Literal, Self
+from typing import Literal
 
 from schemas import keys
 from schemas.errors import MessageError
@@ -18,6 +17,7 @@ from services.common.bus.latch import NewestPayload
 from services.common.bus.limits import MAX_PAYLOAD_BYTES
 from services.common.bus.liveliness import AliveServices
 from services.common.bus.subscription import Subscription, SubscriptionPair, Undeclarer
+from services.common.closing import Closing
 from services.common.rejections import RejectionLog
 
 logger = logging.getLogger("railstep.bus")
@@ -30,7 +30,7 @@ PayloadCallback = Callable[[str, bytes], None]
 LivelinessCallback = Callable[[str, bool], None]
 
 
-class Bus(ABC):
+class Bus(Closing):
     """Publish/subscribe of railstep messages, liveliness of services."""
 
     def __init__(self, *, prefix: str = "") -> None:
@@ -191,17 +191,6 @@ class Bus(ABC):
         """Undeclare everything and close the transport; safe to call twice."""
         self._alive.close()
         self._close_transport()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        traceback: TracebackType | None,
-    ) -> None:
-        self.close()
 
     # -- shared machinery ---------------------------------------------------------------
     def _checked_key(self, wire_key: str, payload: bytes) -> str | None:

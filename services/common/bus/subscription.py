@@ -2,27 +2,17 @@
 
 import logging
 import threading
-from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import Self
 
 import zenoh
+
+from services.common.closing import Closing
 
 logger = logging.getLogger("railstep.bus")
 
 
-class Subscription(ABC):
+class Subscription(Closing):
     """A declared subscriber, token or watcher; ``close()`` undeclares it (idempotent)."""
-
-    @abstractmethod
-    def close(self) -> None:
-        """Undeclare what this subscription holds; a second call does nothing."""
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        self.close()
 
 
 class Undeclarer(Subscription):
