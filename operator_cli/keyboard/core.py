@@ -16,6 +16,7 @@ target is set; the resulting goal is sent in the world frame.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -55,8 +56,9 @@ class Reaction:
 
 
 @dataclass
-class OperatorView:
-    """What a keyboard operator knows of the bus, and how it stops and quits.
+class OperatorView(ABC):
+    """What a keyboard operator knows of the bus, and how it stops and quits (abstract: a
+    mode says what a key does, ``press``).
 
     ``target`` is the goal the navigator is believed to pursue: the last one this operator
     sent, or one another source (the api) sent; a stop from anyone clears it. The modes
@@ -72,10 +74,10 @@ class OperatorView:
     stops_sent: int = 0
     notice: str = "ready"
 
+    @abstractmethod
     def press(self, token: str, t: float, now: float) -> Reaction:
         """React to one key token: ``t`` (s, wall clock) is stamped on what is published,
         ``now`` (s, the shell's monotonic clock) times held keys."""
-        raise NotImplementedError
 
     def tick(self, t: float, now: float) -> Reaction:
         """What is due at ``now`` without a key (a released key, a repeat): nothing here."""

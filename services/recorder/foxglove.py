@@ -216,6 +216,10 @@ def _sole_cube(x: float, y: float, z: float, yaw: float, thickness: float, rgba:
     }
 
 
+Rail = tuple[tuple[float, float], tuple[float, float]]
+"""A rail's two ends (x, y) in m, world frame."""
+
+
 def scene(
     time_ns: int,
     *,
@@ -223,108 +227,118 @@ def scene(
     joints: JointState | None = None,
     milestones: Iterable[Milestone] = (),
     target: tuple[float, float, float] | None = None,
-    rail: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    rail: Rail | None = None,
 ) -> Json:
     """``foxglove.SceneUpdate`` of the walk, world frame; entities absent from the input are
     left out (a missing one keeps what an earlier update showed)."""
     entities: list[Json] = []
     milestones = list(milestones)
     if state is not None:
-        feet = _entity("feet/measured", WORLD_FRAME, time_ns)
-        cubes = []
-        for sole, touching in (
-            (state.left_foot, state.contacts.left),
-            (state.right_foot, state.contacts.right),
-        ):
-            rgba = colour(0.1, 0.75, 0.2, 0.9) if touching else colour(0.6, 0.6, 0.6, 0.6)
-            cubes.append(_sole_cube(*sole, model.FOOT_THICKNESS, rgba))
-        feet["cubes"] = cubes
-        entities.append(feet)
-        com = _entity("com/measured", WORLD_FRAME, time_ns)
-        com["spheres"] = [
-            {
-                "pose": pose(measured_com(state, joints)),
-                "size": vector3((0.03, 0.03, 0.03)),
-                "color": colour(1.0, 0.85, 0.1),
-            }
-        ]
-        entities.append(com)
+        entities += [_measured_feet(state, time_ns), _measured_com(state, joints, time_ns)]
     if milestones:
-        steps = _entity("footsteps/planned", WORLD_FRAME, time_ns)
-        planned_colour = {side: colour(*rgb, 0.35) for side, rgb in FOOT_COLOURS.items()}
-        steps["cubes"] = [
-            _sole_cube(sole[0], sole[1], 0.0, sole[2], SOLE_DRAW_THICKNESS, planned_colour[side])
-            for milestone in milestones
-            for side, sole in (("left", milestone.left), ("right", milestone.right))
-        ]
-        steps["lines"] = [
-            {
-                "type": LINE_TYPE["LINE_STRIP"],
-                "pose": pose((0.0, 0.0, 0.0)),
-                "thickness": 0.006,
-                "scale_invariant": False,
-                "points": [vector3((m.com[0], m.com[1], 0.01)) for m in milestones],
-                "color": colour(1.0, 0.55, 0.0, 0.9),
-                "colors": [],
-                "indices": [],
-            }
-        ]
-        entities.append(steps)
-        last = milestones[-1]
-        planned = _entity("com/planned", WORLD_FRAME, time_ns)
-        planned["spheres"] = [
-            {
-                "pose": pose((last.com[0], last.com[1], model.NOMINAL_COM_HEIGHT)),
-                "size": vector3((0.025, 0.025, 0.025)),
-                "color": colour(1.0, 0.55, 0.0, 0.8),
-            }
-        ]
-        entities.append(planned)
+        entities += [_planned_footsteps(milestones, time_ns), _planned_com(milestones[-1], time_ns)]
     if target is not None:
-        arrow = _entity("target", WORLD_FRAME, time_ns)
-        arrow["arrows"] = [
-            {
-                "pose": pose((target[0], target[1], 0.01), yaw_quaternion(target[2])),
-                "shaft_length": 0.12,
-                "shaft_diameter": 0.015,
-                "head_length": 0.05,
-                "head_diameter": 0.04,
-                "color": colour(0.85, 0.1, 0.85),
-            }
-        ]
-        entities.append(arrow)
+        entities.append(_target_arrow(target, time_ns))
     if rail is not None:
-        (x0, y0), (x1, y1) = rail
-        line = _entity("rail", WORLD_FRAME, time_ns)
-        line["lines"] = [
-            {
-                "type": LINE_TYPE["LINE_STRIP"],
-                "pose": pose((0.0, 0.0, 0.0)),
-                "thickness": 0.01,
-                "scale_invariant": False,
-                "points": [vector3((x0, y0, 0.002)), vector3((x1, y1, 0.002))],
-                "color": colour(0.55, 0.1, 0.9, 0.8),
-                "colors": [],
-                "indices": [],
-            },
-            {
-                "type": LINE_TYPE["LINE_LIST"],
-                "pose": pose((0.0, 0.0, 0.0)),
-                "thickness": 0.003,
-                "scale_invariant": False,
-                "points": [vector3((x, y, 0.003)) for x, y in rail_stance_edges(rail)],
-                "color": colour(0.55, 0.1, 0.9, 0.45),
-                "colors": [],
-                "indices": [],
-            },
-        ]
-        entities.append(line)
+        entities.append(_rail_lines(rail, time_ns))
     return {"deletions": [], "entities": entities}
 
 
-def rail_stance_edges(
-    rail: tuple[tuple[float, float], tuple[float, float]],
-) -> list[tuple[float, float]]:
+def _world_entity(entity_id: str, time_ns: int, field: str, primitives: list[Json]) -> Json:
+    """An entity of the world frame holding ``primitives`` under ``field`` (cubes, lines...)."""
+    entity = _entity(entity_id, WORLD_FRAME, time_ns)
+    entity[field] = primitives
+    return entity
+
+
+def _sphere(position: Sequence[float], diameter: float, rgba: Json) -> Json:
+    """A sphere primitive of ``diameter`` (m) centred at ``position`` (m)."""
+    return {"pose": pose(position), "size": vector3((diameter, diameter, diameter)), "color": rgba}
+
+
+def _line(kind: str, points: Iterable[Sequence[float]], thickness: float, rgba: Json) -> Json:
+    """A line primitive (``kind``: LINE_STRIP or LINE_LIST) through ``points`` (m, world),
+    ``thickness`` m wide."""
+    return {
+        "type": LINE_TYPE[kind],
+        "pose": pose((0.0, 0.0, 0.0)),
+        "thickness": thickness,
+        "scale_invariant": False,
+        "points": [vector3(point) for point in points],
+        "color": rgba,
+        "colors": [],
+        "indices": [],
+    }
+
+
+def _measured_feet(state: RobotState, time_ns: int) -> Json:
+    """The measured soles: green where in contact, grey where not."""
+    cubes = []
+    for sole, touching in (
+        (state.left_foot, state.contacts.left),
+        (state.right_foot, state.contacts.right),
+    ):
+        rgba = colour(0.1, 0.75, 0.2, 0.9) if touching else colour(0.6, 0.6, 0.6, 0.6)
+        cubes.append(_sole_cube(*sole, model.FOOT_THICKNESS, rgba))
+    return _world_entity("feet/measured", time_ns, "cubes", cubes)
+
+
+def _measured_com(state: RobotState, joints: JointState | None, time_ns: int) -> Json:
+    """The measured centre of mass, a 3 cm sphere."""
+    sphere = _sphere(measured_com(state, joints), 0.03, colour(1.0, 0.85, 0.1))
+    return _world_entity("com/measured", time_ns, "spheres", [sphere])
+
+
+def _planned_footsteps(milestones: list[Milestone], time_ns: int) -> Json:
+    """The planned soles, tinted by side, and the planned COM path on the ground."""
+    planned_colour = {side: colour(*rgb, 0.35) for side, rgb in FOOT_COLOURS.items()}
+    steps = _world_entity(
+        "footsteps/planned",
+        time_ns,
+        "cubes",
+        [
+            _sole_cube(sole[0], sole[1], 0.0, sole[2], SOLE_DRAW_THICKNESS, planned_colour[side])
+            for milestone in milestones
+            for side, sole in (("left", milestone.left), ("right", milestone.right))
+        ],
+    )
+    com_path = [(m.com[0], m.com[1], 0.01) for m in milestones]
+    steps["lines"] = [_line("LINE_STRIP", com_path, 0.006, colour(1.0, 0.55, 0.0, 0.9))]
+    return steps
+
+
+def _planned_com(last: Milestone, time_ns: int) -> Json:
+    """Where the last milestone puts the COM, at the nominal COM height."""
+    position = (last.com[0], last.com[1], model.NOMINAL_COM_HEIGHT)
+    sphere = _sphere(position, 0.025, colour(1.0, 0.55, 0.0, 0.8))
+    return _world_entity("com/planned", time_ns, "spheres", [sphere])
+
+
+def _target_arrow(target: tuple[float, float, float], time_ns: int) -> Json:
+    """The goal (x, y in m, theta in rad, world frame) as an arrow along its heading."""
+    arrow = {
+        "pose": pose((target[0], target[1], 0.01), yaw_quaternion(target[2])),
+        "shaft_length": 0.12,
+        "shaft_diameter": 0.015,
+        "head_length": 0.05,
+        "head_diameter": 0.04,
+        "color": colour(0.85, 0.1, 0.85),
+    }
+    return _world_entity("target", time_ns, "arrows", [arrow])
+
+
+def _rail_lines(rail: Rail, time_ns: int) -> Json:
+    """The rail as a line and the canonical stances along it as thin outlines."""
+    (x0, y0), (x1, y1) = rail
+    outlines = [(x, y, 0.003) for x, y in rail_stance_edges(rail)]
+    lines = [
+        _line("LINE_STRIP", [(x0, y0, 0.002), (x1, y1, 0.002)], 0.01, colour(0.55, 0.1, 0.9, 0.8)),
+        _line("LINE_LIST", outlines, 0.003, colour(0.55, 0.1, 0.9, 0.45)),
+    ]
+    return _world_entity("rail", time_ns, "lines", lines)
+
+
+def rail_stance_edges(rail: Rail) -> list[tuple[float, float]]:
     """Sole outlines of the canonical stance (soles at +-p_fc from the COM, facing along the
     rail) every RAIL_STANCE_SPACING_M along the rail, as LINE_LIST point pairs (m, world)."""
     (x0, y0), (x1, y1) = rail
