@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from operator_cli.log_tools.reading import EXIT_BAD_INPUT, LogToolError, Reading
-from services.common.cli import command_parser
+from services.common.cli import run_standalone
 from services.common.errors import RecordingError
 
 
@@ -99,9 +99,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``railstep log``: parse ``argv`` and run; returns the exit status."""
-    parser = command_parser("railstep log", __doc__)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return run_standalone("railstep log", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

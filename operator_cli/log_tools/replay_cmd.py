@@ -35,7 +35,7 @@ from operator_cli.raw_terminal import RawMode
 from schemas.errors import RailstepError
 from schemas.keys import ALL_KEY_EXPR, ROBOT_VIEW_KEY, check_prefix
 from services.common.bus import Bus
-from services.common.cli import command_parser
+from services.common.cli import run_standalone
 from services.common.errors import RecordingError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -287,9 +287,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``railstep replay``: parse ``argv`` and run; returns the exit status."""
-    parser = command_parser("railstep replay", __doc__)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return run_standalone("railstep replay", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -3,14 +3,12 @@
 import sys
 
 from services.api.service import DESCRIPTION, add_arguments, run
-from services.common.cli import command_parser
+from services.common.cli import run_standalone
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the command line) and run the api; its exit status."""
-    parser = command_parser("python -m services.api", DESCRIPTION)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return run_standalone("python -m services.api", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

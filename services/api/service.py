@@ -7,7 +7,6 @@ ServiceProcess handlers, which only note the stop.
 """
 
 import argparse
-import math
 import sys
 
 from schemas import WORKSPACE_RADIUS_M, KeyExprError, check_service_name
@@ -27,7 +26,7 @@ from services.api.settings import (
     SERVICE_NAME,
     ApiSettings,
 )
-from services.common.cli import port_number
+from services.common.cli import port_number, positive_number
 from services.common.errors import BusError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -40,16 +39,6 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
 # Requests still running when a stop is asked get this long (s) before their connection is cut.
 GRACEFUL_SHUTDOWN_S = 1.0
-
-
-def _radius(text: str) -> float:
-    try:
-        radius = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of metres") from None
-    if not (math.isfinite(radius) and radius > 0):
-        raise argparse.ArgumentTypeError(f"workspace radius must be positive, got {text}")
-    return radius
 
 
 def _service(text: str) -> str:
@@ -67,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workspace-radius",
-        type=_radius,
+        type=positive_number,
         default=WORKSPACE_RADIUS_M,
         metavar="M",
         help="targets farther than this from the world origin are refused (422); "

@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import copy
 import logging
+import math
 import os
+from collections.abc import Callable
 from importlib import metadata as package_metadata
 
 from schemas.errors import RailstepError
@@ -125,3 +127,29 @@ def port_number(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
     return port
+
+
+def positive_number(text: str) -> float:
+    """A finite number > 0 (argparse type), in the unit the option names."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def run_standalone(
+    prog: str,
+    description: str | None,
+    add_arguments: Callable[[argparse.ArgumentParser], None],
+    run: Callable[[argparse.Namespace], int],
+    argv: list[str] | None,
+) -> int:
+    """A standalone entry point's ``main``: parse ``argv`` (default: the command line) with
+    ``command_parser(prog, description)`` and ``add_arguments``, then ``run``; its exit
+    status."""
+    parser = command_parser(prog, description)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))

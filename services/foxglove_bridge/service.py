@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 import threading
 import time
@@ -32,7 +31,7 @@ from schemas.dataflow import FOXGLOVE
 from schemas.keys import STEER_KEY, TARGET_KEY
 from schemas.messages import Message, Steer
 from services.common.bus import Bus, Subscription
-from services.common.cli import command_parser
+from services.common.cli import positive_number, run_standalone
 from services.common.errors import BusError
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -54,16 +53,6 @@ SERVICE = "foxglove"
 TICK_S = FOXGLOVE.period_s  # the loop: held-stick repeats and the periodic robot body
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The bridge's flags, zenoh's included."""
     parser.add_argument("--host", default=FOXGLOVE_HOST, help=f"default {FOXGLOVE_HOST}")
@@ -75,7 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--twist-hold-s",
-        type=_positive,
+        type=positive_number,
         default=DEFAULT_TWIST_HOLD_S,
         metavar="S",
         help="a client's stick holds this long after its last Twist (Teleop publishes a held "
@@ -83,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workspace-radius",
-        type=_positive,
+        type=positive_number,
         default=WORKSPACE_RADIUS_M,
         metavar="M",
         help="pose goals farther than this from the world origin are refused; "
@@ -287,9 +276,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the command line) and run the bridge; its exit status."""
-    parser = command_parser("railstep foxglove", __doc__)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return run_standalone("railstep foxglove", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -2,15 +2,13 @@
 
 import sys
 
-from services.common.cli import command_parser
+from services.common.cli import run_standalone
 from services.robot.service import DESCRIPTION, add_arguments, run
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` (default: the command line) and run the robot; its exit status."""
-    parser = command_parser("python -m services.robot", DESCRIPTION)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return run_standalone("python -m services.robot", DESCRIPTION, add_arguments, run, argv)
 
 
 if __name__ == "__main__":
