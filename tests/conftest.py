@@ -15,6 +15,7 @@ from services.common.zenoh_config import STATE_DIR_ENV, ZENOH_CONFIG_ENV
 
 
 def pytest_configure(config) -> None:
+    """Point ``$RAILSTEP_STATE_DIR`` below a plain file and drop ``$ZENOH_CONFIG``."""
     blocker = Path(tempfile.mkdtemp(prefix="railstep-test-state-")) / "not-a-directory"
     blocker.write_text("tests give railstep up --state-dir or --insecure\n")
     os.environ[STATE_DIR_ENV] = str(blocker / "railstep")

@@ -36,6 +36,7 @@ class FoxgloveClient:
         self.messages: list[tuple[str, int, bytes]] = []  # (topic, log time ns, payload)
 
     def close(self) -> None:
+        """Close the WebSocket."""
         self.ws.close()
 
     def __enter__(self) -> FoxgloveClient:
@@ -72,6 +73,8 @@ class FoxgloveClient:
         return True
 
     def subscribe(self, topics: list[str]) -> None:
+        """Subscribe to the advertised channels of ``topics`` (advertised before: see
+        receive_until)."""
         subscriptions = []
         for topic in topics:
             subscription_id = len(self._subscriptions) + 1
@@ -80,17 +83,22 @@ class FoxgloveClient:
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
 
     def received(self, topic: str) -> list[dict[str, Any]]:
+        """The JSON messages received so far on ``topic``, oldest first."""
         return [json.loads(payload) for name, _, payload in self.messages if name == topic]
 
     def advertise(self, channel_id: int, topic: str, schema_name: str, encoding="json") -> None:
+        """Advertise a client channel ``channel_id`` publishing ``schema_name`` on ``topic``."""
         channel = {"id": channel_id, "topic": topic, "encoding": encoding}
         channel["schemaName"] = schema_name
         self.ws.send(json.dumps({"op": "advertise", "channels": [channel]}))
 
     def unadvertise(self, channel_id: int) -> None:
+        """Withdraw the client channel ``channel_id``."""
         self.ws.send(json.dumps({"op": "unadvertise", "channelIds": [channel_id]}))
 
     def publish(self, channel_id: int, payload: dict[str, Any] | bytes) -> None:
+        """Send ``payload`` (bytes as they are, a dict as JSON) on client channel
+        ``channel_id``."""
         data = payload if isinstance(payload, bytes) else json.dumps(payload).encode()
         self.ws.send(struct.pack("<BI", MESSAGE_DATA, channel_id) + data)
 

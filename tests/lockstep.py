@@ -13,6 +13,10 @@ from services.robot.core import TICK_S, RobotCore
 
 
 class Lockstep:
+    """The robot core on ``backend``, a pattern generator node and a navigator node, ticked
+    together every TICK_S (5 ms) of robot time; faults are the switches ``link_up`` and
+    kill/restart_pattern_generator."""
+
     def __init__(self, backend) -> None:  # type: ignore[no-untyped-def]
         self.core = RobotCore(backend)
         self.nav = NavigatorNode(robot_navigator_params())
@@ -25,18 +29,25 @@ class Lockstep:
 
     @property
     def t(self) -> float:
+        """The robot's time (s)."""
         return self.core.t
 
     def send_target(self, target: Target) -> None:
+        """Hand ``target`` to the navigator; the milestones it answers go to the pattern
+        generator."""
         self._deliver(self.nav.on_target(target))
 
     def kill_pattern_generator(self) -> None:
+        """The pattern generator dies: no node, no command in flight."""
         self.pgn, self.command = None, None
 
     def restart_pattern_generator(self) -> None:
+        """A fresh pattern generator node, knowing nothing of the walk so far."""
         self.pgn = PatternGeneratorNode()
 
     def tick(self) -> RobotState:
+        """One robot tick (TICK_S): the last command in, the state out to both nodes (unless
+        the link is down); the state."""
         state = self.core.tick(self.command if self.link_up else None).robot_state
         self.command = None
         self.states.append(state)

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
@@ -70,3 +71,24 @@ def publish_until_walking(bus: ZenohBus, states, target, patience_s: float) -> b
         return any(s.walking for s in states.messages()[-50:])
 
     return wait_until(walking, patience_s)
+
+
+def up_children(up_pid: int) -> dict[str, int]:
+    """Stack process name -> pid of every process ``railstep up`` (pid ``up_pid``) started,
+    read from /proc (what each child's command line runs, whatever ``up`` says)."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            words = [w.decode() for w in (entry / "cmdline").read_bytes().split(b"\0") if w]
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid != up_pid:
+            continue
+        if "services.router" in words:
+            found["router"] = int(entry.name)
+        elif "operator_cli.cli" in words:  # not an exiting child with no command line left
+            found[words[words.index("operator_cli.cli") + 1]] = int(entry.name)
+    return found

@@ -29,39 +29,28 @@ NAMES = tuple(
     f"{side}_{joint}" for side in ("l", "r") for joint in ("hy", "hr", "hp", "kp", "ap", "ar")
 )
 
+MILESTONE = Milestone(
+    t=0.5,
+    i=3,
+    swing="left",
+    left=(0.1, 0.1, 0.0),
+    right=(0.0, -0.1, 0.0),
+    com=(0.05, 0.0, 0.0),
+    target=(2.0, 0.0, 0.0),
+    s=0.25,
+    feasible=True,
+    escape=False,
+)
+
 SAMPLES: dict[str, schemas.Message] = {
     schemas.TARGET_KEY: Target(t=1.5, x=1.0, y=-2.0, theta=0.5, frame="robot", source="api"),
     schemas.HEARTBEAT_KEY: Heartbeat(t=2.0, source="operator", seq=7),
     schemas.STOP_KEY: StopCommand(t=3.0, source="api", reason="user"),
     schemas.STEER_KEY: schemas.Steer(t=3.5, x=0.5, y=-0.25, yaw=1.0, source="operator"),
-    schemas.MILESTONE_KEY: Milestone(
-        t=0.5,
-        i=3,
-        swing="left",
-        left=(0.1, 0.1, 0.0),
-        right=(0.0, -0.1, 0.0),
-        com=(0.05, 0.0, 0.0),
-        target=(2.0, 0.0, 0.0),
-        s=0.25,
-        feasible=True,
-        escape=False,
-    ),
+    schemas.MILESTONE_KEY: MILESTONE,
     schemas.PLAN_KEY: schemas.NavigatorPlan(
         t=0.5,
-        steps=(
-            Milestone(
-                t=0.5,
-                i=3,
-                swing="left",
-                left=(0.1, 0.1, 0.0),
-                right=(0.0, -0.1, 0.0),
-                com=(0.05, 0.0, 0.0),
-                target=(2.0, 0.0, 0.0),
-                s=0.25,
-                feasible=True,
-                escape=False,
-            ),
-        ),
+        steps=(MILESTONE,),
         rail=schemas.PlannedRail(
             i=3, start=(0.0, 0.0, 0.0), goal=(2.0, 0.0, 0.0), s=0.25, p_fc=(0.0, 0.1), theta_fb=0.0
         ),

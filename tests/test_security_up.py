@@ -36,6 +36,7 @@ from schemas import (
 from schemas.registry import encode
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config, read_credentials, with_credentials
+from tests.processes import up_children
 from tests.test_api import robot_state as robot_state_message
 from tests.test_bus import free_tcp_endpoint, wait_until
 from tests.test_security_zenoh import REFUSED_TIMEOUT_MS, Samples, insert
@@ -98,22 +99,7 @@ class Up:
 
     def children(self) -> dict[str, int]:
         """Stack process name -> pid, from the command lines of up's children."""
-        found = {}
-        for entry in Path("/proc").iterdir():
-            if not entry.name.isdigit():
-                continue
-            try:
-                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                words = [w.decode() for w in (entry / "cmdline").read_bytes().split(b"\0") if w]
-            except (OSError, IndexError, ValueError):
-                continue
-            if ppid != self.process.pid:
-                continue
-            if "services.router" in words:
-                found["router"] = int(entry.name)
-            elif "operator_cli.cli" in words:
-                found[words[words.index("operator_cli.cli") + 1]] = int(entry.name)
-        return found
+        return up_children(self.process.pid)
 
     def session_config(self, user: str | None, timeout_ms: int | None = None) -> zenoh.Config:
         """A client of the stack's router, as ``user`` (None: no credentials)."""

@@ -10,32 +10,17 @@ import math
 import threading
 import time
 
-import pytest
 from websockets.sync.client import connect
 
 from schemas import PLAN_KEY, STOP_KEY, NavigatorPlan, StopCommand
-from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
+from tests import test_stack_e2e
 from tests.test_bus import Inbox
 from tests.test_stack_e2e import Stack, standing_still
 
 STREAM_PERIOD_S = 0.05  # 20 Hz, well inside the 50 Hz a stick may stream at
 STEPS = 6  # steps walked on the held stick
 
-
-@pytest.fixture(scope="module")
-def stack(tmp_path_factory):
-    stack = Stack(tmp_path_factory.mktemp("steer"))
-    try:
-        stack.wait_healthy()
-        config = build_zenoh_config(mode="client", connect=[stack.router], multicast_scouting=False)
-        stack.bus = ZenohBus(config)
-        yield stack
-    finally:
-        if stack.bus is not None:
-            stack.bus.close()
-        if stack.process.poll() is None:
-            stack.stop()
+stack = test_stack_e2e.stack  # the fixture: `railstep up` healthy, with a client bus
 
 
 class StickStream:
