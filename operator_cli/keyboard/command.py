@@ -59,7 +59,13 @@ EXIT_BAD_INPUT = 2
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The operator's flags: the mode and its settings, and the zenoh flags."""
-    keys = parser.add_argument_group("keyboard")
+    _add_keyboard_arguments(parser.add_argument_group("keyboard"))
+    _add_joystick_arguments(parser.add_argument_group("joystick"))
+    add_zenoh_arguments(parser, user="operator")
+
+
+def _add_keyboard_arguments(keys: argparse._ArgumentGroup) -> None:
+    """The keyboard modes' flags: hold-to-walk (the default) or --nudge, and their steps."""
     keys.add_argument(
         "--nudge",
         action="store_true",
@@ -90,7 +96,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"--nudge: initial step size in units of {LINEAR_STEP_INCREMENT_M} m / 0.1 rad "
         "(default %(default)s)",
     )
-    pad = parser.add_argument_group("joystick")
+
+
+def _add_joystick_arguments(pad: argparse._ArgumentGroup) -> None:
+    """The joystick's flags: its device, axes, dead zone and stop button."""
     pad.add_argument(
         "--joystick",
         metavar="DEVICE",
@@ -128,7 +137,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="joystick button number that stops the robot (default %(default)s)",
     )
-    add_zenoh_arguments(parser, user="operator")
 
 
 def _axis_list(text: str) -> frozenset[str]:

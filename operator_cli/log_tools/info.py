@@ -4,22 +4,17 @@ closed cleanly, is being recorded or was cut short."""
 
 from __future__ import annotations
 
-import struct
 from collections import Counter
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-import zstandard
-from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Chunk, Header, Metadata
 from mcap.stream_reader import StreamReader
 
 from operator_cli.log_tools.reading import Reading
-from services.common.mcap_log import is_being_written
-
-_CUT_SHORT = (McapError, EOFError, ValueError, RuntimeError, struct.error, zstandard.ZstdError)
+from services.common.mcap_read import TRUNCATION_ERRORS, is_being_written
 
 
 @dataclass(frozen=True)
@@ -119,7 +114,7 @@ def _linear_layout(path: Path) -> Layout:
                     attachments.append(
                         AttachmentInfo(record.name, record.media_type, len(record.data))
                     )
-        except _CUT_SHORT:
+        except TRUNCATION_ERRORS:
             pass  # the cut: what came before it is all there is
     return Layout(library, profile, dict(chunks), tuple(metadata), tuple(attachments))
 
@@ -127,39 +122,50 @@ def _linear_layout(path: Path) -> Layout:
 def recording_info(path: str | Path) -> RecordingInfo:
     """What ``path`` holds: from the summary of a finished file, by a linear pass otherwise."""
     reading = Reading(Path(path))
-    size = reading.path.stat().st_size
     if reading.complete:
-        with open(reading.path, "rb") as stream:
-            reader = SeekingReader(stream)
-            summary = reader.get_summary()
-            layout = _summary_layout(reader)
-        assert summary is not None and summary.statistics is not None
-        stats = summary.statistics
-        duration = (stats.message_end_time - stats.message_start_time) / 1e9
-        topics = []
-        for channel_id, channel in sorted(summary.channels.items(), key=lambda c: c[1].topic):
-            schema = summary.schemas.get(channel.schema_id)
-            count = stats.channel_message_counts.get(channel_id, 0)
-            topics.append(
-                TopicInfo(
-                    channel.topic,
-                    schema.name if schema else "",
-                    channel.message_encoding,
-                    count,
-                    _rate(count, duration),
-                )
+        return _summary_info(reading)
+    return _linear_info(reading)
+
+
+def _summary_info(reading: Reading) -> RecordingInfo:
+    """A finished file's RecordingInfo, from its summary (statistics, channels, schemas)."""
+    size = reading.path.stat().st_size
+    with open(reading.path, "rb") as stream:
+        reader = SeekingReader(stream)
+        summary = reader.get_summary()
+        layout = _summary_layout(reader)
+    assert summary is not None and summary.statistics is not None
+    stats = summary.statistics
+    duration = (stats.message_end_time - stats.message_start_time) / 1e9
+    topics = []
+    for channel_id, channel in sorted(summary.channels.items(), key=lambda c: c[1].topic):
+        schema = summary.schemas.get(channel.schema_id)
+        count = stats.channel_message_counts.get(channel_id, 0)
+        topics.append(
+            TopicInfo(
+                channel.topic,
+                schema.name if schema else "",
+                channel.message_encoding,
+                count,
+                _rate(count, duration),
             )
-        empty = stats.message_count == 0
-        return RecordingInfo(
-            reading.path,
-            True,
-            stats.message_count,
-            None if empty else stats.message_start_time,
-            None if empty else stats.message_end_time,
-            tuple(topics),
-            size,
-            layout=layout,
         )
+    empty = stats.message_count == 0
+    return RecordingInfo(
+        reading.path,
+        True,
+        stats.message_count,
+        None if empty else stats.message_start_time,
+        None if empty else stats.message_end_time,
+        tuple(topics),
+        size,
+        layout=layout,
+    )
+
+
+def _linear_info(reading: Reading) -> RecordingInfo:
+    """An unfinished file's RecordingInfo, by reading every message up to its cut."""
+    size = reading.path.stat().st_size
     being_recorded = is_being_written(reading.path)
     counts: dict[str, int] = {}
     encodings: dict[str, str] = {}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from operator_cli.log_tools.reading import LogToolError, Reading
 from robot_sim.model import sole_corners
@@ -20,6 +21,9 @@ from schemas.keys import JOINT_STATE_KEY, MILESTONE_KEY, ROBOT_STATE_KEY, TARGET
 from schemas.messages import JointState, Milestone, RobotState, Target
 from schemas.registry import decode
 from services.recorder.foxglove import measured_com
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 TOUCHDOWN_MOVE_M = 0.01  # a contact pose this far from the last drawn one is a new footprint
 
@@ -86,62 +90,88 @@ def plot_run(run: RunTrace, output: str | Path, title: str) -> None:
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
-    from matplotlib.patches import Polygon
 
     figure, axes = plt.subplots(figsize=(8, 8))
     try:
-        for side, (x, y, yaw) in run.footprints:
-            axes.add_patch(
-                Polygon(sole_corners(x, y, yaw), closed=True, alpha=0.35, color=COLOURS[side])
-            )
-        milestones = [run.planned[i] for i in sorted(run.planned)]
-        for milestone in milestones:
-            for side, (x, y, yaw) in (("left", milestone.left), ("right", milestone.right)):
-                axes.add_patch(
-                    Polygon(
-                        sole_corners(x, y, yaw),
-                        closed=True,
-                        fill=False,
-                        linestyle="--",
-                        edgecolor=COLOURS[side],
-                    )
-                )
-        if milestones:
-            axes.plot(
-                [m.com[0] for m in milestones],
-                [m.com[1] for m in milestones],
-                "o-",
-                color="tab:orange",
-                markersize=3,
-                label="planned COM",
-            )
-        for index, ((x0, y0), (x1, y1)) in enumerate(run.rails):
-            label = "virtual rail" if index == 0 else None
-            axes.plot([x0, x1], [y0, y1], ":", color="tab:purple", linewidth=2, label=label)
-        if run.com:
-            axes.plot(*zip(*run.com, strict=True), "-", color="goldenrod", label="measured COM")
-        for index, (x, y, theta) in enumerate(run.targets):
-            axes.plot(x, y, "*", color="m", markersize=14, label="target" if index == 0 else None)
-            axes.annotate(
-                "", (x + 0.1 * math.cos(theta), y + 0.1 * math.sin(theta)), (x, y),
-                arrowprops={"arrowstyle": "->", "color": "m"},
-            )  # fmt: skip
-        axes.plot([], [], "s", color=COLOURS["left"], alpha=0.35, label="measured left sole")
-        axes.plot([], [], "s", color=COLOURS["right"], alpha=0.35, label="measured right sole")
-        axes.plot([], [], "--", color="gray", label="planned soles (dashed)")
-        axes.set_aspect("equal")
-        axes.autoscale_view()
-        axes.margins(0.1)
-        axes.grid(True, alpha=0.3)
-        axes.set_xlabel("x (m)")
-        axes.set_ylabel("y (m)")
-        axes.set_title(title)
-        axes.legend(loc="best", fontsize="small")
+        _draw_soles(axes, run)
+        _draw_paths(axes, run)
+        _draw_targets(axes, run)
+        _finish(axes, title)
         figure.savefig(output, dpi=100)
     except OSError as error:
         raise LogToolError(f"cannot write {output}: {error.strerror or error}") from None
     finally:
         plt.close(figure)
+
+
+def _draw_soles(axes: Axes, run: RunTrace) -> None:
+    """The measured soles filled, the planned ones dashed (world frame, m)."""
+    from matplotlib.patches import Polygon
+
+    for side, (x, y, yaw) in run.footprints:
+        axes.add_patch(
+            Polygon(sole_corners(x, y, yaw), closed=True, alpha=0.35, color=COLOURS[side])
+        )
+    for milestone in _milestones(run):
+        for side, (x, y, yaw) in (("left", milestone.left), ("right", milestone.right)):
+            axes.add_patch(
+                Polygon(
+                    sole_corners(x, y, yaw),
+                    closed=True,
+                    fill=False,
+                    linestyle="--",
+                    edgecolor=COLOURS[side],
+                )
+            )
+
+
+def _draw_paths(axes: Axes, run: RunTrace) -> None:
+    """The planned COM, the virtual rails and the measured COM (world frame, m)."""
+    milestones = _milestones(run)
+    if milestones:
+        axes.plot(
+            [m.com[0] for m in milestones],
+            [m.com[1] for m in milestones],
+            "o-",
+            color="tab:orange",
+            markersize=3,
+            label="planned COM",
+        )
+    for index, ((x0, y0), (x1, y1)) in enumerate(run.rails):
+        label = "virtual rail" if index == 0 else None
+        axes.plot([x0, x1], [y0, y1], ":", color="tab:purple", linewidth=2, label=label)
+    if run.com:
+        axes.plot(*zip(*run.com, strict=True), "-", color="goldenrod", label="measured COM")
+
+
+def _draw_targets(axes: Axes, run: RunTrace) -> None:
+    """Each target as a star with an arrow along its heading (world frame, m and rad)."""
+    for index, (x, y, theta) in enumerate(run.targets):
+        axes.plot(x, y, "*", color="m", markersize=14, label="target" if index == 0 else None)
+        axes.annotate(
+            "", (x + 0.1 * math.cos(theta), y + 0.1 * math.sin(theta)), (x, y),
+            arrowprops={"arrowstyle": "->", "color": "m"},
+        )  # fmt: skip
+
+
+def _finish(axes: Axes, title: str) -> None:
+    """Legend entries for the soles, equal axes in m, grid and ``title``."""
+    axes.plot([], [], "s", color=COLOURS["left"], alpha=0.35, label="measured left sole")
+    axes.plot([], [], "s", color=COLOURS["right"], alpha=0.35, label="measured right sole")
+    axes.plot([], [], "--", color="gray", label="planned soles (dashed)")
+    axes.set_aspect("equal")
+    axes.autoscale_view()
+    axes.margins(0.1)
+    axes.grid(True, alpha=0.3)
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    axes.set_title(title)
+    axes.legend(loc="best", fontsize="small")
+
+
+def _milestones(run: RunTrace) -> list[Milestone]:
+    """The planned milestones of ``run`` in index order."""
+    return [run.planned[i] for i in sorted(run.planned)]
 
 
 def plot_recording(path: str | Path, output: str | Path) -> tuple[RunTrace, Reading]:

@@ -24,6 +24,7 @@ from operator_cli.log_tools.replay_core import (
     Done,
     Item,
     Player,
+    Selection,
     Send,
     Wait,
     apply_key,
@@ -190,41 +191,11 @@ def run(args: argparse.Namespace) -> int:
     from services.common.bus import ZenohBus
 
     try:
-        _check(args)
-        reading = Reading(args.recording)
-        items = load(reading)
+        items, selection = _selected(args)
     except (RecordingError, LogToolError, RailstepError) as error:
         print(f"railstep replay: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    note = reading.truncation_note()
-    if note is not None:
-        print(note, file=sys.stderr)
-    selection = select_items(
-        items,
-        topics=args.topics,
-        exclude=args.exclude,
-        start_offset_s=args.start_offset,
-        duration_s=args.duration,
-    )
-    if not selection.items:
-        print(
-            f"railstep replay: {args.recording}: no railstep message matches the topics and "
-            f"window asked for ({len(items)} messages in the file)",
-            file=sys.stderr,
-        )
-        return EXIT_BAD_INPUT
-    skipped = sum(1 for item in items if not is_replayable(item.topic))
-    recorded_view = any(item.topic == ROBOT_VIEW_KEY for item in items)
-    views = 0 if recorded_view else sum(item.topic == ROBOT_VIEW_KEY for item in selection.items)
-    derived_views = f", {views} robot views derived from its states (older recording)" * bool(views)
-    print(
-        f"replaying {len(selection.items)} of {len(items)} messages "
-        f"({selection.duration_s:.3f} s, {skipped} derived foxglove/* left out{derived_views}) "
-        f"under {(args.prefix + '/') if args.prefix else ''}railstep/",
-        file=sys.stderr,
-    )
-    if not args.prefix:
-        print("warning: --prefix '' replays onto the live railstep root", file=sys.stderr)
+    _announce(args, items, selection)
     try:
         # Every message read is delivered: on a congested link a put waits (the replay slows
         # down) rather than being dropped, as the live periodic streams are; a second session
@@ -263,26 +234,74 @@ def run(args: argparse.Namespace) -> int:
         progress.show(player.progress(time.monotonic()).line(), time.monotonic(), force=True)
         progress.end()
         wall = time.monotonic() - started - args.delay - SUBSCRIPTION_SETTLE_S
-        print(
-            f"replayed {player.total_sent} messages in {wall:.3f} s wall, {player.loops} loops"
-            + ("; the last came back through the router" if through else ""),
-            file=sys.stderr,
-        )
-        if not through and watch.heard_count == 0:
-            proc.log.warning(
-                "none of the %d messages came back through the router: it refused them (a "
-                "replay may put under replay/ only) or no router passes them on",
-                watch.sent_count,
-            )
-        elif not through:
-            proc.log.warning(
-                "the last message did not come back through the router within %.0f s "
-                "(%d of %d heard): the end of the replay may not have reached the subscribers",
-                DELIVERY_TIMEOUT_S,
-                watch.heard_count,
-                watch.sent_count,
-            )
+        _report(proc, player, watch, through, wall)
     return 0
+
+
+def _selected(args: argparse.Namespace) -> tuple[list[Item], Selection]:
+    """Every railstep message of the recording, and those ``--topics``, ``--exclude``,
+    ``--start-offset`` and ``--duration`` select; LogToolError when none is selected."""
+    _check(args)
+    reading = Reading(args.recording)
+    items = load(reading)
+    note = reading.truncation_note()
+    if note is not None:
+        print(note, file=sys.stderr)
+    selection = select_items(
+        items,
+        topics=args.topics,
+        exclude=args.exclude,
+        start_offset_s=args.start_offset,
+        duration_s=args.duration,
+    )
+    if not selection.items:
+        raise LogToolError(
+            f"{args.recording}: no railstep message matches the topics and "
+            f"window asked for ({len(items)} messages in the file)"
+        )
+    return items, selection
+
+
+def _announce(args: argparse.Namespace, items: list[Item], selection: Selection) -> None:
+    """Say on stderr what is replayed, what is left out, and under which prefix."""
+    skipped = sum(1 for item in items if not is_replayable(item.topic))
+    recorded_view = any(item.topic == ROBOT_VIEW_KEY for item in items)
+    views = 0 if recorded_view else sum(item.topic == ROBOT_VIEW_KEY for item in selection.items)
+    derived_views = f", {views} robot views derived from its states (older recording)" * bool(views)
+    print(
+        f"replaying {len(selection.items)} of {len(items)} messages "
+        f"({selection.duration_s:.3f} s, {skipped} derived foxglove/* left out{derived_views}) "
+        f"under {(args.prefix + '/') if args.prefix else ''}railstep/",
+        file=sys.stderr,
+    )
+    if not args.prefix:
+        print("warning: --prefix '' replays onto the live railstep root", file=sys.stderr)
+
+
+def _report(
+    proc: ServiceProcess, player: Player, watch: DeliveryWatch, through: bool, wall_s: float
+) -> None:
+    """Say what was replayed in ``wall_s`` (s), and warn when the router did not pass the last
+    message (or any) back."""
+    print(
+        f"replayed {player.total_sent} messages in {wall_s:.3f} s wall, {player.loops} loops"
+        + ("; the last came back through the router" if through else ""),
+        file=sys.stderr,
+    )
+    if not through and watch.heard_count == 0:
+        proc.log.warning(
+            "none of the %d messages came back through the router: it refused them (a "
+            "replay may put under replay/ only) or no router passes them on",
+            watch.sent_count,
+        )
+    elif not through:
+        proc.log.warning(
+            "the last message did not come back through the router within %.0f s "
+            "(%d of %d heard): the end of the replay may not have reached the subscribers",
+            DELIVERY_TIMEOUT_S,
+            watch.heard_count,
+            watch.sent_count,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,4 +1,5 @@
-"""Recording railstep messages to MCAP, crash-safe, and reading them back.
+"""Recording railstep messages to MCAP, crash-safe (reading them back: ``mcap_read``,
+whose names this module re-exports).
 
 One channel per key expression (topic = the key), message encoding ``json``, schema encoding
 ``jsonschema`` with each model's JSON Schema from ``schemas`` (schema name
@@ -17,27 +18,55 @@ import fcntl
 import json
 import logging
 import os
-import struct
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Literal, NamedTuple
 
-import zstandard
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Channel, Schema
-from mcap.records import Message as McapMessage
 from mcap.writer import CompressionType, Writer
 
-from schemas.errors import MessageError
-from schemas.messages import SCHEMA_NAMESPACE, Message
+from schemas.messages import Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
-from schemas.registry import check_key_for, decode, encode, json_schema, schema_name
+from schemas.registry import check_key_for, encode, json_schema, schema_name
 from services.common.closing import Closing
 from services.common.errors import RecordingError
 from services.common.mcap_chunk_index_spill import spill_chunk_indexes
+from services.common.mcap_read import (
+    MCAP_MAGIC,
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    TRUNCATION_ERRORS,
+    RawRecord,
+    RecordedMessage,
+    check_mcap_file,
+    is_being_written,
+    is_complete,
+    iter_raw_records,
+    iter_recording,
+    read_recording,
+)
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "LIBRARY",
+    "MCAP_MAGIC",
+    "MESSAGE_ENCODING",
+    "SCHEMA_ENCODING",
+    "TRUNCATION_ERRORS",
+    "Attachment",
+    "Compression",
+    "McapLogWriter",
+    "RawRecord",
+    "RecordedMessage",
+    "check_mcap_file",
+    "is_being_written",
+    "is_complete",
+    "iter_raw_records",
+    "iter_recording",
+    "read_recording",
+    "seconds_to_ns",
+]
 
 logger = logging.getLogger("railstep.mcap")
 
@@ -47,20 +76,8 @@ _COMPRESSION = {
     "lz4": CompressionType.LZ4,
     "none": CompressionType.NONE,
 }
-MESSAGE_ENCODING = "json"
-SCHEMA_ENCODING = "jsonschema"
 LIBRARY = "railstep"
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes; the timer usually closes chunks well before
-
-# What reading a file cut short by a crash can raise at the point where it was cut.
-_TRUNCATION_ERRORS = (
-    McapError,
-    EOFError,
-    ValueError,
-    RuntimeError,
-    struct.error,
-    zstandard.ZstdError,
-)
 
 
 class Attachment(NamedTuple):
@@ -275,165 +292,3 @@ class McapLogWriter(Closing):
             except RecordingError:
                 logger.exception("periodic flush failed; stopping the flush timer")
                 return
-
-
-class RecordedMessage(NamedTuple):
-    """One message read back from a recording."""
-
-    key: str
-    message: Message
-    log_time_ns: int
-    publish_time_ns: int
-
-
-def _decoded(topic: str, data: bytes, log_time: int, publish_time: int) -> RecordedMessage:
-    try:
-        message = decode(topic, data)
-    except MessageError as error:
-        raise RecordingError(f"recorded message does not fit the contract: {error}") from error
-    return RecordedMessage(topic, message, log_time, publish_time)
-
-
-def _is_railstep(schema: Schema | None) -> bool:
-    return schema is not None and schema.name.startswith(SCHEMA_NAMESPACE + ".")
-
-
-def _open_recording(path: str | Path) -> IO[bytes]:
-    try:
-        return open(path, "rb")  # noqa: SIM115 (the callers close it)
-    except OSError as error:
-        raise RecordingError(f"cannot read {path}: {error}") from error
-
-
-def is_being_written(path: str | Path) -> bool:
-    """Whether a live McapLogWriter (in any process) holds ``path`` open for writing."""
-    with _open_recording(path) as stream:
-        try:
-            fcntl.flock(stream.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return True
-        fcntl.flock(stream.fileno(), fcntl.LOCK_UN)
-        return False
-
-
-def is_complete(path: str | Path) -> bool:
-    """Whether the file was finished (has its summary); False for one cut short by a crash."""
-    with _open_recording(path) as stream:
-        try:
-            return SeekingReader(stream).get_summary() is not None
-        except _TRUNCATION_ERRORS:
-            return False
-
-
-def iter_recording(
-    path: str | Path, *, keys: Iterable[str] | None = None
-) -> Iterator[RecordedMessage]:
-    """Yield (key, message, log_time_ns, publish_time_ns) for each recorded message.
-
-    A finished file is read through its index, in log-time order. A file cut short by a crash
-    is read linearly, in write order, up to its last complete record. Channels whose schema is
-    not a railstep one (the recorder's ``foxglove.*`` channels) are skipped.
-    """
-    topics = None if keys is None else list(keys)
-    if is_complete(path):
-        with _open_recording(path) as stream:
-            for schema, channel, record in SeekingReader(stream).iter_messages(topics=topics):
-                if not _is_railstep(schema):
-                    continue
-                yield _decoded(channel.topic, record.data, record.log_time, record.publish_time)
-        return
-    count = 0
-    with _open_recording(path) as stream:
-        records = NonSeekingReader(stream).iter_messages(topics=topics, log_time_order=False)
-        try:
-            for schema, channel, record in records:
-                if not _is_railstep(schema):
-                    continue
-                yield _decoded(channel.topic, record.data, record.log_time, record.publish_time)
-                count += 1
-        except _TRUNCATION_ERRORS as error:
-            logger.warning("%s is truncated after %d messages: %r", path, count, error)
-
-
-def read_recording(path: str | Path, *, keys: Iterable[str] | None = None) -> list[RecordedMessage]:
-    """All of ``iter_recording`` as a list."""
-    return list(iter_recording(path, keys=keys))
-
-
-# -- raw access, for the log tools and replay: any channel, payloads as recorded -------------
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
-class RawRecord(NamedTuple):
-    """One recorded message as bytes, with its channel's topic, schema name and message
-    encoding; times in ns (log = receive time, publish = the sender's stamp)."""
-
-    topic: str
-    schema_name: str
-    data: bytes
-    log_time_ns: int
-    publish_time_ns: int
-    message_encoding: str = MESSAGE_ENCODING
-
-
-def check_mcap_file(path: str | Path) -> None:
-    """RecordingError with one clear line unless ``path`` is a readable file starting as MCAP
-    (or a start of one: a file cut before its first flush holds no message but is no error)."""
-    try:
-        with open(path, "rb") as stream:
-            head = stream.read(len(MCAP_MAGIC))
-    except IsADirectoryError:
-        raise RecordingError(f"{path}: is a directory, not an MCAP file") from None
-    except FileNotFoundError:
-        raise RecordingError(f"{path}: no such file") from None
-    except OSError as error:
-        raise RecordingError(f"cannot read {path}: {error.strerror or error}") from None
-    # Shorter than the magic but a start of it: a recording cut before its first flush.
-    if head != MCAP_MAGIC[: len(head)]:
-        raise RecordingError(f"{path}: not an MCAP file (no MCAP magic at its start)")
-
-
-def iter_raw_records(
-    path: str | Path,
-    *,
-    topics: Iterable[str] | None = None,
-    on_truncated: Callable[[int, BaseException], None] | None = None,
-) -> Iterator[RawRecord]:
-    """Yield every message of ``path`` (optionally only ``topics``) as a RawRecord.
-
-    A finished file is read through its index in log-time order; a file cut short by a crash
-    linearly in write order up to its last complete chunk, then ``on_truncated(count, error)``
-    is called (default: a warning is logged) and the iteration ends without raising.
-    """
-    check_mcap_file(path)
-    wanted = None if topics is None else list(topics)
-    if is_complete(path):
-        with _open_recording(path) as stream:
-            for parts in SeekingReader(stream).iter_messages(topics=wanted):
-                yield _raw_record(*parts)
-        return
-    count = 0
-    with _open_recording(path) as stream:
-        records = NonSeekingReader(stream).iter_messages(topics=wanted, log_time_order=False)
-        try:
-            for parts in records:
-                yield _raw_record(*parts)
-                count += 1
-        except _TRUNCATION_ERRORS as error:
-            if on_truncated is None:
-                logger.warning("%s is truncated after %d messages: %r", path, count, error)
-            else:
-                on_truncated(count, error)
-
-
-def _raw_record(schema: Schema | None, channel: Channel, record: McapMessage) -> RawRecord:
-    """One message as the mcap readers yield it (schema, channel, record), as a RawRecord."""
-    return RawRecord(
-        channel.topic,
-        schema.name if schema is not None else "",
-        record.data,
-        record.log_time,
-        record.publish_time,
-        channel.message_encoding,
-    )

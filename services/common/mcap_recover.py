@@ -12,21 +12,22 @@ into place at the end, so a failed recovery never leaves half a file under the a
 from __future__ import annotations
 
 import os
-import struct
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
-import zstandard
-from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from services.common.errors import RecordingError
-from services.common.mcap_log import check_mcap_file, is_being_written, is_complete
-
-_CUT_SHORT = (McapError, EOFError, ValueError, RuntimeError, struct.error, zstandard.ZstdError)
+from services.common.mcap_read import (
+    TRUNCATION_ERRORS,
+    check_mcap_file,
+    is_being_written,
+    is_complete,
+)
 
 
 @dataclass(frozen=True)
@@ -52,71 +53,95 @@ def recover(source: str | Path, destination: str | Path) -> RecoverResult:
         out = open(partial, "wb")  # noqa: SIM115 - closed below, renamed on success
     except OSError as error:
         raise RecordingError(f"cannot write {destination}: {error.strerror or error}") from None
-    schema_ids: dict[int, int] = {}
-    channel_ids: dict[int, int] = {}
-    messages = 0
-    reached_end = False
+    copier = _Copier(out, source)
     stopped_by = None
-    writer: Writer | None = None
     try:
         with open(source, "rb") as stream:
             reader = StreamReader(stream, validate_crcs=True)
             try:
                 for record in reader.records:
-                    if isinstance(record, Header):
-                        writer = Writer(out, compression=CompressionType.ZSTD)
-                        writer.start(profile=record.profile, library=record.library)
-                        continue
-                    if writer is None:
-                        raise RecordingError(f"{source}: no MCAP header")
-                    if isinstance(record, Schema):
-                        if record.id not in schema_ids:
-                            schema_ids[record.id] = writer.register_schema(
-                                record.name, record.encoding, record.data
-                            )
-                    elif isinstance(record, Channel):
-                        if record.id not in channel_ids:
-                            channel_ids[record.id] = writer.register_channel(
-                                record.topic,
-                                record.message_encoding,
-                                schema_ids.get(record.schema_id, 0),
-                                dict(record.metadata),
-                            )
-                    elif isinstance(record, Message):
-                        channel = channel_ids.get(record.channel_id)
-                        if channel is None:
-                            continue  # its channel record was lost with the cut
-                        writer.add_message(
-                            channel,
-                            record.log_time,
-                            record.data,
-                            record.publish_time,
-                            record.sequence,
-                        )
-                        messages += 1
-                    elif isinstance(record, Metadata):
-                        writer.add_metadata(record.name, dict(record.metadata))
-                    elif isinstance(record, Attachment):
-                        writer.add_attachment(
-                            record.create_time, record.log_time, record.name,
-                            record.media_type, record.data,
-                        )  # fmt: skip
-                    elif isinstance(record, DataEnd | Footer):
-                        reached_end = True
+                    if copier.copy(record):
                         break  # the summary that follows is rebuilt by the writer
-            except _CUT_SHORT as error:
+            except TRUNCATION_ERRORS as error:
                 stopped_by = f"{type(error).__name__}: {error}".rstrip(": ")
-        if writer is None:
-            writer = Writer(out, compression=CompressionType.ZSTD)
-            writer.start()
-        writer.finish()
+        copier.finish()
         out.close()
         os.replace(partial, destination)
     except BaseException:
         out.close()
         partial.unlink(missing_ok=True)
         raise
-    return RecoverResult(messages, len(channel_ids), len(schema_ids), reached_end, stopped_by)
+    return RecoverResult(
+        copier.messages,
+        len(copier.channel_ids),
+        len(copier.schema_ids),
+        copier.reached_end,
+        stopped_by,
+    )
+
+
+class _Copier:
+    """Writes the records of ``source``, read in file order, to a new MCAP file on ``out``,
+    renumbering schemas and channels; messages whose channel was lost are left out."""
+
+    def __init__(self, out: BinaryIO, source: Path) -> None:
+        self._out, self._source = out, source
+        self.writer: Writer | None = None
+        self.schema_ids: dict[int, int] = {}  # source id -> written id
+        self.channel_ids: dict[int, int] = {}
+        self.messages = 0
+        self.reached_end = False
+
+    def copy(self, record: object) -> bool:
+        """Copy one record; True at the end of the data section (nothing more to copy)."""
+        if isinstance(record, Header):
+            self.writer = Writer(self._out, compression=CompressionType.ZSTD)
+            self.writer.start(profile=record.profile, library=record.library)
+            return False
+        writer = self.writer
+        if writer is None:
+            raise RecordingError(f"{self._source}: no MCAP header")
+        if isinstance(record, Schema):
+            if record.id not in self.schema_ids:
+                self.schema_ids[record.id] = writer.register_schema(
+                    record.name, record.encoding, record.data
+                )
+        elif isinstance(record, Channel):
+            if record.id not in self.channel_ids:
+                self.channel_ids[record.id] = writer.register_channel(
+                    record.topic,
+                    record.message_encoding,
+                    self.schema_ids.get(record.schema_id, 0),
+                    dict(record.metadata),
+                )
+        elif isinstance(record, Message):
+            self._copy_message(writer, record)
+        elif isinstance(record, Metadata):
+            writer.add_metadata(record.name, dict(record.metadata))
+        elif isinstance(record, Attachment):
+            writer.add_attachment(
+                record.create_time, record.log_time, record.name, record.media_type, record.data
+            )
+        elif isinstance(record, DataEnd | Footer):
+            self.reached_end = True
+            return True
+        return False
+
+    def _copy_message(self, writer: Writer, record: Message) -> None:
+        channel = self.channel_ids.get(record.channel_id)
+        if channel is None:
+            return  # its channel record was lost with the cut
+        writer.add_message(
+            channel, record.log_time, record.data, record.publish_time, record.sequence
+        )
+        self.messages += 1
+
+    def finish(self) -> None:
+        """Write the summary and footer (a file with no header read becomes an empty MCAP)."""
+        if self.writer is None:
+            self.writer = Writer(self._out, compression=CompressionType.ZSTD)
+            self.writer.start()
+        self.writer.finish()
 
 
 def _verified_message_count(path: Path) -> int:
@@ -124,7 +149,7 @@ def _verified_message_count(path: Path) -> int:
     with open(path, "rb") as stream:
         try:
             summary = SeekingReader(stream, validate_crcs=True).get_summary()
-        except _CUT_SHORT as error:
+        except TRUNCATION_ERRORS as error:
             raise RecordingError(
                 f"{path}: the recovered copy does not read back: {error}"
             ) from error

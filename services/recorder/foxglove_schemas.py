@@ -153,8 +153,9 @@ def frame_transforms_schema() -> Schema:
     )
 
 
-def _primitives() -> dict[str, Schema]:
-    arrow = _obj(
+def _arrow() -> Schema:
+    """``foxglove.ArrowPrimitive``."""
+    return _obj(
         "foxglove.ArrowPrimitive",
         "A primitive representing an arrow",
         {
@@ -166,7 +167,11 @@ def _primitives() -> dict[str, Schema]:
             "color": _color("Color of the arrow"),
         },
     )
-    cube = _obj(
+
+
+def _cube() -> Schema:
+    """``foxglove.CubePrimitive``."""
+    return _obj(
         "foxglove.CubePrimitive",
         "A primitive representing a cube or rectangular prism",
         {
@@ -175,7 +180,11 @@ def _primitives() -> dict[str, Schema]:
             "color": _color("Color of the cube"),
         },
     )
-    sphere = _obj(
+
+
+def _sphere() -> Schema:
+    """``foxglove.SpherePrimitive``."""
+    return _obj(
         "foxglove.SpherePrimitive",
         "A primitive representing a sphere or ellipsoid",
         {
@@ -184,7 +193,11 @@ def _primitives() -> dict[str, Schema]:
             "color": _color("Color of the sphere"),
         },
     )
-    cylinder = _obj(
+
+
+def _cylinder() -> Schema:
+    """``foxglove.CylinderPrimitive``."""
+    return _obj(
         "foxglove.CylinderPrimitive",
         "A primitive representing a cylinder, elliptic cylinder, or truncated cone",
         {
@@ -195,7 +208,11 @@ def _primitives() -> dict[str, Schema]:
             "color": _color("Color of the cylinder"),
         },
     )
-    line = _obj(
+
+
+def _line() -> Schema:
+    """``foxglove.LinePrimitive``."""
+    return _obj(
         "foxglove.LinePrimitive",
         "A primitive representing a series of points connected by lines",
         {
@@ -209,7 +226,11 @@ def _primitives() -> dict[str, Schema]:
             "indices": _indices(),
         },
     )
-    triangles = _obj(
+
+
+def _triangles() -> Schema:
+    """``foxglove.TriangleListPrimitive``."""
+    return _obj(
         "foxglove.TriangleListPrimitive",
         "A primitive representing a set of triangles or a surface tiled by triangles",
         {
@@ -220,7 +241,11 @@ def _primitives() -> dict[str, Schema]:
             "indices": _indices(),
         },
     )
-    text = _obj(
+
+
+def _text() -> Schema:
+    """``foxglove.TextPrimitive``."""
+    return _obj(
         "foxglove.TextPrimitive",
         "A primitive representing a text label",
         {
@@ -232,7 +257,11 @@ def _primitives() -> dict[str, Schema]:
             "text": _str("Text"),
         },
     )
-    model = _obj(
+
+
+def _model() -> Schema:
+    """``foxglove.ModelPrimitive``."""
+    return _obj(
         "foxglove.ModelPrimitive",
         "A primitive representing a 3D model file loaded from an external URL or embedded data",
         {
@@ -249,15 +278,19 @@ def _primitives() -> dict[str, Schema]:
             },
         },
     )
+
+
+def _primitives() -> dict[str, Schema]:
+    """The primitive arrays a ``foxglove.SceneEntity`` holds, by field name."""
     return {
-        "arrows": _array(arrow, "Arrow primitives"),
-        "cubes": _array(cube, "Cube primitives"),
-        "spheres": _array(sphere, "Sphere primitives"),
-        "cylinders": _array(cylinder, "Cylinder primitives"),
-        "lines": _array(line, "Line primitives"),
-        "triangles": _array(triangles, "Triangle list primitives"),
-        "texts": _array(text, "Text primitives"),
-        "models": _array(model, "Model primitives"),
+        "arrows": _array(_arrow(), "Arrow primitives"),
+        "cubes": _array(_cube(), "Cube primitives"),
+        "spheres": _array(_sphere(), "Sphere primitives"),
+        "cylinders": _array(_cylinder(), "Cylinder primitives"),
+        "lines": _array(_line(), "Line primitives"),
+        "triangles": _array(_triangles(), "Triangle list primitives"),
+        "texts": _array(_text(), "Text primitives"),
+        "models": _array(_model(), "Model primitives"),
     }
 
 
