@@ -33,7 +33,8 @@ class ServiceFlow:
     to messages. ``watches_liveliness``: it follows the others' ``railstep/alive/*`` tokens.
     ``on_demand``: those of its inputs it subscribes to only while someone watches them.
     ``latches``: keys whose newest message it keeps and answers queries with
-    (`schemas.keys.LATCHED_KEYS`, read by a restarting robot); a latch is a subscription too.
+    (`schemas.keys.LATCHED_KEYS`); a latch is a subscription too. ``asks``: latched keys it
+    reads once when it (re)starts (`Bus.get_latest`), to go on where its predecessor was.
     ``in_up``: ``railstep up`` starts it; ``health``: the api's /health requires it there.
     ``summary``: what it does, one line.
     """
@@ -46,6 +47,7 @@ class ServiceFlow:
     watches_liveliness: bool = False
     on_demand: tuple[str, ...] = ()
     latches: tuple[str, ...] = ()
+    asks: tuple[str, ...] = ()
     in_up: bool = True
     health: bool = True
 
@@ -61,6 +63,7 @@ ROBOT = ServiceFlow(
     outputs=(keys.ROBOT_STATE_KEY, keys.JOINT_STATE_KEY, keys.ROBOT_VIEW_KEY),
     period_s=rates.JOINT_COMMAND_PERIOD_S,
     summary="simulated humanoid (PyBullet): one physics step per tick of robot time",
+    asks=(keys.ROBOT_STATE_KEY,),  # respawns where the last robot was
 )
 PATTERN_GENERATOR = ServiceFlow(
     "pattern-generator",
@@ -79,9 +82,11 @@ NAVIGATOR = ServiceFlow(
         keys.STEP_REQUEST_KEY,
         keys.ROBOT_VIEW_KEY,
     ),
-    outputs=(keys.MILESTONE_KEY, keys.STOP_KEY, keys.PLAN_KEY),
+    outputs=(keys.MILESTONE_KEY, keys.STOP_KEY, keys.PLAN_KEY, keys.NAVIGATOR_GOAL_KEY),
     period_s=0.02,
-    summary="goals and sticks to footstep milestones (Kobayashi & Sugihara); the dead-man",
+    summary="goals and sticks to footstep milestones (Kobayashi & Sugihara); the dead-man; "
+    "goes on with the last navigator's goal",
+    asks=(keys.NAVIGATOR_GOAL_KEY,),  # its goal memory, left by the navigator before it
 )
 API = ServiceFlow(
     "api",
@@ -92,12 +97,11 @@ API = ServiceFlow(
         keys.TARGET_KEY,
         keys.STOP_KEY,
         keys.STEER_KEY,
-        keys.HEARTBEAT_KEY,
         keys.LOG_KEY_EXPR,
     ),
     outputs=(keys.TARGET_KEY, keys.STOP_KEY, keys.STEER_KEY),
     period_s=None,
-    summary="REST, WebSocket steering and the browser monitor; resumes a restarted navigator",
+    summary="REST, WebSocket steering and the browser monitor",
     watches_liveliness=True,
     latches=keys.LATCHED_KEYS,
 )
@@ -185,6 +189,7 @@ def markdown() -> str:
         )
         inputs += ", `railstep/alive/*`" * flow.watches_liveliness
         inputs += "".join(f"; latches `{key}`" for key in flow.latches)
+        inputs += "".join(f"; asks `{key}` at start" for key in flow.asks)
         up = ("yes" if flow.health else "yes, not awaited by /health") if flow.in_up else "no"
         lines.append(
             f"| `{flow.name}` | {inputs or '-'} | {_keys_text(flow.outputs)} | {period} | {up} |"
@@ -199,8 +204,11 @@ def markdown() -> str:
             producers = "every service (`railstep/log/<service>`)"
         else:
             producers = ", ".join(f.name for f in SERVICES if topic.key_expr in f.outputs) or "-"
+        subscribers = [f for f in SERVICES if {topic.key_expr, keys.ALL_KEY_EXPR} & {*f.inputs}]
         consumers = ", ".join(
-            f.name for f in SERVICES if topic.key_expr in f.inputs or keys.ALL_KEY_EXPR in f.inputs
+            f.name if f in subscribers else f"{f.name} (latch)"
+            for f in SERVICES
+            if f in subscribers or topic.key_expr in f.latches
         )
         lines.append(
             f"| `{topic.key_expr}` | `{topic.model.__name__}` | {_rate_text(topic.key_expr)} | "

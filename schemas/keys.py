@@ -18,6 +18,8 @@ STEER_KEY = "railstep/steer"
 MILESTONE_KEY = "railstep/milestone"
 STEP_REQUEST_KEY = "railstep/navigator/request"
 PLAN_KEY = "railstep/navigator/plan"
+# The navigator's goal memory (NavigatorGoal): what it steers to, latched for the next one.
+NAVIGATOR_GOAL_KEY = "railstep/navigator/goal"
 ROBOT_STATE_KEY = "railstep/robot/state"
 # The same RobotState decimated to ROBOT_VIEW_RATE_HZ for consumers that need no 200 Hz.
 ROBOT_VIEW_KEY = "railstep/robot/view"
@@ -27,8 +29,12 @@ JOINT_STATE_KEY = "railstep/joint/state"
 # Latched keys: latches (Bus.latch) in other processes hold the newest message on each and
 # answer a query on that same key with it (Bus.get_latest), so a process that (re)starts reads
 # what it last published. The robot state: a robot killed and restarted respawns where it
-# was, its clock going on. Latched by the api and the recorder (either one suffices).
-LATCHED_KEYS = (ROBOT_STATE_KEY,)
+# was, its clock going on. The navigator's goal: a navigator killed and restarted goes on to
+# the goal (or stays stopped). Latched by the api and the recorder (either one suffices).
+LATCHED_KEYS = (
+    ROBOT_STATE_KEY,
+    NAVIGATOR_GOAL_KEY,  # goalmem
+)
 
 # Per-service keys: railstep/log/<service>, railstep/alive/<service>.
 LOG_KEY_ROOT = "railstep/log"
@@ -36,7 +42,7 @@ ALIVE_KEY_ROOT = "railstep/alive"
 LOG_KEY_EXPR = "railstep/log/*"
 ALIVE_KEY_EXPR = "railstep/alive/*"
 ALL_KEY_EXPR = "railstep/**"
-# The navigator's liveliness name: the api tells a navigator that (re)appears the goal.
+# The navigator's liveliness name (the source of the stops it decides itself).
 NAVIGATOR_SERVICE = "navigator"
 
 # A service name is one key chunk: no '/', no wildcard or selector characters.

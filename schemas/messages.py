@@ -166,6 +166,56 @@ class NavigatorPlan(Message):
     )
 
 
+# -- the navigator's goal memory (railstep/navigator/goal, latched) -----------------------
+
+
+class HeldStick(BaseModel):
+    """The stick a navigator was walking by: its axes (fractions in [-1, 1], body frame, as
+    `Steer`) and who sent it."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    x: StickAxis = Field(description="forward COM displacement, fraction of the largest")
+    y: StickAxis = Field(description="leftward COM displacement, fraction of the largest")
+    yaw: StickAxis = Field(description="counter-clockwise body turn, fraction of the largest")
+    source: str = Field(min_length=1, description="the stick's sender")
+
+
+class NavigatorGoal(Message):
+    """The navigator's goal memory: what it steers to and whether an operator's dead-man is
+    armed. Published whenever either changes (not with every stick or heartbeat) and latched
+    (`schemas.keys.LATCHED_KEYS`): a navigator that (re)starts reads it and goes on with it.
+    ``t`` is the sender's wall clock (s since the epoch), from which the next navigator tells
+    the memory's age: a stick older than STEER_TIMEOUT_S is a stop."""
+
+    command: Literal["target", "steer", "stop"] | None = Field(
+        description="a pose target, a held stick, a stop; null: nothing commanded yet"
+    )
+    target: Pose2 | None = Field(
+        default=None,
+        description="the target [x, y, theta], world frame (a robot-frame target resolved when "
+        "it was received); set exactly when command is 'target'",
+    )
+    stick: HeldStick | None = Field(
+        default=None, description="the stick walked by; set exactly when command is 'steer'"
+    )
+    deadman_armed: Bool = Field(
+        description="an operator's heartbeats were being heard: the next navigator waits for "
+        "one (up to HEARTBEAT_TIMEOUT_S) before it walks, and stops if none comes"
+    )
+
+    @model_validator(mode="after")
+    def _one_command(self) -> "NavigatorGoal":
+        if (self.target is not None) != (self.command == "target"):
+            raise ValueError("target is set exactly when command is 'target'")
+        if (self.stick is not None) != (self.command == "steer"):
+            raise ValueError("stick is set exactly when command is 'steer'")
+        return self
+
+
+# -- end of the navigator's goal memory ---------------------------------------------------
+
+
 class StepRequest(Message):
     """The pattern generator asks the navigator for step ``i``, to start from ``left``/``right``:
     the feet after the step in progress (its support foot as MEASURED, its swing foot at its

@@ -5,7 +5,7 @@ measured robot state.
 
 A dead pattern generator or router stops the joint commands: the robot's watchdog sets its
 feet down and stands, and the pattern that takes over once it stands walks on. A dead
-navigator is told the goal by the api when it is back.
+navigator reads the goal memory its predecessor latched when it is back.
 
 Each victim has run `RestartPolicy.healthy_after` (10 s) before it is killed: the supervisor's
 back-off (0.2 s doubling to 5 s, as compose's) is for crash loops, and a service killed every

@@ -64,6 +64,12 @@ SAMPLES: dict[str, schemas.Message] = {
         ),
         command="target",
     ),
+    schemas.NAVIGATOR_GOAL_KEY: schemas.NavigatorGoal(
+        t=1.7e9,
+        command="steer",
+        stick=schemas.HeldStick(x=0.5, y=0.0, yaw=-0.25, source="operator"),
+        deadman_armed=True,
+    ),
     schemas.STEP_REQUEST_KEY: schemas.StepRequest(
         t=0.5, i=4, left=(0.1, 0.1, 0.0), right=(0.0, -0.1, 0.0)
     ),
@@ -175,6 +181,12 @@ def test_non_finite_refused(key, literal):
         (schemas.JOINT_COMMAND_KEY, "names", list(NAMES[:11]) + [NAMES[0]]),
         (schemas.JOINT_STATE_KEY, "velocities", [0.0] * 13),
         (schemas.HEARTBEAT_KEY, "seq", "1"),
+        (schemas.NAVIGATOR_GOAL_KEY, "command", "walk"),
+        (schemas.NAVIGATOR_GOAL_KEY, "command", "target"),  # a target without its pose
+        (schemas.NAVIGATOR_GOAL_KEY, "target", [1.0, 0.0, 0.0]),  # a pose with a stick
+        (schemas.NAVIGATOR_GOAL_KEY, "stick", None),  # steering by no stick
+        (schemas.NAVIGATOR_GOAL_KEY, "stick", {"x": 2.0, "y": 0.0, "yaw": 0.0, "source": "a"}),
+        (schemas.NAVIGATOR_GOAL_KEY, "deadman_armed", 1),
     ],
 )
 def test_malformed_field_refused(key, field, value):

@@ -44,6 +44,7 @@ COMMAND_KEYS = (
 STREAM_KEYS = (
     "railstep/milestone",
     "railstep/navigator/plan",
+    "railstep/navigator/goal",
     "railstep/navigator/request",
     "railstep/joint/command",
     "railstep/robot/state",
@@ -60,7 +61,12 @@ MAY_PUT: dict[str, set[str]] = {
         "railstep/operator/heartbeat",
     },
     "api": {"railstep/target", "railstep/stop", "railstep/steer"},
-    "navigator": {"railstep/milestone", "railstep/navigator/plan", "railstep/stop"},
+    "navigator": {
+        "railstep/milestone",
+        "railstep/navigator/plan",
+        "railstep/navigator/goal",
+        "railstep/stop",
+    },
     "pattern-generator": {"railstep/joint/command", "railstep/navigator/request"},
     "robot": {"railstep/robot/state", "railstep/robot/view", "railstep/joint/state"},
     "recorder": set(),
@@ -416,6 +422,42 @@ def test_the_latched_robot_state_is_held_by_api_and_recorder_and_asked_by_the_ro
         with buses["viewer"].latch(ROBOT_STATE_KEY):  # it holds the state, may not answer
             buses["robot"].publish(ROBOT_STATE_KEY, state)
             assert buses["robot"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None
+    finally:
+        for bus in buses.values():
+            bus.close()
+
+
+def test_the_navigator_goal_is_put_by_the_navigator_latched_by_api_and_recorder_and_asked_by_it(
+    router, secrets_dir
+):
+    """A navigator that restarts reads the last one's goal memory through the secured router:
+    the api's and the recorder's latches answer it; the robot may neither ask, nor put a goal,
+    nor answer with one."""
+    from schemas import NAVIGATOR_GOAL_KEY, NavigatorGoal
+    from services.common.bus import ZenohBus
+    from tests.test_bus import wait_until
+
+    buses = {
+        user: ZenohBus(client_config(secrets_dir, user, router))
+        for user in ("api", "recorder", "navigator", "robot")
+    }
+    try:
+        latches = [buses[user].latch(NAVIGATOR_GOAL_KEY) for user in ("api", "recorder")]
+        goal = NavigatorGoal(t=5.0, command="target", target=(1.0, 2.0, 0.5), deadman_armed=True)
+        assert wait_until(
+            lambda: (
+                buses["navigator"].publish(NAVIGATOR_GOAL_KEY, goal)
+                or buses["navigator"].get_latest(NAVIGATOR_GOAL_KEY, timeout_s=0.5) == goal
+            )
+        )
+        assert buses["robot"].get_latest(NAVIGATOR_GOAL_KEY, timeout_s=0.5) is None  # may not ask
+        fake = NavigatorGoal(t=9.0, command="stop", deadman_armed=False)
+        with buses["robot"].latch(NAVIGATOR_GOAL_KEY):  # holds its own fake, may not answer
+            buses["robot"].publish(NAVIGATOR_GOAL_KEY, fake)  # nor put it: dropped
+            assert buses["navigator"].get_latest(NAVIGATOR_GOAL_KEY, timeout_s=0.5) == goal
+        for latch in latches:
+            latch.close()
+        assert buses["navigator"].get_latest(NAVIGATOR_GOAL_KEY, timeout_s=0.5) is None
     finally:
         for bus in buses.values():
             bus.close()

@@ -245,7 +245,8 @@ def test_bad_input_against_the_running_server_is_never_a_500(stack):
 
 
 def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_goes_on_unasked(stack):
-    """The target is posted once: the api tells the new navigator the goal."""
+    """The target is posted once: the new navigator reads the goal memory the old one left on
+    the latched railstep/navigator/goal."""
     start = stack.state()
     bx, by, *_ = start["base"]
     goal = (bx - 0.5, by + 0.2, 0.3)

@@ -11,15 +11,12 @@ from dataclasses import dataclass, replace
 
 from planar import Pose2, canonical_stance, wrap_angle
 from schemas import (
-    HEARTBEAT_KEY,
-    HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
     PLAN_KEY,
     ROBOT_VIEW_KEY,
     STEER_KEY,
     STOP_KEY,
     TARGET_KEY,
-    Heartbeat,
     Message,
     Milestone,
     NavigatorPlan,
@@ -32,7 +29,7 @@ from services.api.models import Mode
 from services.common.targets import world_pose
 
 WATCHED_KEYS: tuple[str, ...] = (
-    ROBOT_VIEW_KEY, MILESTONE_KEY, PLAN_KEY, TARGET_KEY, STOP_KEY, STEER_KEY, HEARTBEAT_KEY
+    ROBOT_VIEW_KEY, MILESTONE_KEY, PLAN_KEY, TARGET_KEY, STOP_KEY, STEER_KEY
 )  # fmt: skip
 
 
@@ -44,11 +41,7 @@ class Snapshot:
     robot_state_at: float | None = None
     milestone: Milestone | None = None
     milestone_at: float | None = None
-    target: Target | None = None
-    target_at: float | None = None
-    stopped_at: float | None = None
-    heartbeat_at: float | None = None  # the operator's last dead-man beat
-    steered_at: float | None = None  # the last stick off centre: it overrides any target
+    target: Target | None = None  # world frame; None after a stop or a stick off centre
     plan: NavigatorPlan | None = None
     plan_at: float | None = None
     base_speed: float | None = None  # m/s, smoothed, from consecutive robot states' stamps
@@ -155,16 +148,14 @@ class StateCache:
 
     def accept_target(self, target: Target) -> None:
         """Record a world-frame target this api published; its echo is then ignored."""
-        now = self._monotonic()
         with self._lock:
             self._own_target = target
-            self._snapshot = replace(self._snapshot, target=target, target_at=now)
+            self._snapshot = replace(self._snapshot, target=target)
 
     def clear_target(self) -> None:
-        """Record that a stop was sent: no target any more, stamped on the monotonic clock."""
-        now = self._monotonic()
+        """Record that a stop was sent: no target any more."""
         with self._lock:
-            self._snapshot = replace(self._snapshot, target=None, stopped_at=now)
+            self._snapshot = replace(self._snapshot, target=None)
 
     def on_message(self, key: str, message: Message) -> None:
         """Bus callback for every key of ``WATCHED_KEYS``."""
@@ -190,59 +181,10 @@ class StateCache:
                 # resolved against the pose measured now, as the navigator does on receipt.
                 world = to_world(message, current.robot_state)
                 if world is not None:
-                    self._snapshot = replace(current, target=world, target_at=now)
+                    self._snapshot = replace(current, target=world)
             elif isinstance(message, StopCommand):
                 # The navigator drops its target on a stop: so does the report.
-                self._snapshot = replace(current, target=None, stopped_at=now)
-            elif isinstance(message, Heartbeat):
-                self._snapshot = replace(current, heartbeat_at=now)
+                self._snapshot = replace(current, target=None)
             elif isinstance(message, Steer) and not message.centred:
                 # The navigator walks where the stick points, not to the last target.
-                self._snapshot = replace(current, target=None, steered_at=now)
-
-
-def command_to_resume(
-    snapshot: Snapshot,
-    stamp: float,
-    now: float,
-    deadman_timeout: float = HEARTBEAT_TIMEOUT_S,
-) -> Target | StopCommand | None:
-    """What to tell a navigator that has just (re)started at monotonic ``now``, so the walk goes
-    on where the old one left it: the newest of what was last heard, stamped ``stamp``.
-
-    - a target heard after the last milestone: the old navigator may never have seen it;
-    - a stop heard after it: stop (stand in the canonical stance where the feet are);
-    - else the last milestone's own goal (its ``target``): what the navigator was steering to,
-      including a stop it decided itself (the operator's dead-man) or a robot-frame target it
-      resolved. None when nothing was heard: the new navigator waits for an operator.
-
-    Except when the operator's heartbeats stopped after all of that, while no navigator was
-    there to see it: the old one's dead-man would have fired, so stop. (A command heard after
-    that moment stands: the dead-man fires once, then waits for the operator, as the
-    navigator's ``DeadMan`` does.)
-    """
-    fired_at = None  # when the dead-man would have fired, if it has by now
-    if snapshot.heartbeat_at is not None and snapshot.heartbeat_at + deadman_timeout < now:
-        fired_at = snapshot.heartbeat_at + deadman_timeout
-    heard = [
-        (at, kind)
-        for at, kind in (
-            (snapshot.target_at, "target"),
-            (snapshot.stopped_at, "stop"),
-            (snapshot.milestone_at, "milestone"),
-            (fired_at, "dead-man"),
-        )
-        if at is not None
-    ]
-    if not heard:
-        return None
-    _, newest = max(heard)
-    if newest == "target" and snapshot.target is not None:
-        return snapshot.target.model_copy(update={"t": stamp})
-    if newest in ("stop", "dead-man"):
-        why = "a stop" if newest == "stop" else "the operator's heartbeats stopped"
-        return StopCommand(t=stamp, source="api", reason=f"navigator restarted after {why}")
-    if snapshot.milestone is None:
-        return None
-    x, y, theta = snapshot.milestone.target
-    return Target(t=stamp, x=x, y=y, theta=theta, frame="world", source="api")
+                self._snapshot = replace(current, target=None)

@@ -14,6 +14,12 @@ a target at every decision: the desired COM the step starts from displaced by th
 anyone but the stick's own sender (another client, the dead-man), that stick is ignored until
 it is released (centred) or its stream pauses for `steer_timeout`: such a stop must not be
 undone by the next frame of a stream already running.
+
+Its goal memory (`goal`, a NavigatorGoal: the target, stick or stop it steers by and whether
+an operator's dead-man is armed) is latched on the bus; a navigator that (re)starts takes it
+over with `resume`: a target is walked on (once an operator's heartbeat is heard, if the
+dead-man was armed: none within its timeout is a stop), a stop stays a stop, and a stick is
+a stop once older than `steer_timeout`, as a stick stream gone silent always is.
 """
 
 from __future__ import annotations
@@ -28,7 +34,9 @@ from schemas import (
     STEER_TIMEOUT_S,
     WORKSPACE_RADIUS_M,
     Heartbeat,
+    HeldStick,
     Message,
+    NavigatorGoal,
     NavigatorPlan,
     RobotState,
     Steer,
@@ -53,6 +61,11 @@ class DeadMan:
 
     timeout: float
     last_beat: float | None = None
+
+    @property
+    def armed(self) -> bool:
+        """An operator's heartbeats are being heard: their silence will stop the robot."""
+        return self.last_beat is not None
 
     def beat(self, now: float) -> None:
         """An operator heartbeat at ``now`` (s, monotonic): armed, and the silence restarts."""
@@ -99,6 +112,8 @@ class NavigatorNode:
     )
     command: Command | None = field(default=None, init=False)  # what drives the walk
     _answers: dict[int, MilestoneMessage] = field(default_factory=dict, init=False)
+    # a resumed target held back until the operator's first heartbeat (`resume`)
+    _until_beat: Target | None = field(default=None, init=False)
     # the last decision: its step, the stance it started from, what it decided
     _decision: tuple[int, Stance, Milestone] | None = field(default=None, init=False)
 
@@ -123,14 +138,19 @@ class NavigatorNode:
     def on_target(self, target: Target) -> list[Message]:
         """Steer to ``target`` (read in the world frame, within the workspace), or refuse it
         with TargetRejected; the answer to a pending step request, if any."""
-        try:
-            goal = world_target(target, self.robot, self.workspace_radius)
-        except TargetRefused as refused:
-            raise TargetRejected(_refusal_text(refused), refused.target, refused.frame) from refused
+        goal = self._world_goal(target)
+        self._until_beat = None
         self.steer = None  # the newest command wins
         self.command = "target"
         self.navigator.set_target(goal)
         return self._answer_pending()
+
+    def _world_goal(self, target: Target) -> Pose2:
+        """``target`` in the world frame, within the workspace; TargetRejected otherwise."""
+        try:
+            return world_target(target, self.robot, self.workspace_radius)
+        except TargetRefused as refused:
+            raise TargetRejected(_refusal_text(refused), refused.target, refused.frame) from refused
 
     def on_steer(self, steer: Steer, now: float) -> list[Message]:
         """A stick: walk where it points, from the next step that has not started; a centred
@@ -154,6 +174,7 @@ class NavigatorNode:
         if self._scale is None:
             reason = "steering needs a bounded landing area: the stick scales with it"
             raise TargetRejected(reason, (steer.x, steer.y, steer.yaw), "robot")
+        self._until_beat = None
         self.steer = steer
         self.command = "steer"
         if not self._target_from_stick():
@@ -168,6 +189,7 @@ class NavigatorNode:
         # that stick off; its sender stopping means its next stick is a new command.
         if self.steer is not None and (stop is None or stop.source != self.steer.source):
             self._stick_latched = True
+        self._until_beat = None
         self.steer = None
         self.command = "stop"
         stance = self._stance_after_current_step()
@@ -176,9 +198,65 @@ class NavigatorNode:
         self.navigator.set_target(midpoint(stance.left, stance.right))
         return self._answer_pending()
 
-    def on_heartbeat(self, _: Heartbeat, now: float) -> None:
-        """An operator heartbeat at ``now`` (s, monotonic): feeds the dead-man."""
+    def on_heartbeat(self, _: Heartbeat, now: float) -> list[Message]:
+        """An operator heartbeat at ``now`` (s, monotonic): feeds the dead-man, and sets off a
+        resumed target that waited for the operator (`resume`)."""
         self.deadman.beat(now)
+        if self._until_beat is None:
+            return []
+        return self.on_target(self._until_beat)
+
+    def resume(self, goal: NavigatorGoal | None, age: float, now: float) -> list[Message]:
+        """Take over the goal memory of the navigator before this one: ``goal`` as latched
+        (None: there was none), published ``age`` s ago (wall clock), at ``now`` (s,
+        monotonic). A target is walked on (a robot-frame one was stored resolved to world);
+        a stop stays a stop; a stick is given the age it has, so one older than
+        `steer_timeout` stops here as a lost stick stream does. If the dead-man was armed,
+        it is armed anew from ``now``: a target waits for the operator's next heartbeat, and
+        `on_tick` stops the robot if none comes within the dead-man's timeout. TargetRejected
+        for a target outside this navigator's workspace (nothing resumed)."""
+        if goal is None:
+            return []
+        if goal.deadman_armed:
+            self.deadman.beat(now)  # the old one's last beat is unknown: the silence starts now
+        if goal.command == "target" and goal.target is not None:
+            x, y, theta = goal.target
+            target = Target(t=0.0, x=x, y=y, theta=theta, frame="world", source=NAVIGATOR_SERVICE)
+            if not goal.deadman_armed:
+                return self.on_target(target)
+            self._world_goal(target)  # refused now if outside the workspace, not after the wait
+            self._until_beat = target  # nothing to walk to until the operator beats
+            self.command = "target"
+            return []
+        if goal.command == "steer" and goal.stick is not None:
+            stick = goal.stick
+            self.steer = Steer(t=0.0, x=stick.x, y=stick.y, yaw=stick.yaw, source=stick.source)
+            self.command = "steer"
+            self._steer_at = now - max(0.0, age)
+            return self.on_tick(now)
+        if goal.command == "stop":
+            return self.on_stop()
+        return []
+
+    def goal(self, t: float) -> NavigatorGoal:
+        """The goal memory now, stamped ``t`` (s, wall clock): the world target (also one
+        waiting for the operator's heartbeat), the stick or the stop steered by, and whether
+        the dead-man is armed."""
+        armed = self.deadman.armed
+        if self._until_beat is not None:
+            target = self._until_beat
+            pose = (target.x, target.y, target.theta)
+            return NavigatorGoal(t=t, command="target", target=pose, deadman_armed=armed)
+        if self.command == "target" and self.navigator.target is not None:
+            goal = self.navigator.target
+            pose = (goal.x, goal.y, goal.theta)
+            return NavigatorGoal(t=t, command="target", target=pose, deadman_armed=armed)
+        if self.command == "steer" and self.steer is not None:
+            steer = self.steer
+            stick = HeldStick(x=steer.x, y=steer.y, yaw=steer.yaw, source=steer.source)
+            return NavigatorGoal(t=t, command="steer", stick=stick, deadman_armed=armed)
+        command = "stop" if self.command == "stop" else None
+        return NavigatorGoal(t=t, command=command, deadman_armed=armed)
 
     def on_tick(self, now: float) -> list[Message]:
         """Periodic checks: the operator's dead-man, and a stick stream gone silent."""
@@ -196,6 +274,8 @@ class NavigatorNode:
         self.pending = request
         if self.steer is not None:
             self._target_from_stick()
+        elif self.command == "stop" and self.navigator.target is None:
+            self.on_stop()  # a stop heard before any feet were known: stand where they are
         return self._answer_pending()
 
     def _stop_here(self, now: float, reason: str) -> list[Message]:

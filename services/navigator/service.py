@@ -1,4 +1,10 @@
-"""`railstep navigator`: the navigator as a Zenoh service (thin shell around NavigatorNode)."""
+"""`railstep navigator`: the navigator as a Zenoh service (thin shell around NavigatorNode).
+
+Its goal memory goes out on the latched `railstep/navigator/goal` whenever it changes; before
+it announces itself, a (re)starting navigator reads the memory the last one left there and
+goes on with it (`NavigatorNode.resume`), so a crash of the navigator costs a pause, not the
+operator's command.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +20,7 @@ from schemas import (
     HEARTBEAT_KEY,
     HEARTBEAT_TIMEOUT_S,
     MILESTONE_KEY,
+    NAVIGATOR_GOAL_KEY,
     PLAN_KEY,
     ROBOT_VIEW_KEY,
     STEER_KEY,
@@ -24,6 +31,7 @@ from schemas import (
     Heartbeat,
     Message,
     Milestone,
+    NavigatorGoal,
     NavigatorPlan,
     RobotState,
     Steer,
@@ -32,6 +40,8 @@ from schemas import (
     Target,
 )
 from schemas.keys import NAVIGATOR_SERVICE
+from schemas.rates import LATCH_QUERY_TIMEOUT_S
+from services.common.bus import Bus
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.navigator.errors import NavigatorError
@@ -75,7 +85,11 @@ def run(args: argparse.Namespace) -> int:
         planner = PlanPublisher(
             lambda plan: proc.bus.publish(PLAN_KEY, plan), node.params, node.arrival_tol, proc.log
         )
-        proc.announce()  # only now: the api answers our token with the goal to resume
+        memory = GoalMemory(proc.bus, proc.log)
+        for reply in memory.resume(node, time.monotonic()):
+            proc.bus.publish(REPLY_KEYS[type(reply)], reply)
+        memory.update(node)
+        proc.announce()  # only now, resumed: /health and the others see a navigator at work
         while proc.running:
             try:
                 key, message = events.get(timeout=TICK_S)
@@ -93,8 +107,42 @@ def run(args: argparse.Namespace) -> int:
                 proc.bus.publish(REPLY_KEYS[type(reply)], reply)
             if any(isinstance(reply, Milestone) for reply in replies):
                 planner.submit(node.plan_input())
+            memory.update(node)
         planner.close()
     return 0
+
+
+class GoalMemory:
+    """The node's goal memory on the latched NAVIGATOR_GOAL_KEY: read once at start, then
+    published whenever it changes (stamped with the wall clock, which the next navigator
+    compares with its own to tell the memory's age)."""
+
+    def __init__(self, bus: Bus, log: logging.Logger) -> None:
+        self._bus, self._log = bus, log
+        self._published: NavigatorGoal | None = None  # unstamped (t = 0)
+
+    def resume(self, node: NavigatorNode, now: float) -> list[Message]:
+        """Hand ``node`` the memory the latches hold (waits up to LATCH_QUERY_TIMEOUT_S);
+        the messages to publish."""
+        goal = self._bus.get_latest(NAVIGATOR_GOAL_KEY, LATCH_QUERY_TIMEOUT_S)
+        if not isinstance(goal, NavigatorGoal):
+            return []
+        age = max(0.0, time.time() - goal.t)
+        try:
+            replies = node.resume(goal, age, now)
+        except TargetRejected as error:
+            self._log.warning("cannot resume the last navigator's goal: %s", error)
+            return []
+        self._log.warning("resumed the last navigator's goal (%.1f s old): %s", age, goal)
+        return replies
+
+    def update(self, node: NavigatorNode) -> None:
+        """Publish the node's memory if it changed since the last publication."""
+        goal = node.goal(0.0)
+        if goal == self._published:
+            return
+        self._bus.publish(NAVIGATOR_GOAL_KEY, goal.model_copy(update={"t": time.time()}))
+        self._published = goal
 
 
 class PlanPublisher:
@@ -158,7 +206,7 @@ def handle(node: NavigatorNode, message: Message | None, now: float) -> list[Mes
         case StopCommand():
             replies = node.on_stop(message)
         case Heartbeat():
-            node.on_heartbeat(message, now)
+            replies = node.on_heartbeat(message, now)
         case StepRequest():
             replies = node.on_step_request(message)
         case RobotState():
