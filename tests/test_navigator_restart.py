@@ -36,7 +36,8 @@ from schemas import (
 )
 from services.common.bus import ZenohBus
 from tests.processes import client_bus, client_flags, publish_until_walking, start, stop
-from tests.test_bus import Inbox, free_tcp_endpoint, wait_until
+from tests.test_bus import Inbox, free_tcp_endpoint
+from tests.waiting import wait_until
 
 PATIENCE_S = 60.0  # a safety net on a loaded machine, not a performance claim
 WALK_M = 0.6  # long enough to be mid-walk at the kill, with steps left after it
