@@ -73,6 +73,28 @@ class RobotBackend(Protocol):
         ...
 
 
+class MeasuringBackend:
+    """What both backends share: the latest Observation, measured on demand.
+
+    A subclass implements `_measure() -> Observation` (no simulation step) and calls `_observe()`
+    after each reset and step; `observation()` then answers without measuring again.
+    """
+
+    _obs: Observation | None = None
+
+    def _measure(self) -> Observation:  # pragma: no cover - every backend overrides it
+        raise NotImplementedError
+
+    def _observe(self) -> Observation:
+        """Measure now and keep it as the latest observation."""
+        self._obs = self._measure()
+        return self._obs
+
+    def observation(self) -> Observation:
+        """The latest observation (measured now if none yet; no simulation step)."""
+        return self._obs if self._obs is not None else self._observe()
+
+
 def tilt_of(roll: float, pitch: float) -> float:
     """Angle (rad) between the body z axis and world z for the given roll and pitch."""
     return math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))

@@ -11,7 +11,7 @@ import numpy as np
 
 from planar import Pose2
 from robot_sim import model
-from robot_sim.backend import Contacts, Observation, _frozen, is_fallen
+from robot_sim.backend import Contacts, MeasuringBackend, Observation, _frozen, is_fallen
 from robot_sim.kinematics import (
     com_in_world,
     leg_fk,
@@ -27,7 +27,7 @@ _IDENTITY = np.eye(3)
 _ORIGIN = np.zeros(3)
 
 
-class KinematicBackend:
+class KinematicBackend(MeasuringBackend):
     """Kinematic stand-in for the simulator with the same Observation as PyBulletBackend."""
 
     name = "kinematic"
@@ -41,7 +41,6 @@ class KinematicBackend:
         self._pelvis_pos = np.zeros(3)
         self._pelvis_rot = np.eye(3)
         self._support = 0  # index into model.SIDES
-        self._obs: Observation | None = None
 
     def reset(self, left_sole: Pose2, right_sole: Pose2) -> Observation:
         """Stand with the soles at these world poses (x, y m, yaw rad), COM above their midpoint; t
@@ -52,8 +51,7 @@ class KinematicBackend:
         self._pelvis_pos, self._pelvis_rot = sol.pelvis_pos, sol.pelvis_rot
         self._support = 0
         self.t = 0.0
-        self._obs = self._measure()
-        return self._obs
+        return self._observe()
 
     def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
         """Take the 12 joint targets (rad) as reached after ``dt`` s, the support sole fixed;
@@ -77,14 +75,7 @@ class KinematicBackend:
         self._pelvis_pos, self._pelvis_rot = pos, rot
         self._support = support
         self.t += dt
-        self._obs = self._measure()
-        return self._obs
-
-    def observation(self) -> Observation:
-        """The latest observation (no simulation)."""
-        if self._obs is None:
-            self._obs = self._measure()
-        return self._obs
+        return self._observe()
 
     def close(self) -> None:
         """Nothing to release: the kinematic backend holds no simulator."""

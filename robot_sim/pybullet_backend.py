@@ -23,7 +23,12 @@ too (static friction), which held the same robot to < 0.001 deg/min and 0.02 mm/
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +36,39 @@ import pybullet as p
 
 from planar import Pose2, wrap_angle
 from robot_sim import model
-from robot_sim.backend import Contacts, Observation, _frozen, is_fallen
+from robot_sim.backend import Contacts, MeasuringBackend, Observation, _frozen, is_fallen
 from robot_sim.kinematics import solve_whole_body, standing_target
 from schemas.rates import JOINT_COMMAND_PERIOD_S
+
+#: Solver iterations per physics step (PyBullet's default is 50); see the module docstring.
+SOLVER_ITERATIONS = 30
+#: The solver stops iterating once no constraint row changes by more than this (m/s).
+SOLVER_RESIDUAL_THRESHOLD = 1e-7
+#: Weld the fixed-joint links (torso, head, arms, soles) into their parents at load.
+MERGE_FIXED_LINKS = False
+#: The settings before issue 16, for side-by-side benchmarks.
+LEGACY_SOLVER = {
+    "solver_iterations": 30,
+    "solver_residual_threshold": 1e-7,
+    "merge_fixed_links": False,
+}
+_NO_ROTATION = (0.0, 0.0, 0.0, 1.0)
+
+
+@contextmanager
+def _c_stdout_silenced() -> Iterator[None]:
+    """File descriptor 1 on /dev/null meanwhile (PyBullet's C code prints there)."""
+    sys.stdout.flush()
+    libc = ctypes.CDLL(None)
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _yaw_of_quat(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -56,13 +91,17 @@ def _quat_of_rot(r: np.ndarray) -> tuple[float, float, float, float]:
     return (q[0], q[1], q[2], q[3])
 
 
-class PyBulletBackend:
+class PyBulletBackend(MeasuringBackend):
     """PyBullet simulation of the humanoid on a flat floor. DIRECT unless gui=True.
 
     For tests and tools: `client` (physicsClientId), `robot_id`, `plane_id`, `joint_indices`
-    (PyBullet joint index of each of `model.JOINT_NAMES`), `sole_links`, `foot_links` (left,
-    right). `t` is simulated time (s) since the last reset. friction_anchor: positional friction
-    correction at the feet's contacts (True; False lets a standing robot creep, for comparison).
+    (PyBullet joint index of each of `model.JOINT_NAMES`), `foot_links` (left, right). `t` is
+    simulated time (s) since the last reset. friction_anchor: positional friction correction at
+    the feet's contacts (True; False lets a standing robot creep, for comparison).
+    solver_iterations, solver_residual_threshold (the solver stops early once every constraint
+    row changes by less than this, m/s) and merge_fixed_links (the torso, head, arms and sole
+    frames welded into their parent links) are the cost levers of the module docstring; their
+    defaults are the measured choice, `LEGACY_SOLVER` today's-before settings for comparison.
     """
 
     name = "pybullet"
@@ -77,7 +116,9 @@ class PyBulletBackend:
         max_velocity: float = model.JOINT_VELOCITY,
         friction: float = 1.0,
         settle_time: float = 0.5,
-        solver_iterations: int = 30,
+        solver_iterations: int = SOLVER_ITERATIONS,
+        solver_residual_threshold: float = SOLVER_RESIDUAL_THRESHOLD,
+        merge_fixed_links: bool = MERGE_FIXED_LINKS,
         friction_anchor: bool = True,
         urdf_path: Path = model.URDF_PATH,
     ) -> None:
@@ -97,18 +138,22 @@ class PyBulletBackend:
         # Cone friction made the standing robot creep in yaw (~0.01 rad in 10 s, measured); the
         # pyramid approximation holds it to ~2e-4 rad at the same cost.
         p.setPhysicsEngineParameter(
-            enableConeFriction=0, numSolverIterations=solver_iterations, physicsClientId=cid
+            enableConeFriction=0,
+            numSolverIterations=solver_iterations,
+            solverResidualThreshold=solver_residual_threshold,
+            physicsClientId=cid,
         )
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
         self.plane_id = p.createMultiBody(0.0, plane_shape, physicsClientId=cid)
         p.changeDynamics(self.plane_id, -1, lateralFriction=friction, physicsClientId=cid)
         # Inertias from the file: otherwise PyBullet recomputes them from the collision shapes.
-        self.robot_id = p.loadURDF(
-            str(urdf_path),
-            basePosition=(0.0, 0.0, 0.3),
-            flags=p.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=cid,
-        )
+        flags = p.URDF_USE_INERTIA_FROM_FILE
+        if merge_fixed_links:
+            flags |= p.URDF_MERGE_FIXED_LINKS
+        with _c_stdout_silenced():  # the merge prints a line per merged link on stdout
+            self.robot_id = p.loadURDF(
+                str(urdf_path), basePosition=(0.0, 0.0, 0.3), flags=flags, physicsClientId=cid
+            )
         index = {}
         link_index = {}
         for i in range(p.getNumJoints(self.robot_id, physicsClientId=cid)):
@@ -116,8 +161,16 @@ class PyBulletBackend:
             index[info[1].decode()] = i
             link_index[info[12].decode()] = i
         self.joint_indices = [index[n] for n in model.JOINT_NAMES]
-        self.sole_links = [link_index[model.sole_link_name(s)] for s in model.SIDES]
         self.foot_links = [link_index[model.foot_link_name(s)] for s in model.SIDES]
+        # The sole frame rides on the foot link (a fixed joint without rotation): measured as
+        # the foot's URDF frame times this offset, whether or not the sole link was merged.
+        self._sole_in_foot = [model.leg_joint_xyz(s)[6] for s in model.SIDES]
+        # PyBullet reports and resets the base by its inertial frame; a merged base has its COM
+        # above the pelvis origin, so the pelvis frame is that frame times this transform.
+        info = p.getDynamicsInfo(self.robot_id, -1, physicsClientId=cid)
+        self._inertial_in_base = (info[3], info[4])
+        self._base_in_inertial = p.invertTransform(info[3], info[4])
+        self._base_offset = any(abs(v) > 0.0 for v in info[3]) or tuple(info[4]) != (0, 0, 0, 1)
         # friction_anchor False only to measure the creep it prevents (see the module docstring).
         for link in self.foot_links:
             p.changeDynamics(
@@ -135,9 +188,27 @@ class PyBulletBackend:
             forces=[0.0] * model.NUM_JOINTS,
             physicsClientId=cid,
         )
+        # POSITION_CONTROL ignores the URDF velocity limit; setJointMotorControlArray cannot
+        # pass one, but a maxVelocity given once per joint stays until set again, so each joint
+        # gets it here and every later command is one array call (tests/test_robot_pybullet.py
+        # checks the limit holds).
+        for j in self.joint_indices:
+            p.setJointMotorControl2(
+                self.robot_id,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=0.0,
+                positionGain=position_gain,
+                velocityGain=velocity_gain,
+                force=force,
+                maxVelocity=max_velocity,
+                physicsClientId=cid,
+            )
+        self._position_gains = [float(position_gain)] * model.NUM_JOINTS
+        self._velocity_gains = [float(velocity_gain)] * model.NUM_JOINTS
+        self._forces = [float(force)] * model.NUM_JOINTS
         self.t = 0.0
         self._targets = np.zeros(model.NUM_JOINTS)
-        self._obs: Observation | None = None
 
     # --- interface --------------------------------------------------------------------------
 
@@ -145,12 +216,7 @@ class PyBulletBackend:
         """Stand at the walking COM height above the soles' midpoint, settle, restart t at 0."""
         cid = self.client
         sol = solve_whole_body(standing_target(tuple(left_sole), tuple(right_sole)))
-        p.resetBasePositionAndOrientation(
-            self.robot_id,
-            sol.pelvis_pos.tolist(),
-            _quat_of_rot(sol.pelvis_rot),
-            physicsClientId=cid,
-        )
+        self.set_base_pose(sol.pelvis_pos.tolist(), _quat_of_rot(sol.pelvis_rot))
         p.resetBaseVelocity(self.robot_id, [0.0] * 3, [0.0] * 3, physicsClientId=cid)
         for j, angle in zip(self.joint_indices, sol.q, strict=True):
             p.resetJointState(self.robot_id, j, float(angle), 0.0, physicsClientId=cid)
@@ -158,8 +224,7 @@ class PyBulletBackend:
         for _ in range(round(self.settle_time / self.physics_dt)):
             p.stepSimulation(physicsClientId=cid)
         self.t = 0.0
-        self._obs = self._measure()
-        return self._obs
+        return self._observe()
 
     def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
         """Hold the 12 position targets (rad) for dt (s), in physics steps of `physics_dt`."""
@@ -169,14 +234,16 @@ class PyBulletBackend:
         for _ in range(n):
             p.stepSimulation(physicsClientId=cid)
         self.t += n * self.physics_dt
-        self._obs = self._measure()
-        return self._obs
+        return self._observe()
 
-    def observation(self) -> Observation:
-        """The latest observation (measured now if none yet; no simulation step)."""
-        if self._obs is None:
-            self._obs = self._measure()
-        return self._obs
+    def set_base_pose(
+        self, position: Sequence[float], quaternion: Sequence[float] = (0.0, 0.0, 0.0, 1.0)
+    ) -> None:
+        """Teleport the pelvis frame to `position` (m, world) and `quaternion` (x, y, z, w)."""
+        pos, orn = tuple(position), tuple(quaternion)
+        if self._base_offset:
+            pos, orn = p.multiplyTransforms(pos, orn, *self._inertial_in_base)
+        p.resetBasePositionAndOrientation(self.robot_id, pos, orn, physicsClientId=self.client)
 
     def close(self) -> None:
         """Disconnect from the PyBullet server."""
@@ -197,35 +264,35 @@ class PyBulletBackend:
         if targets.shape != (model.NUM_JOINTS,):
             raise ValueError(f"expected {model.NUM_JOINTS} joint targets, got {targets.shape}")
         self._targets = targets.copy()
-        cid, rid = self.client, self.robot_id
-        # setJointMotorControlArray has no maxVelocity argument, hence one call per joint.
-        for j, target in zip(self.joint_indices, targets.tolist(), strict=True):
-            p.setJointMotorControl2(
-                rid,
-                j,
-                p.POSITION_CONTROL,
-                targetPosition=target,
-                positionGain=self.position_gain,
-                velocityGain=self.velocity_gain,
-                force=self.force,
-                maxVelocity=self.max_velocity,
-                physicsClientId=cid,
-            )
+        p.setJointMotorControlArray(
+            self.robot_id,
+            self.joint_indices,
+            p.POSITION_CONTROL,
+            targetPositions=self._targets.tolist(),
+            positionGains=self._position_gains,
+            velocityGains=self._velocity_gains,
+            forces=self._forces,
+            physicsClientId=self.client,
+        )
 
     def _measure(self) -> Observation:
         cid, rid = self.client, self.robot_id
         pos, quat = p.getBasePositionAndOrientation(rid, physicsClientId=cid)
+        if self._base_offset:
+            pos, quat = p.multiplyTransforms(pos, quat, *self._base_in_inertial)
         roll, pitch, yaw = p.getEulerFromQuaternion(quat, physicsClientId=cid)
         base = (pos[0], pos[1], pos[2], wrap_angle(roll), pitch, wrap_angle(yaw))
         states = p.getJointStates(rid, self.joint_indices, physicsClientId=cid)
-        q = [s[0] for s in states]
-        dq = [s[1] for s in states]
+        # Forward kinematics of the joint states now: without it PyBullet answers with the
+        # collision shapes' transforms, which differ by ~2e-5 m after a step.
+        feet = p.getLinkStates(
+            rid, self.foot_links, computeForwardKinematics=1, physicsClientId=cid
+        )
         soles = []
-        for ls in p.getLinkStates(
-            rid, self.sole_links, computeForwardKinematics=1, physicsClientId=cid
-        ):
-            (x, y, z), (qx, qy, qz, qw) = ls[4], ls[5]  # URDF link frame, not the link COM
-            soles.append((x, y, z, wrap_angle(_yaw_of_quat(qx, qy, qz, qw))))
+        for ls, offset in zip(feet, self._sole_in_foot, strict=True):
+            # ls[4], ls[5]: the foot's URDF link frame (not its COM).
+            (x, y, z), _ = p.multiplyTransforms(ls[4], ls[5], offset, _NO_ROTATION)
+            soles.append((x, y, z, wrap_angle(_yaw_of_quat(*ls[5]))))
         left_link, right_link = self.foot_links
         in_contact = [False, False]
         non_foot = False
@@ -250,7 +317,7 @@ class PyBulletBackend:
             right_sole=soles[1],
             contacts=Contacts(*in_contact),
             cop=cop,
-            q=_frozen(q),
-            dq=_frozen(dq),
+            q=_frozen([s[0] for s in states]),
+            dq=_frozen([s[1] for s in states]),
             fallen=is_fallen(base, non_foot),
         )

@@ -115,9 +115,7 @@ def test_non_foot_contact_counts_as_fallen(sim) -> None:
     sim.reset(LEFT, RIGHT)
     kneel = np.zeros(12)
     kneel[[3, 9]] = math.pi / 2  # knees bent 90 degrees, shanks horizontal behind
-    p.resetBasePositionAndOrientation(
-        sim.robot_id, [0.0, 0.0, 0.148], [0.0, 0.0, 0.0, 1.0], physicsClientId=sim.client
-    )
+    sim.set_base_pose([0.0, 0.0, 0.148])
     for j, angle in zip(sim.joint_indices, kneel, strict=True):
         p.resetJointState(sim.robot_id, j, float(angle), 0.0, physicsClientId=sim.client)
     obs = sim.step(kneel, dt=0.001)
@@ -244,10 +242,34 @@ def test_stands_on_one_foot(sim) -> None:
 def test_airborne_has_no_contact_and_no_cop(sim) -> None:
     obs = sim.reset(LEFT, RIGHT)
     x, y, z = obs.base[:3]
-    p.resetBasePositionAndOrientation(
-        sim.robot_id, [x, y, z + 0.05], [0.0, 0.0, 0.0, 1.0], physicsClientId=sim.client
-    )
+    sim.set_base_pose([x, y, z + 0.05])
     obs = sim.step(np.array(obs.q), dt=0.001)
     assert obs.contacts == (False, False)
     assert obs.cop is None
     assert not obs.fallen
+
+
+def test_set_base_pose_places_the_pelvis_frame(sim) -> None:
+    sim.reset(LEFT, RIGHT)
+    quat = p.getQuaternionFromEuler([0.0, 0.0, 0.3])
+    sim.set_base_pose([0.2, -0.1, 0.5], quat)
+    base = sim._measure().base
+    assert base[:3] == pytest.approx((0.2, -0.1, 0.5), abs=1e-9)
+    assert base[3:] == pytest.approx((0.0, 0.0, 0.3), abs=1e-9)
+
+
+def test_joint_speed_limit_holds_under_array_commands() -> None:
+    """The per-joint maxVelocity set once at construction still caps every later command (they
+    go out as one setJointMotorControlArray call, which cannot pass it)."""
+    backend = PyBulletBackend(max_velocity=1.5)
+    try:
+        obs = backend.reset(LEFT, RIGHT)
+        backend.set_base_pose([obs.base[0], obs.base[1], obs.base[2] + 0.1])  # feet in the air
+        targets = np.array(obs.q)
+        targets[0] += 0.8  # left hip yaw: a step the servo alone would take at > 10 rad/s
+        top = 0.0
+        for _ in range(20):
+            top = max(top, abs(backend.step(targets, dt=0.001).dq[0]))
+        assert 1.0 < top <= 1.5 * 1.001  # unclamped it passes 10 rad/s
+    finally:
+        backend.close()

@@ -99,7 +99,12 @@ def check_command(cmd: JointCommand) -> str | None:
         return f"joint names {list(names)} differ from {list(model.JOINT_NAMES)}"
     if len(positions) != model.NUM_JOINTS:
         return f"{len(positions)} positions for {model.NUM_JOINTS} joints"
-    if not all(isinstance(x, float | int) and math.isfinite(x) for x in positions):
+    # One pass: a NaN or infinity poisons the sum, a non-number makes it (or isfinite) raise.
+    try:
+        finite = math.isfinite(sum(positions, 0.0))
+    except TypeError:
+        finite = False
+    if not finite:
         return "non-finite or non-numeric position"
     return None
 
@@ -173,6 +178,7 @@ class RobotCore:
         self._hold = self._standing  # hold, then: standing on both soles
         self._land_s = 0.0  # how long setting the sole down takes in this hold (s)
         self._last: JointCommand | None = None  # last accepted command
+        self._last_targets = self._standing  # its positions as an array (rad)
         self._last_fresh_t = self.obs.t  # robot time of the last accepted command
         self._holding = False
         self._ramp_from = self._targets
@@ -211,6 +217,8 @@ class RobotCore:
             return False
         self.counters.accepted += 1
         self._last, self._last_fresh_t = cmd, t
+        self._last_targets = np.array(cmd.positions, dtype=float)  # once, not every tick
+        self._last_targets.flags.writeable = False
         if self._holding:
             logger.info("joint commands resumed at %.3f s: watchdog released", t)
             self._holding = False
@@ -241,7 +249,7 @@ class RobotCore:
         elif self._last is None:
             targets = self._standing
         else:
-            targets = np.array(self._last.positions)
+            targets = self._last_targets
             self.counters.commanded += 1
             # Stamped with the time of the state it answers: age 0 in lockstep, 1 tick with
             # one tick of command lag.

@@ -1,6 +1,18 @@
-"""A robot observation as the contract's messages (used by the robot service and simulate)."""
+"""A robot observation as the contract's messages (used by the robot service and simulate).
+
+Every message is built through its validating constructor, so a non-finite number (a
+simulation that blew up) raises a ValueError here (pydantic's ValidationError, or wrap_angle's
+for an infinite angle) and never goes out (tests/test_robot_messages.py). Skipping that
+validation does not pay: `model_construct` took 9.8 us for a RobotState where validating the
+same fields took 6.1 us (pydantic 2.14); what cost was building the fields, now done with
+`tolist()` and without per-value generators (bench/bench_robot.py prints both).
+"""
 
 from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
 
 from planar import wrap_angle
 from robot_sim import model
@@ -11,11 +23,14 @@ from schemas import Contacts, JointCommand, JointState, RobotState
 def robot_state_message(
     obs: Observation, *, step: int = 0, walking: bool = False, holding: bool = False
 ) -> RobotState:
-    """The MEASURED state: base pose, sole frames, contacts, centre of pressure, fall flag."""
-    x, y, z, roll, pitch, yaw = (float(v) for v in obs.base)
+    """The MEASURED state: base pose, sole frames, contacts, centre of pressure, fall flag.
+
+    Raises ValueError if the observation holds a non-finite number.
+    """
+    x, y, z, roll, pitch, yaw = obs.base
     return RobotState(
         t=float(obs.t),
-        base=(x, y, z, wrap_angle(roll), wrap_angle(pitch), wrap_angle(yaw)),
+        base=(float(x), float(y), float(z), wrap_angle(roll), wrap_angle(pitch), wrap_angle(yaw)),
         left_foot=sole_list(obs.left_sole),
         right_foot=sole_list(obs.right_sole),
         contacts=Contacts(left=bool(obs.contacts.left), right=bool(obs.contacts.right)),
@@ -28,12 +43,15 @@ def robot_state_message(
 
 
 def joint_state_message(obs: Observation) -> JointState:
-    """The JointState (rad, rad/s, JOINT_NAMES order) of an observation, stamped with its t (s)."""
+    """The JointState (rad, rad/s, JOINT_NAMES order) of an observation, stamped with its t (s).
+
+    Raises ValueError (pydantic's ValidationError) if a joint angle or rate is not finite.
+    """
     return JointState(
         t=float(obs.t),
         names=model.JOINT_NAMES,
-        positions=tuple(float(v) for v in obs.q),
-        velocities=tuple(float(v) for v in obs.dq),
+        positions=_floats(obs.q),
+        velocities=_floats(obs.dq),
     )
 
 
@@ -44,13 +62,21 @@ def joint_command_message(
     return JointCommand(
         t=float(t),
         names=model.JOINT_NAMES,
-        positions=tuple(float(v) for v in positions),
+        positions=_floats(positions),
         seq=seq,
         step=step,
         walking=walking,
     )
 
 
+def _floats(values: np.ndarray | Iterable[float]) -> tuple[float, ...]:
+    """`values` as a tuple of Python floats (an array's tolist() is the fast way there)."""
+    if isinstance(values, np.ndarray):
+        return tuple(values.astype(float, copy=False).tolist())
+    return tuple(float(v) for v in values)
+
+
 def sole_list(sole: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
     """[x, y, z, yaw] of a sole frame with the yaw wrapped."""
-    return (float(sole[0]), float(sole[1]), float(sole[2]), wrap_angle(float(sole[3])))
+    x, y, z, yaw = sole
+    return (float(x), float(y), float(z), wrap_angle(yaw))
