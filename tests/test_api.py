@@ -3,7 +3,7 @@
 import json
 import math
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Annotated
@@ -72,6 +72,39 @@ class FakeClock:
 
 
 @dataclass
+class ServedApi:
+    """An api app over an InMemoryBus, served on loopback: its URL, a client of it, and the
+    test's bus (``probe``) with the ``inbox`` of what the api published on the keys heard."""
+
+    url: str
+    app: FastAPI
+    client: httpx.Client
+    probe: InMemoryBus
+    inbox: Inbox
+
+
+@contextmanager
+def served_api(
+    settings: ApiSettings, heard: Sequence[str] = (TARGET_KEY, STOP_KEY)
+) -> Iterator[ServedApi]:
+    """``create_app`` with ``settings`` over an InMemoryBus under plain uvicorn; the probe bus
+    on the same network collects every message on the ``heard`` keys. Both buses close on
+    exit."""
+    network = InMemoryNetwork()
+    api_bus, probe = InMemoryBus(network), InMemoryBus(network)
+    try:
+        inbox = Inbox()
+        for key in heard:
+            probe.subscribe(key, inbox)
+        app = create_app(api_bus, settings)
+        with serve(app) as url, httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
+            yield ServedApi(url, app, client, probe, inbox)
+    finally:
+        api_bus.close()
+        probe.close()
+
+
+@dataclass
 class Api:
     url: str
     client: httpx.Client
@@ -87,17 +120,9 @@ class Api:
 
 @contextmanager
 def running_api(**settings: object) -> Iterator[Api]:
-    network = InMemoryNetwork()
-    api_bus, probe = InMemoryBus(network), InMemoryBus(network)
-    inbox = Inbox()
-    probe.subscribe(TARGET_KEY, inbox)
-    probe.subscribe(STOP_KEY, inbox)
     monotonic = FakeClock()
-    app = create_app(api_bus, ApiSettings(monotonic=monotonic, **settings))  # type: ignore[arg-type]
-    with serve(app) as url, httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
-        yield Api(url, client, probe, monotonic, inbox)
-    api_bus.close()
-    probe.close()
+    with served_api(ApiSettings(monotonic=monotonic, **settings)) as served:  # type: ignore[arg-type]
+        yield Api(served.url, served.client, served.probe, monotonic, served.inbox)
 
 
 @pytest.fixture

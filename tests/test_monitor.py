@@ -43,7 +43,7 @@ from schemas import (
     Target,
     log_key,
 )
-from services.api import ApiSettings, create_app
+from services.api import ApiSettings
 from services.api.monitor.scene import (
     MAX_PATH_POINTS,
     History,
@@ -54,12 +54,12 @@ from services.api.monitor.scene import (
     rectangle,
 )
 from services.api.monitor.stream import Mailbox
-from services.common.bus import InMemoryBus, InMemoryNetwork
+from services.common.bus import InMemoryBus
 from services.common.mcap_log import McapLogWriter
 from services.navigator.milestone import Milestone as Decision
 from services.navigator.plan import landing_area_of, rail_of
 from services.navigator.robot_params import robot_navigator_params
-from tests.test_api import PATIENCE_S, FakeClock, Inbox, serve, wait_until
+from tests.test_api import PATIENCE_S, FakeClock, Inbox, served_api, wait_until
 
 PARAMS = robot_navigator_params()
 assert PARAMS.foot is not None and PARAMS.landing_area is not None
@@ -300,19 +300,10 @@ class Monitor:
 
 @contextmanager
 def running_monitor(**settings: Any) -> Iterator[Monitor]:
-    network = InMemoryNetwork()
-    api_bus, probe = InMemoryBus(network), InMemoryBus(network)
-    inbox = Inbox()
-    probe.subscribe(TARGET_KEY, inbox)
-    probe.subscribe(STOP_KEY, inbox)
-    probe.subscribe(STEER_KEY, inbox)
     settings.setdefault("monotonic", FakeClock())
-    app = create_app(api_bus, ApiSettings(**settings))
-    with serve(app) as url, httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
-        ws_url = url.replace("http://", "ws://") + "/ws"
-        yield Monitor(url, ws_url, app, client, probe, inbox)
-    api_bus.close()
-    probe.close()
+    with served_api(ApiSettings(**settings), (TARGET_KEY, STOP_KEY, STEER_KEY)) as served:
+        ws_url = served.url.replace("http://", "ws://") + "/ws"
+        yield Monitor(served.url, ws_url, served.app, served.client, served.probe, served.inbox)
 
 
 @pytest.fixture

@@ -15,8 +15,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from schemas import STOP_KEY, TARGET_KEY
-from services.api import ApiSettings, create_app
+from services.api import ApiSettings
 from services.api import auth as auth_module
 from services.api.auth import (
     BearerToken,
@@ -27,8 +26,7 @@ from services.api.auth import (
     load_token,
 )
 from services.api.ratelimit import RateLimit, RateLimiter
-from services.common.bus import InMemoryBus, InMemoryNetwork
-from tests.test_api import PATIENCE_S, FakeClock, Inbox, serve, wait_until
+from tests.test_api import PATIENCE_S, FakeClock, Inbox, served_api, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 TOKEN = "s3cret-token-for-tests-0123456789"
@@ -37,18 +35,10 @@ TARGET = {"x": 0.5, "y": 0.0}
 
 @contextmanager
 def api_with(**settings: object) -> Iterator[tuple[httpx.Client, Inbox, FakeClock]]:
-    network = InMemoryNetwork()
-    api_bus, probe = InMemoryBus(network), InMemoryBus(network)
-    inbox = Inbox()
-    probe.subscribe(TARGET_KEY, inbox)
-    probe.subscribe(STOP_KEY, inbox)
     clock = FakeClock()
     settings.setdefault("monotonic", clock)
-    app = create_app(api_bus, ApiSettings(**settings))  # type: ignore[arg-type]
-    with serve(app) as url, httpx.Client(base_url=url, timeout=PATIENCE_S) as client:
-        yield client, inbox, clock
-    api_bus.close()
-    probe.close()
+    with served_api(ApiSettings(**settings)) as served:  # type: ignore[arg-type]
+        yield served.client, served.inbox, clock
 
 
 def bearer(token: str) -> dict[str, str]:

@@ -14,10 +14,12 @@ import math
 import os
 from collections.abc import Callable
 from importlib import metadata as package_metadata
+from typing import TypeVar
 
 from schemas.errors import RailstepError
 
 LOG_LEVEL_ENV = "RAILSTEP_LOG_LEVEL"
+_Number = TypeVar("_Number", int, float)
 LOG_LEVELS = {
     "debug": logging.DEBUG,
     "info": logging.INFO,
@@ -118,12 +120,17 @@ def command_parser(prog: str, description: str | None) -> argparse.ArgumentParse
     return parser
 
 
+def _parsed(text: str, parse: Callable[[str], _Number], what: str) -> _Number:
+    """``parse(text)``, or an argparse error saying ``text`` is not a ``what``."""
+    try:
+        return parse(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a {what}") from None
+
+
 def port_number(text: str) -> int:
     """A TCP port number in 0..65535 (argparse type); what 0 means is the caller's."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    port = _parsed(text, int, "port number")
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"port {port} is not in 0..65535")
     return port
@@ -131,10 +138,7 @@ def port_number(text: str) -> int:
 
 def positive_number(text: str) -> float:
     """A finite number > 0 (argparse type), in the unit the option names."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    value = _parsed(text, float, "number")
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
