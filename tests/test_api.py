@@ -19,7 +19,6 @@ from schemas import (
     ROBOT_VIEW_KEY,
     STOP_KEY,
     TARGET_KEY,
-    Contacts,
     Milestone,
     RobotState,
     StopCommand,
@@ -30,6 +29,8 @@ from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app
 from services.api.errors import json_safe, parse_json_strict, validation_error_handler
 from services.api.state import Snapshot, mode_of
 from services.common.bus import InMemoryBus, InMemoryNetwork
+from tests import messages
+from tests.messages import standing_state
 from tests.servers import serve_in_thread
 from tests.waiting import PATIENCE_S, wait_until  # noqa: F401 - the api tests import it from here
 
@@ -138,30 +139,15 @@ def robot_state(
     walking: bool = False,
     step: int = 3,
 ) -> RobotState:
-    return RobotState(
-        t=12.5,
-        base=base,
-        left_foot=(base[0], base[1] + 0.1, 0.0, base[5]),
-        right_foot=(base[0], base[1] - 0.1, 0.0, base[5]),
-        contacts=Contacts(left=True, right=True),
-        cop=(base[0], base[1]),
-        fallen=fallen,
-        step=step,
-        walking=walking,
+    x, y, yaw = base[0], base[1], base[5]
+    return standing_state(
+        x, y, yaw, t=12.5, base=base, cop=(x, y), fallen=fallen, step=step, walking=walking
     )
 
 
 def milestone(swing: str | None = "left") -> Milestone:
-    return Milestone(
-        t=12.0,
-        i=4,
-        swing=swing,
-        left=(0.2, 0.1, 0.0),
-        right=(0.0, -0.1, 0.0),
-        com=(0.1, 0.0, 0.05),
-        target=(1.0, 0.0, 0.0),
-        feasible=True,
-        escape=False,
+    return messages.milestone(
+        4, t=12.0, swing=swing, left=(0.2, 0.1, 0.0), com=(0.1, 0.0, 0.05), target=(1.0, 0.0, 0.0)
     )
 
 

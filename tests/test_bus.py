@@ -13,7 +13,6 @@ from schemas import (
     ROBOT_STATE_KEY,
     STOP_KEY,
     TARGET_KEY,
-    Contacts,
     Heartbeat,
     MessageError,
     RobotState,
@@ -25,6 +24,7 @@ from schemas.registry import encode
 from services.common.bus import MAX_PAYLOAD_BYTES, Bus, InMemoryBus, InMemoryNetwork, ZenohBus
 from services.common.errors import BusError
 from services.common.zenoh_config import build_zenoh_config
+from tests.messages import standing_state
 from tests.waiting import PATIENCE_S, wait_until
 
 
@@ -433,17 +433,7 @@ def test_closing_the_bus_ends_its_threads_before_it_returns():
 
 def robot_state(t: float) -> RobotState:
     """A standing robot state at robot time t (s)."""
-    return RobotState(
-        t=t,
-        base=(0.0, 0.0, 0.3, 0.0, 0.0, 0.0),
-        left_foot=(0.0, 0.05, 0.0, 0.0),
-        right_foot=(0.0, -0.05, 0.0, 0.0),
-        contacts=Contacts(left=True, right=True),
-        cop=(0.0, 0.0),
-        walking=False,
-        step=0,
-        fallen=False,
-    )
+    return standing_state(t=t, height=0.3, half_width=0.05, cop=(0.0, 0.0))
 
 
 def test_a_latched_key_hands_its_newest_message_to_whoever_asks(connect):

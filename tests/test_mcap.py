@@ -32,6 +32,7 @@ from services.common.mcap_log import (
     read_recording,
     seconds_to_ns,
 )
+from tests import messages
 
 REPO = Path(__file__).resolve().parents[1]
 NAMES = tuple(f"joint_{index}" for index in range(12))
@@ -51,17 +52,14 @@ def robot_state(step: int) -> RobotState:
 
 
 def milestone(index: int) -> Milestone:
-    return Milestone(
+    return messages.milestone(
+        index,
         t=index * 0.5,
-        i=index,
         swing="left" if index % 2 else "right",
         left=(0.1 * index, 0.1, 0.0),
         right=(0.1 * index, -0.1, 0.0),
         com=(0.1 * index, 0.0, 0.0),
         target=(2.0, 0.0, 0.0),
-        s=None,
-        feasible=True,
-        escape=False,
     )
 
 

@@ -12,7 +12,6 @@ from planar import Pose2
 from schemas import (
     STOP_KEY,
     TARGET_KEY,
-    Contacts,
     LogRecord,
     RobotState,
     StopCommand,
@@ -30,22 +29,13 @@ from services.common.key_bindings import (
     Command,
     command_for,
 )
+from tests.messages import standing_state
 
 YAW = math.pi / 2  # the robot faces world +y: robot forward = world +y, robot left = world -x
 
 
 def robot_state(x=1.0, y=2.0, yaw=YAW, *, fallen=False, walking=False, step=7) -> RobotState:
-    return RobotState(
-        t=1.0,
-        base=(x, y, 0.8, 0.0, 0.0, yaw),
-        left_foot=(x, y + 0.1, 0.0, yaw),
-        right_foot=(x, y - 0.1, 0.0, yaw),
-        contacts=Contacts(left=True, right=True),
-        cop=(x, y),
-        fallen=fallen,
-        step=step,
-        walking=walking,
-    )
+    return standing_state(x, y, yaw, cop=(x, y), fallen=fallen, step=step, walking=walking)
 
 
 def core_with_robot(**kwargs) -> OperatorCore:

@@ -26,7 +26,6 @@ from schemas import (
     STEER_KEY,
     STOP_KEY,
     TARGET_KEY,
-    Contacts,
     Heartbeat,
     LogRecord,
     RobotState,
@@ -38,6 +37,7 @@ from schemas import (
 from schemas.messages import Message
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
+from tests.messages import standing_state
 from tests.test_bus import free_tcp_endpoint
 
 # Safety net for a broken build, not a performance claim.
@@ -179,17 +179,7 @@ def start_operator(zenoh_side) -> Iterator[Callable[..., PtyOperator]]:
 
 
 def robot_state(x: float, y: float, yaw: float) -> RobotState:
-    return RobotState(
-        t=1.0,
-        base=(x, y, 0.8, 0.0, 0.0, yaw),
-        left_foot=(x, y, 0.0, yaw),
-        right_foot=(x, y, 0.0, yaw),
-        contacts=Contacts(left=True, right=True),
-        cop=(x, y),
-        fallen=False,
-        step=3,
-        walking=True,
-    )
+    return standing_state(x, y, yaw, half_width=0.0, cop=(x, y), step=3, walking=True)
 
 
 def publish_until_seen(
