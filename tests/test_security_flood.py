@@ -1,9 +1,13 @@
-"""A connection flood past the api's file limit (slow suite, `make soak`): a real
-``railstep api`` process, two flooding processes holding 10,500 connections each (21,000, over
-the 20,000 open files the api may have). While it lasts the api refuses cheaply (it holds at
-most its cap, evicting the longest-waiting idle connection); once it ends /stop answers, the
-api's memory comes back and its log has grown by a few lines, not a traceback per accept."""
+"""A connection flood past the api's file limit: a real ``railstep api`` process and two
+flooding processes, one holding its connections half-open, the other having sent each an
+unfinished request line (a slowloris). In the slow suite (`make soak`) they hold 10,500 each
+(21,000, over the 20,000 open files the api may have); in the normal suite 1,000 each against
+an api allowed 1,024 files. While it lasts the api refuses cheaply (it holds at most its cap,
+as bare sockets: no HTTP protocol is built for a connection before its request head is in);
+once it ends /stop answers, the api's memory is back within 10 % and its log has grown by a
+few lines, not a traceback per accept."""
 
+import resource
 import subprocess
 import sys
 import time
@@ -17,26 +21,32 @@ from tests.test_api_zenoh import answers, free_port
 from tests.test_bus import free_tcp_endpoint, wait_until
 from tests.test_security_http import timed_stop
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
+pytestmark = pytest.mark.timeout(600)
 
-FLOODERS = 2
-CONNECTIONS_EACH = 10_500
 HOLD_S = 8.0
 PATIENCE_S = 60.0
+# What each flooding process sends on each of its connections: nothing (half-open), and the
+# start of a request line (a slowloris).
+FLOODS = ("", "GET /state HTTP/1.1")
+# The figure: the api's resident memory after the flood, over before it.
+MEMORY_RATIO = 1.10
 
-# One flooding process: opens its connections as fast as it can (each left half-open: the
-# slowloris of the issue), holds them HOLD_S, prints how many were accepted, closes them all.
+# One flooding process: opens its connections as fast as it can, sends each what it is told,
+# holds them HOLD_S, prints how many were accepted, closes them all.
 FLOOD = """
 import resource, socket, sys, time
 soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
 resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
 port, count, hold_s = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+sent = sys.argv[4].encode()
 socks, failed = [], 0
 for _ in range(count):
     sock = socket.socket()
     sock.settimeout(2.0)
     try:
         sock.connect(("127.0.0.1", port))
+        if sent:
+            sock.sendall(sent)
         socks.append(sock)
     except OSError:
         failed += 1
@@ -55,13 +65,28 @@ def rss_mib(pid: int) -> float:
     raise AssertionError(f"no VmRSS for {pid}")
 
 
-def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behind(tmp_path):
+def limit_files(count: int | None):
+    """A preexec_fn giving the child at most ``count`` open files (None: no change)."""
+    if count is None:
+        return None
+    return lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (count, count))
+
+
+@pytest.mark.parametrize(
+    ("connections_each", "file_limit"),
+    [pytest.param(1_000, 1_024, id="2000-over-1024-files"),
+     pytest.param(10_500, None, id="21000-over-20000-files", marks=pytest.mark.slow)],
+)  # fmt: skip
+def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behind(
+    tmp_path, connections_each, file_limit
+):
     port, router = free_port(), free_tcp_endpoint()
     log_path = tmp_path / "api.log"
     log = log_path.open("wb")
     api = start(
         "services.api", "--port", str(port), "--expect", "api", "--mode", "peer",
         "--listen", router, "--no-multicast-scouting", stdout=log, stderr=subprocess.STDOUT,
+        preexec_fn=limit_files(file_limit),
     )  # fmt: skip
     flooders: list[subprocess.Popen] = []
     try:
@@ -73,11 +98,11 @@ def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behin
         before_mib, log_before = rss_mib(api.pid), log_path.stat().st_size
         flooders = [
             subprocess.Popen(
-                [sys.executable, "-c", FLOOD, str(port), str(CONNECTIONS_EACH), str(HOLD_S)],
+                [sys.executable, "-c", FLOOD, str(port), str(connections_each), str(HOLD_S), sent],
                 stdout=subprocess.PIPE,
                 text=True,
             )  # fmt: skip
-            for _ in range(FLOODERS)
+            for sent in FLOODS
         ]
         peak_mib, during = before_mib, []
         while any(f.poll() is None for f in flooders):
@@ -107,7 +132,7 @@ def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behin
     tracebacks = text.count("Traceback")
     served = [s for s, _ in during if s == 202]
     print(
-        f"flood of {FLOODERS} x {CONNECTIONS_EACH}: {reports}; api RSS {before_mib:.0f} MiB "
+        f"flood of {len(FLOODS)} x {connections_each}: {reports}; api RSS {before_mib:.0f} MiB "
         f"before, {peak_mib:.0f} peak, {after_mib:.0f} after ({after_mib / before_mib - 1:+.0%}); "
         f"stops during the flood {len(served)}/{len(during)} answered "
         f"(max {max((t for s, t in during if s == 202), default=float('nan')) * 1000:.0f} ms); "
@@ -117,4 +142,4 @@ def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behin
     assert status == 202
     assert tracebacks == 0, text[-3000:]
     assert log_growth < 10_000, text[-3000:]
-    assert after_mib <= before_mib * 1.5, (before_mib, after_mib)  # the 10 % figure: printed
+    assert after_mib <= before_mib * MEMORY_RATIO, (before_mib, after_mib)

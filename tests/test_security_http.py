@@ -2,6 +2,7 @@
 ``railstep api`` runs) over real loopback sockets: no proxy trust, Host and Origin checks,
 JSON-only commands, read timeouts and the connection cap."""
 
+import re
 import socket
 import time
 from collections import Counter
@@ -229,6 +230,37 @@ def test_a_slow_or_half_open_connection_is_closed(sent):
             sock.sendall(sent)
             elapsed = closed_after_s(sock)
         print(f"closed after {elapsed:.2f} s (timeouts of {QUICK.header_timeout_s:g} s)")
+        assert stops.messages == []
+
+
+def test_a_request_sent_in_pieces_is_served_in_order():
+    """The head arrives in pieces, the end of it split across two, and the body and a second
+    request follow in one send: the doorway hands all of it on in order."""
+    body = b'{"x": 0.5, "y": 0.0}'
+    head = (
+        b"POST /target HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+        b"Content-Length: " + str(len(body)).encode() + b"\r\n\r\n"
+    )
+    with guarded_api() as (url, _stops):
+        with socket.create_connection(("127.0.0.1", port_of(url))) as sock:
+            for piece in (head[:10], head[10:-3], head[-3:-1]):
+                sock.sendall(piece)
+                time.sleep(0.1)
+            sock.sendall(head[-1:] + body + b"POST /stop HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+            sock.settimeout(5.0)
+            answers = b""
+            while answers.count(b"HTTP/1.1 ") < 2:
+                answers += sock.recv(4096)
+        assert re.findall(rb"HTTP/1\.1 (\d{3})", answers) == [b"202", b"202"]
+
+
+def test_a_request_head_over_the_limit_is_refused():
+    with guarded_api() as (url, stops):
+        with socket.create_connection(("127.0.0.1", port_of(url))) as sock:
+            sock.sendall(b"POST /stop HTTP/1.1\r\nX-Pad: " + b"a" * 20_000 + b"\r\n\r\n")
+            sock.settimeout(5.0)
+            answer = sock.recv(4096)
+        assert answer.split(b" ", 2)[1].startswith(b"4"), answer
         assert stops.messages == []
 
 

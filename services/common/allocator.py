@@ -12,6 +12,7 @@ recorder says which allocator it got.
 
 from __future__ import annotations
 
+import ctypes
 import ctypes.util
 from collections.abc import Mapping
 from pathlib import Path
@@ -40,3 +41,19 @@ def allocator_in_use(maps: Path = Path("/proc/self/maps")) -> str:
     except OSError:
         return "unknown"
     return "jemalloc" if "libjemalloc" in mapped else "glibc malloc"
+
+
+def release_free_memory() -> bool:
+    """Hand the C allocator's free memory back to the system: glibc's ``malloc_trim(0)``
+    (glibc keeps freed heap pages until then); True if it did. jemalloc returns its own
+    free pages in time, so under it (or without glibc) this does nothing and says False."""
+    if allocator_in_use() != "glibc malloc":
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return False
+    trim.argtypes = [ctypes.c_size_t]
+    trim(0)
+    return True
