@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import schemas.messages
+
 # --- leg geometry (m) --------------------------------------------------------------------------
 HIP_Y_OFFSET = 0.044  # lateral offset of each hip point from the pelvis origin (+left, -right)
 HIP_Z_OFFSET = 0.030  # hip point is this far below the pelvis origin
@@ -38,9 +40,10 @@ NOMINAL_COM_HEIGHT = 0.26
 GRAVITY = 9.81
 
 # --- joints ---------------------------------------------------------------------------------
-LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
-#: The one joint order used everywhere (q, dq, targets): left leg then right leg.
-JOINT_NAMES: tuple[str, ...] = tuple(f"{s}_{j}" for s in ("left", "right") for j in LEG_JOINTS)
+#: The one joint order used everywhere (q, dq, targets): left leg then right leg. Defined once,
+#: in the message contract (schemas.JOINT_NAMES); the URDF's joints are named from it.
+LEG_JOINTS = schemas.messages.LEG_JOINTS
+JOINT_NAMES: tuple[str, ...] = schemas.messages.JOINT_NAMES
 NUM_JOINTS = len(JOINT_NAMES)
 LEG_AXES = ("z", "x", "y", "y", "y", "x")
 #: (lower, upper) limits in rad, same for both legs (axes are not mirrored).

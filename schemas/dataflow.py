@@ -57,18 +57,26 @@ class ServiceFlow:
         return keys.log_key(self.name)
 
 
+# What the recorder subscribes to on the live tree: every topic but the per-tick keys it gets
+# in blocks (keys.BLOCK_KEYS), which it writes back per tick. Under a prefix (a replay, which
+# puts the per-tick keys as recorded) it subscribes to the whole tree instead.
+_IN_BLOCKS = frozenset(key for per_tick in keys.BLOCK_KEYS.values() for key in per_tick)
+RECORDED_LIVE: tuple[str, ...] = tuple(
+    topic.key_expr for topic in TOPICS if topic.key_expr not in _IN_BLOCKS
+)
+
 ROBOT = ServiceFlow(
     "robot",
     inputs=(keys.JOINT_COMMAND_KEY,),
-    outputs=(keys.ROBOT_STATE_KEY, keys.JOINT_STATE_KEY, keys.ROBOT_VIEW_KEY),
+    outputs=(keys.ROBOT_STATE_KEY, keys.ROBOT_VIEW_KEY, keys.ROBOT_TICKS_KEY),
     period_s=rates.JOINT_COMMAND_PERIOD_S,
     summary="simulated humanoid (PyBullet): one physics step per tick of robot time",
-    asks=(keys.ROBOT_STATE_KEY,),  # respawns where the last robot was
+    asks=(keys.RESPAWN_KEY,),  # respawns where the last robot was
 )
 PATTERN_GENERATOR = ServiceFlow(
     "pattern-generator",
     inputs=(keys.ROBOT_STATE_KEY, keys.MILESTONE_KEY),
-    outputs=(keys.JOINT_COMMAND_KEY, keys.STEP_REQUEST_KEY),
+    outputs=(keys.JOINT_COMMAND_KEY, keys.JOINT_COMMANDS_KEY, keys.STEP_REQUEST_KEY),
     period_s=rates.JOINT_COMMAND_PERIOD_S,
     summary="milestones to joint commands (preview control); one command per robot state",
 )
@@ -107,17 +115,16 @@ API = ServiceFlow(
 )
 RECORDER = ServiceFlow(
     "recorder",
-    inputs=(keys.ALL_KEY_EXPR,),
+    inputs=RECORDED_LIVE,
     outputs=(),
     period_s=rates.MCAP_FLUSH_PERIOD_S,
-    summary="everything on railstep/** into MCAP files, flushed every period",
+    summary="every key into MCAP files (the blocks' ticks as per-tick messages), flushed",
     latches=keys.LATCHED_KEYS,
 )
 FOXGLOVE = ServiceFlow(
     "foxglove",
     inputs=(
-        keys.ROBOT_STATE_KEY,
-        keys.JOINT_STATE_KEY,
+        keys.ROBOT_TICKS_KEY,
         keys.MILESTONE_KEY,
         keys.TARGET_KEY,
         keys.LOG_KEY_EXPR,
@@ -125,7 +132,7 @@ FOXGLOVE = ServiceFlow(
     outputs=(keys.TARGET_KEY, keys.STEER_KEY),
     period_s=rates.STEER_REPEAT_PERIOD_S / 2,  # held-stick repeats, the periodic robot body
     summary="Foxglove live bridge: the scene to Foxglove, its clicks and sticks back as goals",
-    on_demand=(keys.ROBOT_STATE_KEY, keys.JOINT_STATE_KEY),
+    on_demand=(keys.ROBOT_TICKS_KEY,),  # the newest block's newest tick
     health=False,
 )
 OPERATOR = ServiceFlow(
@@ -199,17 +206,26 @@ def markdown() -> str:
         "| key | message | rate | published by | subscribed by |",
         "| --- | --- | --- | --- | --- |",
     ]
+    blocks_of = {key: block for block, per_tick in keys.BLOCK_KEYS.items() for key in per_tick}
     for topic in TOPICS:
         if topic.key_expr == keys.LOG_KEY_EXPR:
             producers = "every service (`railstep/log/<service>`)"
         else:
-            producers = ", ".join(f.name for f in SERVICES if topic.key_expr in f.outputs) or "-"
+            producers = ", ".join(f.name for f in SERVICES if topic.key_expr in f.outputs)
+        if not producers and topic.key_expr in blocks_of:  # travels in its blocks only
+            block = blocks_of[topic.key_expr]
+            producers = ", ".join(f.name for f in SERVICES if block in f.outputs)
+            producers += f" (in `{block}`)"
+        producers = producers or "-"
         subscribers = [f for f in SERVICES if {topic.key_expr, keys.ALL_KEY_EXPR} & {*f.inputs}]
-        consumers = ", ".join(
+        readers = [
             f.name if f in subscribers else f"{f.name} (latch)"
             for f in SERVICES
             if f in subscribers or topic.key_expr in f.latches
-        )
+        ]
+        if topic.key_expr in blocks_of:  # recorded from its block, never subscribed to as such
+            readers.append(f"recorder (from `{blocks_of[topic.key_expr]}`)")
+        consumers = ", ".join(readers)
         lines.append(
             f"| `{topic.key_expr}` | `{topic.model.__name__}` | {_rate_text(topic.key_expr)} | "
             f"{producers} | {consumers or '-'} |"

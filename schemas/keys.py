@@ -26,13 +26,34 @@ ROBOT_VIEW_KEY = "railstep/robot/view"
 JOINT_COMMAND_KEY = "railstep/joint/command"
 JOINT_STATE_KEY = "railstep/joint/state"
 
+# Blocks for the recorder (contract v2): the robot's ticks (each tick's RobotState and joint
+# measurements) and the pattern generator's joint commands, ROBOT_TICKS_PER_BLOCK at a time.
+# The recorder writes each tick back as the per-tick keys below, so recordings keep the
+# per-tick channels; live, nobody puts railstep/joint/state any more.
+ROBOT_TICKS_KEY = "railstep/robot/ticks"
+JOINT_COMMANDS_KEY = "railstep/joint/commands"
+BLOCK_KEYS = {
+    ROBOT_TICKS_KEY: (ROBOT_STATE_KEY, JOINT_STATE_KEY),
+    JOINT_COMMANDS_KEY: (JOINT_COMMAND_KEY,),
+}
+"""Each block key and the per-tick keys its ticks are recorded as."""
+
+# Keys whose puts must never be dropped under load (zenoh congestion control BLOCK): the
+# commands (a lost stop or target is a wrong robot), and the recorder's blocks (a lost block is
+# ROBOT_TICKS_PER_BLOCK ticks missing from the recording). The periodic states drop their
+# stalest samples instead.
+RELIABLE_KEYS = frozenset({STOP_KEY, TARGET_KEY, ROBOT_TICKS_KEY, JOINT_COMMANDS_KEY})
+
 # Latched keys: latches (Bus.latch) in other processes hold the newest message on each and
 # answer a query on that same key with it (Bus.get_latest), so a process that (re)starts reads
-# what it last published. The robot state: a robot killed and restarted respawns where it
-# was, its clock going on. The navigator's goal: a navigator killed and restarted goes on to
-# the goal (or stays stopped). Latched by the api and the recorder (either one suffices).
+# what it last published. The robot's view (the robot state at ROBOT_VIEW_RATE_HZ, so latching
+# it costs the latches no 200 Hz stream): a robot killed and restarted respawns where it was,
+# its clock going on (the view is at most one view period behind its last state). The
+# navigator's goal: a navigator killed and restarted goes on to the goal (or stays stopped).
+# Latched by the api and the recorder (either one suffices).
+RESPAWN_KEY = ROBOT_VIEW_KEY
 LATCHED_KEYS = (
-    ROBOT_STATE_KEY,
+    RESPAWN_KEY,
     NAVIGATOR_GOAL_KEY,  # goalmem
 )
 

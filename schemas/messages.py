@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from planar import wrap_angle
+from schemas.rates import ROBOT_TICKS_PER_BLOCK
 
 # Strict scalar types: a JSON string, bool or non-finite value is a malformed message.
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -254,41 +255,143 @@ class RobotState(Message):
     )
 
 
-def _check_joint_vectors(names: tuple[str, ...], **vectors: tuple[float, ...]) -> None:
-    if len(names) != JOINT_COUNT:
-        raise ValueError(f"expected {JOINT_COUNT} joint names, got {len(names)}")
-    if len(set(names)) != len(names):
-        raise ValueError("joint names must be unique")
-    for field_name, values in vectors.items():
-        if len(values) != len(names):
-            raise ValueError(f"{field_name} has {len(values)} values for {len(names)} names")
+# --- joints: names once (contract v2, issue 16) ------------------------------------------------
+
+CONTRACT_VERSION = 2
+"""Version of this message contract, recorded in every MCAP file's run metadata. v2: joint
+names are schemas.JOINT_NAMES and no longer travel with each joint message; the recorder's
+copy of the 200 Hz streams travels in blocks (RobotTicks, JointCommands)."""
+
+LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+"""The joints of one leg, hip to sole."""
+JOINT_NAMES: tuple[str, ...] = tuple(f"{s}_{j}" for s in ("left", "right") for j in LEG_JOINTS)
+"""The one joint order of every joint vector (q, dq, targets): left leg then right leg."""
+assert len(JOINT_NAMES) == JOINT_COUNT
+
+
+def _joint_names(names: tuple[str, ...]) -> tuple[str, ...]:
+    if names != JOINT_NAMES:
+        raise ValueError(
+            f"joint names must be schemas.JOINT_NAMES {list(JOINT_NAMES)} in that order "
+            f"(or be left out), got {list(names)}"
+        )
+    return JOINT_NAMES
+
+
+JointNames = Annotated[
+    tuple[str, ...],
+    AfterValidator(_joint_names),
+    Field(
+        default=JOINT_NAMES,
+        exclude=True,  # never sent (v2): a v1 message that has them still decodes
+        description="optional (v1 sent them): must be schemas.JOINT_NAMES, the order of the "
+        "vectors",
+    ),
+]
+JointVector = Annotated[tuple[Finite, ...], Field(min_length=JOINT_COUNT, max_length=JOINT_COUNT)]
+"""One value per joint, in schemas.JOINT_NAMES order."""
 
 
 class JointCommand(Message):
     """Joint position targets from the pattern generator, at JOINT_COMMAND_RATE_HZ."""
 
-    names: tuple[str, ...] = Field(description=f"{JOINT_COUNT} joint names")
-    positions: tuple[Finite, ...] = Field(description="rad, one per name")
+    names: JointNames
+    positions: JointVector = Field(description="rad, schemas.JOINT_NAMES order")
     seq: Int = Field(ge=0, description="increments by one per command")
     step: Int = Field(default=0, ge=0, description="index of the step being walked")
     walking: Bool = Field(default=False, description="a step is in progress")
-
-    @model_validator(mode="after")
-    def _same_lengths(self) -> "JointCommand":
-        _check_joint_vectors(self.names, positions=self.positions)
-        return self
 
 
 class JointState(Message):
     """Measured joint positions and velocities from the robot."""
 
-    names: tuple[str, ...] = Field(description=f"{JOINT_COUNT} joint names")
-    positions: tuple[Finite, ...] = Field(description="rad, one per name")
-    velocities: tuple[Finite, ...] = Field(description="rad/s, one per name")
+    names: JointNames
+    positions: JointVector = Field(description="rad, schemas.JOINT_NAMES order")
+    velocities: JointVector = Field(description="rad/s, schemas.JOINT_NAMES order")
+
+
+# --- blocks of ticks for the recorder (contract v2, issue 16) -------------------------------
+
+WallAge = Annotated[
+    float,
+    Field(
+        strict=True,
+        allow_inf_nan=False,
+        ge=0.0,
+        description="wall-clock s from this tick to the block's publication (the recorder "
+        "logs the tick that long before it received the block)",
+    ),
+]
+
+
+class RobotTick(BaseModel):
+    """One robot tick in a RobotTicks block: the state and the joint measurements of that
+    tick (the JointState of time ``state.t``), without names."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    state: RobotState
+    positions: JointVector = Field(description="rad, schemas.JOINT_NAMES order")
+    velocities: JointVector = Field(description="rad/s, schemas.JOINT_NAMES order")
+    age_s: WallAge
+
+    def joint_state(self) -> JointState:
+        """This tick's joint measurements as the JointState the robot measured at state.t."""
+        return JointState(t=self.state.t, positions=self.positions, velocities=self.velocities)
+
+
+def _check_block(t: float, last_t: float, order: list[float], what: str) -> None:
+    """Ticks in strictly increasing ``order`` (their ``what``); the block stamped ``t`` with its
+    last tick's ``last_t``."""
+    for before, after in zip(order, order[1:], strict=False):
+        if not after > before:
+            raise ValueError(f"{what} must increase from tick to tick: {after!r} after {before!r}")
+    if t != last_t:
+        raise ValueError(f"a block is stamped with its last tick's t ({last_t!r}), not {t!r}")
+
+
+class RobotTicks(Message):
+    """Consecutive robot ticks, for the recorder: every ROBOT_TICKS_PER_BLOCK ticks (and the
+    ticks left at shutdown) the robot publishes the ticks since its last block, oldest first,
+    reliably. ``t`` is the last tick's state.t (robot clock, s)."""
+
+    ticks: tuple[RobotTick, ...] = Field(
+        min_length=1,
+        max_length=ROBOT_TICKS_PER_BLOCK,
+        description=f"1 to {ROBOT_TICKS_PER_BLOCK} ticks, oldest first, t increasing",
+    )
 
     @model_validator(mode="after")
-    def _same_lengths(self) -> "JointState":
-        _check_joint_vectors(self.names, positions=self.positions, velocities=self.velocities)
+    def _consecutive(self) -> "RobotTicks":
+        stamps = [tick.state.t for tick in self.ticks]
+        _check_block(self.t, stamps[-1], stamps, "state.t")
+        return self
+
+
+class CommandTick(BaseModel):
+    """One joint command in a JointCommands block, as it was sent to the robot."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    command: JointCommand
+    age_s: WallAge
+
+
+class JointCommands(Message):
+    """The pattern generator's joint commands, for the recorder: every ROBOT_TICKS_PER_BLOCK
+    commands (and those left at shutdown) in one block, oldest first, reliably. ``t`` is the
+    last command's t (robot clock, s)."""
+
+    ticks: tuple[CommandTick, ...] = Field(
+        min_length=1,
+        max_length=ROBOT_TICKS_PER_BLOCK,
+        description=f"1 to {ROBOT_TICKS_PER_BLOCK} commands, oldest first, seq increasing",
+    )
+
+    @model_validator(mode="after")
+    def _consecutive(self) -> "JointCommands":
+        seqs = [tick.command.seq for tick in self.ticks]
+        _check_block(self.t, self.ticks[-1].command.t, seqs, "command.seq")
         return self
 
 

@@ -7,7 +7,7 @@ Periods are derived from rates so the two can never disagree.
 JOINT_COMMAND_RATE_HZ = 200
 JOINT_COMMAND_PERIOD_S = 1.0 / JOINT_COMMAND_RATE_HZ
 
-# Joint states: robot -> everyone, at the same rate as the commands it answers.
+# Joint states: the robot's measurements, one per tick (recorded; on the bus in blocks only).
 JOINT_STATE_RATE_HZ = 200
 JOINT_STATE_PERIOD_S = 1.0 / JOINT_STATE_RATE_HZ
 
@@ -20,6 +20,14 @@ ROBOT_STATE_PERIOD_S = 1.0 / ROBOT_STATE_RATE_HZ
 # generator and the recorder keep the full stream.
 ROBOT_VIEW_RATE_HZ = 40
 ROBOT_VIEW_PERIOD_S = 1.0 / ROBOT_VIEW_RATE_HZ
+
+# Blocks for the recorder (railstep/robot/ticks, railstep/joint/commands): the robot and the
+# pattern generator publish their 200 Hz streams' copy for the recorder this many ticks at a
+# time (one zenoh sample per block instead of one per tick and stream), i.e. one block per
+# ROBOT_TICKS_PERIOD_S of robot time; the ticks left at shutdown go out as a shorter block.
+ROBOT_TICKS_PER_BLOCK = 10
+ROBOT_TICKS_PERIOD_S = ROBOT_TICKS_PER_BLOCK * JOINT_COMMAND_PERIOD_S
+ROBOT_TICKS_RATE_HZ = 1.0 / ROBOT_TICKS_PERIOD_S
 
 # One footstep per step period; the navigator publishes one milestone per step.
 STEP_PERIOD_S = 0.5

@@ -16,6 +16,7 @@ from schemas.messages import (
     SCHEMA_NAMESPACE,
     Heartbeat,
     JointCommand,
+    JointCommands,
     JointState,
     LogRecord,
     Message,
@@ -23,6 +24,7 @@ from schemas.messages import (
     NavigatorGoal,
     NavigatorPlan,
     RobotState,
+    RobotTicks,
     Steer,
     StepRequest,
     StopCommand,
@@ -55,6 +57,11 @@ TOPICS: tuple[Topic, ...] = (
     Topic(keys.JOINT_COMMAND_KEY, JointCommand, rates.JOINT_COMMAND_RATE_HZ, "joint targets"),
     Topic(keys.JOINT_STATE_KEY, JointState, rates.JOINT_STATE_RATE_HZ, "joint measurements"),
     Topic(keys.LOG_KEY_EXPR, LogRecord, None, "log lines, one key per service"),
+    # The recorder's blocks (contract v2): recorded as the per-tick keys above, never as such.
+    Topic(keys.ROBOT_TICKS_KEY, RobotTicks, rates.ROBOT_TICKS_RATE_HZ, "robot ticks, in blocks"),
+    Topic(
+        keys.JOINT_COMMANDS_KEY, JointCommands, rates.ROBOT_TICKS_RATE_HZ, "joint commands, blocks"
+    ),
 )
 
 _FIXED_TOPICS: Mapping[str, Topic] = MappingProxyType(

@@ -13,12 +13,13 @@ from pathlib import Path
 import pytest
 
 from schemas import (
-    JOINT_STATE_KEY,
     MILESTONE_KEY,
-    ROBOT_STATE_KEY,
+    ROBOT_TICKS_KEY,
     STEER_KEY,
     TARGET_KEY,
     LogRecord,
+    RobotTick,
+    RobotTicks,
     Steer,
     Target,
     log_key,
@@ -217,9 +218,13 @@ def bridge(tmp_path_factory) -> Iterator[Bridge]:
 
 
 def publish_scene(bridge: Bridge, step: int) -> None:
-    """What a running stack sends, a little of each: states, joints, a milestone, a log line."""
-    bridge.bus.publish(ROBOT_STATE_KEY, robot_state(step))
-    bridge.bus.publish(JOINT_STATE_KEY, joint_state(step))
+    """What a running stack sends, a little of each: states and joints (the robot's block of
+    ticks), a milestone, a log line."""
+    joints = joint_state(step)
+    tick = RobotTick(
+        state=robot_state(step), positions=joints.positions, velocities=joints.velocities, age_s=0
+    )
+    bridge.bus.publish(ROBOT_TICKS_KEY, RobotTicks(t=tick.state.t, ticks=(tick,)))
     bridge.bus.publish(MILESTONE_KEY, milestone(step % 7))
     record = LogRecord(t=0.0, level="warning", service="navigator", message=f"note {step}")
     bridge.bus.publish(log_key("navigator"), record)

@@ -27,9 +27,10 @@ from robot_sim import model
 from schemas import (
     HEARTBEAT_KEY,
     JOINT_COMMAND_KEY,
-    JOINT_STATE_KEY,
+    JOINT_COMMANDS_KEY,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
+    ROBOT_TICKS_KEY,
     ROBOT_VIEW_KEY,
     STEP_REQUEST_KEY,
     STOP_KEY,
@@ -40,6 +41,7 @@ from schemas import (
     LogRecord,
     Milestone,
     RobotState,
+    RobotTicks,
     StepRequest,
     StopCommand,
     Target,
@@ -64,7 +66,11 @@ FUZZ_KEYS = (
     ROBOT_STATE_KEY,
     ROBOT_VIEW_KEY,  # the 40 Hz view the navigator and the api read
     "railstep/log/fuzzer",  # the api's monitor, the recorder and the operator read logs
+    ROBOT_TICKS_KEY,  # the recorder's blocks (and the Foxglove bridge's ticks)
+    JOINT_COMMANDS_KEY,
 )
+# The recorder takes every key but the per-tick ones it gets in blocks.
+RECORDER_KEYS = tuple(key for key in FUZZ_KEYS if key not in (JOINT_COMMAND_KEY, ROBOT_STATE_KEY))
 VALID_SAMPLES: tuple[Message, ...] = (
     Target(t=1.0, x=0.5, y=0.0, source="fuzz"),
     StopCommand(t=1.0, source="fuzz"),
@@ -196,6 +202,8 @@ class Heard:
         self._changed = threading.Condition()
 
     def __call__(self, _key: str, message: Message) -> None:
+        if isinstance(message, RobotTicks):  # the joint states travel in the robot's blocks
+            message = message.ticks[-1].joint_state()
         with self._changed:
             self.latest[type(message)] = message
             if isinstance(message, LogRecord):
@@ -247,7 +255,7 @@ SPECS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
         ("services.api", "--expect", "api"),
         (ROBOT_VIEW_KEY, MILESTONE_KEY, TARGET_KEY, STOP_KEY),
     ),
-    "recorder": (("services.recorder",), FUZZ_KEYS),
+    "recorder": (("services.recorder",), RECORDER_KEYS),
 }
 
 
@@ -280,7 +288,7 @@ def start_service(name: str, tmp_path: Path) -> Service:
 
 
 # What the test buses listen to: the services' answers and log lines.
-ANSWER_KEYS = ("railstep/log/*", MILESTONE_KEY, JOINT_COMMAND_KEY, ROBOT_STATE_KEY, JOINT_STATE_KEY)
+ANSWER_KEYS = ("railstep/log/*", MILESTONE_KEY, JOINT_COMMAND_KEY, ROBOT_STATE_KEY, ROBOT_TICKS_KEY)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import NonSeekingReader
 
-from schemas import MCAP_FLUSH_PERIOD_S, ROBOT_STATE_KEY
+from schemas import MCAP_FLUSH_PERIOD_S, ROBOT_STATE_KEY, ROBOT_TICKS_KEY
 from services.common.mcap_log import McapLogWriter, is_complete, read_recording
 from services.recorder import core
 from tests.test_bus import PATIENCE_S, wait_until
@@ -22,6 +22,7 @@ from tests.test_recorder import (
     REPO,
     client_flags,
     handshake,
+    one_tick,
     railstep,
     recorded,
     robot_state,
@@ -210,7 +211,7 @@ def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
                 step = 0
                 while not stop.is_set():
                     now = time.time()
-                    bus.publish(ROBOT_STATE_KEY, robot_state(step, t=now))
+                    bus.publish(ROBOT_TICKS_KEY, one_tick(robot_state(step, t=now)))
                     published.append((now, step))
                     step += 1
                     time.sleep(0.005)  # 200 Hz
@@ -283,7 +284,7 @@ def test_next_recorder_recovers_the_file_a_killed_one_left(tmp_path):
         try:
             cut = handshake(bus, log_dir)
             for step in range(400):
-                bus.publish(ROBOT_STATE_KEY, robot_state(step))
+                bus.publish(ROBOT_TICKS_KEY, one_tick(robot_state(step)))
                 time.sleep(0.002)
             time.sleep(2 * MCAP_FLUSH_PERIOD_S)
         finally:

@@ -13,6 +13,7 @@ from mcap.reader import NonSeekingReader, make_reader
 
 from schemas import (
     JOINT_COMMAND_KEY,
+    JOINT_NAMES,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
     Contacts,
@@ -35,7 +36,7 @@ from services.common.mcap_log import (
 from tests import messages
 
 REPO = Path(__file__).resolve().parents[1]
-NAMES = tuple(f"joint_{index}" for index in range(12))
+NAMES = JOINT_NAMES
 
 
 def robot_state(step: int) -> RobotState:

@@ -26,19 +26,26 @@ from robot_sim import kinematics, model
 from schemas import (
     HEARTBEAT_KEY,
     JOINT_COMMAND_KEY,
+    JOINT_COMMANDS_KEY,
     JOINT_STATE_KEY,
     MILESTONE_KEY,
     ROBOT_STATE_KEY,
+    ROBOT_TICKS_KEY,
+    ROBOT_TICKS_PER_BLOCK,
     STEP_REQUEST_KEY,
     STOP_KEY,
     TARGET_KEY,
+    CommandTick,
     Contacts,
     Heartbeat,
     JointCommand,
+    JointCommands,
     JointState,
     LogRecord,
     Milestone,
     RobotState,
+    RobotTick,
+    RobotTicks,
     StepRequest,
     StopCommand,
     Target,
@@ -181,6 +188,7 @@ def robot_state(step: int, t: float | None = None, *, x: float = 0.0) -> RobotSt
 
 
 STANDING = tuple(float(a) for a in kinematics.standing_joint_angles())
+STILL_JOINTS = {"positions": STANDING, "velocities": (0.0,) * 12}
 
 
 def joint_state(step: int, t: float | None = None) -> JointState:
@@ -233,6 +241,68 @@ def stream(scale: int = 1) -> list[tuple[str, Message]]:
             record = LogRecord(t=step * 0.005, level="warning", service="navigator", message="m")
             out.append((log_key("navigator"), record))
     out.append((STOP_KEY, StopCommand(t=1.0, source="test", reason="end")))
+    return out
+
+
+def one_tick(state: RobotState) -> RobotTicks:
+    """A block of the one tick ``state`` (standing still), as a robot flushing at shutdown."""
+    return RobotTicks(t=state.t, ticks=(RobotTick(state=state, **STILL_JOINTS, age_s=0.0),))
+
+
+def in_blocks(messages: list[tuple[str, Message]]) -> list[tuple[str, Message]]:
+    """``messages`` as the live bus carries them (contract v2): each robot state with the joint
+    state of its t in the robot's RobotTicks blocks, the commands in JointCommands blocks,
+    ROBOT_TICKS_PER_BLOCK per block (the rest in a last, shorter one); joint states without a
+    robot state of their t are left out; every other message as it is, in order."""
+    out: list[tuple[str, Message]] = []
+    joints: dict[float, JointState] = {}
+    ticks: list[RobotTick] = []
+    commands: list[CommandTick] = []
+
+    def flush_ticks() -> None:
+        if ticks:
+            out.append((ROBOT_TICKS_KEY, RobotTicks(t=ticks[-1].state.t, ticks=tuple(ticks))))
+            ticks.clear()
+
+    def flush_commands() -> None:
+        if commands:
+            block = JointCommands(t=commands[-1].command.t, ticks=tuple(commands))
+            out.append((JOINT_COMMANDS_KEY, block))
+            commands.clear()
+
+    for key, message in messages:
+        if key == JOINT_STATE_KEY:
+            joints[message.t] = message
+        elif key == ROBOT_STATE_KEY:
+            measured = joints.pop(message.t)
+            age = 0.001 * (ROBOT_TICKS_PER_BLOCK - 1 - len(ticks))
+            ticks.append(
+                RobotTick(
+                    state=message,
+                    positions=measured.positions,
+                    velocities=measured.velocities,
+                    age_s=age,
+                )
+            )
+            if len(ticks) == ROBOT_TICKS_PER_BLOCK:
+                flush_ticks()
+        elif key == JOINT_COMMAND_KEY:
+            commands.append(CommandTick(command=message, age_s=0.0))
+            if len(commands) == ROBOT_TICKS_PER_BLOCK:
+                flush_commands()
+        else:
+            out.append((key, message))
+    flush_ticks()
+    flush_commands()
+    return out
+
+
+def per_tick(messages: list[tuple[str, Message]]) -> list[tuple[str, Message]]:
+    """What a recording holds of ``messages``: each block as its per-tick messages."""
+    out: list[tuple[str, Message]] = []
+    for key, message in messages:
+        ticks = core.unpack(message)
+        out.extend((k, m) for k, m, _age in ticks) if ticks else out.append((key, message))
     return out
 
 
@@ -360,7 +430,7 @@ def record_stream(tmp_path: Path, endpoint: str, bus: ZenohBus, messages, *extra
     try:
         path = handshake(bus, log_dir)
         publish_all(bus, messages)
-        expected = len(messages) + 1  # at least the first probe too
+        expected = len(per_tick(messages)) + 1  # at least the first probe too
         wait_until(lambda: sum(r.topic[:9] == "railstep/" for r in recorded(path)) >= expected)
     finally:
         code = stop(recorder)
@@ -373,8 +443,10 @@ def record_stream(tmp_path: Path, endpoint: str, bus: ZenohBus, messages, *extra
 
 
 def test_recorder_writes_every_channel_with_its_schema(tmp_path, endpoint, bus):
-    messages = stream()
-    path = record_stream(tmp_path, endpoint, bus, messages)
+    sent_live = in_blocks(stream())
+    assert {ROBOT_TICKS_KEY, JOINT_COMMANDS_KEY} <= {key for key, _ in sent_live}
+    path = record_stream(tmp_path, endpoint, bus, sent_live)
+    messages = per_tick(sent_live)  # what the file holds: each tick of a block on its own
     assert path.name.startswith("railstep_") and path.name.endswith("_000.mcap")
     assert is_complete(path)
     with open(path, "rb") as stream_:
@@ -408,7 +480,8 @@ def test_recorder_writes_every_channel_with_its_schema(tmp_path, endpoint, bus):
         assert not missing, f"{key}: lost {len(missing)} of {len(sent)}: t={missing[:10]}"
         assert kept == sent, f"{key}: reordered"  # all of them, in order
         assert len(kept) == count
-    # log_time is the receive time: wall clock, increasing within a channel
+    assert ROBOT_TICKS_KEY not in by_topic and JOINT_COMMANDS_KEY not in by_topic
+    # log_time is the receive time (a block's ticks: less their age): increasing per channel
     for key in published:
         times = [record.log_time for _, record in by_topic[key]]
         assert times == sorted(times) and abs(times[-1] / 1e9 - time.time()) < 600
@@ -589,8 +662,8 @@ def test_recorder_rotates_by_duration_and_finishes_on_sigint(tmp_path, endpoint,
         handshake(bus, log_dir)
         deadline = time.monotonic() + 1.0
         step = 0
-        while time.monotonic() < deadline:
-            bus.publish(ROBOT_STATE_KEY, robot_state(step))
+        while time.monotonic() < deadline:  # blocks of one tick, as a robot at shutdown
+            bus.publish(ROBOT_TICKS_KEY, one_tick(robot_state(step)))
             step += 1
             time.sleep(0.005)
 

@@ -36,9 +36,10 @@ HAS_STEP = "step" in JointCommand.model_fields
 
 def command(q, t: float, seq: int = 0, names=model.JOINT_NAMES, **extra) -> JointCommand:
     fields = {k: v for k, v in extra.items() if k in JointCommand.model_fields}
-    return JointCommand(
-        t=t, names=tuple(names), positions=tuple(float(x) for x in q), seq=seq, **fields
-    )
+    build = JointCommand
+    if tuple(names) != model.JOINT_NAMES:  # the schema refuses them (v2): reach the core's check
+        build = JointCommand.model_construct
+    return build(t=t, names=tuple(names), positions=tuple(float(x) for x in q), seq=seq, **fields)
 
 
 def com_shift(dy: float) -> np.ndarray:

@@ -6,6 +6,7 @@ is a client of it, so no other zenoh on the machine can join.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -21,12 +22,13 @@ from robot_sim import kinematics as k
 from robot_sim import model
 from schemas import (
     JOINT_COMMAND_KEY,
-    JOINT_STATE_KEY,
     ROBOT_STATE_KEY,
+    ROBOT_TICKS_KEY,
     JointCommand,
     JointState,
     LogRecord,
     RobotState,
+    RobotTicks,
     log_key,
 )
 from schemas.messages import Message
@@ -61,10 +63,13 @@ class Robot:
         self.latest: dict[type, Message] = {}
         self.counts: dict[type, int] = {}
         self.logs: list[LogRecord] = []
-        for key in (ROBOT_STATE_KEY, JOINT_STATE_KEY, log_key("robot")):
+        for key in (ROBOT_STATE_KEY, ROBOT_TICKS_KEY, log_key("robot")):
             bus.subscribe(key, self._on_message)
 
-    def _on_message(self, _key: str, message: Message) -> None:
+    def _on_message(self, key: str, message: Message) -> None:
+        if isinstance(message, RobotTicks):  # the joint states travel in the recorder's blocks
+            for tick in message.ticks:
+                self._on_message(key, tick.joint_state())
         with self._changed:
             kind = type(message)
             self.first.setdefault(kind, message)
@@ -154,11 +159,11 @@ def test_robot_process_publishes_survives_garbage_and_stops_on_sigterm(start_rob
     swapped = list(model.JOINT_NAMES)
     swapped[0], swapped[6] = swapped[6], swapped[0]
 
-    def send_swapped() -> bool:
+    def send_swapped() -> bool:  # the contract (v2) refuses them: the bus drops the message
         t = robot.latest[RobotState].t
-        cmd = JointCommand(t=t, names=tuple(swapped), positions=(0.0,) * 12, seq=1)
-        bus.publish(JOINT_COMMAND_KEY, cmd)
-        return robot.wait_for(lambda: robot.logged("rejected joint command seq 1"), 0.5)
+        cmd = {"t": t, "names": swapped, "positions": [0.0] * 12, "seq": 1}
+        bus.publish_raw(JOINT_COMMAND_KEY, json.dumps(cmd).encode())
+        return robot.wait_for(lambda: robot.logged("must be schemas.JOINT_NAMES"), 0.5)
 
     t_now = robot.latest[RobotState].t
     assert wait_until(send_garbage)

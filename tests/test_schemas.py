@@ -25,9 +25,7 @@ from schemas import (
     encode,
 )
 
-NAMES = tuple(
-    f"{side}_{joint}" for side in ("l", "r") for joint in ("hy", "hr", "hp", "kp", "ap", "ar")
-)
+NAMES = schemas.JOINT_NAMES
 
 MILESTONE = Milestone(
     t=0.5,
@@ -91,6 +89,36 @@ SAMPLES: dict[str, schemas.Message] = {
         t=4.0, level="warning", service="navigator", message="no path"
     ),
 }
+
+
+def robot_ticks(count: int = schemas.ROBOT_TICKS_PER_BLOCK, t0: float = 1.0) -> schemas.RobotTicks:
+    """A block of ``count`` consecutive ticks from ``t0`` (s)."""
+    state = SAMPLES[schemas.ROBOT_STATE_KEY]
+    ticks = tuple(
+        schemas.RobotTick(
+            state=state.model_copy(update={"t": t0 + 0.005 * k}),
+            positions=[0.01 * k] * 12,
+            velocities=[-0.1] * 12,
+            age_s=0.005 * (count - 1 - k),
+        )
+        for k in range(count)
+    )
+    return schemas.RobotTicks(t=ticks[-1].state.t, ticks=ticks)
+
+
+def joint_commands(count: int = schemas.ROBOT_TICKS_PER_BLOCK) -> schemas.JointCommands:
+    """A block of ``count`` consecutive commands."""
+    ticks = tuple(
+        schemas.CommandTick(
+            command=JointCommand(t=1.0 + 0.005 * k, positions=[0.1] * 12, seq=7 + k), age_s=0.0
+        )
+        for k in range(count)
+    )
+    return schemas.JointCommands(t=ticks[-1].command.t, ticks=ticks)
+
+
+SAMPLES[schemas.ROBOT_TICKS_KEY] = robot_ticks()
+SAMPLES[schemas.JOINT_COMMANDS_KEY] = joint_commands()
 
 
 def sample_dict(key: str) -> dict:
@@ -334,3 +362,110 @@ def test_steer_refuses_axes_outside_the_stick(axes):
 def test_steer_centred_is_a_released_stick():
     assert schemas.Steer(t=0.0, x=0.0, y=0.0, yaw=0.0, source="api").centred
     assert not schemas.Steer(t=0.0, x=0.0, y=0.0, yaw=0.1, source="api").centred
+
+
+# -- contract v2: joint names once, blocks ------------------------------------------------------
+
+
+def test_joint_names_are_defined_once_and_the_robot_model_uses_them():
+    from robot_sim import model
+
+    assert model.JOINT_NAMES is schemas.JOINT_NAMES
+    assert len(schemas.JOINT_NAMES) == schemas.JOINT_COUNT == 12
+    assert schemas.JOINT_NAMES[3] == "left_knee"
+
+
+@pytest.mark.parametrize("key", [schemas.JOINT_COMMAND_KEY, schemas.JOINT_STATE_KEY])
+def test_joint_messages_leave_names_out_and_still_take_v1_ones(key):
+    message = SAMPLES[key]
+    assert "names" not in sample_dict(key)  # v2: never sent
+    assert message.names == schemas.JOINT_NAMES  # but there for whoever reads them
+    v1 = sample_dict(key) | {"names": list(schemas.JOINT_NAMES)}  # an old recording's
+    assert decode(key, json.dumps(v1)) == message
+    swapped = list(schemas.JOINT_NAMES)
+    swapped[0], swapped[6] = swapped[6], swapped[0]
+    with pytest.raises(MessageError, match="schemas.JOINT_NAMES"):
+        decode(key, json.dumps(v1 | {"names": swapped}))
+
+
+def test_a_block_round_trips_and_gives_back_each_tick():
+    block = robot_ticks()
+    again = decode(schemas.ROBOT_TICKS_KEY, encode(block))
+    assert again == block
+    tick = again.ticks[3]
+    joints = tick.joint_state()
+    assert joints == JointState(
+        t=tick.state.t, positions=tick.positions, velocities=tick.velocities
+    )
+    assert again.t == again.ticks[-1].state.t
+    assert decode(schemas.ROBOT_TICKS_KEY, encode(robot_ticks(1))).ticks[0].age_s == 0.0
+
+
+def _tick_dicts(block: schemas.Message) -> tuple[dict, list[dict]]:
+    body = json.loads(encode(block))
+    return body, body["ticks"]
+
+
+BAD_ROBOT_TICKS = [
+    pytest.param(lambda b, ticks: ticks[2].update(positions=[0.0] * 11), "positions", id="short"),
+    pytest.param(lambda b, ticks: ticks[2].update(velocities=[0.0] * 13), "velocities", id="long"),
+    pytest.param(
+        lambda b, ticks: ticks[0]["state"].update(base=[float("nan")] * 6), "finite", id="nan"
+    ),
+    pytest.param(lambda b, ticks: ticks[1].update(age_s=-0.1), "age_s", id="negative-age"),
+    pytest.param(lambda b, ticks: ticks.append(dict(ticks[-1])), "at most 10", id="too-many-ticks"),
+    pytest.param(lambda b, ticks: ticks.clear(), "at least 1", id="empty"),
+    pytest.param(
+        lambda b, ticks: ticks[4]["state"].update(t=ticks[3]["state"]["t"]), "increase", id="same-t"
+    ),
+    pytest.param(lambda b, ticks: b.update(t=0.5), "stamped with its last", id="block-stamp"),
+    pytest.param(lambda b, ticks: ticks[0].update(names=list(NAMES)), "names", id="names"),
+]
+
+
+@pytest.mark.parametrize(("spoil", "says"), BAD_ROBOT_TICKS)
+def test_bad_robot_blocks_are_refused_with_a_clear_error(spoil, says):
+    body, ticks = _tick_dicts(robot_ticks())
+    spoil(body, ticks)
+    payload = json.dumps(body).replace("NaN", "NaN")
+    with pytest.raises(MessageError, match=says) as raised:
+        decode(schemas.ROBOT_TICKS_KEY, payload)
+    assert "railstep/robot/ticks: malformed RobotTicks" in str(raised.value)
+
+
+@pytest.mark.parametrize(
+    ("spoil", "says"),
+    [
+        pytest.param(
+            lambda b, ticks: ticks[1]["command"].update(positions=[0.0] * 13),
+            "positions",
+            id="long",
+        ),
+        pytest.param(
+            lambda b, ticks: ticks[1]["command"].update(positions=[float("nan")] * 12),
+            "finite",
+            id="nan",
+        ),
+        pytest.param(
+            lambda b, ticks: ticks.extend([ticks[-1]] * 3), "at most 10", id="too-many-ticks"
+        ),
+        pytest.param(
+            lambda b, ticks: ticks[2]["command"].update(seq=1),
+            "command.seq must increase",
+            id="seq",
+        ),
+    ],
+)
+def test_bad_command_blocks_are_refused_with_a_clear_error(spoil, says):
+    body, ticks = _tick_dicts(joint_commands())
+    spoil(body, ticks)
+    with pytest.raises(MessageError, match=says) as raised:
+        decode(schemas.JOINT_COMMANDS_KEY, json.dumps(body))
+    assert "railstep/joint/commands: malformed JointCommands" in str(raised.value)
+
+
+def test_blocks_are_reliable_and_the_latched_key_is_the_view():
+    assert {schemas.ROBOT_TICKS_KEY, schemas.JOINT_COMMANDS_KEY} <= schemas.RELIABLE_KEYS
+    assert schemas.keys.LATCHED_KEYS == (schemas.ROBOT_VIEW_KEY,) == (schemas.RESPAWN_KEY,)
+    period = schemas.ROBOT_TICKS_PER_BLOCK * schemas.JOINT_COMMAND_PERIOD_S
+    assert math.isclose(schemas.ROBOT_TICKS_PERIOD_S, period)

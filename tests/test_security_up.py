@@ -26,6 +26,7 @@ import zenoh
 from robot_sim import model
 from schemas import (
     JOINT_COMMAND_KEY,
+    RESPAWN_KEY,
     ROBOT_STATE_KEY,
     TARGET_KEY,
     JointCommand,
@@ -309,18 +310,18 @@ def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up,
 
 
 def test_a_respawning_robot_gets_its_last_state_from_the_latches_and_no_fake_one(up):
-    """The api and the recorder latch railstep/robot/state (a robot that restarts asks them
+    """The api and the recorder latch the robot's view, RESPAWN_KEY (a robot that restarts asks them
     where it was); the navigator may not answer for it, so its fake pose never arrives."""
     fake = robot_state_message((4.0, 0.0, 0.8, 0.0, 0.0, 0.0)).model_copy(update={"t": 1e9})
     with (
         ZenohBus(up.session_config("navigator")) as navigator,
         ZenohBus(up.session_config("robot")) as robot,
     ):
-        impostor = navigator.latch(ROBOT_STATE_KEY)
-        navigator.publish(ROBOT_STATE_KEY, fake)  # dropped by the router; heard locally
+        impostor = navigator.latch(RESPAWN_KEY)
+        navigator.publish(RESPAWN_KEY, fake)  # dropped by the router; heard locally
         try:
-            assert wait_until(lambda: robot.get_latest(ROBOT_STATE_KEY, 1.0) is not None)
-            latest = robot.get_latest(ROBOT_STATE_KEY, 2.0)
+            assert wait_until(lambda: robot.get_latest(RESPAWN_KEY, 1.0) is not None)
+            latest = robot.get_latest(RESPAWN_KEY, 2.0)
         finally:
             impostor.close()
     assert isinstance(latest, RobotState) and latest.t < fake.t, latest

@@ -49,7 +49,9 @@ STREAM_KEYS = (
     "railstep/joint/command",
     "railstep/robot/state",
     "railstep/robot/view",
-    "railstep/joint/state",
+    "railstep/joint/state",  # in the robot's blocks only: nobody may put it live
+    "railstep/robot/ticks",
+    "railstep/joint/commands",
 )
 REPLAYED_TARGET_KEY = "replay/" + TARGET_KEY  # what `railstep replay` puts, under its prefix
 ALL_KEYS = COMMAND_KEYS + STREAM_KEYS + (REPLAYED_TARGET_KEY,)
@@ -67,8 +69,12 @@ MAY_PUT: dict[str, set[str]] = {
         "railstep/navigator/goal",
         "railstep/stop",
     },
-    "pattern-generator": {"railstep/joint/command", "railstep/navigator/request"},
-    "robot": {"railstep/robot/state", "railstep/robot/view", "railstep/joint/state"},
+    "pattern-generator": {
+        "railstep/joint/command",
+        "railstep/joint/commands",
+        "railstep/navigator/request",
+    },
+    "robot": {"railstep/robot/state", "railstep/robot/view", "railstep/robot/ticks"},
     "recorder": set(),
     "foxglove": {"railstep/target", "railstep/steer"},
     "viewer": set(),
@@ -394,12 +400,12 @@ def test_a_replay_reaches_the_replay_tree_and_never_the_live_one(router, secrets
     assert {key.split("/")[0] for key, _ in heard.items} == {"replay"}
 
 
-def test_the_latched_robot_state_is_held_by_api_and_recorder_and_asked_by_the_robot(
+def test_the_latched_robot_view_is_held_by_api_and_recorder_and_asked_by_the_robot(
     router, secrets_dir
 ):
     """A robot that restarts reads where the last one was through the secured router: the
     api's and the recorder's latches answer it; a viewer can neither hold nor ask."""
-    from schemas import ROBOT_STATE_KEY
+    from schemas import RESPAWN_KEY
     from services.common.bus import ZenohBus
     from tests.test_bus import robot_state, wait_until
 
@@ -408,20 +414,20 @@ def test_the_latched_robot_state_is_held_by_api_and_recorder_and_asked_by_the_ro
         for user in ("api", "recorder", "robot", "viewer")
     }
     try:
-        latches = [buses[user].latch(ROBOT_STATE_KEY) for user in ("api", "recorder")]
+        latches = [buses[user].latch(RESPAWN_KEY) for user in ("api", "recorder")]
         state = robot_state(7.5)
         assert wait_until(
             lambda: (
-                buses["robot"].publish(ROBOT_STATE_KEY, state)
-                or buses["robot"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) == state
+                buses["robot"].publish(RESPAWN_KEY, state)
+                or buses["robot"].get_latest(RESPAWN_KEY, timeout_s=0.5) == state
             )
         )
-        assert buses["viewer"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None  # may not ask
+        assert buses["viewer"].get_latest(RESPAWN_KEY, timeout_s=0.5) is None  # may not ask
         for latch in latches:
             latch.close()
-        with buses["viewer"].latch(ROBOT_STATE_KEY):  # it holds the state, may not answer
-            buses["robot"].publish(ROBOT_STATE_KEY, state)
-            assert buses["robot"].get_latest(ROBOT_STATE_KEY, timeout_s=0.5) is None
+        with buses["viewer"].latch(RESPAWN_KEY):  # it holds the view, may not answer
+            buses["robot"].publish(RESPAWN_KEY, state)
+            assert buses["robot"].get_latest(RESPAWN_KEY, timeout_s=0.5) is None
     finally:
         for bus in buses.values():
             bus.close()

@@ -3,8 +3,9 @@
 Columns: ``log_time_ns`` (receive time), ``publish_time_ns`` (the sender's stamp), then every
 field in order of first appearance, nested objects joined with ``.`` (``contacts.left``) and
 arrays indexed (``base.0`` ... ``base.5``). Joint vectors are named by joint: a message with
-``names`` (JointState, JointCommand) gives ``positions.left_knee`` rather than ``positions.3``,
-and its ``names`` are not repeated as columns. A null is an empty cell; booleans are
+``names`` (JointState, JointCommand; without them, as the contract's v2 sends them, by
+schemas.JOINT_NAMES) gives ``positions.left_knee`` rather than ``positions.3``, and its
+``names`` are not repeated as columns. A null is an empty cell; booleans are
 ``true``/``false`` as in the JSON.
 """
 
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from operator_cli.log_tools.reading import LogToolError, Reading
+from schemas import JOINT_NAMES, JointCommand, JointState, schema_name
 
 TIME_COLUMNS = ("log_time_ns", "publish_time_ns")
 
@@ -36,10 +38,17 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix or "value": value}
 
 
-def name_joint_vectors(payload: dict[str, Any]) -> dict[str, Any]:
+JOINT_SCHEMAS = frozenset(schema_name(model) for model in (JointState, JointCommand))
+
+
+def name_joint_vectors(payload: dict[str, Any], schema: str = "") -> dict[str, Any]:
     """``{"names": [a, b], "positions": [1, 2]}`` -> ``{"positions": {a: 1, b: 2}}``: every list
-    as long as ``names`` is keyed by joint name; other payloads are returned as they are."""
+    as long as ``names`` is keyed by joint name; other payloads are returned as they are. A
+    joint message (``schema`` railstep.JointState or railstep.JointCommand) without names (the
+    contract's v2) is named by schemas.JOINT_NAMES."""
     names = payload.get("names")
+    if names is None and schema in JOINT_SCHEMAS:
+        names = list(JOINT_NAMES)
     if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
         return payload
     if len(set(names)) != len(names):
@@ -94,7 +103,9 @@ def topic_rows(reading: Reading, topic: str) -> list[dict[str, Any]]:
         except ValueError:
             raise LogToolError(f"{reading.path}: a message on {topic} is not JSON") from None
         row = {"log_time_ns": record.log_time_ns, "publish_time_ns": record.publish_time_ns}
-        row.update(flatten(name_joint_vectors(payload) if isinstance(payload, dict) else payload))
+        if isinstance(payload, dict):
+            payload = name_joint_vectors(payload, record.schema_name)
+        row.update(flatten(payload))
         rows.append(row)
     if topic not in topics:
         known = ", ".join(sorted(topics)) or "none"

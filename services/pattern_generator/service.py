@@ -48,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
             while proc.running:
                 try:
                     first = events.get(timeout=POLL_S)
-                except queue.Empty:
+                except queue.Empty:  # the robot is quiet: its commands go to the recorder
+                    feed.flush()
                     continue
                 for out in handle(node, drain(first, events)):
                     if isinstance(out, JointCommand):

@@ -7,6 +7,14 @@ when the simulation does). So order and pace by ``log_time`` (what ``railstep re
 and compare ``publish_time`` only between messages of one sender. The derived ``foxglove/*``
 channels carry the receive time both as log time, publish time and in their ``timestamp``.
 
+Blocks (contract v2): the robot's ticks and the pattern generator's commands arrive in blocks
+(``railstep/robot/ticks``, ``railstep/joint/commands``); each tick is written as the per-tick
+messages it holds (``railstep/robot/state`` and ``railstep/joint/state``, or
+``railstep/joint/command``), so a recording has the same channels as before. A tick's
+``log_time`` is the block's receive time less the tick's ``age_s`` (how long before the
+block's publication the sender measured or sent it, on its own wall clock), never earlier
+than the previous tick of its channel: about when it would have been received alone.
+
 Files: one per run, named by the run's start time (UTC), ``railstep_YYYYmmddTHHMMSSZ_NNN.mcap``,
 the part number ``NNN`` counting rotations (by size and by duration, whichever comes first).
 """
@@ -22,13 +30,16 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
+from schemas.keys import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY
 from schemas.messages import (
+    JointCommands,
     JointState,
     LogRecord,
     Message,
     Milestone,
     NavigatorPlan,
     RobotState,
+    RobotTicks,
     Target,
 )
 from services.recorder import foxglove
@@ -49,6 +60,10 @@ TF_RATE_HZ = 50.0  # the 200 Hz joint stream would triple the file for no visibl
 SCENE_RATE_HZ = 10.0  # feet and COM from robot states; milestones and targets go out at once
 BODY_PERIOD_S = 1.0  # the static robot body again, so a seek anywhere finds one close by
 PLANNED_STEPS_SHOWN = 40  # planned footsteps kept in the scene, most recent indices
+# A block's ticks are logged up to a block period before the block arrives, so the clock the
+# Foxglove channels are derived on can run back that much: held where it was instead (a scene
+# re-sent each tick otherwise, as after a clock step). A larger step back is a clock step.
+DERIVE_CLOCK_SLACK_NS = 2_000_000_000
 
 
 class Derived(NamedTuple):
@@ -95,7 +110,12 @@ class FoxgloveDeriver:
         self._last_tf_ns = self._last_scene_ns = self._last_body_ns = None
 
     def on_message(self, key: str, message: Message, time_ns: int) -> list[Derived]:
-        """What to record on the Foxglove channels after ``message`` arrived at ``time_ns``."""
+        """What to record on the Foxglove channels after ``message`` arrived at ``time_ns``; of a
+        RobotTicks block, what its newest tick's state and joints give."""
+        if isinstance(message, RobotTicks):  # the live bridge's stream: its newest tick
+            newest = message.ticks[-1]
+            out = self.on_message(ROBOT_STATE_KEY, newest.state, time_ns)
+            return out + self.on_message(JOINT_STATE_KEY, newest.joint_state(), time_ns)
         out = self.tick(time_ns)
         scene_now = False
         if isinstance(message, JointState):
@@ -170,6 +190,20 @@ class FoxgloveDeriver:
     def _due(last_ns: int | None, period_ns: int, now_ns: int) -> bool:
         # A clock stepping back (NTP) counts as due rather than silencing the stream.
         return last_ns is None or now_ns - last_ns >= period_ns or now_ns < last_ns
+
+
+def unpack(message: Message) -> list[tuple[str, Message, float]]:
+    """The per-tick messages a block holds, oldest first, as (canonical key, message, age in
+    wall s before the block was published); a message that is no block is ``[]``."""
+    if isinstance(message, RobotTicks):
+        out: list[tuple[str, Message, float]] = []
+        for tick in message.ticks:
+            out.append((ROBOT_STATE_KEY, tick.state, tick.age_s))
+            out.append((JOINT_STATE_KEY, tick.joint_state(), tick.age_s))
+        return out
+    if isinstance(message, JointCommands):
+        return [(JOINT_COMMAND_KEY, tick.command, tick.age_s) for tick in message.ticks]
+    return []
 
 
 @dataclass(frozen=True)
@@ -254,6 +288,8 @@ class Recorder:
         self._writer: Writer | None = None
         self._part_start_ns = self._run_start_ns
         self._closed = False
+        self._last_tick_ns: dict[str, int] = {}  # log time of each per-tick channel's last tick
+        self._derive_ns: int | None = None  # the deriver's clock (ns), see _derive_clock_locked
         with self._lock:
             self._start_part_locked(self._run_start_ns)
 
@@ -274,15 +310,39 @@ class Recorder:
         self.record(key, message, self._clock_ns())
 
     def record(self, key: str, message: Message, now: int) -> None:
-        """Record ``message`` received on canonical ``key`` at ``now`` (wall clock, ns)."""
+        """Record ``message`` received on canonical ``key`` at ``now`` (wall clock, ns); a block
+        as the per-tick messages it holds (see the module's docstring)."""
         with self._lock:
             if self._closed or self._writer is None:
                 return
             # Rotate first: a message at or past the limit opens the next part.
             self._maybe_rotate_locked(now)
-            self._writer.write(key, message, log_time_ns=now)
-            if self._deriver is not None:
-                self._write_derived_locked(self._deriver.on_message(key, message, now))
+            ticks = unpack(message)
+            if not ticks:
+                self._write_locked(key, message, now)
+                return
+            for tick_key, tick_message, age_s in ticks:
+                logged = now - round(age_s * 1e9)
+                # never before the channel's previous tick: replay orders by log time
+                logged = max(logged, self._last_tick_ns.get(tick_key, logged - 1) + 1)
+                self._last_tick_ns[tick_key] = logged
+                self._write_locked(tick_key, tick_message, logged)
+
+    def _write_locked(self, key: str, message: Message, log_time_ns: int) -> None:
+        assert self._writer is not None
+        self._writer.write(key, message, log_time_ns=log_time_ns)
+        if self._deriver is not None:
+            derive_ns = self._derive_clock_locked(log_time_ns)
+            self._write_derived_locked(self._deriver.on_message(key, message, derive_ns))
+
+    def _derive_clock_locked(self, time_ns: int) -> int:
+        """``time_ns`` for the deriver, held at the newest time it was given while it is less
+        than DERIVE_CLOCK_SLACK_NS behind (a block's earlier ticks)."""
+        last = self._derive_ns
+        if last is not None and last - DERIVE_CLOCK_SLACK_NS < time_ns < last:
+            return last
+        self._derive_ns = time_ns
+        return time_ns
 
     def tick(self) -> None:
         """Periodic work from the shell's loop: duration rotation, the robot body."""

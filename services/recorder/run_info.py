@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 
-from robot_sim.model import JOINT_NAMES, URDF_PATH
+from robot_sim.model import URDF_PATH
+from schemas.messages import CONTRACT_VERSION, JOINT_NAMES
 from services.common.mcap_log import Attachment
 from services.navigator.robot_params import robot_navigator_params
 
@@ -24,14 +25,18 @@ def _json(value: object) -> str:
 
 
 def run_metadata(argv: Sequence[str], version: str) -> dict[str, dict[str, str]]:
-    """Two metadata records: the run (railstep version, the command and its arguments) and
-    the robot (joint names in command order, p_FC and theta_FB of the canonical stance in m and
-    rad, the landing area of the left foot in the right foot's frame in m, m, rad, and the sole
-    size in m)."""
+    """Two metadata records: the run (railstep version, the command and its arguments, the
+    message contract's version) and the robot (joint names in command order, p_FC and theta_FB
+    of the canonical stance in m and rad, the landing area of the left foot in the right foot's
+    frame in m, m, rad, and the sole size in m)."""
     params = robot_navigator_params()
     area = params.landing_area
     return {
-        RUN_METADATA: {"railstep_version": version, "command": _json(list(argv))},
+        RUN_METADATA: {
+            "railstep_version": version,
+            "command": _json(list(argv)),
+            "contract_version": str(CONTRACT_VERSION),
+        },
         ROBOT_METADATA: {
             "joint_names": _json(list(JOINT_NAMES)),
             "p_fc": _json(list(params.p_fc)),

@@ -1,4 +1,9 @@
-"""``railstep recorder``: subscribe to ``railstep/**`` and write crash-safe MCAP files.
+"""``railstep recorder``: subscribe to every railstep key and write crash-safe MCAP files.
+
+Live, the 200 Hz streams come in blocks (``railstep/robot/ticks``, ``railstep/joint/commands``)
+and are written back per tick (``services.recorder.core``); the per-tick keys themselves are
+not subscribed to (``schemas.dataflow.RECORDED_LIVE``). Under ``--prefix`` (a replay, which puts
+the per-tick keys as recorded) it subscribes to the whole tree.
 
 The shell only: flags, the process (signals, bus, liveliness) and the loop; what is written is
 ``services.recorder.core``. SIGINT/SIGTERM end the loop and the file is finished properly
@@ -19,6 +24,7 @@ import threading
 import time
 from pathlib import Path
 
+from schemas.dataflow import RECORDED_LIVE
 from schemas.errors import KeyExprError, MessageError
 from schemas.keys import ALL_KEY_EXPR, LATCHED_KEYS, check_prefix
 from schemas.rates import MCAP_FLUSH_PERIOD_S
@@ -152,6 +158,13 @@ class Inbox:
                 logger.exception("cannot record a message on %s", key)
 
 
+def recorded_key_exprs(prefix: str) -> tuple[str, ...]:
+    """What the recorder subscribes to (canonical): the live tree's keys but the per-tick ones
+    it gets in blocks; everything (``railstep/**``) under a prefix, where a replay puts the
+    per-tick keys as they were recorded."""
+    return (ALL_KEY_EXPR,) if prefix else RECORDED_LIVE
+
+
 def log_allocator(log: logging.Logger) -> None:
     """Log which memory allocator the process runs on; a warning for glibc malloc, whose
     fragmentation makes a long recording's memory creep."""
@@ -211,10 +224,11 @@ def run(args: argparse.Namespace) -> int:
                 clock_ns=time.time_ns,
                 foxglove_channels=not args.no_foxglove,
             )
-            proc.log.info("recording %s into %s", ALL_KEY_EXPR, recorder.current_path)
+            recorded = recorded_key_exprs(args.prefix)
+            proc.log.info("recording %s into %s", ", ".join(recorded), recorder.current_path)
             log_allocator(proc.log)
             inbox = Inbox(recorder)
-            subscription = proc.bus.subscribe_payloads(ALL_KEY_EXPR, inbox)
+            subscriptions = [proc.bus.subscribe_payloads(key, inbox) for key in recorded]
             # The recorder holds the latched keys too (a restarting robot reads them).
             latches = [proc.bus.latch(key) for key in LATCHED_KEYS]
             try:
@@ -224,7 +238,8 @@ def run(args: argparse.Namespace) -> int:
             finally:
                 for latch in latches:
                     latch.close()
-                subscription.close()
+                for subscription in subscriptions:
+                    subscription.close()
                 inbox.close()
                 files = recorder.close()
             for path in files:

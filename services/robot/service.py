@@ -1,12 +1,14 @@
 """`railstep robot`: the process shell around `RobotCore` (pacing, lockstep) on ServiceProcess.
 
 One zenoh session; liveliness `railstep/alive/robot` once subscribed; latest
-`railstep/joint/command` kept; `railstep/robot/state` and `railstep/joint/state` published
-every 5 ms tick of robot time, the same state on `railstep/robot/view` at ROBOT_VIEW_RATE_HZ
-(the decimated view). Log records from INFO up go to `railstep/log/robot` stamped with
-robot time. SIGINT/SIGTERM (or `stop`) end the loop; ServiceProcess closes the bus.
+`railstep/joint/command` kept; `railstep/robot/state` published every 5 ms tick of robot time
+for the controller; for the others (services/robot/feed.py) the same state on
+`railstep/robot/view` at ROBOT_VIEW_RATE_HZ (the decimated view) and every tick's state and
+joints in blocks on `railstep/robot/ticks` (the recorder's). Log records from INFO up go to
+`railstep/log/robot` stamped with robot time. SIGINT/SIGTERM (or `stop`) end the loop (the
+ticks held for the recorder are flushed); ServiceProcess closes the bus.
 
-At start, unless `--no-resume`, the robot asks the bus for the last robot state (a latched key,
+At start, unless `--no-resume`, the robot asks the bus for the last robot view (a latched key,
 see `schemas.keys.LATCHED_KEYS`): if a robot ran before (killed, restarted), this one respawns
 standing on its soles with the clock going on, so the walk resumes from where it was rather than
 from the origin at time 0.
@@ -22,8 +24,8 @@ import time
 
 from planar import Pose2, wrap_angle
 from robot_sim.registry import make_backend
-from schemas import JOINT_COMMAND_KEY, ROBOT_STATE_KEY, RobotState
-from schemas.rates import LATCH_QUERY_TIMEOUT_S
+from schemas import JOINT_COMMAND_KEY, RESPAWN_KEY, ROBOT_STATE_KEY, RobotState
+from schemas.rates import LATCH_QUERY_TIMEOUT_S, ROBOT_VIEW_PERIOD_S
 from services.common.bus import Bus
 from services.common.process import ServiceProcess
 from services.robot.core import TICK_S, RobotCore
@@ -95,10 +97,11 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
 
 
 def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
-    """A core standing where the last robot was, if the bus remembers one (the latched
-    `railstep/robot/state`): on its soles' x, y, yaw (world; a lifted sole set down), its clock
-    going on from that state's t; None when nobody answers or the robot cannot stand there."""
-    last = proc.bus.get_latest(ROBOT_STATE_KEY, LATCH_QUERY_TIMEOUT_S)
+    """A core standing where the last robot was, if the bus remembers one (the latched view,
+    `schemas.RESPAWN_KEY`): on its soles' x, y, yaw (world; a lifted sole set down), its clock
+    going on from that view's t plus one view period (s); None when nobody answers or the robot
+    cannot stand there."""
+    last = proc.bus.get_latest(RESPAWN_KEY, LATCH_QUERY_TIMEOUT_S)
     if not isinstance(last, RobotState):
         return None
     left, right = (
@@ -109,7 +112,9 @@ def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
             core.backend,
             (left, right),
             command_timeout=core.command_timeout,
-            clock_start=last.t,
+            # The view is at most one view period behind the last robot's last state: start
+            # past it, so robot time never runs back across a respawn.
+            clock_start=last.t + ROBOT_VIEW_PERIOD_S,
             respawn=True,
         )
     except ValueError as error:  # UnreachableError: the legs cannot stand on those soles

@@ -18,8 +18,8 @@ from services.common.zenoh_config import open_session, zenoh_config_from_args
 
 logger = logging.getLogger("railstep.bus")
 
-# Commands that must not be dropped under load, unlike the periodic streams they steer.
-_BLOCKING_KEYS = frozenset({keys.STOP_KEY, keys.TARGET_KEY})
+# Puts that block rather than drop under load (commands, the recorder's blocks): the contract's.
+_BLOCKING_KEYS = keys.RELIABLE_KEYS
 
 
 class ZenohBus(Bus):
