@@ -250,7 +250,7 @@ def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
         lost_s = killed_at - max(m.t for m in kept)
         print(f"kill -9: {len(kept)} of {len(published)} states kept, last {lost_s:.3f} s lost")
         assert lost_s <= MCAP_FLUSH_PERIOD_S
-        assert recorded(fixed, core.TF_TOPIC) == [] and recorded(fixed, core.BODY_TOPIC)
+        assert recorded(fixed, core.TF_TOPIC) and recorded(fixed, core.BODY_TOPIC)  # joints too
         assert "closed cleanly: yes" in railstep("log", "info", str(fixed)).stdout
 
         # replay works on both, the cut one through linear reading (and says so)

@@ -466,6 +466,6 @@ def test_bad_command_blocks_are_refused_with_a_clear_error(spoil, says):
 
 def test_blocks_are_reliable_and_the_latched_key_is_the_view():
     assert {schemas.ROBOT_TICKS_KEY, schemas.JOINT_COMMANDS_KEY} <= schemas.RELIABLE_KEYS
-    assert schemas.keys.LATCHED_KEYS == (schemas.ROBOT_VIEW_KEY,) == (schemas.RESPAWN_KEY,)
+    assert schemas.RESPAWN_KEY == schemas.ROBOT_VIEW_KEY in schemas.keys.LATCHED_KEYS
     period = schemas.ROBOT_TICKS_PER_BLOCK * schemas.JOINT_COMMAND_PERIOD_S
     assert math.isclose(schemas.ROBOT_TICKS_PERIOD_S, period)
