@@ -40,9 +40,12 @@ BLOCK_KEYS = {
 
 # Keys whose puts must never be dropped under load (zenoh congestion control BLOCK): the
 # commands (a lost stop or target is a wrong robot), and the recorder's blocks (a lost block is
-# ROBOT_TICKS_PER_BLOCK ticks missing from the recording). The periodic states drop their
-# stalest samples instead.
-RELIABLE_KEYS = frozenset({STOP_KEY, TARGET_KEY, ROBOT_TICKS_KEY, JOINT_COMMANDS_KEY})
+# ROBOT_TICKS_PER_BLOCK ticks missing from the recording), and the navigator's goal memory (a
+# lost change is a restarted navigator on the wrong goal until its refresh). The periodic
+# states drop their stalest samples instead.
+RELIABLE_KEYS = frozenset(
+    {STOP_KEY, TARGET_KEY, ROBOT_TICKS_KEY, JOINT_COMMANDS_KEY, NAVIGATOR_GOAL_KEY}
+)
 
 # Latched keys: latches (Bus.latch) in other processes hold the newest message on each and
 # answer a query on that same key with it (Bus.get_latest), so a process that (re)starts reads

@@ -184,10 +184,11 @@ class HeldStick(BaseModel):
 
 class NavigatorGoal(Message):
     """The navigator's goal memory: what it steers to and whether an operator's dead-man is
-    armed. Published whenever either changes (not with every stick or heartbeat) and latched
-    (`schemas.keys.LATCHED_KEYS`): a navigator that (re)starts reads it and goes on with it.
-    ``t`` is the sender's wall clock (s since the epoch), from which the next navigator tells
-    the memory's age: a stick older than STEER_TIMEOUT_S is a stop."""
+    armed. Published whenever either changes (not with every stick or heartbeat), then again
+    unchanged every NAVIGATOR_GOAL_REFRESH_S, and latched (`schemas.keys.LATCHED_KEYS`): a
+    navigator that (re)starts reads it and goes on with it. ``t`` is the sender's wall clock
+    (s since the epoch) when the memory last changed, from which the next navigator tells its
+    age: a stick held since longer than STEER_TIMEOUT_S is a stop."""
 
     command: Literal["target", "steer", "stop"] | None = Field(
         description="a pose target, a held stick, a stop; null: nothing commanded yet"

@@ -49,6 +49,11 @@ STEER_REPEAT_PERIOD_S = STEER_TIMEOUT_S / 5
 # Latched keys: how long a (re)starting process waits for the latches' answers.
 LATCH_QUERY_TIMEOUT_S = 1.0
 
+# The navigator's goal memory (railstep/navigator/goal): published when it changes, and
+# republished unchanged this often, so a latch that (re)started or missed it holds it again.
+NAVIGATOR_GOAL_REFRESH_S = 1.0
+NAVIGATOR_GOAL_RATE_HZ = 1.0 / NAVIGATOR_GOAL_REFRESH_S
+
 # Liveliness: a token appearing or vanishing is reported to subscribers within this delay.
 LIVELINESS_UPDATE_S = 0.1
 

@@ -51,7 +51,12 @@ TOPICS: tuple[Topic, ...] = (
     Topic(keys.MILESTONE_KEY, Milestone, rates.MILESTONE_RATE_HZ, "navigator planner steps"),
     Topic(keys.STEP_REQUEST_KEY, StepRequest, rates.MILESTONE_RATE_HZ, "pattern generator asks"),
     Topic(keys.PLAN_KEY, NavigatorPlan, None, "navigator's plan: steps ahead, rail, landing area"),
-    Topic(keys.NAVIGATOR_GOAL_KEY, NavigatorGoal, None, "navigator's goal memory, latched"),
+    Topic(
+        keys.NAVIGATOR_GOAL_KEY,
+        NavigatorGoal,
+        rates.NAVIGATOR_GOAL_RATE_HZ,
+        "navigator's goal memory, latched",
+    ),
     Topic(keys.ROBOT_STATE_KEY, RobotState, rates.ROBOT_STATE_RATE_HZ, "robot measured state"),
     Topic(keys.ROBOT_VIEW_KEY, RobotState, rates.ROBOT_VIEW_RATE_HZ, "robot state, decimated"),
     Topic(keys.JOINT_COMMAND_KEY, JointCommand, rates.JOINT_COMMAND_RATE_HZ, "joint targets"),

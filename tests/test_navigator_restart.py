@@ -84,6 +84,17 @@ class Walk:
         memory = self.memory()
         return memory is not None and memory.command == command
 
+    def memory_is(self, fields: dict) -> bool:
+        """The latched memory has these ``fields`` (a target compared to the micrometre)."""
+        memory = self.memory()
+        if memory is None:
+            return False
+        found = memory.model_dump(include=set(fields))
+        if found.get("target") is not None:
+            found["target"] = tuple(round(v, 6) for v in found["target"])
+            fields = {**fields, "target": tuple(round(v, 6) for v in fields["target"])}
+        return found == fields
+
     def walk_mid_way(self, goal: Target) -> None:
         """Send ``goal`` until the robot walks, and wait until it is MID_WALK_M along."""
         x0, y0 = self.base()
@@ -199,10 +210,8 @@ def test_a_navigator_killed_mid_walk_goes_on_to_the_target_from_its_latched_memo
     assert any(m.swing is not None for m in resumed)  # the new navigator walked it there
     assert all(m.target[:2] == pytest.approx((goal.x, goal.y)) for m in resumed)
     assert len(walk.targets.items) == targets_sent  # nobody sent the target again
-    memory = walk.memory()
-    assert memory == NavigatorGoal(
-        t=memory.t, command="target", target=(goal.x, goal.y, 0.0), deadman_armed=False
-    )
+    expected = {"command": "target", "target": (goal.x, goal.y, 0.0), "deadman_armed": False}
+    assert wait_until(lambda: walk.memory_is(expected), PATIENCE_S), walk.memory()
 
 
 def test_a_navigator_killed_while_a_held_stick_walked_stands_after_its_restart(walk):
@@ -221,8 +230,7 @@ def test_a_navigator_killed_while_a_held_stick_walked_stands_after_its_restart(w
     assert wait_until(walk.standing_still, PATIENCE_S)
     x, y = walk.base()
     assert math.hypot(x - at_kill[0], y - at_kill[1]) <= STOPPED_WITHIN_M, (at_kill, (x, y))
-    memory = walk.memory()
-    assert memory is not None and memory.command == "stop", memory
+    assert wait_until(lambda: walk.memory_says("stop"), PATIENCE_S), walk.memory()
 
 
 def test_with_the_operator_still_beating_the_new_navigator_walks_on(walk):
@@ -232,8 +240,8 @@ def test_with_the_operator_still_beating_the_new_navigator_walks_on(walk):
         assert wait_until(lambda: getattr(walk.memory(), "deadman_armed", False), PATIENCE_S)
         walk.kill_and_restart_navigator()
         assert wait_until(walk.arrived(goal), PATIENCE_S), (walk.base(), goal)
-        memory = walk.memory()
-        assert memory.command == "target" and memory.deadman_armed, memory
+        expected = {"command": "target", "deadman_armed": True}
+        assert wait_until(lambda: walk.memory_is(expected), PATIENCE_S), walk.memory()
 
 
 def test_an_operator_gone_with_the_navigator_stops_the_new_one(walk):
@@ -252,6 +260,6 @@ def test_an_operator_gone_with_the_navigator_stops_the_new_one(walk):
     x, y = walk.base()
     assert math.hypot(x - at_kill[0], y - at_kill[1]) <= STOPPED_WITHIN_M, (at_kill, (x, y))
     assert math.hypot(x - goal.x, y - goal.y) > ARRIVED_M
-    memory = walk.memory()
-    assert memory == NavigatorGoal(t=memory.t, command="stop", deadman_armed=False)
+    expected = {"command": "stop", "deadman_armed": False}
+    assert wait_until(lambda: walk.memory_is(expected), PATIENCE_S), walk.memory()
     assert all(isinstance(s, RobotState) and not s.fallen for s in walk.views.messages())

@@ -194,3 +194,38 @@ def test_the_memory_survives_a_chain_of_restarts():
         node = NavigatorNode(PARAMS)
         node.resume(memory, age=1.0, now=NOW)
         assert node.goal(memory.t) == memory, memory
+
+
+# -- the shell's publication of the memory (services.navigator.service.GoalMemory) ---------
+
+
+def test_the_memory_is_put_on_change_and_again_unchanged_every_refresh_period():
+    """On a real in-memory bus with a latch: a change is put at once, stamped with the wall
+    clock; the same message (stamp and all) again once NAVIGATOR_GOAL_REFRESH_S has passed,
+    so a latch that missed it or restarted holds it again; the next navigator reads it."""
+    import logging
+
+    from schemas import NAVIGATOR_GOAL_KEY
+    from schemas.rates import NAVIGATOR_GOAL_REFRESH_S
+    from services.common.bus import InMemoryBus, InMemoryNetwork
+    from services.navigator.service import GoalMemory
+    from tests.test_bus import Inbox
+
+    network = InMemoryNetwork()
+    navigator_bus, holder = InMemoryBus(network), InMemoryBus(network)
+    heard = Inbox()
+    holder.subscribe(NAVIGATOR_GOAL_KEY, heard)
+    node, memory = NavigatorNode(PARAMS), GoalMemory(navigator_bus, logging.getLogger("test"))
+    memory.update(node, now=NOW)
+    node.on_target(target(1.0, 0.0))
+    memory.update(node, now=NOW + 0.1)
+    memory.update(node, now=NOW + 0.1 + NAVIGATOR_GOAL_REFRESH_S / 2)  # nothing new
+    nothing, walking = heard.messages()
+    assert nothing.command is None and walking.command == "target" and walking.t >= nothing.t
+    with holder.latch(NAVIGATOR_GOAL_KEY):  # a latch (re)started after the change
+        memory.update(node, now=NOW + 0.2 + NAVIGATOR_GOAL_REFRESH_S)
+        assert heard.messages()[2:] == [walking]  # the same, stamp included
+        next_node = NavigatorNode(PARAMS)
+        GoalMemory(InMemoryBus(network), logging.getLogger("test")).resume(next_node, NOW + 5)
+        [step] = next_node.on_step_request(request(1))
+        assert step.target == (1.0, 0.0, 0.0)

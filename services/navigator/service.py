@@ -40,7 +40,7 @@ from schemas import (
     Target,
 )
 from schemas.keys import NAVIGATOR_SERVICE
-from schemas.rates import LATCH_QUERY_TIMEOUT_S
+from schemas.rates import LATCH_QUERY_TIMEOUT_S, NAVIGATOR_GOAL_REFRESH_S
 from services.common.bus import Bus
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
@@ -86,40 +86,54 @@ def run(args: argparse.Namespace) -> int:
             lambda plan: proc.bus.publish(PLAN_KEY, plan), node.params, node.arrival_tol, proc.log
         )
         memory = GoalMemory(proc.bus, proc.log)
-        for reply in memory.resume(node, time.monotonic()):
-            proc.bus.publish(REPLY_KEYS[type(reply)], reply)
-        memory.update(node)
+        publish_replies(proc, memory.resume(node, time.monotonic()))
+        memory.update(node, time.monotonic())
         proc.announce()  # only now, resumed: /health and the others see a navigator at work
         while proc.running:
             try:
-                key, message = events.get(timeout=TICK_S)
+                _key, message = events.get(timeout=TICK_S)
             except queue.Empty:
-                key, message = "", None
-            try:
-                replies = handle(node, message, time.monotonic())
-            except TargetRejected as error:
-                proc.log.warning("target refused: %s", error)
-                continue
-            except NavigatorError as error:  # e.g. measured feet no step could produce
-                proc.log.warning("cannot answer %s: %s", type(message).__name__, error)
-                continue
-            for reply in replies:
-                proc.bus.publish(REPLY_KEYS[type(reply)], reply)
-            if any(isinstance(reply, Milestone) for reply in replies):
+                message = None
+            if serve_one(proc, node, message):
                 planner.submit(node.plan_input())
-            memory.update(node)
+            memory.update(node, time.monotonic())
         planner.close()
     return 0
 
 
+def serve_one(proc: ServiceProcess, node: NavigatorNode, message: Message | None) -> bool:
+    """``message`` (None: only the periodic checks) into ``node``, its replies published;
+    whether a step was decided (a new plan to build). A refused event is logged, not fatal."""
+    try:
+        replies = handle(node, message, time.monotonic())
+    except TargetRejected as error:
+        proc.log.warning("target refused: %s", error)
+        return False
+    except NavigatorError as error:  # e.g. measured feet no step could produce
+        proc.log.warning("cannot answer %s: %s", type(message).__name__, error)
+        return False
+    publish_replies(proc, replies)
+    return any(isinstance(reply, Milestone) for reply in replies)
+
+
+def publish_replies(proc: ServiceProcess, replies: list[Message]) -> None:
+    """Each message the node returned, on its key (REPLY_KEYS)."""
+    for reply in replies:
+        proc.bus.publish(REPLY_KEYS[type(reply)], reply)
+
+
 class GoalMemory:
     """The node's goal memory on the latched NAVIGATOR_GOAL_KEY: read once at start, then
-    published whenever it changes (stamped with the wall clock, which the next navigator
-    compares with its own to tell the memory's age)."""
+    published whenever it changes, stamped with the wall clock (which the next navigator
+    compares with its own to tell the memory's age), and republished unchanged, the same
+    stamp included, every NAVIGATOR_GOAL_REFRESH_S: a put lost or a latch that restarts costs
+    the memory for at most that long, and a refresh never makes a held stick look younger."""
 
     def __init__(self, bus: Bus, log: logging.Logger) -> None:
         self._bus, self._log = bus, log
         self._published: NavigatorGoal | None = None  # unstamped (t = 0)
+        self._message: NavigatorGoal | None = None  # as published, stamped
+        self._sent_at = 0.0  # when it was last put (s, monotonic)
 
     def resume(self, node: NavigatorNode, now: float) -> list[Message]:
         """Hand ``node`` the memory the latches hold (waits up to LATCH_QUERY_TIMEOUT_S);
@@ -136,13 +150,18 @@ class GoalMemory:
         self._log.warning("resumed the last navigator's goal (%.1f s old): %s", age, goal)
         return replies
 
-    def update(self, node: NavigatorNode) -> None:
-        """Publish the node's memory if it changed since the last publication."""
+    def update(self, node: NavigatorNode, now: float) -> None:
+        """Publish the node's memory if it changed since the last publication, else again
+        as it was once NAVIGATOR_GOAL_REFRESH_S has passed since the last put (``now``: s,
+        monotonic)."""
         goal = node.goal(0.0)
-        if goal == self._published:
+        if goal != self._published or self._message is None:
+            self._published = goal
+            self._message = goal.model_copy(update={"t": time.time()})
+        elif now - self._sent_at < NAVIGATOR_GOAL_REFRESH_S:
             return
-        self._bus.publish(NAVIGATOR_GOAL_KEY, goal.model_copy(update={"t": time.time()}))
-        self._published = goal
+        self._bus.publish(NAVIGATOR_GOAL_KEY, self._message)
+        self._sent_at = now
 
 
 class PlanPublisher:
