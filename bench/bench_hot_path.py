@@ -5,8 +5,12 @@ out into a temporary git worktree, run with its own code) and once from this tre
 Printed for each: the multiple of real time (200 ticks/s = 1x), CPU per 5 ms tick summed over
 every stack process (from /proc: `railstep up` and all it started), the share of the robot's
 commanded ticks that executed a command answering a state at most one tick old (the robot's
-own count; the baseline does not count it), and the share of the robot's ticks whose state the
-MCAP holds. The machine's load average goes with the figures: compare the ratios.
+own count; the baseline does not count it), the share of the robot's ticks whose state the
+MCAP holds, and each process's share of one core while walking (what the CPU per tick is made
+of). The machine's load average goes with the figures: compare the ratios.
+
+RAILSTEP_HOT_PATH_BASELINE (a commit, default 5d375ae), RAILSTEP_HOT_PATH_SECONDS (default 20)
+and RAILSTEP_HOT_PATH_SPEED (default 5; 1 for the real-time figures) choose the run.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from bench.proc_stats import cpu_seconds
 # The last commit before the hot-path redesign (issue 16): the "old path".
 BASELINE = os.environ.get("RAILSTEP_HOT_PATH_BASELINE", "5d375ae")
 SECONDS = float(os.environ.get("RAILSTEP_HOT_PATH_SECONDS", "20"))
-SPEED = 5.0
+SPEED = float(os.environ.get("RAILSTEP_HOT_PATH_SPEED", "5"))
 REPO = Path(__file__).resolve().parent.parent
 FRESH = re.compile(r"fresh commands (\d+)/(\d+) ticks")
 TICKS = re.compile(r"after (\d+) ticks")
@@ -40,13 +44,15 @@ TICKS = re.compile(r"after (\d+) ticks")
 
 @dataclass(frozen=True)
 class StackFigures:
-    """One whole-stack run: x real time, CPU per tick (s), fresh and recorded shares."""
+    """One whole-stack run: x real time, CPU per tick (s), fresh and recorded shares, each
+    process's share of one core (fraction) while walking."""
 
     speed: float
     cpu_per_tick_s: float
     fresh_share: float | None
     recorded_share: float
     load: float
+    core_share: dict[str, float]
 
 
 def recorded_states(log_dir: Path) -> int:
@@ -74,12 +80,12 @@ def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> Sta
     url = f"http://127.0.0.1:{port}"
     try:
         wait_healthy(url)
-        before = sum(cpu_seconds_by_service(up.pid).values()) + cpu_seconds(up.pid)
+        before = {**cpu_seconds_by_service(up.pid), "up": cpu_seconds(up.pid)}
         started = time.monotonic()
         for k in range(max(1, int(seconds / 5))):
             post(url + "/target", {"x": 0.4 * (k % 2), "y": 0.1 * k, "theta": 0.8 * k})
             time.sleep(5.0)
-        after = sum(cpu_seconds_by_service(up.pid).values()) + cpu_seconds(up.pid)
+        after = {**cpu_seconds_by_service(up.pid), "up": cpu_seconds(up.pid)}
         wall, load = time.monotonic() - started, os.getloadavg()[0]
     finally:
         up.send_signal(signal.SIGINT)
@@ -91,13 +97,95 @@ def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> Sta
         recorded = recorded_states(log_dir)
     finally:
         shutil.rmtree(log_dir, ignore_errors=True)
+    # CPU s each process used while walking (one restarted meanwhile: all of its time)
+    used = {name: after[name] - before.get(name, 0.0) for name in after}
     return StackFigures(
         speed=rate / TICKS_PER_S,
-        cpu_per_tick_s=(after - before) / wall / rate,
+        cpu_per_tick_s=sum(used.values()) / wall / rate,
         fresh_share=None if fresh is None else int(fresh[1]) / max(1, int(fresh[2])),
         recorded_share=recorded / max(1, ticks),
         load=load,
+        core_share={name: seconds_used / wall for name, seconds_used in used.items()},
     )
+
+
+def recorder_cpu_per_tick(ticks: int = 2000) -> tuple[float, float]:
+    """The recorder's own work per tick (CPU s, decoding and writing, Foxglove channels on),
+    in this process on a real MCAP file, received as at SPEED x real time: (the per-tick
+    messages of the old path, v1 joint messages with names; the blocks of this tree)."""
+    from robot_sim.kinematics import standing_joint_angles
+    from schemas import (
+        JOINT_COMMAND_KEY,
+        JOINT_COMMANDS_KEY,
+        JOINT_NAMES,
+        JOINT_STATE_KEY,
+        ROBOT_STATE_KEY,
+        ROBOT_TICKS_KEY,
+        ROBOT_TICKS_PER_BLOCK,
+        CommandTick,
+        Contacts,
+        JointCommand,
+        JointCommands,
+        RobotState,
+        RobotTick,
+        RobotTicks,
+        decode,
+        encode,
+    )
+    from services.common.mcap_log import McapLogWriter
+    from services.recorder.core import Recorder
+
+    q = tuple(float(a) for a in standing_joint_angles())
+    states = [
+        RobotState(
+            t=0.005 * k,
+            base=(0.001 * k, 0.0, 0.23, 0.0, 0.0, 0.0),
+            left_foot=(0.001 * k, 0.044, 0.0, 0.0),
+            right_foot=(0.001 * k, -0.044, 0.0, 0.0),
+            contacts=Contacts(left=True, right=True),
+            cop=(0.001 * k, 0.0),
+            fallen=False,
+            step=k // 100,
+            walking=True,
+        )
+        for k in range(ticks)
+    ]
+    names = list(JOINT_NAMES)
+    old: list[tuple[str, bytes, float]] = []  # (key, payload, received at: robot s at 1x)
+    for k, state in enumerate(states):
+        joints = {"t": state.t, "names": names, "positions": q, "velocities": [0.0] * 12}
+        command = {"t": state.t, "names": names, "positions": q, "seq": k, "step": 0}
+        old += [(ROBOT_STATE_KEY, encode(state), state.t)]
+        old += [(JOINT_STATE_KEY, json.dumps(joints).encode(), state.t)]
+        old += [(JOINT_COMMAND_KEY, json.dumps(command).encode(), state.t)]
+    new: list[tuple[str, bytes, float]] = []
+    for start in range(0, ticks, ROBOT_TICKS_PER_BLOCK):
+        chunk = states[start : start + ROBOT_TICKS_PER_BLOCK]
+        last = chunk[-1].t
+        ages = [round(last - s.t, 6) for s in chunk]
+        robot = [
+            RobotTick(state=s, positions=q, velocities=(0.0,) * 12, age_s=age)
+            for s, age in zip(chunk, ages, strict=True)
+        ]
+        sent = [
+            CommandTick(command=JointCommand(t=s.t, positions=q, seq=start + i), age_s=age)
+            for i, (s, age) in enumerate(zip(chunk, ages, strict=True))
+        ]
+        new += [(ROBOT_TICKS_KEY, encode(RobotTicks(t=last, ticks=tuple(robot))), last)]
+        new += [(JOINT_COMMANDS_KEY, encode(JointCommands(t=last, ticks=tuple(sent))), last)]
+
+    def cost(payloads: list[tuple[str, bytes, float]]) -> float:
+        with tempfile.TemporaryDirectory() as log_dir:
+            epoch = 1_800_000_000 * 10**9
+            recorder = Recorder(Path(log_dir), McapLogWriter, clock_ns=lambda: epoch)
+            # received as at SPEED x real time: the Foxglove channels are rate-limited on wall time
+            started = time.process_time()
+            for key, payload, received in payloads:
+                recorder.record(key, decode(key, payload), epoch + round(received / SPEED * 1e9))
+            recorder.close()
+            return (time.process_time() - started) / ticks
+
+    return cost(old), cost(new)
 
 
 def baseline_tree(into: Path) -> Path:
@@ -109,7 +197,14 @@ def baseline_tree(into: Path) -> Path:
     return into
 
 
+def shares(name: str, figures: StackFigures) -> str:
+    """Each process's share of one core (%), largest first."""
+    parts = sorted(figures.core_share.items(), key=lambda item: -item[1])
+    return f"  {name:9s} " + ", ".join(f"{proc} {100 * share:.0f}%" for proc, share in parts)
+
+
 def line(name: str, figures: StackFigures) -> str:
+    """One row of the side-by-side table."""
     fresh = "   n/a" if figures.fresh_share is None else f"{100 * figures.fresh_share:5.1f}%"
     return (
         f"  {name:9s} {figures.speed:5.2f}x   {figures.cpu_per_tick_s * 1e3:5.2f} ms   {fresh}"
@@ -118,6 +213,7 @@ def line(name: str, figures: StackFigures) -> str:
 
 
 def main() -> None:
+    """The old path and this tree, one after the other in one run, then the ratios."""
     into = Path(tempfile.mkdtemp(prefix="railstep-baseline-")) / "tree"
     try:
         old_tree = baseline_tree(into)
@@ -136,11 +232,21 @@ def main() -> None:
     if old is not None:
         print(line("old", old))
     print(line("new", new))
+    print("  share of one core per process while walking:")
+    if old is not None:
+        print(shares("old", old))
+    print(shares("new", new))
     if old is not None:
         print(
             f"  new / old: speed x{new.speed / old.speed:.2f}, "
             f"CPU per tick x{new.cpu_per_tick_s / old.cpu_per_tick_s:.2f}"
         )
+    per_tick, in_blocks = recorder_cpu_per_tick()
+    print(
+        f"recorder's own work per tick, in process (decode + MCAP + Foxglove channels): "
+        f"per-tick messages {per_tick * 1e6:.0f} us, blocks {in_blocks * 1e6:.0f} us "
+        f"(x{in_blocks / per_tick:.2f}), load {os.getloadavg()[0]:.1f}"
+    )
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """The recorder's resident memory under a 5x stack's stream with both cores busy, by allocator.
 
-A router, the real recorder service and a publisher process putting a robot state, a joint
-state and a joint command every 1 ms of wall time (what a 5x stack sends), while two busy loops
-load the 2 cores. The recorder's RSS is read every 10 s; one run on glibc's malloc, one with
-jemalloc preloaded (skipped when it is not installed). Run with ``--minutes`` to change the
-length of each run (default 2).
+A router, the real recorder service and a publisher process putting a robot tick (state and
+joints) and a joint command every 1 ms of wall time, in blocks of 10 (what a 5x stack sends),
+while two busy loops load the 2 cores. The recorder's RSS is read every 10 s; one run on
+glibc's malloc, one with jemalloc preloaded (skipped when it is not installed). Run with
+``--minutes`` to change the length of each run (default 2).
 """
 
 from __future__ import annotations
@@ -27,16 +27,20 @@ WALL_TICK_S = 0.001  # 5x
 
 
 def publish(router: str, seconds: float) -> None:
-    """The publisher process: the three per-tick messages of a stack, paced to 5x."""
+    """The publisher process: what a stack sends the recorder per tick, paced to 5x: the
+    robot's ticks and the pattern generator's commands in blocks of ROBOT_TICKS_PER_BLOCK."""
     from bench.bench_bus import robot_state
     from robot_sim import model
     from robot_sim.kinematics import standing_joint_angles
     from schemas import (
-        JOINT_COMMAND_KEY,
-        JOINT_STATE_KEY,
-        ROBOT_STATE_KEY,
+        JOINT_COMMANDS_KEY,
+        ROBOT_TICKS_KEY,
+        ROBOT_TICKS_PER_BLOCK,
+        CommandTick,
         JointCommand,
-        JointState,
+        JointCommands,
+        RobotTick,
+        RobotTicks,
     )
     from services.common.bus import ZenohBus
     from services.common.zenoh_config import build_zenoh_config
@@ -46,13 +50,18 @@ def publish(router: str, seconds: float) -> None:
     config = build_zenoh_config(mode="client", connect=[router], multicast_scouting=False)
     with ZenohBus(config) as bus:
         start, tick = time.monotonic(), 0
+        ticks: list[RobotTick] = []
+        commands: list[CommandTick] = []
         while time.monotonic() - start < seconds:
             t = tick * TICK_S
-            joints = JointState(t=t, names=model.JOINT_NAMES, positions=standing, velocities=still)
-            command = JointCommand(t=t, names=model.JOINT_NAMES, positions=standing, seq=tick)
-            bus.publish(ROBOT_STATE_KEY, robot_state(tick))
-            bus.publish(JOINT_STATE_KEY, joints)
-            bus.publish(JOINT_COMMAND_KEY, command)
+            state = robot_state(tick).model_copy(update={"t": t})
+            ticks.append(RobotTick(state=state, positions=standing, velocities=still, age_s=0.0))
+            command = JointCommand(t=t, positions=standing, seq=tick)
+            commands.append(CommandTick(command=command, age_s=0.0))
+            if len(ticks) == ROBOT_TICKS_PER_BLOCK:
+                bus.publish(ROBOT_TICKS_KEY, RobotTicks(t=t, ticks=tuple(ticks)))
+                bus.publish(JOINT_COMMANDS_KEY, JointCommands(t=t, ticks=tuple(commands)))
+                ticks, commands = [], []
             tick += 1
             time.sleep(max(0.0, start + tick * WALL_TICK_S - time.monotonic()))
 

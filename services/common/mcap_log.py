@@ -20,7 +20,7 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Literal, NamedTuple
 
@@ -181,6 +181,29 @@ class McapLogWriter(Closing):
                 sequence=self._written,
             )
             self._written += 1
+
+    def write_many(self, items: Iterable[tuple[str, Message, int]]) -> None:
+        """Record each (key, message, log time in ns) in order, under one lock: a block's
+        ticks. Each (key, model) pair is checked once, each message encoded outside the lock."""
+        checked: set[tuple[str, type[Message]]] = set()
+        encoded = []
+        for key, message, log_time in items:
+            if (key, type(message)) not in checked:
+                check_key_for(key, message)
+                checked.add((key, type(message)))
+            encoded.append((key, type(message), encode(message), log_time, message.t))
+        with self._lock:
+            if self._closed:
+                raise RecordingError(f"{self.path}: writer is closed")
+            for key, model, payload, log_time, t in encoded:
+                self._writer.add_message(
+                    channel_id=self._channel_for(key, model),
+                    log_time=log_time,
+                    publish_time=seconds_to_ns(t),
+                    data=payload,
+                    sequence=self._written,
+                )
+                self._written += 1
 
     @property
     def bytes_written(self) -> int:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import threading
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -243,6 +243,9 @@ class Writer(Protocol):
     def write(self, key: str, message: Message, *, log_time_ns: int | None = None) -> None:
         """Write railstep ``message`` on canonical ``key``, logged at ``log_time_ns`` (wall, ns)."""
 
+    def write_many(self, items: Iterable[tuple[str, Message, int]]) -> None:
+        """Write each (canonical key, railstep message, log time in ns), in order."""
+
     def write_json(
         self,
         topic: str,
@@ -321,16 +324,23 @@ class Recorder:
             if not ticks:
                 self._write_locked(key, message, now)
                 return
+            logged_ticks = []
             for tick_key, tick_message, age_s in ticks:
                 logged = now - round(age_s * 1e9)
                 # never before the channel's previous tick: replay orders by log time
                 logged = max(logged, self._last_tick_ns.get(tick_key, logged - 1) + 1)
                 self._last_tick_ns[tick_key] = logged
-                self._write_locked(tick_key, tick_message, logged)
+                logged_ticks.append((tick_key, tick_message, logged))
+            self._writer.write_many(logged_ticks)  # one lock, one check per channel
+            for tick_key, tick_message, logged in logged_ticks:
+                self._derive_locked(tick_key, tick_message, logged)
 
     def _write_locked(self, key: str, message: Message, log_time_ns: int) -> None:
         assert self._writer is not None
         self._writer.write(key, message, log_time_ns=log_time_ns)
+        self._derive_locked(key, message, log_time_ns)
+
+    def _derive_locked(self, key: str, message: Message, log_time_ns: int) -> None:
         if self._deriver is not None:
             derive_ns = self._derive_clock_locked(log_time_ns)
             self._write_derived_locked(self._deriver.on_message(key, message, derive_ns))
