@@ -9,8 +9,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from schemas import ROBOT_STATE_KEY
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
+from tests.waiting import Inbox, wait_until
+
+WALKING_SERVICES = ("robot", "pattern-generator", "navigator")
+"""The services of ``walking_stack`` besides its router, by liveliness name."""
 
 
 def client_flags(router: str) -> list[str]:
@@ -57,13 +62,21 @@ def walking_stack(router: str, robot: Sequence[str], **robot_popen) -> list[subp
     ]
 
 
+def stack_robot_states(bus: ZenohBus, patience_s: float) -> Inbox:
+    """Wait until ``walking_stack``'s services are alive on ``bus``, then collect every robot
+    state in an Inbox."""
+    assert bus.wait_for_services(WALKING_SERVICES, patience_s)
+    states = Inbox()
+    bus.subscribe(ROBOT_STATE_KEY, states)
+    return states
+
+
 def publish_until_walking(bus: ZenohBus, states, target, patience_s: float) -> bool:
     """Re-send `target` until a RobotState in `states` (an Inbox) says the robot walks:
     subscriptions propagate through the router lazily, a first put may find no one."""
     import time
 
     from schemas import TARGET_KEY
-    from tests.test_bus import wait_until
 
     def walking() -> bool:
         bus.publish(TARGET_KEY, target)

@@ -11,9 +11,15 @@ import time
 
 import pytest
 
-from schemas import ROBOT_STATE_KEY, Target
-from tests.processes import client_bus, publish_until_walking, stop, walking_stack
-from tests.test_bus import Inbox, wait_until
+from schemas import Target
+from tests.processes import (
+    client_bus,
+    publish_until_walking,
+    stack_robot_states,
+    stop,
+    walking_stack,
+)
+from tests.test_bus import wait_until
 from tests.test_stack_netns import robot_host  # noqa: F401 - the fixture
 
 PATIENCE_S = 60.0
@@ -29,9 +35,7 @@ def test_cutting_the_robot_host_off_for_1_s_and_15_s_never_drops_it(robot_host, 
     try:
         bus = client_bus(router)
         with bus:
-            assert bus.wait_for_services(["robot", "pattern-generator", "navigator"], PATIENCE_S)
-            states = Inbox()
-            bus.subscribe(ROBOT_STATE_KEY, states)
+            states = stack_robot_states(bus, PATIENCE_S)
             goal = Target(t=0.0, x=1.5, y=0.0, theta=0.0, source="test")
             assert publish_until_walking(bus, states, goal, PATIENCE_S)
             for cut_s in (1.0, 15.0):

@@ -9,12 +9,15 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 from mcap.reader import NonSeekingReader
 
 from schemas import MCAP_FLUSH_PERIOD_S, ROBOT_STATE_KEY, ROBOT_TICKS_KEY
+from services.common.bus import ZenohBus
 from services.common.mcap_log import McapLogWriter, is_complete, read_recording
 from services.recorder import core
 from tests.test_bus import PATIENCE_S, wait_until
@@ -194,13 +197,22 @@ def test_recover_any_cut_gives_a_valid_prefix(run_file, tmp_path):
     assert previous == 200
 
 
-def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
+@contextmanager
+def recorder_peer(tmp_path: Path) -> Iterator[tuple[str, Path, ZenohBus]]:
+    """A free loopback endpoint, the log directory (below ``tmp_path``) for recorders started
+    on it, and the test's peer bus listening there (the recorders are its clients)."""
     from tests.test_bus import free_tcp_endpoint
-    from tests.test_recorder import open_client_bus, open_test_bus
+    from tests.test_recorder import open_test_bus
 
     endpoint = free_tcp_endpoint()
-    log_dir = tmp_path / "logs"
     with open_test_bus(endpoint) as bus:
+        yield endpoint, tmp_path / "logs", bus
+
+
+def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
+    from tests.test_recorder import open_client_bus
+
+    with recorder_peer(tmp_path) as (endpoint, log_dir, bus):
         recorder = start_recorder(log_dir, endpoint)
         try:
             path = handshake(bus, log_dir)
@@ -274,12 +286,9 @@ def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
 def test_next_recorder_recovers_the_file_a_killed_one_left(tmp_path):
     from mcap.reader import SeekingReader
 
-    from tests.test_bus import free_tcp_endpoint
-    from tests.test_recorder import open_test_bus, stop
+    from tests.test_recorder import stop
 
-    endpoint = free_tcp_endpoint()
-    log_dir = tmp_path / "logs"
-    with open_test_bus(endpoint) as bus:
+    with recorder_peer(tmp_path) as (endpoint, log_dir, bus):
         first = start_recorder(log_dir, endpoint)
         try:
             cut = handshake(bus, log_dir)

@@ -16,12 +16,12 @@ from dataclasses import dataclass
 import pytest
 
 from operator_cli.joystick.events import AXIS_MAX
-from schemas import ROBOT_STATE_KEY, STOP_KEY, RobotState, StopCommand
+from schemas import STOP_KEY, RobotState, StopCommand
 from services.common.bus import ZenohBus
-from tests.processes import client_bus, stop, walking_stack
+from tests.processes import client_bus, stack_robot_states, stop, walking_stack
+from tests.pty_operator import KeyRepeater, PtyOperator
 from tests.test_bus import Inbox, free_tcp_endpoint, wait_until
 from tests.test_operator_joystick import Pad, axis, initial_state, start_joystick_operator
-from tests.test_operator_pty import KeyRepeater, PtyOperator
 
 PATIENCE_S = 60.0  # wall s: a safety net, not a performance claim
 WALKED_M = 0.15  # how far the held input must carry the robot (a few steps at a full stick)
@@ -45,9 +45,7 @@ def stack() -> Iterator[Stack]:
     processes = walking_stack(router, ("--speed", "1"))
     try:
         with client_bus(router) as bus:
-            assert bus.wait_for_services(["robot", "pattern-generator", "navigator"], PATIENCE_S)
-            states, stops = Inbox(), Inbox()
-            bus.subscribe(ROBOT_STATE_KEY, states)
+            states, stops = stack_robot_states(bus, PATIENCE_S), Inbox()
             bus.subscribe(STOP_KEY, stops)
             assert wait_until(lambda: len(states.items) > 10, PATIENCE_S)
             yield Stack(router, bus, states, stops)

@@ -14,9 +14,9 @@ import pytest
 
 from schemas import ROBOT_STATE_KEY, STOP_KEY, StopCommand
 from tests.processes import client_bus, client_flags, start, stop, walking_stack
+from tests.pty_operator import KeyRepeater, PtyOperator
 from tests.test_api_zenoh import answers, free_port
 from tests.test_bus import Inbox, free_tcp_endpoint, wait_until
-from tests.test_operator_pty import KeyRepeater, PtyOperator
 from tests.test_operator_stack_e2e import (
     PATIENCE_S,
     STEP_BOUND_M,

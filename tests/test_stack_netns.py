@@ -12,9 +12,15 @@ from collections.abc import Iterator
 
 import pytest
 
-from schemas import ROBOT_STATE_KEY, Target
-from tests.processes import client_bus, publish_until_walking, stop, walking_stack
-from tests.test_bus import Inbox, wait_until
+from schemas import Target
+from tests.processes import (
+    client_bus,
+    publish_until_walking,
+    stack_robot_states,
+    stop,
+    walking_stack,
+)
+from tests.test_bus import wait_until
 
 PATIENCE_S = 60.0
 
@@ -69,9 +75,7 @@ def test_the_robot_on_its_own_host_walks_through_the_router(robot_host):
     try:
         bus = client_bus(router)
         with bus:
-            assert bus.wait_for_services(["robot", "pattern-generator", "navigator"], PATIENCE_S)
-            states = Inbox()
-            bus.subscribe(ROBOT_STATE_KEY, states)
+            states = stack_robot_states(bus, PATIENCE_S)
             assert states.wait_count(5)
             # the robot's own host cannot see this one's loopback: only the router links them
             probe = subprocess.run(

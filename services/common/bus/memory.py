@@ -2,6 +2,7 @@
 
 import threading
 from collections.abc import Callable
+from typing import Any, TypeVar
 
 import zenoh
 
@@ -9,6 +10,8 @@ from schemas import keys
 from services.common.bus.base import Bus, Handling
 from services.common.bus.subscription import Subscription
 from services.common.errors import BusError
+
+_Entry = TypeVar("_Entry")
 
 
 class InMemoryNetwork:
@@ -26,26 +29,37 @@ class InMemoryNetwork:
         self._next_id += 1
         return self._next_id
 
+    def _add(self, table: dict[int, _Entry], entry: _Entry) -> int:
+        with self._lock:
+            handle = self._new_id()
+            table[handle] = entry
+            return handle
+
+    def _remove(self, table: dict[int, Any], handle: int) -> None:
+        with self._lock:
+            table.pop(handle, None)
+
+    def _matching(
+        self, table: dict[int, tuple[zenoh.KeyExpr, _Entry]], wire_key: str
+    ) -> list[_Entry]:
+        """The entries of ``table`` whose key expression intersects ``wire_key``."""
+        key_expr = _key_expr(wire_key)
+        with self._lock:
+            return [entry for expr, entry in table.values() if expr.intersects(key_expr)]
+
     def put(self, wire_key: str, payload: bytes) -> None:
         """Deliver ``payload`` to every subscriber whose key expression intersects ``wire_key``,
         synchronously."""
-        key_expr = _key_expr(wire_key)
-        with self._lock:
-            targets = [cb for expr, cb in self._subscribers.values() if expr.intersects(key_expr)]
-        for deliver in targets:
+        for deliver in self._matching(self._subscribers, wire_key):
             deliver(wire_key, payload)
 
     def add_subscriber(self, wire_key_expr: str, deliver: Callable[[str, bytes], None]) -> int:
         """Register ``deliver`` for ``wire_key_expr``; returns the handle to remove it."""
-        with self._lock:
-            handle = self._new_id()
-            self._subscribers[handle] = (_key_expr(wire_key_expr), deliver)
-            return handle
+        return self._add(self._subscribers, (_key_expr(wire_key_expr), deliver))
 
     def remove_subscriber(self, handle: int) -> None:
         """Forget the subscriber ``handle`` (unknown handles are ignored)."""
-        with self._lock:
-            self._subscribers.pop(handle, None)
+        self._remove(self._subscribers, handle)
 
     def add_token(self, wire_key: str) -> int:
         """Declare a liveliness token on ``wire_key``; watchers hear it appear if it is its
@@ -86,35 +100,27 @@ class InMemoryNetwork:
 
     def remove_watcher(self, handle: int) -> None:
         """Stop the watcher ``handle``."""
-        with self._lock:
-            self._watchers.pop(handle, None)
+        self._remove(self._watchers, handle)
 
     def add_queryable(self, wire_key: str, answer: Callable[[], bytes | None]) -> int:
         """Answer queries on ``wire_key`` with ``answer()`` (None: no answer); returns the
         handle."""
-        with self._lock:
-            handle = self._new_id()
-            self._queryables[handle] = (_key_expr(wire_key), answer)
-            return handle
+        return self._add(self._queryables, (_key_expr(wire_key), answer))
 
     def remove_queryable(self, handle: int) -> None:
         """Stop answering with queryable ``handle``."""
-        with self._lock:
-            self._queryables.pop(handle, None)
+        self._remove(self._queryables, handle)
 
     def query(self, wire_key: str) -> list[bytes]:
         """What every queryable intersecting ``wire_key`` answers (None answers left out)."""
-        key_expr = _key_expr(wire_key)
-        with self._lock:
-            answers = [a for expr, a in self._queryables.values() if expr.intersects(key_expr)]
+        answers = self._matching(self._queryables, wire_key)
         return [payload for answer in answers if (payload := answer()) is not None]
 
     def _tokens_except(self, handle: int) -> set[str]:
         return {key for other, key in self._tokens.items() if other != handle}
 
     def _watchers_of(self, wire_key: str) -> list[Callable[[str, bool], None]]:
-        key_expr = _key_expr(wire_key)
-        return [cb for expr, cb in self._watchers.values() if expr.intersects(key_expr)]
+        return self._matching(self._watchers, wire_key)
 
 
 def _key_expr(text: str) -> zenoh.KeyExpr:
