@@ -28,6 +28,9 @@ ROBOT_VIEW_PERIOD_S = 1.0 / ROBOT_VIEW_RATE_HZ
 ROBOT_TICKS_PER_BLOCK = 10
 ROBOT_TICKS_PERIOD_S = ROBOT_TICKS_PER_BLOCK * JOINT_COMMAND_PERIOD_S
 ROBOT_TICKS_RATE_HZ = 1.0 / ROBOT_TICKS_PERIOD_S
+# Until someone listens (the recorder may come up after the robot), the blocks are held, at
+# most this many (10 s of robot time), and sent once a subscriber appears; the oldest go first.
+BLOCKS_HELD_UNHEARD = 200
 
 # One footstep per step period; the navigator publishes one milestone per step.
 STEP_PERIOD_S = 0.5

@@ -275,3 +275,24 @@ def _replay_bus(router: str):
     from tests.test_recorder import open_client_bus
 
     return open_client_bus(router, prefix="replay")
+
+
+def test_blocks_nobody_hears_yet_are_held_and_sent_in_order_once_someone_listens(router):
+    """A robot started before the recorder: its first blocks wait for a subscriber (up to
+    BLOCKS_HELD_UNHEARD), then go out oldest first, so the recording starts at tick 1."""
+    core = RobotCore(KinematicBackend())
+    with client_bus(router) as robot_side:
+        feed = StateFeed(robot_side)
+        outs = [core.tick(None, TICK_S) for _ in range(3 * ROBOT_TICKS_PER_BLOCK)]
+        for out in outs:
+            feed.tick(out)  # nobody listens on the ticks: all held
+        with client_bus(router) as listener:
+            heard = Inbox()
+            listener.subscribe(ROBOT_TICKS_KEY, heard)
+            assert wait_until(lambda: robot_side.listened(ROBOT_TICKS_KEY))
+            later = [core.tick(None, TICK_S) for _ in range(ROBOT_TICKS_PER_BLOCK)]
+            for out in later:
+                feed.tick(out)
+            assert heard.wait_count(4)
+    ticks = [tick for block in heard.messages() for tick in block.ticks]
+    assert [tick.state for tick in ticks] == [out.robot_state for out in outs + later]

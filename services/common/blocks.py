@@ -6,17 +6,23 @@ Each tick is stamped on a monotonic wall clock when it is added; the block carri
 how long before its publication the tick was added (``age_s``, wall s), so the recorder logs each
 tick at about the time it would have received it alone, on its own clock (no clock is compared
 between processes).
+
+Until the bus knows a subscriber of the key (`Bus.listened`: a robot started before the
+recorder), blocks are held, up to BLOCKS_HELD_UNHEARD (the oldest dropped first), and put in
+order once one appears, so a recording starts at the first tick. Once heard, blocks are put at
+once (a recorder restarting later misses what was put while it was away).
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from schemas.messages import Message
-from schemas.rates import ROBOT_TICKS_PER_BLOCK
+from schemas.rates import BLOCKS_HELD_UNHEARD, ROBOT_TICKS_PER_BLOCK
 from services.common.bus import Bus
 from services.common.errors import BusError
 
@@ -27,7 +33,8 @@ Item = TypeVar("Item")
 
 class BlockPublisher(Generic[Item]):
     """Publishes ``make_block([make_tick(item, age_s), ...])`` on ``key`` every ``size`` added
-    items (and whatever is held on ``flush``). Not thread-safe: one loop adds and flushes.
+    items (and whatever is held on ``flush``), once someone listens (see the module's
+    docstring). Not thread-safe: one loop adds and flushes.
 
     ``clock``: monotonic wall seconds. A block the bus cannot publish (it closed) is dropped
     with one warning; the ticks after it go on.
@@ -52,6 +59,10 @@ class BlockPublisher(Generic[Item]):
         self._size = size
         self._clock = clock
         self._held: list[tuple[Item, float]] = []
+        # blocks' ticks (item, when added) held until a subscriber appears, oldest first
+        self._unheard: deque[list[tuple[Item, float]]] = deque(maxlen=BLOCKS_HELD_UNHEARD)
+        self._heard = False
+        self._dropping = False
         self.published = 0  # blocks published
 
     def add(self, item: Item) -> None:
@@ -64,12 +75,23 @@ class BlockPublisher(Generic[Item]):
         """Publish what is held as one (shorter) block; nothing when nothing is held."""
         if not self._held:
             return
-        held, self._held = self._held, []
-        now = self._clock()
-        ticks = [self._make_tick(item, round(max(0.0, now - at), 6)) for item, at in held]
+        if len(self._unheard) == self._unheard.maxlen and not self._dropping:
+            self._dropping = True  # said once: without a recorder this is the normal case
+            logger.info("nobody listens on %s: its oldest held ticks go", self._key)
+        self._unheard.append(self._held)
+        self._held = []
         try:
-            self._bus.publish(self._key, self._make_block(ticks))
+            if not self._heard and not self._bus.listened(self._key):
+                return  # held: nobody would hear it yet
+            self._heard = True
+            while self._unheard:
+                now = self._clock()  # the ages are taken when the block goes out
+                held = self._unheard[0]
+                ticks = [self._make_tick(item, round(max(0.0, now - at), 6)) for item, at in held]
+                self._bus.publish(self._key, self._make_block(ticks))
+                self._unheard.popleft()
+                self.published += 1
         except BusError as error:
-            logger.warning("lost a block of %d ticks on %s: %s", len(ticks), self._key, error)
-            return
-        self.published += 1
+            lost = sum(len(held) for held in self._unheard)
+            logger.warning("lost %d ticks held for %s: %s", lost, self._key, error)
+            self._unheard.clear()

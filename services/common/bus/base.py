@@ -87,6 +87,12 @@ class Bus(Closing):
         check_key_for(key, message)
         self.publish_raw(key, encode(message))
 
+    def listened(self, key: str) -> bool:
+        """Whether some subscriber now matches canonical ``key`` (a put would reach someone);
+        True where the transport cannot tell. For publishers that hold what nobody hears yet
+        (the recorder's blocks, services.common.blocks)."""
+        return True
+
     def subscribe(
         self, key_expr: str, callback: MessageCallback, *, latest_only: bool = False
     ) -> Subscription:

@@ -53,6 +53,12 @@ class InMemoryNetwork:
         for deliver in self._matching(self._subscribers, wire_key):
             deliver(wire_key, payload)
 
+    def listened(self, wire_key: str) -> bool:
+        """Whether a subscriber's key expression intersects ``wire_key``."""
+        key_expr = _key_expr(wire_key)
+        with self._lock:
+            return any(expr.intersects(key_expr) for expr, _ in self._subscribers.values())
+
     def add_subscriber(self, wire_key_expr: str, deliver: Callable[[str, bytes], None]) -> int:
         """Register ``deliver`` for ``wire_key_expr``; returns the handle to remove it."""
         return self._add(self._subscribers, (_key_expr(wire_key_expr), deliver))
@@ -154,6 +160,11 @@ class InMemoryBus(Bus):
         subscriber at once, with no validation."""
         self._check_open()
         self.network.put(keys.with_prefix(key, self.prefix), bytes(payload))
+
+    def listened(self, key: str) -> bool:
+        """Whether a bus of the network subscribes to canonical ``key``."""
+        self._check_open()
+        return self.network.listened(keys.with_prefix(key, self.prefix))
 
     def _subscribe_raw(
         self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling

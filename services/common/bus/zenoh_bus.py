@@ -110,6 +110,15 @@ class ZenohBus(Bus):
         except zenoh.ZError as error:
             raise BusError(f"cannot publish on {wire_key}: {error}") from error
 
+    def listened(self, key: str) -> bool:
+        """Whether zenoh knows a subscriber matching canonical ``key`` (its publisher's
+        matching status; it may learn of one a moment after the subscriber appeared)."""
+        wire_key = keys.with_prefix(key, self.prefix)
+        try:
+            return bool(self._publisher(wire_key).matching_status.matching)
+        except zenoh.ZError as error:
+            raise BusError(f"cannot tell who listens on {wire_key}: {error}") from error
+
     def _subscribe_raw(
         self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling
     ) -> Subscription:
