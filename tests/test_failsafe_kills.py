@@ -1,35 +1,51 @@
-"""Each of navigator, pattern generator, api, recorder and the zenoh router killed with -9
-mid-walk, 20 times in turn (slow suite; RAILSTEP_KILLS sets the count): the robot never falls,
-`railstep up` restarts the service, and the walk goes on to the target posted once, from the
-measured robot state.
+"""Each service of `railstep up` (router, recorder, robot, pattern generator, navigator, api,
+Foxglove bridge) killed with -9 mid-walk, RAILSTEP_KILLS times in turn (slow suite; default
+20), with the stack at RAILSTEP_KILL_SPEED x real time (default 5, issue 16's speed): the robot
+never falls, `railstep up` restarts the service, and the walk goes on to the target posted once,
+from the measured robot state.
 
 A dead pattern generator or router stops the joint commands: the robot's watchdog sets its
 feet down and stands, and the pattern that takes over once it stands walks on. A dead
-navigator reads the goal memory its predecessor latched when it is back.
+navigator reads the goal memory its predecessor latched when it is back; a dead robot's
+successor stands where the latched view last saw it.
 
 Each victim has run `RestartPolicy.healthy_after` (10 s) before it is killed: the supervisor's
-back-off (0.2 s doubling to 5 s, as compose's) is for crash loops, and a service killed every
-few seconds would be measured in one.
+back-off (doubling to 5 s, as compose's) is for crash loops, and a service killed every few
+seconds would be measured in one.
+
+Printed per victim (wall s from the kill, max / median over the kills; the issue's goal is
+walking on within 3 s): when `up` noticed the death, when it spawned the successor, when the
+successor's imports were done (its "starting with" log line), when its liveliness token was
+seen, when /health answered again, when the robot's watchdog hold (if any) ended, and when the
+robot had walked on PROGRESS_M closer to the goal than it was once the victim was back.
 """
 
 from __future__ import annotations
 
+import datetime
 import math
 import os
+import re
 import signal
+import statistics
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
+from schemas import ROBOT_VIEW_KEY, RobotState
+from services.common.bus import ZenohBus
 from services.supervisor.policy import RestartPolicy
-from tests.test_stack_e2e import Stack, pose_error, standing_still
+from tests.test_stack_e2e import SERVICES, Stack, pose_error, standing_still
 
 KILLS = int(os.environ.get("RAILSTEP_KILLS", "20"))
+SPEED = float(os.environ.get("RAILSTEP_KILL_SPEED", "5"))
 RESTART_BOUND_S = 10.0  # a safety net; each time is printed (the issue's goal: 3 s)
-WALK_M = 0.5  # each walk: long enough to be mid-walk at the kill, with steps left after it
+WALK_M = 1.0  # each walk: long enough to be mid-walk at the kill, with steps left after it
 PROGRESS_M = 0.02  # closer to the goal by this: the walk has resumed
 ARRIVED_M = 0.05
+PHASES = ("noticed", "spawned", "imported", "live", "healthy", "hold end", "walking on")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120 + 40 * KILLS)]
 
@@ -41,23 +57,98 @@ def process_age_s(pid: int) -> float:
     return uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
 
 
-def distance_to(stack: Stack, goal: tuple[float, float, float]) -> float:
-    return pose_error(stack.state(), *goal)[0]
+LOG_LINE = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (\S+) \w+ (.*)$")
 
 
-def walking_on(stack: Stack, goal: tuple[float, float, float], left_m: float) -> bool:
-    """Closer to ``goal`` than ``left_m`` by PROGRESS_M, or there."""
-    distance = distance_to(stack, goal)
-    return distance <= left_m - PROGRESS_M or distance <= ARRIVED_M
+def log_times(path: Path, after: float) -> list[tuple[float, str, str]]:
+    """(wall s, logger name, message) of each stamped line of ``path`` logged after ``after``
+    (wall s; the stamps are local time with ms, as services.common.process writes them)."""
+    found = []
+    for line in path.read_text(errors="replace").splitlines():
+        match = LOG_LINE.match(line)
+        if match is None:
+            continue
+        stamp = datetime.datetime.strptime(match[1], "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        if stamp >= after:
+            found.append((stamp, match[2], match[3]))
+    return found
 
 
-@pytest.mark.parametrize("victim", ["navigator", "pattern-generator", "api", "recorder", "router"])
+class Watch:
+    """What the test's own zenoh client sees: the newest robot view, whether the robot ever
+    fell, when the watchdog's holds ended, and when each liveliness token appeared (wall s)."""
+
+    def __init__(self, bus: ZenohBus) -> None:
+        self.view: RobotState | None = None
+        self.fell = False
+        self.hold_ends: list[float] = []
+        self.appeared: dict[str, list[float]] = {}
+        self._holding = False
+        self._lock = threading.Lock()
+        bus.subscribe(ROBOT_VIEW_KEY, self._on_view)
+        bus.watch_liveliness(self._on_alive)
+
+    def _on_view(self, _key: str, view) -> None:
+        with self._lock:
+            self.view, self.fell = view, self.fell or view.fallen
+            if self._holding and not view.holding:
+                self.hold_ends.append(time.time())
+            self._holding = view.holding
+
+    def _on_alive(self, service: str, alive: bool) -> None:
+        if alive:
+            with self._lock:
+                self.appeared.setdefault(service, []).append(time.time())
+
+    def first_after(self, times: list[float], after: float) -> float | None:
+        with self._lock:
+            return next((t for t in times if t >= after), None)
+
+    def distance_to(self, goal: tuple[float, float, float]) -> float:
+        with self._lock:
+            x, y, _, _, _, _ = self.view.base
+        return math.hypot(x - goal[0], y - goal[1])
+
+
+def phases(up_log: Path, watch: Watch, victim: str, killed: float) -> dict[str, float | None]:
+    """Wall s from the kill to each of PHASES but the last two that happened (None: not seen)."""
+    lines = log_times(up_log, killed - 0.01)
+    up = [(t, m) for t, name, m in lines if name == "up" and m.startswith(victim + " ")]
+    noticed = next((t for t, m in up if "exited" in m), None)
+    spawned = next((t for t, m in up if "started (pid" in m), None)
+    imported = next((t for t, n, m in lines if n == victim and m.startswith("starting with")), None)
+    if victim == "router":
+        imported = next((t for t, n, m in lines if n == "router"), None)
+        live = None  # the router has no token: every other one comes back through it
+    else:
+        live = watch.first_after(watch.appeared.get(victim, []), killed)
+    stamps = {"noticed": noticed, "spawned": spawned, "imported": imported, "live": live}
+    return {k: (None if t is None else t - killed) for k, t in stamps.items()}
+
+
+def summary(victim: str, kills: list[dict[str, float | None]]) -> str:
+    """One line per victim: max / median of each phase over the kills (wall s from the kill)."""
+    parts = []
+    for phase in PHASES:
+        seen = [k[phase] for k in kills if k.get(phase) is not None]
+        if seen:
+            parts.append(f"{phase} {max(seen):.2f}/{statistics.median(seen):.2f}")
+        else:
+            parts.append(f"{phase} -")
+    return f"{victim} x{len(kills)} at {SPEED:g}x (max/median s after kill -9): " + ", ".join(parts)
+
+
+@pytest.mark.parametrize("victim", SERVICES)
 def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim, tmp_path):
-    stack = Stack(tmp_path)
+    stack = Stack(tmp_path, speed=SPEED)
     settle_s = RestartPolicy().healthy_after + 0.5
+    bus = None
     try:
         stack.wait_healthy()
-        restarts, resumes = [], []
+        bus = ZenohBus(stack.bus_config())
+        watch = Watch(bus)
+        stack.wait(lambda: watch.view is not None)
+        kills = []
         for k in range(KILLS):
             old = stack.children()[victim]
             stack.wait(lambda o=old: process_age_s(o) >= settle_s)
@@ -65,23 +156,38 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
             sign = 1.0 if k % 2 == 0 else -1.0
             goal = (x + sign * WALK_M * math.cos(yaw), y + sign * WALK_M * math.sin(yaw), yaw)
             stack.post("/target", {"x": goal[0], "y": goal[1], "theta": goal[2]})
-            stack.wait(lambda: stack.state()["mode"] == "walking")
+            stack.wait(lambda: watch.view.walking)
             os.kill(old, signal.SIGKILL)
-            killed = time.monotonic()
+            killed = time.time()
             stack.wait(lambda o=old: stack.children().get(victim) not in (None, o))
+            if victim != "router":
+                stack.wait(lambda t=killed: watch.first_after(watch.appeared.get(victim, []), t))
             stack.wait_healthy()
-            restarts.append(time.monotonic() - killed)
-            left = distance_to(stack, goal)
-            stack.wait(lambda g=goal, d=left: walking_on(stack, g, d))
-            resumes.append(time.monotonic() - killed)
+            healthy = time.time() - killed
+            left = watch.distance_to(goal)
+            stack.wait(
+                lambda d=left, g=goal: watch.distance_to(g) <= max(d - PROGRESS_M, ARRIVED_M)
+            )
+            walking_on = time.time() - killed
+            timing = phases(tmp_path / "up.err", watch, victim, killed)
+            hold_end = watch.first_after(watch.hold_ends, killed)
+            timing.update(
+                healthy=healthy,
+                **{"hold end": None if hold_end is None else hold_end - killed},
+                **{"walking on": walking_on},
+            )
+            kills.append(timing)
+            print(
+                f"{victim} kill {k + 1}: "
+                + ", ".join(f"{p} {timing[p]:.2f}" for p in PHASES if timing.get(p) is not None)
+            )
             final = stack.wait(standing_still(stack))
-            assert final["mode"] != "fallen", final
+            assert not watch.fell, final
             assert pose_error(final, *goal)[0] <= ARRIVED_M, (final, goal)
-        print(
-            f"{victim}: {KILLS} kills; back (health) after {min(restarts):.2f}-"
-            f"{max(restarts):.2f} s, walking on after {min(resumes):.2f}-{max(resumes):.2f} s"
-        )
-        assert max(restarts) < RESTART_BOUND_S
+        print(summary(victim, kills))
+        assert max(k["healthy"] for k in kills) < RESTART_BOUND_S
     finally:
+        if bus is not None:
+            bus.close()
         if stack.process.poll() is None:
             stack.stop()
