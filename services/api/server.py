@@ -15,9 +15,9 @@ limit is counted under. ``api_server`` serves an app with:
   memory while it lasts and leaves none behind (a flood of 21,000 left the api 4 % larger,
   44 % before);
 - at most ``max_connections`` connections: past it, the oldest bare socket, else the HTTP
-  connection that has waited longest without sending a complete request, is closed to make
-  room (a flood of idle connections costs the attacker its own connections, never a stop's),
-  and if none is waiting the new one is refused at once;
+  connection that has waited longest without sending a complete request (head and body), is
+  closed to make room (a flood of idle connections costs the attacker its own connections,
+  never a stop's), and if none is waiting the new one is refused at once;
 - after a churn of connections, a full garbage collection and the C allocator's free pages
   handed back (``tidy``);
 - accept failures (EMFILE) logged as one line per ``ACCEPT_ERROR_LOG_PERIOD_S`` with a count.
@@ -107,7 +107,8 @@ def connection_cap(limits: HttpLimits, file_limit: int) -> int:
 
 
 class _Waiting:
-    """The HTTP connections of one server that wait for a request, oldest first."""
+    """The HTTP connections of one server that wait for a request (or its body), oldest
+    first: the ones to close first when the cap is reached."""
 
     def __init__(self) -> None:
         self.protocols: OrderedDict[int, H11Protocol] = OrderedDict()
@@ -184,9 +185,8 @@ def guarded_protocol(limits: HttpLimits, book: _Book) -> type[H11Protocol]:
                 return
             state = self.conn.their_state
             if state is h11.SEND_BODY:
-                if not self._reading_body:
+                if not self._reading_body:  # it stays evictable: a slow body is a slowloris
                     self._reading_body = True
-                    waiting.discard(self)
                     self._arm(limits.body_timeout_s)
             elif state is not h11.IDLE:  # the whole request is in: the app's turn
                 self._reading_body = False
