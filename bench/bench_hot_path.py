@@ -198,9 +198,12 @@ def baseline_tree(into: Path) -> Path:
 
 
 def shares(name: str, figures: StackFigures) -> str:
-    """Each process's share of one core (%), largest first."""
+    """Each process's share of one core (%) and its CPU per tick (ms), largest first."""
     parts = sorted(figures.core_share.items(), key=lambda item: -item[1])
-    return f"  {name:9s} " + ", ".join(f"{proc} {100 * share:.0f}%" for proc, share in parts)
+    ticks_per_s = figures.speed * TICKS_PER_S
+    return f"  {name:9s} " + ", ".join(
+        f"{proc} {100 * share:.0f}% ({1e3 * share / ticks_per_s:.2f} ms)" for proc, share in parts
+    )
 
 
 def line(name: str, figures: StackFigures) -> str:
@@ -232,7 +235,7 @@ def main() -> None:
     if old is not None:
         print(line("old", old))
     print(line("new", new))
-    print("  share of one core per process while walking:")
+    print("  share of one core per process while walking (CPU per tick):")
     if old is not None:
         print(shares("old", old))
     print(shares("new", new))
