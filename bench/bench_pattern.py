@@ -15,12 +15,21 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planar import Pose2, Stance  # noqa: E402
+import numpy as np  # noqa: E402
+
+from planar import Pose2  # noqa: E402
+from robot_sim.kinematic_backend import KinematicBackend  # noqa: E402
 from schemas.rates import JOINT_COMMAND_PERIOD_S  # noqa: E402
-from services.pattern_generator.commander import JointCommander, default_config  # noqa: E402
+from services.pattern_generator.acceptance import MIN_STEP, StepAcceptance  # noqa: E402
+from services.pattern_generator.commander import (  # noqa: E402
+    PELVIS_GAIN,
+    JointCommander,
+    default_config,
+)
+from services.pattern_generator.config import PatternSample  # noqa: E402
 from services.pattern_generator.generator import PatternGenerator  # noqa: E402
 from services.simulation import plans  # noqa: E402
-from services.simulation.walk import footstep_source, walk  # noqa: E402
+from services.simulation.walk import footstep_source, measured_stance, walk  # noqa: E402
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -28,36 +37,58 @@ def _percentile(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(math.ceil(q * len(s))) - 1)]
 
 
+def drive(steps: int, stride: float, on_tick=None) -> list[tuple[PatternSample, np.ndarray]]:  # type: ignore[no-untyped-def]
+    """A straight walk as `walk()` runs it, on the kinematic backend (exact, no dynamics): the
+    measured soles close the loop, steps go through StepAcceptance at each milestone request,
+    the commander has its pelvis feedback. Returns every tick's sample and joint targets.
+
+    on_tick(seconds in PatternGenerator.tick, seconds in the commander) per tick, for timing.
+    """
+    start = plans.canonical(Pose2(0.0, 0.0, 0.0))
+    footsteps = iter(plans.straight(start, steps, stride))
+    backend = KinematicBackend()
+    obs = backend.reset(Pose2(*start.left), Pose2(*start.right))
+    pg = PatternGenerator(measured_stance(obs), default_config())
+    commander = JointCommander(pelvis_gain=PELVIS_GAIN)
+    accept = StepAcceptance(MIN_STEP)
+    out = []
+    for _ in range((steps + 3) * pg.config.n_step):
+        measured = measured_stance(obs)
+        t0 = time.perf_counter()
+        sample = pg.tick(measured)
+        if sample.wants_milestone:
+            accept.offer(pg, next(footsteps, None))
+        t1 = time.perf_counter()
+        q = commander(sample, obs.base)
+        t2 = time.perf_counter()
+        if on_tick is not None:
+            on_tick(t1 - t0, t2 - t1)
+        out.append((sample, q))
+        obs = backend.step(q)
+    if commander.failures:
+        raise RuntimeError(f"{commander.failures} IK failures: the benchmark walk is not a walk")
+    return out
+
+
 def bench_ticks(steps: int, stride: float, repeats: int = 3) -> dict[str, float]:
     """Per-tick wall time (ms) of the pattern generator alone and with the whole-body IK."""
-    start = plans.canonical(Pose2(0.0, 0.0, 0.0))
-    footsteps = plans.straight(start, steps, stride)
     pg_times: list[float] = []
     all_times: list[float] = []
+
+    def timed(pg_s: float, ik_s: float) -> None:
+        pg_times.append(pg_s * 1e3)
+        all_times.append((pg_s + ik_s) * 1e3)
+
     for _ in range(repeats):
-        pg = PatternGenerator(start, default_config())
-        ik = JointCommander()
-        it = iter(footsteps)
-        n = (len(footsteps) + 3) * pg.config.n_step
-        for _ in range(n):
-            # Closed loop as in the walk: the (here: planned) soles as the measurement.
-            measured = Stance(pg.feet["left"], pg.feet["right"])
-            t0 = time.perf_counter()
-            sample = pg.tick(measured)
-            if sample.wants_milestone:
-                pg.submit(next(it, None))
-            t1 = time.perf_counter()
-            ik(sample)
-            t2 = time.perf_counter()
-            pg_times.append((t1 - t0) * 1e3)
-            all_times.append((t2 - t0) * 1e3)
+        drive(steps, stride, timed)
     return {
         "ticks": len(all_times),
         "pg_median_ms": statistics.median(pg_times),
+        "pg_mean_ms": statistics.fmean(pg_times),
         "pg_p99_ms": _percentile(pg_times, 0.99),
         "pg_ik_median_ms": statistics.median(all_times),
+        "pg_ik_mean_ms": statistics.fmean(all_times),
         "pg_ik_p99_ms": _percentile(all_times, 0.99),
-        "ik_iterations_per_tick": ik.iterations / max(1, n),
     }
 
 
@@ -112,6 +143,24 @@ def bench_walk(steps: int, stride: float) -> dict[str, float]:
     }
 
 
+def bench_leg_moment(n: int = 20000) -> tuple[float, float]:
+    """us per call of the whole-body IK's COM moment of one leg: summed over `leg_chain.chain`'s
+    frame list (before issue 16) and in one pass (`leg_chain.moment`, equal to the bit)."""
+    from robot_sim import leg_chain as lc
+    from tests.test_ik import chain_moment
+
+    q = (0.05, 0.02, -0.4, 0.8, -0.4, -0.02)
+    pelvis = (0.0, 0.0, 0.2)
+    rot = lc.rz(0.3)
+    out = []
+    for fn in (chain_moment, lc.moment):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn(pelvis, rot, q, "left")
+        out.append((time.perf_counter() - t0) / n * 1e6)
+    return out[0], out[1]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20)
@@ -119,10 +168,18 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     t = bench_ticks(args.steps, args.stride)
     print(f"pattern generator per 5 ms tick over {t['ticks']} ticks:")
-    print(f"  PG alone : median {t['pg_median_ms']:.3f} ms  p99 {t['pg_p99_ms']:.3f} ms")
     print(
-        f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  p99 {t['pg_ik_p99_ms']:.3f} ms"
-        f"  (goal p99 <= 0.5 ms; {t['ik_iterations_per_tick']:.2f} IK iterations/tick)"
+        f"  PG alone : median {t['pg_median_ms']:.3f} ms  mean {t['pg_mean_ms']:.3f} ms"
+        f"  p99 {t['pg_p99_ms']:.3f} ms"
+    )
+    print(
+        f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  mean {t['pg_ik_mean_ms']:.3f} ms"
+        f"  p99 {t['pg_ik_p99_ms']:.3f} ms  (goal p99 <= 0.5 ms)"
+    )
+    before, after = bench_leg_moment()
+    print(
+        f"  IK leg COM moment (2 per IK evaluation): {before:.1f} us summed over the chain's "
+        f"frames (before) -> {after:.1f} us in one pass ({after / before:.2f}x)"
     )
     w = bench_walk(args.steps, args.stride)
     print(f"PyBullet {args.steps}-step walk, stride {args.stride} m:")

@@ -1,4 +1,5 @@
-"""Robot figures: PyBullet physics rate at 1 ms, backend step cost, whole-body IK time per call.
+"""Robot figures: the robot's tick before issue 16 and now, broken down; message build cost;
+whole-body IK time per call; the kinematic backend's step.
 
 Run from the repository root: ``.venv/bin/python -m bench.bench_robot``. Wall-clock figures on a
 shared machine: run it on an idle one for numbers to compare.
@@ -17,8 +18,12 @@ from planar import Pose2, mean_yaw
 from robot_sim import kinematics as k
 from robot_sim import model
 from robot_sim.kinematic_backend import KinematicBackend
-from robot_sim.pybullet_backend import PyBulletBackend
+from robot_sim.pybullet_backend import LEGACY_SOLVER, PyBulletBackend
 from schemas.rates import JOINT_COMMAND_PERIOD_S
+from services.robot.core import RobotCore
+from services.robot.messages import joint_command_message, joint_state_message, robot_state_message
+from services.simulation import plans
+from services.simulation.walk import footstep_source, walk
 
 LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
 RIGHT = Pose2(0.0, -model.HIP_Y_OFFSET, 0.0)
@@ -29,28 +34,127 @@ def _percentiles(samples: list[float]) -> tuple[float, float]:
     return statistics.median(ordered), ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
 
 
-def bench_physics(n_steps: int = 5000, solver_iterations: int = 30) -> None:
-    sim = PyBulletBackend(solver_iterations=solver_iterations)
-    try:
-        obs = sim.reset(LEFT, RIGHT)
-        start = time.perf_counter()
-        for _ in range(n_steps):
-            p.stepSimulation(physicsClientId=sim.client)
-        raw = n_steps / (time.perf_counter() - start)
-        q = np.array(obs.q)
-        n_ticks = n_steps // 5
-        start = time.perf_counter()
-        for _ in range(n_ticks):
-            sim.step(q)
-        wall = time.perf_counter() - start
-    finally:
-        sim.close()
-    print(
-        f"pybullet ({solver_iterations} solver iterations, standing, 8 contacts): "
-        f"{raw:,.0f} physics steps/s at 1 ms = {raw / 1000:.1f}x real time; "
-        f"backend.step(dt=5 ms) {wall / n_ticks * 1e6:.0f} us"
-        f" = {n_ticks * JOINT_COMMAND_PERIOD_S / wall:.1f}x real time"
+class _PerJointCommand(PyBulletBackend):
+    """The command path before issue 16: twelve setJointMotorControl2 calls per tick."""
+
+    def _command(self, joint_targets: np.ndarray) -> None:
+        targets = np.asarray(joint_targets, dtype=float)
+        self._targets = targets.copy()
+        for j, target in zip(self.joint_indices, targets.tolist(), strict=True):
+            p.setJointMotorControl2(
+                self.robot_id,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=target,
+                positionGain=self.position_gain,
+                velocityGain=self.velocity_gain,
+                force=self.force,
+                maxVelocity=self.max_velocity,
+                physicsClientId=self.client,
+            )
+
+
+class _TimedCore:
+    """A RobotCore on one backend, each part of its tick timed (s, summed over ticks)."""
+
+    PARTS = ("physics", "measure", "command", "messages", "rest")
+
+    def __init__(self, backend: PyBulletBackend) -> None:
+        self.backend = backend
+        self.core = RobotCore(backend)
+        self.spent = dict.fromkeys(self.PARTS, 0.0)
+        self.ticks = 0
+        self.fallen = False
+        for name, part in (("_measure", "measure"), ("_command", "command")):
+            setattr(backend, name, self._timed(getattr(backend, name), part))
+        for name in ("_robot_state", "_joint_state"):
+            setattr(self.core, name, self._timed(getattr(self.core, name), "messages"))
+        self._step = backend.step
+        backend.step = self._timed_step  # type: ignore[method-assign]
+
+    def _timed(self, fn, part: str):  # type: ignore[no-untyped-def]
+        def timed(*args):  # type: ignore[no-untyped-def]
+            t0 = time.perf_counter()
+            out = fn(*args)
+            self.spent[part] += time.perf_counter() - t0
+            return out
+
+        return timed
+
+    def _timed_step(self, targets, dt=JOINT_COMMAND_PERIOD_S):  # type: ignore[no-untyped-def]
+        before = self.spent["measure"] + self.spent["command"]
+        t0 = time.perf_counter()
+        obs = self._step(targets, dt)
+        inner = self.spent["measure"] + self.spent["command"] - before
+        self.spent["physics"] += time.perf_counter() - t0 - inner
+        return obs
+
+    def run(self, commands: list[np.ndarray], seq0: int) -> None:
+        """One tick per joint-target vector, each a fresh command stamped on robot time."""
+        for i, q in enumerate(commands):
+            cmd = joint_command_message(self.core.t, q, seq0 + i)
+            t0 = time.perf_counter()
+            parts = sum(self.spent.values())
+            result = self.core.tick(cmd)
+            self.spent["rest"] += time.perf_counter() - t0 - (sum(self.spent.values()) - parts)
+            self.ticks += 1
+            self.fallen |= result.robot_state.fallen
+
+    def per_tick_us(self) -> dict[str, float]:
+        """Microseconds per tick, by part and in total."""
+        out = {k: v / max(1, self.ticks) * 1e6 for k, v in self.spent.items()}
+        out["total"] = sum(out.values())
+        return out
+
+
+def _walk_targets(steps: int = 8) -> list[np.ndarray]:
+    """The joint targets of a straight walk (kinematic backend: exact and cheap)."""
+    start = plans.canonical(Pose2(0.0, 0.0, 0.0))
+    result = walk(
+        KinematicBackend(), footstep_source(plans.straight(start, steps, 0.05)), start=start
     )
+    return [r.q_cmd for r in result.records]
+
+
+def bench_robot_tick(chunk: int = 50) -> None:
+    """RobotCore ticks of a walk on the settings before issue 16 and on today's, interleaved in
+    chunks so both see the same machine load: the tick broken down and robot-alone ticks/s."""
+    targets = _walk_targets()
+    cores = {
+        "before (30 it, 18 links, per-joint commands)": _TimedCore(
+            _PerJointCommand(**LEGACY_SOLVER)
+        ),
+        "now (defaults)": _TimedCore(PyBulletBackend()),
+    }
+    try:
+        for start in range(0, len(targets), chunk):
+            for timed in cores.values():
+                timed.run(targets[start : start + chunk], start)
+    finally:
+        for timed in cores.values():
+            timed.backend.close()
+    rates = {}
+    print(f"robot tick of a {len(targets)}-tick walk (RobotCore + PyBullet, in-process, no zenoh):")
+    for name, timed in cores.items():
+        us = timed.per_tick_us()
+        rates[name] = 1e6 / us["total"]
+        parts = ", ".join(f"{k} {us[k]:.0f}" for k in _TimedCore.PARTS)
+        print(
+            f"  {name}: {us['total']:.0f} us/tick ({parts} us) = {rates[name]:,.0f} ticks/s "
+            f"= {rates[name] * JOINT_COMMAND_PERIOD_S:.1f}x real time; fell: {timed.fallen}"
+        )
+    before, now = rates.values()
+    print(f"  robot alone: {now / before:.2f}x the ticks/s of before")
+
+
+def bench_messages(n: int = 3000) -> None:
+    """Build cost of the two state messages (us each)."""
+    obs = KinematicBackend().reset(LEFT, RIGHT)
+    for name, build in (("RobotState", robot_state_message), ("JointState", joint_state_message)):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            build(obs)
+        print(f"{name} from an observation: {(time.perf_counter() - t0) / n * 1e6:.1f} us")
 
 
 def _targets(n: int, seed: int = 0) -> list[k.TaskSpaceTarget]:
@@ -128,8 +232,8 @@ def bench_kinematic(n: int = 2000) -> None:
 
 
 def main() -> None:
-    bench_physics(solver_iterations=30)
-    bench_physics(solver_iterations=50)
+    bench_robot_tick()
+    bench_messages()
     bench_ik()
     bench_kinematic()
 

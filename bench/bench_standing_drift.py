@@ -20,6 +20,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from schemas import Target
 
@@ -69,16 +70,18 @@ def standing_drift(
     friction_anchor: bool = True,
     walk_timeout: float = 30.0,
     on_window: Callable[[float, float, float], None] | None = None,
+    backend_options: dict[str, Any] | None = None,
 ) -> StandingDrift:
     """Walk to the robot-frame target (x, y in m, heading in deg) from the canonical stance,
     stand `minutes` minutes of robot time, and measure the soles' drift over `window` s windows.
     friction_anchor: passed to the PyBullet backend (False: the creep before the fix).
     on_window(t, yaw rate, position rate): called after each window (robot time s, deg/min,
-    mm/min; worst sole)."""
+    mm/min; worst sole). backend_options: more PyBulletBackend keyword arguments (e.g. its
+    LEGACY_SOLVER settings)."""
     from robot_sim.pybullet_backend import PyBulletBackend
     from tests.lockstep import Lockstep
 
-    backend = PyBulletBackend(friction_anchor=friction_anchor)
+    backend = PyBulletBackend(friction_anchor=friction_anchor, **(backend_options or {}))
     try:
         stack = Lockstep(backend)
         state = stack.tick()

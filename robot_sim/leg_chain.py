@@ -42,21 +42,36 @@ def mul_t(a: Mat, b: Mat) -> Mat:
     return mul((a0, a3, a6, a1, a4, a7, a2, a5, a8), b)
 
 
-def rot_axis(r: Mat, axis: str, a: float) -> Mat:
-    """r @ R_axis(a) for an elementary rotation about x, y or z (only two columns change)."""
-    c, s = math.cos(a), math.sin(a)
+def _rot_x(r: Mat, c: float, s: float) -> Mat:
+    """r @ R_x for the rotation of cosine c and sine s (only columns 1, 2 change)."""
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
-    if axis == "z":
-        return (r0 * c + r1 * s, r1 * c - r0 * s, r2,
-                r3 * c + r4 * s, r4 * c - r3 * s, r5,
-                r6 * c + r7 * s, r7 * c - r6 * s, r8)  # fmt: skip
-    if axis == "x":
-        return (r0, r1 * c + r2 * s, r2 * c - r1 * s,
-                r3, r4 * c + r5 * s, r5 * c - r4 * s,
-                r6, r7 * c + r8 * s, r8 * c - r7 * s)  # fmt: skip
+    return (r0, r1 * c + r2 * s, r2 * c - r1 * s,
+            r3, r4 * c + r5 * s, r5 * c - r4 * s,
+            r6, r7 * c + r8 * s, r8 * c - r7 * s)  # fmt: skip
+
+
+def _rot_y(r: Mat, c: float, s: float) -> Mat:
+    """r @ R_y for the rotation of cosine c and sine s (only columns 0, 2 change)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
     return (r0 * c - r2 * s, r1, r0 * s + r2 * c,
             r3 * c - r5 * s, r4, r3 * s + r5 * c,
             r6 * c - r8 * s, r7, r6 * s + r8 * c)  # fmt: skip
+
+
+def _rot_z(r: Mat, c: float, s: float) -> Mat:
+    """r @ R_z for the rotation of cosine c and sine s (only columns 0, 1 change)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
+    return (r0 * c + r1 * s, r1 * c - r0 * s, r2,
+            r3 * c + r4 * s, r4 * c - r3 * s, r5,
+            r6 * c + r7 * s, r7 * c - r6 * s, r8)  # fmt: skip
+
+
+_ROT = {"x": _rot_x, "y": _rot_y, "z": _rot_z}
+
+
+def rot_axis(r: Mat, axis: str, a: float) -> Mat:
+    """r @ R_axis(a) for an elementary rotation about x, y or z (only two columns change)."""
+    return _ROT[axis](r, math.cos(a), math.sin(a))
 
 
 def apply(r: Mat, v: Vec) -> Vec:
@@ -89,6 +104,7 @@ LEG_MASS: dict[str, tuple[float, ...]] = {
     s: tuple(link.mass for link in model.leg_links(s)) for s in model.SIDES
 }
 AXES = model.LEG_AXES
+_LEG_ROT = tuple(_ROT[axis] for axis in AXES)  # the rotation of each leg joint, hip yaw first
 ANKLE_IN_SOLE: Vec = tuple(-c for c in LEG_XYZ["left"][6])
 LIMITS = {"left": model.JOINT_LIMITS[:6], "right": model.JOINT_LIMITS[6:]}
 THIGH, SHANK = model.THIGH_LENGTH, model.SHANK_LENGTH
@@ -125,7 +141,7 @@ def chain(
         if i:
             ox, oy, oz = apply(rot, xyz[i])
             px, py, pz = px + ox, py + oy, pz + oz
-        rot = rot_axis(rot, AXES[i], q[i])
+        rot = _LEG_ROT[i](rot, math.cos(q[i]), math.sin(q[i]))
         frames.append(((px, py, pz), rot))
     ox, oy, oz = apply(rot, xyz[6])
     frames.append(((px + ox, py + oy, pz + oz), rot))
@@ -133,14 +149,29 @@ def chain(
 
 
 def moment(pelvis_pos: Vec, pelvis_rot: Mat, q: tuple[float, ...], side: str) -> Vec:
-    """Sum of mass * world COM over the leg's links (kg m)."""
+    """Sum of mass * world COM over the leg's links (kg m).
+
+    `chain` and the sum in one pass, with no frame list: the whole-body IK calls this twice per
+    evaluation. The same operations in the same order as summing over `chain`'s frames, so the
+    result is the same to the bit (tests/test_ik.py).
+    """
+    xyz, coms, masses = LEG_XYZ[side], LEG_COM[side], LEG_MASS[side]
+    px, py, pz = hip(pelvis_pos, pelvis_rot, side)
+    r = pelvis_rot
     mx = my = mz = 0.0
-    for (p, r), c, m in zip(chain(pelvis_pos, pelvis_rot, q, side), LEG_COM[side],
-                            LEG_MASS[side], strict=True):  # fmt: skip
-        cx, cy, cz = apply(r, c)
-        mx += m * (p[0] + cx)
-        my += m * (p[1] + cy)
-        mz += m * (p[2] + cz)
+    for i in range(7):
+        if i:
+            x, y, z = xyz[i]
+            px, py, pz = (px + (r[0] * x + r[1] * y + r[2] * z),
+                          py + (r[3] * x + r[4] * y + r[5] * z),
+                          pz + (r[6] * x + r[7] * y + r[8] * z))  # fmt: skip
+        if i < 6:
+            r = _LEG_ROT[i](r, math.cos(q[i]), math.sin(q[i]))
+        x, y, z = coms[i]
+        m = masses[i]
+        mx += m * (px + (r[0] * x + r[1] * y + r[2] * z))
+        my += m * (py + (r[3] * x + r[4] * y + r[5] * z))
+        mz += m * (pz + (r[6] * x + r[7] * y + r[8] * z))
     return (mx, my, mz)
 
 

@@ -1,15 +1,37 @@
-"""The humanoid in PyBullet: 1 ms physics, joint position servos, measured observations.
+"""The humanoid in PyBullet: 1/600 s physics, joint position servos, measured observations.
 
-Settings that made a robot of this size walk open loop (measured): physics at 1 ms, POSITION_CONTROL
-with positionGain 0.1, velocityGain 1.0, force 6 N m, friction 1.0, commands every 5 ms. It fell
-with positionGain >= 0.3 or physics steps of 2 ms or 1/240 s. POSITION_CONTROL ignores the URDF
-effort and velocity limits, so both are passed explicitly. Every call passes this backend's own
+Settings that made a robot of this size walk open loop (measured): POSITION_CONTROL with a servo
+of 100 1/s (positionGain = 100/s x the physics step: PyBullet's servo asks for a joint velocity
+of positionGain x error / step), velocityGain 1.0, force 6 N m, friction 1.0, commands every
+5 ms. POSITION_CONTROL ignores the URDF effort and velocity limits, so both are passed
+explicitly (the velocity limit once per joint: it stays, and the per-tick command is one
+setJointMotorControlArray call, which cannot pass it). Every call passes this backend's own
 physicsClientId, so several backends can coexist in one process.
 
-Solver: pyramid friction (cone friction made the standing robot creep in yaw) and 30 solver
-iterations instead of PyBullet's 50: contacts dominate the step cost (~45 us/step in the air,
-~110-170 us standing on this machine), 30 iterations cut it by about a third, and the standing
-drift (< 0.1 mm in 10 s) and the pattern generator's walks were as good as with 50.
+Cost (issue 16): physics is ~80% of the robot's tick, so the step count and the step cost are
+the levers. Measured on the walking tests' 16 walks (tests/test_walk_pybullet.py's plans and
+tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every touchdown within
+5 mm and 2 deg step to step) and with standing drift (bench/bench_standing_drift.py):
+- Fixed links merged at load (URDF_MERGE_FIXED_LINKS: torso, head and arms into the pelvis,
+  each 1 g sole frame link into its foot; 18 links -> 12): 0.79x the step cost standing,
+  0.81x walking, worst touchdown 0.88 mm / 0.36 deg (1.03 mm / 0.48 deg before). PyBullet
+  then reports the base by its COM, 2 cm above the pelvis origin, and the soles exist only as
+  an offset of the feet: `_measure` and `set_base_pose` convert.
+- Three physics steps of 1/600 s per 5 ms tick instead of five of 1 ms (servo rate kept):
+  with the merged links every walk passes (worst 1.21 mm / 0.49 deg) and the standing drift
+  stays 0.0000 deg/min, 0.0000 mm/min after walks to -50, +69, 0, 180 and -120 deg; physics
+  0.68x of before per tick. Before the merge, steps of 2 ms (with the servo gain unscaled)
+  made it fall; steps of 2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
+- Solver iterations: 30. With 20 the 1/600 s steps fell in 4 walks, with 10 even at 1 ms
+  (2 walks), with 5 in 7; 20 at 1 ms merged passed but did not cost measurably less walking.
+- solverResidualThreshold 1e-3 (the solver stops early): every walk passed, 0.77x standing,
+  but no measurable gain walking (0.97-1.02x, within the noise); left at PyBullet's 1e-7.
+  deterministicOverlappingPairs cost 1.23x; filtering the collisions of every link but the
+  feet against the floor, split impulse off, a larger minimum solver island: no gain (these
+  also must not go: a kneeling robot is fallen by its shanks' contact).
+The settings before are `LEGACY_SOLVER`; bench/bench_robot.py runs both side by side.
+
+Solver: pyramid friction (cone friction made the standing robot creep in yaw).
 
 Friction anchors on the feet: Bullet's friction constraints are velocity-only, and the iterative
 solver never quite converges on the closed chain of two planted feet and twelve compliant servos,
@@ -40,19 +62,69 @@ from robot_sim.backend import Contacts, MeasuringBackend, Observation, _frozen, 
 from robot_sim.kinematics import solve_whole_body, standing_target
 from schemas.rates import JOINT_COMMAND_PERIOD_S
 
+#: Physics step (s): three per 5 ms tick; see the module docstring.
+PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 3
+#: Servo stiffness (1/s): PyBullet's positionGain is this times the physics step, since its
+#: position servo asks for a joint velocity of positionGain * error / step.
+SERVO_RATE = 100.0
 #: Solver iterations per physics step (PyBullet's default is 50); see the module docstring.
 SOLVER_ITERATIONS = 30
 #: The solver stops iterating once no constraint row changes by more than this (m/s).
 SOLVER_RESIDUAL_THRESHOLD = 1e-7
 #: Weld the fixed-joint links (torso, head, arms, soles) into their parents at load.
-MERGE_FIXED_LINKS = False
+MERGE_FIXED_LINKS = True
 #: The settings before issue 16, for side-by-side benchmarks.
 LEGACY_SOLVER = {
+    "physics_dt": 0.001,
     "solver_iterations": 30,
     "solver_residual_threshold": 1e-7,
     "merge_fixed_links": False,
 }
 _NO_ROTATION = (0.0, 0.0, 0.0, 1.0)
+
+
+_Transform = tuple[tuple[float, ...], tuple[float, ...]]  # (position, quaternion x y z w)
+
+
+def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    """Vector v rotated by the unit quaternion q (x, y, z, w), in double precision (PyBullet's
+    multiplyTransforms rounds to float32: 3e-8 m)."""
+    qx, qy, qz, qw = q
+    vx, vy, vz = v
+    # v + 2 w (u x v) + 2 u x (u x v), u the vector part of q
+    tx, ty, tz = 2.0 * (qy * vz - qz * vy), 2.0 * (qz * vx - qx * vz), 2.0 * (qx * vy - qy * vx)
+    return (
+        vx + qw * tx + (qy * tz - qz * ty),
+        vy + qw * ty + (qz * tx - qx * tz),
+        vz + qw * tz + (qx * ty - qy * tx),
+    )
+
+
+def _quat_mul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
+    """Hamilton product a b of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def _compose(a: _Transform, b: _Transform) -> _Transform:
+    """The transform a b (b expressed in a's frame, then a), each (position, quaternion)."""
+    (px, py, pz), qa = a
+    ox, oy, oz = _rotate(qa, b[0])
+    return (px + ox, py + oy, pz + oz), _quat_mul(qa, b[1])
+
+
+def _inverse(a: _Transform) -> _Transform:
+    """The inverse of a rigid transform (position, unit quaternion)."""
+    qx, qy, qz, qw = a[1]
+    conj = (-qx, -qy, -qz, qw)
+    x, y, z = _rotate(conj, a[0])
+    return (-x, -y, -z), conj
 
 
 @contextmanager
@@ -109,8 +181,8 @@ class PyBulletBackend(MeasuringBackend):
     def __init__(
         self,
         gui: bool = False,
-        physics_dt: float = 0.001,
-        position_gain: float = 0.1,
+        physics_dt: float = PHYSICS_DT,
+        position_gain: float | None = None,
         velocity_gain: float = 1.0,
         force: float = model.JOINT_EFFORT,
         max_velocity: float = model.JOINT_VELOCITY,
@@ -122,6 +194,8 @@ class PyBulletBackend(MeasuringBackend):
         friction_anchor: bool = True,
         urdf_path: Path = model.URDF_PATH,
     ) -> None:
+        if position_gain is None:
+            position_gain = SERVO_RATE * physics_dt
         self.physics_dt = physics_dt
         self.position_gain = position_gain
         self.velocity_gain = velocity_gain
@@ -168,9 +242,9 @@ class PyBulletBackend(MeasuringBackend):
         # PyBullet reports and resets the base by its inertial frame; a merged base has its COM
         # above the pelvis origin, so the pelvis frame is that frame times this transform.
         info = p.getDynamicsInfo(self.robot_id, -1, physicsClientId=cid)
-        self._inertial_in_base = (info[3], info[4])
-        self._base_in_inertial = p.invertTransform(info[3], info[4])
-        self._base_offset = any(abs(v) > 0.0 for v in info[3]) or tuple(info[4]) != (0, 0, 0, 1)
+        self._inertial_in_base: _Transform = (tuple(info[3]), tuple(info[4]))
+        self._base_in_inertial = _inverse(self._inertial_in_base)
+        self._base_offset = self._inertial_in_base != ((0.0, 0.0, 0.0), _NO_ROTATION)
         # friction_anchor False only to measure the creep it prevents (see the module docstring).
         for link in self.foot_links:
             p.changeDynamics(
@@ -242,7 +316,7 @@ class PyBulletBackend(MeasuringBackend):
         """Teleport the pelvis frame to `position` (m, world) and `quaternion` (x, y, z, w)."""
         pos, orn = tuple(position), tuple(quaternion)
         if self._base_offset:
-            pos, orn = p.multiplyTransforms(pos, orn, *self._inertial_in_base)
+            pos, orn = _compose((pos, orn), self._inertial_in_base)
         p.resetBasePositionAndOrientation(self.robot_id, pos, orn, physicsClientId=self.client)
 
     def close(self) -> None:
@@ -279,7 +353,7 @@ class PyBulletBackend(MeasuringBackend):
         cid, rid = self.client, self.robot_id
         pos, quat = p.getBasePositionAndOrientation(rid, physicsClientId=cid)
         if self._base_offset:
-            pos, quat = p.multiplyTransforms(pos, quat, *self._base_in_inertial)
+            pos, quat = _compose((pos, quat), self._base_in_inertial)
         roll, pitch, yaw = p.getEulerFromQuaternion(quat, physicsClientId=cid)
         base = (pos[0], pos[1], pos[2], wrap_angle(roll), pitch, wrap_angle(yaw))
         states = p.getJointStates(rid, self.joint_indices, physicsClientId=cid)
@@ -291,7 +365,8 @@ class PyBulletBackend(MeasuringBackend):
         soles = []
         for ls, offset in zip(feet, self._sole_in_foot, strict=True):
             # ls[4], ls[5]: the foot's URDF link frame (not its COM).
-            (x, y, z), _ = p.multiplyTransforms(ls[4], ls[5], offset, _NO_ROTATION)
+            ox, oy, oz = _rotate(ls[5], offset)
+            x, y, z = ls[4][0] + ox, ls[4][1] + oy, ls[4][2] + oz
             soles.append((x, y, z, wrap_angle(_yaw_of_quat(*ls[5]))))
         left_link, right_link = self.foot_links
         in_contact = [False, False]

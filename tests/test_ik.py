@@ -178,3 +178,32 @@ def test_landing_area_shape_and_p_fc() -> None:
     assert area["y"][0] < 2 * model.HIP_Y_OFFSET < area["y"][1]
     assert area["x"][0] < 0.0 < area["x"][1]
     assert model.ROBOT_P_FC == (0.0, model.HIP_Y_OFFSET)
+
+
+def chain_moment(pelvis_pos, pelvis_rot, q, side) -> tuple[float, float, float]:
+    """Sum of mass x world COM over the links of `leg_chain.chain`'s frames: what
+    `leg_chain.moment` computes in one pass (the reference it must equal to the bit)."""
+    from robot_sim import leg_chain as lc
+
+    mx = my = mz = 0.0
+    frames = lc.chain(pelvis_pos, pelvis_rot, q, side)
+    for (p, r), c, m in zip(frames, lc.LEG_COM[side], lc.LEG_MASS[side], strict=True):
+        cx, cy, cz = lc.apply(r, c)
+        mx += m * (p[0] + cx)
+        my += m * (p[1] + cy)
+        mz += m * (p[2] + cz)
+    return (mx, my, mz)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    q=st.tuples(*[st.floats(-1.5, 1.5) for _ in range(6)]),
+    side=st.sampled_from(model.SIDES),
+    xyz=st.tuples(*[st.floats(-1.0, 1.0) for _ in range(3)]),
+    yaw=st.floats(-math.pi, math.pi),
+)
+def test_leg_moment_equals_the_sum_over_the_chain_to_the_bit(q, side, xyz, yaw) -> None:
+    from robot_sim import leg_chain as lc
+
+    rot = lc.mul(lc.rz(yaw), lc.rot_axis(lc.IDENTITY, "x", 0.1))
+    assert lc.moment(xyz, rot, q, side) == chain_moment(xyz, rot, q, side)

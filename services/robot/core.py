@@ -181,6 +181,8 @@ class RobotCore:
         self._last_targets = self._standing  # its positions as an array (rad)
         self._last_fresh_t = self.obs.t  # robot time of the last accepted command
         self._holding = False
+        self._up_since: float | None = None if self.obs.fallen else self.obs.t  # not fallen since
+        self._fell_t: float | None = None  # robot time of the last fall logged
         self._ramp_from = self._targets
         self._ramp_t0 = 0.0
         if self.respawn:  # standing already: a hold whose landing and settling are over
@@ -255,13 +257,27 @@ class RobotCore:
             # one tick of command lag.
             if t - self._last.t <= TICK_S + 1e-9:
                 self.counters.fresh += 1
-        was_fallen = self.obs.fallen
         self.obs = self._on_clock(self.backend.step(targets, dt))
-        if self.obs.fallen and not was_fallen:
-            logger.error("robot fell at %.3f s (base %s)", self.obs.t, _fmt(self.obs.base))
+        self._report_fall()
         self._targets = targets
         self.counters.ticks += 1
         return TickResult(self._robot_state(), self._joint_state(), self._holding, targets)
+
+    def _report_fall(self) -> None:
+        """Log a fall once: a toppling body can pass back under the fall thresholds for a few
+        ticks on its way down, so a fall counts as new only after the robot stood up for
+        LOG_EVERY_S."""
+        t = self.obs.t
+        if not self.obs.fallen:
+            if self._up_since is None:
+                self._up_since = t
+            return
+        if self._up_since is not None and (
+            self._fell_t is None or t - self._up_since >= LOG_EVERY_S
+        ):
+            logger.error("robot fell at %.3f s (base %s)", t, _fmt(self.obs.base))
+            self._fell_t = t
+        self._up_since = None
 
     def _plan_hold(self, targets: np.ndarray) -> None:
         """The hold's two postures from the last executed targets, in the upright pelvis frame
