@@ -15,7 +15,6 @@ from collections.abc import Iterable
 import numpy as np
 
 from planar import wrap_angle
-from robot_sim import model
 from robot_sim.backend import Observation
 from schemas import Contacts, JointCommand, JointState, RobotState
 
@@ -49,7 +48,6 @@ def joint_state_message(obs: Observation) -> JointState:
     """
     return JointState(
         t=float(obs.t),
-        names=model.JOINT_NAMES,
         positions=_floats(obs.q),
         velocities=_floats(obs.dq),
     )
@@ -61,7 +59,6 @@ def joint_command_message(
     """A JointCommand of 12 positions (rad, JOINT_NAMES order) at ``t`` (s), numbered ``seq``."""
     return JointCommand(
         t=float(t),
-        names=model.JOINT_NAMES,
         positions=_floats(positions),
         seq=seq,
         step=step,
