@@ -62,14 +62,20 @@ def test_info_reports_topics_counts_rates_and_clean_close(run_file):
         assert name in out
 
 
-def test_export_flattens_fields_into_columns(run_file, tmp_path):
-    out = tmp_path / "state.csv"
-    result = railstep("log", "export", str(run_file), "--topic", ROBOT_STATE_KEY, "--csv", str(out))
+def exported(run_file: Path, out: Path, key: str) -> tuple[list[dict[str, str]], list]:
+    """``railstep log export`` of ``key`` to the CSV ``out``: its rows, and the messages of
+    ``key`` the run file was written from (one row each)."""
+    result = railstep("log", "export", str(run_file), "--topic", key, "--csv", str(out))
     assert result.returncode == 0, result.stderr
     with open(out, newline="") as stream_:
         rows = list(csv.DictReader(stream_))
-    states = [m for k, m in stream() if k == ROBOT_STATE_KEY]
-    assert len(rows) == len(states)
+    messages = [m for k, m in stream() if k == key]
+    assert len(rows) == len(messages)
+    return rows, messages
+
+
+def test_export_flattens_fields_into_columns(run_file, tmp_path):
+    rows, states = exported(run_file, tmp_path / "state.csv", ROBOT_STATE_KEY)
     assert list(rows[0])[:4] == ["log_time_ns", "publish_time_ns", "t", "base.0"]
     assert "cop" not in rows[0] and "cop.0" in rows[0]  # a null array is empty cells
     for row, state in zip(rows, states, strict=True):
@@ -85,13 +91,7 @@ def test_export_names_joint_columns_by_joint(run_file, tmp_path):
     from robot_sim.model import JOINT_NAMES
     from schemas import JOINT_STATE_KEY
 
-    out = tmp_path / "joints.csv"
-    result = railstep("log", "export", str(run_file), "--topic", JOINT_STATE_KEY, "--csv", str(out))
-    assert result.returncode == 0, result.stderr
-    with open(out, newline="") as stream_:
-        rows = list(csv.DictReader(stream_))
-    states = [m for k, m in stream() if k == JOINT_STATE_KEY]
-    assert len(rows) == len(states)
+    rows, states = exported(run_file, tmp_path / "joints.csv", JOINT_STATE_KEY)
     columns = list(rows[0])
     assert [c for c in columns if c.startswith("positions.")] == [
         f"positions.{name}" for name in JOINT_NAMES
