@@ -21,6 +21,7 @@ import urllib.request
 from schemas.dataflow import up_services
 from services.common.allocator import jemalloc_environment
 from services.common.cli import LOG_LEVEL_ENV, level_name, log_level
+from services.common.control_link import add_control_link_argument
 from services.common.credentials import ensure_credentials
 from services.common.errors import ZenohConfigError
 from services.common.process import configure_logging
@@ -40,7 +41,8 @@ HEALTH_POLL_S = 0.5
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """`railstep up`'s flags: router endpoint, REST port, robot speed and lag, GUI, log dir."""
+    """`railstep up`'s flags: router endpoint, REST port, robot speed and lag, control link, GUI,
+    log dir."""
     parser.add_argument("--router", default=DEFAULT_ROUTER_ENDPOINT, help="zenoh router endpoint")
     parser.add_argument("--port", type=int, default=8000, help="REST port on 127.0.0.1")
     parser.add_argument("--speed", type=float, default=1.0, help="robot speed x real time")
@@ -54,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"Foxglove WebSocket on {FOXGLOVE_HOST} (default {FOXGLOVE_PORT}; 0 = off)",
     )
     add_command_lag_argument(parser, f"the robot's --command-lag (default {COMMAND_LAG_TICKS})")
+    add_control_link_argument(parser, "passed to the robot and the pattern generator")
     parser.add_argument(
         "--state-dir",
         default=None,
@@ -80,8 +83,9 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
     order (`schemas.dataflow.up_services`), each a zenoh client of the router."""
     client = ["--mode", "client", "--connect", args.router, "--no-multicast-scouting"]
     state = state_dir(args.state_dir)
-    # a path, not a password: each service reads its own from there
-    client += ["--insecure"] if args.insecure else ["--state-dir", str(state)]
+    # a path, not a password: each service reads its own from there (an --insecure stack's
+    # robot and pattern generator still meet in its private control-link directory)
+    client += ["--state-dir", str(state), *(["--insecure"] if args.insecure else [])]
     router = [sys.executable, "-m", "services.router", "--listen", args.router]
     if not args.insecure:
         router += ["--dictionary", str(credentials_dir(state) / CREDENTIALS_FILE)]
@@ -90,7 +94,10 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
         argv = [sys.executable, "-m", "operator_cli.cli", name, *extra, *client]
         return ProcessSpec(name, argv, stop_last, env)
 
-    robot = ["--speed", str(args.speed), "--command-lag", str(args.command_lag)]
+    # Both ends of the control link, on the same socket (by default one per router endpoint
+    # in the state directory): the hot path bypasses the router.
+    link = ["--control-link", args.control_link]
+    robot = ["--speed", str(args.speed), "--command-lag", str(args.command_lag), *link]
     robot += ["--gui"] if args.gui else []
     wanted = {"recorder": not args.no_recorder, "foxglove": bool(args.foxglove_port)}
     started = [flow for flow in up_services() if wanted.get(flow.name, True)]
@@ -99,7 +106,7 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
     api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
     bridge = ["--host", FOXGLOVE_HOST, "--port", str(args.foxglove_port)]
     specs = [ProcessSpec("router", router, stop_last=True)]
-    extra = {"robot": robot, "api": api, "foxglove": bridge}
+    extra = {"robot": robot, "pattern-generator": link, "api": api, "foxglove": bridge}
     for flow in started:
         if flow.name == "recorder":
             allocator = jemalloc_environment(os.environ)  # see services.common.allocator

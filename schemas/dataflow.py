@@ -19,7 +19,7 @@ import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from schemas import keys, rates
+from schemas import control_link, keys, rates
 from schemas.registry import TOPICS
 
 
@@ -145,6 +145,46 @@ OPERATOR = ServiceFlow(
     in_up=False,
 )
 
+
+@dataclass(frozen=True)
+class DirectLink:
+    """A point-to-point link that carries some keys' messages between two services on one
+    host without the router (everything else still goes through it and its ACL).
+
+    ``server`` listens at ``endpoint``, ``client`` connects; ``to_client`` / ``to_server``:
+    the keys whose messages it carries each way (their models; the wire format is
+    ``codec``'s), at ``rate_hz`` each way. While it is up, ``client`` unsubscribes those of
+    ``to_client`` and neither side publishes them on the bus per tick; when it is down (``off``,
+    another host, a peer killed) both ends go back to those keys on the bus.
+    """
+
+    name: str
+    server: str
+    client: str
+    endpoint: str
+    to_client: tuple[str, ...]
+    to_server: tuple[str, ...]
+    rate_hz: float
+    codec: str
+    summary: str
+
+
+CONTROL_LINK = DirectLink(
+    "control link",
+    server="robot",
+    client="pattern-generator",
+    endpoint=f"unix SOCK_SEQPACKET `<state dir>/{control_link.SOCKET_SUBDIR}/<bus digest>.sock` "
+    "(`--control-link`)",
+    to_client=(keys.ROBOT_STATE_KEY,),
+    to_server=(keys.JOINT_COMMAND_KEY,),
+    rate_hz=control_link.RATE_HZ,
+    codec="schemas.control_link",
+    summary="the lockstep hot path: each tick's state out, its command back; the peer "
+    "proves the pattern generator's bus credential",
+)
+LINKS: tuple[DirectLink, ...] = (CONTROL_LINK,)
+"""Every direct link of the dataflow (the hot paths that bypass the router)."""
+
 SERVICES: tuple[ServiceFlow, ...] = (
     RECORDER,
     ROBOT,
@@ -183,7 +223,7 @@ def _keys_text(key_exprs: Iterable[str]) -> str:
 
 
 def markdown() -> str:
-    """The data-flow tables (services, then topics), GitHub markdown, as in the docs."""
+    """The data-flow tables (services, topics, direct links), GitHub markdown, as in the docs."""
     lines = [
         "| service | subscribes | publishes | period | `railstep up` |",
         "| --- | --- | --- | --- | --- |",
@@ -229,6 +269,20 @@ def markdown() -> str:
         lines.append(
             f"| `{topic.key_expr}` | `{topic.model.__name__}` | {_rate_text(topic.key_expr)} | "
             f"{producers} | {consumers or '-'} |"
+        )
+    lines += [
+        "",
+        "| direct link | listens / connects | carries | rate | endpoint | wire |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for link in LINKS:
+        carries = (
+            f"{_keys_text(link.to_client)} to {link.client}, "
+            f"{_keys_text(link.to_server)} to {link.server}"
+        )
+        lines.append(
+            f"| {link.name} | {link.server} / {link.client} | {carries} | "
+            f"{link.rate_hz:g} Hz each way | {link.endpoint} | `{link.codec}` |"
         )
     return "\n".join(lines) + "\n"
 

@@ -66,6 +66,8 @@ class Stack:
                 "--foxglove-port",
                 str(self.foxglove_port),
                 "--insecure",
+                "--state-dir",  # the control link's private directory (no credentials)
+                str(tmp / "state"),
             ],
             stdout=subprocess.PIPE,
             stderr=(tmp / "up.err").open("w"),

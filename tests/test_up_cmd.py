@@ -66,3 +66,15 @@ def test_a_foxglove_port_out_of_range_is_refused(capsys):
     with pytest.raises(SystemExit):
         parse("--foxglove-port", "70000")
     assert "--foxglove-port" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "asked", [[], ["--control-link", "off"], ["--control-link", "/run/x.sock"]]
+)
+def test_robot_and_pattern_generator_get_the_same_control_link(asked):
+    specs = {s.name: s.argv for s in up_cmd.process_specs(parse(*asked))}
+    expected = asked[1] if asked else "auto"
+    assert flag(specs["robot"], "--control-link") == expected
+    assert flag(specs["pattern-generator"], "--control-link") == expected
+    # and the same bus, so "auto" resolves to one socket for both
+    assert flag(specs["robot"], "--connect") == flag(specs["pattern-generator"], "--connect")

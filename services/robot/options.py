@@ -11,6 +11,7 @@ import sys
 
 from planar import Pose2
 from robot_sim.registry import backend_names
+from services.common.control_link import add_control_link_argument
 from services.common.zenoh_config import add_zenoh_arguments
 from services.robot.core import COMMAND_TIMEOUT_S, default_stance
 
@@ -92,6 +93,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "a robot was (by default a robot that (re)starts respawns on the last published soles, "
         "standing, its clock going on)",
     )
+    add_control_link_argument(parser, "the robot listens there")
     add_zenoh_arguments(parser, user="robot")
 
 

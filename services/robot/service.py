@@ -1,8 +1,10 @@
 """`railstep robot`: the process shell around `RobotCore` (pacing, lockstep) on ServiceProcess.
 
-One zenoh session; liveliness `railstep/alive/robot` once subscribed; latest
-`railstep/joint/command` kept; `railstep/robot/state` published every 5 ms tick of robot time
-for the controller; for the others (services/robot/feed.py) the same state on
+One zenoh session; liveliness `railstep/alive/robot` once subscribed. Its controller: the
+pattern generator on the control link (services/common/control_link.py) while one is connected
+there -- each tick's state sent to it, its command read back -- else over the bus: latest
+`railstep/joint/command` kept, `railstep/robot/state` published every 5 ms tick of robot time.
+For the others (services/robot/feed.py) the same state on
 `railstep/robot/view` at ROBOT_VIEW_RATE_HZ (the decimated view) and every tick's state and
 joints in blocks on `railstep/robot/ticks` (the recorder's). Log records from INFO up go to
 `railstep/log/robot` stamped with robot time. SIGINT/SIGTERM (or `stop`) end the loop (the
@@ -27,6 +29,12 @@ from robot_sim.registry import make_backend
 from schemas import JOINT_COMMAND_KEY, RESPAWN_KEY, ROBOT_STATE_KEY, RobotState
 from schemas.rates import LATCH_QUERY_TIMEOUT_S, ROBOT_VIEW_PERIOD_S
 from services.common.bus import Bus
+from services.common.control_link import (
+    ControlLinkError,
+    LinkServer,
+    driver_credential,
+    link_path,
+)
 from services.common.process import ServiceProcess
 from services.robot.core import TICK_S, RobotCore
 from services.robot.feed import StateFeed
@@ -80,7 +88,12 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
                 return 0
             if not args.no_resume:
                 core = respawned(proc, core) or core  # the log clock follows: it reads `core`
-            wall = _loop(proc, core, pacer, args.command_wait, args.command_lag)
+            link = open_link(proc, args)
+            try:
+                wall = _loop(proc, core, pacer, args.command_wait, args.command_lag, link)
+            finally:
+                if link is not None:
+                    link.close()
         c = core.counters
         print(
             f"railstep robot: stopped at t={core.t:.3f} s after {c.ticks} ticks in {wall:.2f} s "
@@ -88,12 +101,45 @@ def run(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
             f"stale={c.stale} rejected={c.rejected} deferred={c.deferred}; "
             f"watchdog holds={c.holds}; fresh commands {c.fresh}/{c.commanded} ticks "
             f"({100 * c.fresh_share:.2f}%, state at most one tick old); "
-            f"fell behind the pace {pacer.overruns} times",
+            f"fell behind the pace {pacer.overruns} times; {link_summary(link)}",
             flush=True,
         )
         return 0
     finally:
         backend.close()
+
+
+def open_link(proc: ServiceProcess, args: argparse.Namespace) -> LinkServer | None:
+    """The control link's listening end (`services.common.control_link`), or None when it is
+    off or cannot open here (logged: the pattern generator then drives over zenoh)."""
+    path = link_path(args)
+    if path is None:
+        return None
+    credential = driver_credential(args)
+    if credential is None and not args.insecure:
+        proc.log.warning(
+            "control link off: no pattern-generator credential in the state directory "
+            "(run railstep up, or pass --insecure on an open bus): commands over zenoh"
+        )
+        return None
+    link = LinkServer(path, credential)
+    try:
+        link.start()
+    except ControlLinkError as error:
+        proc.log.warning("control link off: %s: commands over zenoh", error)
+        return None
+    return link
+
+
+def link_summary(link: LinkServer | None) -> str:
+    """The exit line's account of the control link."""
+    if link is None:
+        return "control link off"
+    return (
+        f"control link: {link.commands} commands, {link.superseded} superseded, "
+        f"{link.dropped_states} states dropped, {link.refused} peers refused, "
+        f"{link.rejections.rejected} bad frames"
+    )
 
 
 def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
@@ -133,13 +179,20 @@ def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
 
 
 def _loop(
-    proc: ServiceProcess, core: RobotCore, pacer: Pacer, command_wait: float, command_lag: int = 0
+    proc: ServiceProcess,
+    core: RobotCore,
+    pacer: Pacer,
+    command_wait: float,
+    command_lag: int = 0,
+    link: LinkServer | None = None,
 ) -> float:
     """Tick until the process is asked to stop; returns the wall time spent (s).
 
     Paced to `pacer`; with `command_wait` > 0 and a controller answering, each tick waits up to
     that long (wall s) for the command answering the state `command_lag` ticks back (lockstep
-    at lag 0)."""
+    at lag 0). The controller is the pattern generator on the control `link` while one is
+    connected there (the state goes to it first, before the bus, and the wait polls the
+    socket on this thread), else whoever publishes `railstep/joint/command`."""
     bus: Bus = proc.bus
     slot = LatestSlot()
     feed = StateFeed(bus)  # everything for the others (services/robot/feed.py)
@@ -148,14 +201,26 @@ def _loop(
     start = time.monotonic()
     try:
         while proc.running:
-            out = core.tick(slot.take(), TICK_S)
-            bus.publish(ROBOT_STATE_KEY, out.robot_state)  # the controller's
+            if link is not None and link.connected:
+                command = link.take()
+                slot.take()  # the bus is no driver while the link is: its leftovers are dropped
+            else:
+                command = slot.take()
+            out = core.tick(command, TICK_S)
+            linked = link is not None and link.send_state(out.robot_state)
+            if not linked:  # the controller's, when it listens on the bus
+                bus.publish(ROBOT_STATE_KEY, out.robot_state)
             feed.tick(out)
             delay = pacer.delay(core.t, time.monotonic())
             if delay > 0:
                 proc.wait(delay)
-            if command_wait > 0 and slot.controller_live():  # someone answers: wait for it
-                slot.wait_for_answer(out.robot_state.t - command_lag * TICK_S, command_wait)
+            if command_wait <= 0:
+                continue
+            answered_t = out.robot_state.t - command_lag * TICK_S
+            if linked and link.live():
+                link.wait_for_answer(answered_t, command_wait)
+            elif not linked and slot.controller_live():  # someone answers: wait for it
+                slot.wait_for_answer(answered_t, command_wait)
     finally:
         feed.close()
     return time.monotonic() - start
