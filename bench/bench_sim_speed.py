@@ -1,30 +1,42 @@
-"""How fast simulated time runs when the robot and its pattern generator talk over Zenoh.
+"""How fast simulated time runs when the robot and its pattern generator talk over Zenoh or over
+the control link (the unix socket that bypasses the router, `services/common/control_link.py`).
 
 0. The PyBullet robot alone, unpaced, standing (no pattern generator): the ceiling of any
    stack on this machine, since its loop is serial.
-1. Router + pattern generator + PyBullet robot unpaced (`--speed 0`), strict lockstep
-   (`--command-lag 0`: each tick waits for the answer to the state it just published) and one
-   tick of lag (the default: the physics step overlaps the pattern generator's work), one
-   after the other in one run.
-2. The whole `railstep up --speed 5` (recorder included) walking to a new target every 5 s.
+1. Router + pattern generator + PyBullet robot unpaced (`--speed 0`), in strict lockstep
+   (`--command-lag 0`: each tick waits for the answer to the state it just sent) and with one
+   tick of lag (the physics step overlaps the pattern generator's work), each over zenoh
+   (`--control-link off`) and over the control link, interleaved in one run (A/B on the same
+   load). Measured over a window after start-up: ticks per wall second, the robot's share of
+   fresh commands (computed from a state at most one tick old, its exit line) and the CPU per
+   tick of robot, pattern generator and router (from /proc).
+2. The whole `railstep up --speed 5` (recorder included) walking to a new target every 5 s,
+   over zenoh and over the control link (the default).
 
-Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x), and for the
-whole stack each service's CPU (from /proc) as a share of one core, its CPU per tick and the
-cores that 5x (1000 ticks/s) would take at that cost.
+Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x), CPU per tick,
+the link / zenoh ratios, and for the whole stack each service's CPU as a share of one core and
+the cores that 5x (1000 ticks/s) would take at that cost.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from bench.bench_stack import free_port, post, wait_healthy
 from bench.proc_stats import cpu_seconds, parent_pid
+from schemas import JOINT_COMMAND_PERIOD_S as TICK_S
+from schemas import ROBOT_VIEW_KEY, RobotState
+from services.common.bus import ZenohBus
+from services.common.zenoh_config import build_zenoh_config
 
 SECONDS = 20.0
 TICKS_PER_S = 200.0
@@ -40,31 +52,88 @@ def client(router: str) -> list[str]:
     return ["--mode", "client", "--connect", router, "--no-multicast-scouting", "--insecure"]
 
 
-def unpaced_pair(lag: int | None) -> float:
-    """Ticks/s of an unpaced robot answered with `lag` ticks of command lag; None: no
-    pattern generator at all (the robot stands on its own)."""
+WARMUP_S = 2.0  # after the robot's first state: the link is up, the caches warm
+FRESH = re.compile(r"fresh commands (\d+)/(\d+) ticks")
+
+
+@dataclass
+class PairRun:
+    """One unpaced run: ticks per wall s over the window, the robot's fresh-command share (whole
+    run), CPU ms per tick of each process over the window."""
+
+    rate: float
+    fresh: float
+    cpu_ms: dict[str, float]
+
+    @property
+    def cpu_total_ms(self) -> float:
+        return sum(self.cpu_ms.values())
+
+
+def fresh_share(report: str) -> float:
+    """The robot exit line's share of ticks with a fresh command (1.0 with none commanded)."""
+    match = FRESH.search(report)
+    if match is None or int(match[2]) == 0:
+        return 1.0
+    return int(match[1]) / int(match[2])
+
+
+class NewestTime:
+    """The robot time (s) of the newest view heard."""
+
+    def __init__(self) -> None:
+        self.t = -1.0
+
+    def __call__(self, _key: str, state: RobotState) -> None:
+        self.t = max(self.t, state.t)
+
+
+def unpaced_pair(lag: int | None, link: bool = False) -> PairRun:
+    """An unpaced robot answered with `lag` ticks of command lag by a pattern generator over the
+    control link (`link`) or zenoh; lag None: no pattern generator (the robot stands alone)."""
     router = f"tcp/127.0.0.1:{free_port()}"
+    state = tempfile.mkdtemp(prefix="railstep-bench-state-")  # the link's private directory
+    flags = [*client(router), "--state-dir", state, "--control-link", "auto" if link else "off"]
     cli = [sys.executable, "-m", "operator_cli.cli"]
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-    helpers = [
-        subprocess.Popen([sys.executable, "-m", "services.router", "--listen", router], **quiet)
-    ]
+    processes = {
+        "router": subprocess.Popen(
+            [sys.executable, "-m", "services.router", "--listen", router], **quiet
+        )
+    }
+    bus = ZenohBus(build_zenoh_config(mode="client", connect=[router], multicast_scouting=False))
     try:
-        time.sleep(1.0)
+        newest = NewestTime()
+        bus.subscribe(ROBOT_VIEW_KEY, newest)
         if lag is not None:
-            helpers.append(subprocess.Popen([*cli, "pattern-generator", *client(router)], **quiet))
+            processes["pattern-generator"] = subprocess.Popen(
+                [*cli, "pattern-generator", *flags], **quiet
+            )
             time.sleep(2.0)
-        robot = subprocess.Popen(
-            [*cli, "robot", "--speed", "0", "--command-lag", str(lag or 0), *client(router)],
+        robot = processes["robot"] = subprocess.Popen(
+            [*cli, "robot", "--speed", "0", "--command-lag", str(lag or 0), *flags],
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
         )  # fmt: skip
+        while newest.t < 0 and robot.poll() is None:
+            time.sleep(0.1)
+        time.sleep(WARMUP_S)
+        t0, cpu0 = newest.t, {name: cpu_seconds(p.pid) for name, p in processes.items()}
+        wall0 = time.monotonic()
         time.sleep(SECONDS)
+        t1, cpu1 = newest.t, {name: cpu_seconds(p.pid) for name, p in processes.items()}
+        wall = time.monotonic() - wall0
         robot.send_signal(signal.SIGINT)
-        return robot_rate(robot.communicate(timeout=20)[0])
+        report = robot.communicate(timeout=20)[0]
     finally:
-        for process in reversed(helpers):
-            process.send_signal(signal.SIGINT)
-            process.wait(timeout=20)
+        bus.close()
+        for process in reversed(processes.values()):
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                process.wait(timeout=20)
+        shutil.rmtree(state, ignore_errors=True)
+    ticks = max(1.0, (t1 - t0) / TICK_S)
+    cpu_ms = {name: (cpu1[name] - cpu0[name]) / ticks * 1e3 for name in processes}
+    return PairRun(ticks / wall, fresh_share(report), cpu_ms)
 
 
 def cpu_seconds_by_service(parent: int) -> dict[str, float]:
@@ -87,12 +156,14 @@ def cpu_seconds_by_service(parent: int) -> dict[str, float]:
     return found
 
 
-def whole_stack(speed: float) -> tuple[float, dict[str, float]]:
-    """Ticks per wall second, and each service's share of one core while walking."""
+def whole_stack(speed: float, link: bool = True) -> tuple[float, dict[str, float], float]:
+    """Ticks per wall second, each service's share of one core while walking, and the robot's
+    fresh-command share, over the control link (`link`, the default) or zenoh."""
     router, port = f"tcp/127.0.0.1:{free_port()}", free_port()
     up = subprocess.Popen(
         [sys.executable, "-m", "operator_cli.cli", "up", "--speed", str(speed), "--port",
-         str(port), "--router", router, "--log-dir", "/tmp/railstep-bench-logs"],
+         str(port), "--router", router, "--log-dir", "/tmp/railstep-bench-logs",
+         "--control-link", "auto" if link else "off"],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     url = f"http://127.0.0.1:{port}"
@@ -107,26 +178,46 @@ def whole_stack(speed: float) -> tuple[float, dict[str, float]]:
         up.send_signal(signal.SIGINT)
         out = up.communicate(timeout=30)[0]
     shares = {name: (after[name] - before.get(name, 0.0)) / wall for name in sorted(after)}
-    return robot_rate(out), shares
+    return robot_rate(out), shares, fresh_share(out)
+
+
+def print_pair(name: str, run: PairRun) -> None:
+    cpu = ", ".join(f"{k} {v:.2f}" for k, v in run.cpu_ms.items())
+    print(f"  {name:22s} {run.rate:6.0f} ticks/s = {run.rate / TICKS_PER_S:.2f}x, fresh "
+          f"{run.fresh:6.1%}, CPU/tick {run.cpu_total_ms:.2f} ms ({cpu})")  # fmt: skip
 
 
 def main() -> None:
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     alone = unpaced_pair(None)
-    print(f"simulated robot alone, unpaced: {alone:6.0f} ticks/s = {alone / TICKS_PER_S:.2f}x")
-    print("simulated robot + pattern generator over zenoh, unpaced (ticks/s, x real time)")
-    rates = {lag: unpaced_pair(lag) for lag in (0, 1)}
-    for lag, rate in rates.items():
-        print(f"  command lag {lag} tick: {rate:6.0f} ticks/s = {rate / TICKS_PER_S:.2f}x")
-    print(f"  lag 1 / lag 0: {rates[1] / rates[0]:.2f}")
-    rate, shares = whole_stack(5.0)
-    print(f"railstep up --speed 5, walking: {rate:.0f} ticks/s = {rate / TICKS_PER_S:.2f}x")
-    print(f"  CPU, share of one core ({sum(shares.values()):.0%} of {os.cpu_count()} cores):")
-    for name, share in shares.items():
-        print(f"    {name:18s} {share:5.0%}")
-    per_tick = sum(shares.values()) / rate
-    cores = per_tick * 5 * TICKS_PER_S
-    print(f"  CPU per tick {per_tick * 1e3:.2f} ms: 5x (1000 ticks/s) would take {cores:.1f} "
-          f"cores, the robot's serial loop {alone_share(alone):.0%} of one")  # fmt: skip
+    print(f"simulated robot alone, unpaced: {alone.rate:6.0f} ticks/s = "
+          f"{alone.rate / TICKS_PER_S:.2f}x, CPU/tick {alone.cpu_ms['robot']:.2f} ms")  # fmt: skip
+    print("simulated robot + pattern generator, unpaced: zenoh vs the control link")
+    runs: dict[tuple[int, bool], PairRun] = {}
+    for lag in (0, 1):
+        for link in (False, True):  # interleaved: each pair on the same load
+            runs[lag, link] = unpaced_pair(lag, link)
+            print_pair(f"lag {lag}, {'control link' if link else 'zenoh'}:", runs[lag, link])
+    for lag in (0, 1):
+        zenoh, link = runs[lag, False], runs[lag, True]
+        print(f"  lag {lag}: link / zenoh ticks/s {link.rate / zenoh.rate:.2f}, CPU per tick "
+              f"{link.cpu_total_ms / zenoh.cpu_total_ms:.2f}")  # fmt: skip
+    print(f"  lag 1 / lag 0 over the link: {runs[1, True].rate / runs[0, True].rate:.2f}")
+    stacks = {link: whole_stack(5.0, link) for link in (False, True)}
+    for link, (rate, shares, fresh) in stacks.items():
+        how = "control link" if link else "zenoh, --control-link off"
+        print(f"railstep up --speed 5, walking, {how}: {rate:.0f} ticks/s = "
+              f"{rate / TICKS_PER_S:.2f}x, fresh {fresh:.1%}")  # fmt: skip
+        print(f"  CPU, share of one core ({sum(shares.values()):.0%} of {os.cpu_count()} cores):")
+        for name, share in shares.items():
+            print(f"    {name:18s} {share:5.0%}")
+        per_tick = sum(shares.values()) / rate
+        cores = per_tick * 5 * TICKS_PER_S
+        print(f"  CPU per tick {per_tick * 1e3:.2f} ms: 5x (1000 ticks/s) would take {cores:.1f} "
+              f"cores, the robot's serial loop {alone_share(alone.rate):.0%} of one")  # fmt: skip
+    (zr, zs, _), (lr, ls, _) = stacks[False], stacks[True]
+    print(f"  link / zenoh: ticks/s {lr / zr:.2f}, CPU per tick "
+          f"{(sum(ls.values()) / lr) / (sum(zs.values()) / zr):.2f}")  # fmt: skip
 
 
 def alone_share(alone_rate: float) -> float:

@@ -154,7 +154,7 @@ class DirectLink:
     ``server`` listens at ``endpoint``, ``client`` connects; ``to_client`` / ``to_server``:
     the keys whose messages it carries each way (their models; the wire format is
     ``codec``'s), at ``rate_hz`` each way. While it is up, ``client`` unsubscribes those of
-    ``to_client`` and neither side publishes them on the bus per tick; when it is down (``off``,
+    ``to_client`` and does not publish those of ``to_server``; when it is down (``off``,
     another host, a peer killed) both ends go back to those keys on the bus.
     """
 

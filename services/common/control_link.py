@@ -194,6 +194,8 @@ class LinkServer:
     def close(self) -> None:
         """Stop listening, drop the peer, remove the socket if it is still this one's."""
         self._closing.set()
+        if self._listener is not None:
+            _listening(self.path)  # a knock wakes the accept thread at once
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         with self._lock:
@@ -350,6 +352,9 @@ class LinkServer:
                     return
                 time.sleep(0.1)
                 continue
+            if self._closing.is_set():  # the knock of close()
+                sock.close()
+                return
             try:
                 self._admit(sock)
             except (OSError, wire.FrameError) as error:

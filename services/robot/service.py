@@ -207,9 +207,8 @@ def _loop(
             else:
                 command = slot.take()
             out = core.tick(command, TICK_S)
-            linked = link is not None and link.send_state(out.robot_state)
-            if not linked:  # the controller's, when it listens on the bus
-                bus.publish(ROBOT_STATE_KEY, out.robot_state)
+            linked = link is not None and link.send_state(out.robot_state)  # first: it waits
+            bus.publish(ROBOT_STATE_KEY, out.robot_state)  # the controller's, if on the bus
             feed.tick(out)
             delay = pacer.delay(core.t, time.monotonic())
             if delay > 0:
