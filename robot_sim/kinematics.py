@@ -274,6 +274,19 @@ def _nominal_linearisation() -> tuple[lc.Vec, lc.Mat]:
     return (p[0] - c0[0], p[1] - c0[1], p[2] - c0[2]), jac
 
 
+@functools.lru_cache(maxsize=4)
+def _yaw_frame(yaw: float, sign: float) -> tuple[lc.Mat, lc.Mat]:
+    """Pelvis rotation for `yaw` (rad) and the nominal COM Jacobian turned into world, R J R^T.
+
+    Cached: the pelvis yaw stays the same tick after tick through single support and standing.
+    `sign` (of the yaw) keys 0.0 and -0.0 apart, which compare equal but rotate to zeros of
+    different sign.
+    """
+    rot = lc.rz(yaw)
+    _, jac_local = _nominal_linearisation()
+    return rot, lc.mul(rot, lc.mul(jac_local, lc.mul_t(rot, lc.IDENTITY)))
+
+
 def solve_whole_body(
     target: TaskSpaceTarget,
     pelvis_guess: np.ndarray | None = None,
@@ -288,16 +301,16 @@ def solve_whole_body(
     ValueError if the iteration does not converge.
     """
     cx, cy, cz = (float(v) for v in target.com)
-    rot = lc.rz(target.pelvis_yaw)
+    yaw = float(target.pelvis_yaw)
+    rot, jac = _yaw_frame(yaw, math.copysign(1.0, yaw))
     lpos, lrot = _v(target.left_sole[:3]), lc.rz(target.left_sole[3])
     rpos, rrot = _v(target.right_sole[:3]), lc.rz(target.right_sole[3])
-    offset, jac_local = _nominal_linearisation()
+    offset, _ = _nominal_linearisation()
     if pelvis_guess is None:
         ox, oy, oz = lc.apply(rot, offset)
         p = (cx + ox, cy + oy, cz + oz)
     else:
         p = _v(pelvis_guess)
-    jac = lc.mul(rot, lc.mul(jac_local, lc.mul_t(rot, lc.IDENTITY)))  # R J R^T in world
     err_prev: lc.Vec | None = None
     step: lc.Vec | None = None
     err: lc.Vec = (math.inf, math.inf, math.inf)
