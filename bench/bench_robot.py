@@ -1,5 +1,7 @@
 """Robot figures: the robot's tick before issue 16 and now, broken down; message build cost;
-whole-body IK time per call; the kinematic backend's step.
+whole-body IK time per call; the kinematic backend's step. With --sweep instead: each solver
+setting of SWEEP on the walking tests' 16 walks (falls, touchdown accuracy, step cost), the
+table behind robot_sim/pybullet_backend.py's choice.
 
 Run from the repository root: ``.venv/bin/python -m bench.bench_robot``. Wall-clock figures on a
 shared machine: run it on an idle one for numbers to compare.
@@ -7,9 +9,12 @@ shared machine: run it on an idle one for numbers to compare.
 
 from __future__ import annotations
 
+import argparse
 import math
 import statistics
+import sys
 import time
+from typing import Any
 
 import numpy as np
 import pybullet as p
@@ -231,7 +236,96 @@ def bench_kinematic(n: int = 2000) -> None:
     print(f"kinematic backend step: {(time.perf_counter() - start) / n * 1e6:.0f} us")
 
 
-def main() -> None:
+#: The solver settings of the module docstring of robot_sim/pybullet_backend.py, for `--sweep`.
+SWEEP: dict[str, dict[str, Any]] = {
+    "before (LEGACY_SOLVER)": dict(LEGACY_SOLVER),
+    "merged links, 1 ms": {"physics_dt": 0.001},
+    "merged, 1 ms, 20 iterations": {"physics_dt": 0.001, "solver_iterations": 20},
+    "merged, 1 ms, 10 iterations": {"physics_dt": 0.001, "solver_iterations": 10},
+    "now (defaults)": {},
+    "now, 20 iterations": {"solver_iterations": 20},
+    "now, residual 1e-3": {"solver_residual_threshold": 1e-3},
+    "merged, 2.5 ms steps": {"physics_dt": 0.0025},
+}
+
+
+def walk_accuracy(options: dict[str, Any]) -> str:
+    """The walking tests' 16 walks on PyBulletBackend(**options): falls, failed walks (their
+    pass criteria), worst touchdown error step to step, and the backend step time."""
+    from services.simulation.run import simulate
+    from tests.test_walk_pybullet import PLANS, START, check_walk
+    from tests.test_walk_scenarios import WALKS
+
+    falls, failed, worst_mm, worst_deg, step_s, ticks = 0, [], 0.0, 0.0, 0.0, 0
+    for name, steps in PLANS.items():
+        backend = _StepTimer(PyBulletBackend(**options))
+        try:
+            result = walk(backend, footstep_source(steps), start=START, max_time=40.0)
+        finally:
+            backend.close()
+        step_s, ticks = step_s + backend.step_s, ticks + backend.ticks
+        falls += result.fallen
+        worst_mm = max([worst_mm] + [td.position_error * 1e3 for td in result.touchdowns])
+        worst_deg = max([worst_deg] + [abs(math.degrees(td.error[2])) for td in result.touchdowns])
+        try:
+            check_walk(result, steps)
+        except AssertionError:
+            failed.append(name)
+    for name, scenario in WALKS.items():
+        backend = _StepTimer(PyBulletBackend(**options))
+        try:
+            s = simulate(scenario, backend)
+        finally:
+            backend.close()
+        step_s, ticks = step_s + backend.step_s, ticks + backend.ticks
+        falls += s["falls"]
+        worst_mm = max(worst_mm, s["touchdown_error_step_mm"])
+        worst_deg = max(worst_deg, s["touchdown_error_step_deg"])
+        if not (s["falls"] == 0 and s["ticks_without_contact"] == 0
+                and s["touchdown_error_step_mm"] <= 5 and s["touchdown_error_step_deg"] <= 2
+                and s["final_stance_error_mm"] <= 15):  # fmt: skip
+            failed.append(name)
+    step_us = step_s / max(1, ticks) * 1e6
+    return (
+        f"{falls} falls, {len(failed)} of 16 walks failing {failed or ''}, worst touchdown "
+        f"{worst_mm:.2f} mm / {worst_deg:.2f} deg, backend step {step_us:.0f} us"
+    )
+
+
+class _StepTimer:
+    """A backend whose `step` wall time is summed (s) and counted."""
+
+    def __init__(self, inner: PyBulletBackend) -> None:
+        self.inner, self.step_s, self.ticks = inner, 0.0, 0
+
+    def reset(self, left_sole: Pose2, right_sole: Pose2):  # type: ignore[no-untyped-def]
+        return self.inner.reset(left_sole, right_sole)
+
+    def step(self, joint_targets, dt=JOINT_COMMAND_PERIOD_S):  # type: ignore[no-untyped-def]
+        t0 = time.perf_counter()
+        obs = self.inner.step(joint_targets, dt)
+        self.step_s, self.ticks = self.step_s + time.perf_counter() - t0, self.ticks + 1
+        return obs
+
+    def observation(self):  # type: ignore[no-untyped-def]
+        return self.inner.observation()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m bench.bench_robot", description=__doc__)
+    ap.add_argument(
+        "--sweep",
+        action="store_true",
+        help="instead: the walking tests' 16 walks on each solver setting of SWEEP (~2 min each)",
+    )
+    args = ap.parse_args(argv if argv is not None else [])
+    if args.sweep:
+        for name, options in SWEEP.items():
+            print(f"{name}: {walk_accuracy(options)}", flush=True)
+        return
     bench_robot_tick()
     bench_messages()
     bench_ik()
@@ -239,4 +333,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
