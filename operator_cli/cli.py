@@ -15,9 +15,9 @@ import sys
 from services.common.cli import (
     DefaultsHelpFormatter,
     LogLevelError,
+    VersionAction,
     log_level,
     logging_parent,
-    railstep_version,
 )
 
 # name -> (module, help); each module has `add_arguments(parser)` and `run(args) -> int`.
@@ -51,7 +51,7 @@ def build_parser(command: str | None) -> argparse.ArgumentParser:
         description="Real-time humanoid steering (Kobayashi & Sugihara).",
         formatter_class=DefaultsHelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"railstep {railstep_version()}")
+    parser.add_argument("--version", action=VersionAction, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     common = logging_parent()
     for name, (module_name, help_text) in SUBCOMMANDS.items():

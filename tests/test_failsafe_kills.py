@@ -10,14 +10,16 @@ navigator reads the goal memory its predecessor latched when it is back; a dead 
 successor stands where the latched view last saw it.
 
 Each victim has run `RestartPolicy.healthy_after` (10 s) before it is killed: the supervisor's
-back-off (doubling to 5 s, as compose's) is for crash loops, and a service killed every few
+back-off (0.05 s doubling to 5 s) is for crash loops, and a service killed every few
 seconds would be measured in one.
 
 Printed per victim (wall s from the kill, max / median over the kills; the issue's goal is
 walking on within 3 s): when `up` noticed the death, when it spawned the successor, when the
 successor's imports were done (its "starting with" log line), when its liveliness token was
-seen, when /health answered again, when the robot's watchdog hold (if any) ended, and when the
-robot had walked on PROGRESS_M closer to the goal than it was once the victim was back.
+seen, when /health answered again, when the robot's watchdog hold (if any) ended, and when it
+walked on: the end of the walk's longest stall since the kill (from a view of the robot to the
+first later one PROGRESS_M closer to the goal; a victim the walk does not need, the recorder's,
+costs none). Walking on is the issue's figure; the phases say where its time went.
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ class Watch:
         self.fell = False
         self.hold_ends: list[float] = []
         self.appeared: dict[str, list[float]] = {}
+        self.track: list[tuple[float, float, float]] = []  # (wall s, x, y) of each view
         self._holding = False
         self._lock = threading.Lock()
         bus.subscribe(ROBOT_VIEW_KEY, self._on_view)
@@ -91,9 +94,15 @@ class Watch:
     def _on_view(self, _key: str, view) -> None:
         with self._lock:
             self.view, self.fell = view, self.fell or view.fallen
+            self.track.append((time.time(), view.base[0], view.base[1]))
             if self._holding and not view.holding:
                 self.hold_ends.append(time.time())
             self._holding = view.holding
+
+    def forget(self) -> None:
+        """Drop the views seen so far (one walk's track at a time)."""
+        with self._lock:
+            self.track.clear()
 
     def _on_alive(self, service: str, alive: bool) -> None:
         if alive:
@@ -103,6 +112,22 @@ class Watch:
     def first_after(self, times: list[float], after: float) -> float | None:
         with self._lock:
             return next((t for t in times if t >= after), None)
+
+    def walking_on_at(self, goal: tuple[float, float, float], after: float) -> float:
+        """When the longest stall of the walk to ``goal`` since ``after`` ended (wall s): of
+        the views seen since, not yet within ARRIVED_M + PROGRESS_M of the goal, the one that
+        waited longest for a later view PROGRESS_M closer; that later view's time."""
+        with self._lock:
+            track = [(t, math.hypot(x - goal[0], y - goal[1])) for t, x, y in self.track]
+        track = [(t, d) for t, d in track if t >= after]
+        longest, ended = -1.0, after
+        for i, (t, d) in enumerate(track):
+            if d <= ARRIVED_M + PROGRESS_M:
+                break
+            later = next((u for u, e in track[i + 1 :] if e <= d - PROGRESS_M), None)
+            if later is not None and later - t > longest:
+                longest, ended = later - t, later
+        return ended
 
     def distance_to(self, goal: tuple[float, float, float]) -> float:
         with self._lock:
@@ -152,6 +177,7 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
         for k in range(KILLS):
             old = stack.children()[victim]
             stack.wait(lambda o=old: process_age_s(o) >= settle_s)
+            watch.forget()
             x, y, _, _, _, yaw = stack.state()["base"]
             sign = 1.0 if k % 2 == 0 else -1.0
             goal = (x + sign * WALK_M * math.cos(yaw), y + sign * WALK_M * math.sin(yaw), yaw)
@@ -168,7 +194,8 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
             stack.wait(
                 lambda d=left, g=goal: watch.distance_to(g) <= max(d - PROGRESS_M, ARRIVED_M)
             )
-            walking_on = time.time() - killed
+            final = stack.wait(standing_still(stack))
+            walking_on = watch.walking_on_at(goal, killed) - killed
             timing = phases(tmp_path / "up.err", watch, victim, killed)
             hold_end = watch.first_after(watch.hold_ends, killed)
             timing.update(
@@ -181,7 +208,6 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
                 f"{victim} kill {k + 1}: "
                 + ", ".join(f"{p} {timing[p]:.2f}" for p in PHASES if timing.get(p) is not None)
             )
-            final = stack.wait(standing_still(stack))
             assert not watch.fell, final
             assert pose_error(final, *goal)[0] <= ARRIVED_M, (final, goal)
         print(summary(victim, kills))

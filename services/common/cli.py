@@ -13,7 +13,6 @@ import logging
 import math
 import os
 from collections.abc import Callable
-from importlib import metadata as package_metadata
 from typing import TypeVar
 
 from schemas.errors import RailstepError
@@ -31,10 +30,27 @@ LOG_LEVELS = {
 
 def railstep_version() -> str:
     """The installed railstep package's version, or 'unknown' when run from a bare tree."""
+    # Imported here: importlib.metadata costs every service ~0.15-0.3 s of start-up at load
+    # 10 (each restart after a kill), and only --version, the api's docs and the recorder's
+    # run metadata ask for the version.
+    from importlib import metadata as package_metadata
+
     try:
         return package_metadata.version("railstep")
     except package_metadata.PackageNotFoundError:
         return "unknown"
+
+
+class VersionAction(argparse.Action):
+    """``--version``: print ``railstep <version>`` and exit; the version is looked up only
+    then (see railstep_version)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_args: object, **_kwargs: object) -> None:
+        print(f"railstep {railstep_version()}")
+        parser.exit()
 
 
 def level_name(level: int) -> str:
