@@ -24,7 +24,8 @@ from schemas import (
 from services.api.settings import DEFAULT_STEER_RATE
 from services.navigator.node import NavigatorNode
 from services.navigator.robot_params import robot_navigator_params
-from tests.test_api import Api, running_api, wait_until
+from tests.api_harness import Api, running_api
+from tests.waiting import wait_until
 
 
 @pytest.fixture

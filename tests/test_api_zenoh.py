@@ -19,7 +19,8 @@ from services.api import DEFAULT_EXPECTED_SERVICES
 from services.api.service import add_arguments, settings_from_args
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
-from tests.test_api import PATIENCE_S, Inbox, robot_state, wait_until
+from tests.api_harness import Inbox, robot_state
+from tests.waiting import PATIENCE_S, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 # The spec's bound for a stop: uvicorn's graceful shutdown plus closing the zenoh session.

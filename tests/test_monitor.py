@@ -59,7 +59,8 @@ from services.common.mcap_log import McapLogWriter
 from services.navigator.milestone import Milestone as Decision
 from services.navigator.plan import landing_area_of, rail_of
 from services.navigator.robot_params import robot_navigator_params
-from tests.test_api import PATIENCE_S, FakeClock, Inbox, served_api, wait_until
+from tests.api_harness import FakeClock, Inbox, served_api
+from tests.waiting import PATIENCE_S, wait_until
 
 PARAMS = robot_navigator_params()
 assert PARAMS.foot is not None and PARAMS.landing_area is not None

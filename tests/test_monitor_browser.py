@@ -37,8 +37,8 @@ from services.common.bus import InMemoryBus
 from services.navigator.plan import landing_area_of, rail_of
 from services.navigator.planner import Navigator
 from services.navigator.robot_params import robot_navigator_params
-from tests.test_api import PATIENCE_S, wait_until
 from tests.test_monitor import MIN_RATE_HZ, RATE_WINDOW_S, Monitor, log, running_monitor
+from tests.waiting import PATIENCE_S, wait_until
 
 CHROMIUM = Path(os.environ.get("RAILSTEP_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = [

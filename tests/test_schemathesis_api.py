@@ -20,8 +20,9 @@ from schemas import ROBOT_VIEW_KEY  # noqa: E402
 from services.api import DEFAULT_EXPECTED_SERVICES, ApiSettings, create_app  # noqa: E402
 from services.api.ratelimit import RateLimit  # noqa: E402
 from services.common.bus import InMemoryBus, InMemoryNetwork  # noqa: E402
-from tests.test_api import PATIENCE_S, robot_state  # noqa: E402
+from tests.api_harness import robot_state  # noqa: E402
 from tests.test_security_http import serve_guarded as serve  # noqa: E402
+from tests.waiting import PATIENCE_S  # noqa: E402
 
 TOKEN = "schemathesis-token-0123456789abcdef"
 # Large enough that the generated cases exercise validation rather than the rate limit

@@ -26,7 +26,8 @@ from services.api.auth import (
     load_token,
 )
 from services.api.ratelimit import RateLimit, RateLimiter
-from tests.test_api import PATIENCE_S, FakeClock, Inbox, served_api, wait_until
+from tests.api_harness import FakeClock, Inbox, served_api
+from tests.waiting import PATIENCE_S, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 TOKEN = "s3cret-token-for-tests-0123456789"

@@ -28,8 +28,9 @@ from services.api.server import (
     connection_cap,
 )
 from services.common.bus import InMemoryBus, InMemoryNetwork
+from tests.api_harness import FakeClock, Inbox
 from tests.servers import serve_in_thread
-from tests.test_api import PATIENCE_S, FakeClock, Inbox, wait_until
+from tests.waiting import PATIENCE_S, wait_until
 
 TARGET = {"x": 0.5, "y": 0.0}
 # Short read timeouts where a test would otherwise wait for the defaults (5 s each).

@@ -37,8 +37,8 @@ from schemas import (
 from schemas.registry import encode
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config, read_credentials, with_credentials
+from tests.api_harness import robot_state as robot_state_message
 from tests.processes import up_children
-from tests.test_api import robot_state as robot_state_message
 from tests.test_bus import free_tcp_endpoint, wait_until
 from tests.test_security_zenoh import REFUSED_TIMEOUT_MS, Samples, insert
 

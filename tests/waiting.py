@@ -35,12 +35,15 @@ class Inbox:
             self._changed.notify_all()
 
     def wait_for(self, predicate: Callable[[list[tuple[str, Message]]], bool]) -> bool:
+        """Wait until ``predicate(items)`` holds; False if not within PATIENCE_S."""
         with self._changed:
             return self._changed.wait_for(lambda: predicate(self.items), PATIENCE_S)
 
     def wait_count(self, count: int) -> bool:
+        """Wait until ``count`` messages came; False if not within PATIENCE_S."""
         return self.wait_for(lambda items: len(items) >= count)
 
     def messages(self) -> list[Message]:
+        """The messages so far, oldest first, without their keys."""
         with self._changed:
             return [message for _, message in self.items]
