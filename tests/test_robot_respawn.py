@@ -15,7 +15,6 @@ import pytest
 
 from schemas import ROBOT_STATE_KEY, RobotState
 from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
 from tests.test_stack_e2e import Stack, pose_error, standing_still
 
 WALK_M = 0.5  # long enough to be mid-walk at the kill, with steps left after it
@@ -68,8 +67,7 @@ def test_a_robot_killed_mid_walk_and_standing_comes_back_where_it_was(tmp_path):
     bus = None
     try:
         stack.wait_healthy()
-        config = build_zenoh_config(mode="client", connect=[stack.router], multicast_scouting=False)
-        bus = ZenohBus(config)
+        bus = ZenohBus(stack.bus_config())
         heard = RobotStates()
         bus.subscribe(ROBOT_STATE_KEY, heard)
         stack.wait(lambda: heard.count() > 0)

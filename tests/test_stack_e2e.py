@@ -8,6 +8,7 @@ robot standing where the previous test left it.
 from __future__ import annotations
 
 import http.client
+import itertools
 import json
 import math
 import os
@@ -29,8 +30,9 @@ from schemas import (
     STEP_PERIOD_S,
     Heartbeat,
 )
+from schemas.rates import JOINT_STATE_PERIOD_S
 from services.common.bus import ZenohBus
-from services.common.zenoh_config import build_zenoh_config
+from services.common.zenoh_config import build_zenoh_config, with_credentials
 from tests.test_api import BAD_TARGETS
 from tests.test_bus import Inbox, free_tcp_endpoint
 
@@ -40,15 +42,19 @@ SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "ap
 
 
 class Stack:
-    def __init__(self, tmp: Path, speed: float = SPEED) -> None:
+    """``railstep up`` in its own state directory: secured (credentials made there, the
+    router's ACL) unless ``insecure``."""
+
+    def __init__(self, tmp: Path, speed: float = SPEED, insecure: bool = False) -> None:
         self.router = free_tcp_endpoint()
         self.port = int(free_tcp_endpoint().rsplit(":", 1)[1])
         self.foxglove_port = int(free_tcp_endpoint().rsplit(":", 1)[1])
         self.url = f"http://127.0.0.1:{self.port}"
         self.log_dir = tmp / "logs"
-        # --insecure: on the authenticated router with its ACL the recorder missed 8 of 12,612
-        # and 12 of 11,666 robot states at load 8-12 (the every-tick check below), none open;
-        # the secure default is tested end to end by tests/test_security_up.py
+        # the state directory: the credentials (secured) and the control link's socket
+        self.state_dir = tmp / "state"
+        self.secured = not insecure
+        security = ["--state-dir", str(self.state_dir)] + (["--insecure"] if insecure else [])
         self.process = subprocess.Popen(
             [
                 sys.executable,
@@ -65,9 +71,7 @@ class Stack:
                 str(self.log_dir),
                 "--foxglove-port",
                 str(self.foxglove_port),
-                "--insecure",
-                "--state-dir",  # the control link's private directory (no credentials)
-                str(tmp / "state"),
+                *security,
             ],
             stdout=subprocess.PIPE,
             stderr=(tmp / "up.err").open("w"),
@@ -76,9 +80,13 @@ class Stack:
         )
         self.bus = None
 
-    def bus_config(self):
-        """A client of the stack's (open) router."""
-        return build_zenoh_config(mode="client", connect=[self.router], multicast_scouting=False)
+    def bus_config(self, user: str = "operator"):
+        """A client of the stack's router, as bus user ``user`` (the operator's rights: its
+        heartbeats, targets and stops) on a secured stack."""
+        config = build_zenoh_config(mode="client", connect=[self.router], multicast_scouting=False)
+        if self.secured:
+            with_credentials(config, user, self.state_dir)
+        return config
 
     def request(
         self,
@@ -375,8 +383,6 @@ def test_ctrl_c_stops_everything_within_2_s_leaving_a_complete_mcap(stack):
 def check_recording(path: Path, up_stdout: str) -> None:
     """Every railstep channel carries its JSON Schema; every message validates against it;
     nothing the robot published was lost (its own tick count, printed when it stops)."""
-    import re
-
     import jsonschema
     from mcap.reader import make_reader
 
@@ -415,12 +421,29 @@ def check_recording(path: Path, up_stdout: str) -> None:
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
                 if channel.topic == "railstep/robot/state":
                     state_stamps.append(json.loads(message.data)["t"])
-    # From the first state the recorder heard (its subscription may reach the robot a few
-    # ticks after the robot starts) to the robot's very last: every 5 ms tick is there.
+    recorded, expected, last, ticks = tick_figures(state_stamps, up_stdout)
+    assert last == ticks, (last, ticks)
+    assert recorded == expected, (recorded, expected, "missing ticks", missing_ticks(state_stamps))
+    assert min(state_stamps) < 1.0, "the recorder heard the robot from its first second"
+
+
+def tick_figures(state_stamps: list[float], up_stdout: str) -> tuple[int, int, int, int]:
+    """(robot states recorded, ticks from the first of them to the last, the last's tick
+    number, the robot's tick count from its exit line in ``up_stdout``): every 5 ms tick is
+    recorded when the first two and the last two agree. The recorder's subscription may
+    reach the robot a few ticks after the robot starts: the count starts at its first."""
+    import re
+
     ticks = int(re.search(r"after (\d+) ticks", up_stdout).group(1))
-    state_stamps.sort()
-    tick = 0.005
-    assert round(state_stamps[-1] / tick) == ticks, (state_stamps[-1], ticks)
-    expected = round((state_stamps[-1] - state_stamps[0]) / tick) + 1
-    assert counts["railstep/robot/state"] == expected, (counts["railstep/robot/state"], expected)
-    assert state_stamps[0] < 1.0, "the recorder heard the robot from its first second"
+    first, last = min(state_stamps), max(state_stamps)
+    expected = round((last - first) / JOINT_STATE_PERIOD_S) + 1
+    return len(state_stamps), expected, round(last / JOINT_STATE_PERIOD_S), ticks
+
+
+def missing_ticks(state_stamps: list[float]) -> list[tuple[int, int]]:
+    """The ranges (first, last tick number) of ticks between the first and the last of
+    ``state_stamps`` (robot clock, s) that are not there; a tick there twice is (n, -2)."""
+    numbers = sorted(round(t / JOINT_STATE_PERIOD_S) for t in state_stamps)
+    gaps = [(a + 1, b - 1) for a, b in itertools.pairwise(numbers) if b - a > 1]
+    twice = [(a, -2) for a, b in itertools.pairwise(numbers) if a == b]
+    return gaps + twice
