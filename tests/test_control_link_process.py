@@ -90,7 +90,11 @@ class Stack:
         return (self.tmp / f"{name}.log").read_text()
 
     def stop(self) -> None:
-        stop(self.processes)
+        # The services first, the router once they are gone: their last blocks for the
+        # recorder go out reliably, and a put that waits on a router going down with them held
+        # the robot past the kill (no exit line) in 1 of ~15 runs.
+        stop(self.processes[1:])
+        stop(self.processes[:1])
         self.report = self.processes[1].stdout.read()
 
     def link_figures(self) -> tuple[int, int]:
