@@ -10,7 +10,7 @@ from services.api.models import HealthReport, PlanReport, StateReport, WorldTarg
 from services.api.settings import ApiSettings
 from services.api.state import StateCache, arrived, mode_of
 from services.common.bus import Bus
-from services.navigator.robot_params import robot_canonical_offsets
+from services.navigator.robot_params import robot_navigator_params
 
 
 class Reports:
@@ -19,7 +19,8 @@ class Reports:
     def __init__(self, bus: Bus, cache: StateCache, settings: ApiSettings) -> None:
         self._bus, self._cache, self._settings = bus, cache, settings
         # The canonical stance 'arrived' compares with, until the navigator publishes its own.
-        self._default_offsets = robot_canonical_offsets()
+        params = robot_navigator_params()
+        self._default_offsets = (params.p_fc, params.theta_fb)
 
     def services_alive(self) -> dict[str, bool]:
         """Each expected service: whether its liveliness token is seen."""
