@@ -209,6 +209,31 @@ def recorder_peer(tmp_path: Path) -> Iterator[tuple[str, Path, ZenohBus]]:
         yield endpoint, tmp_path / "logs", bus
 
 
+@contextmanager
+def publishing_ticks(bus: ZenohBus) -> Iterator[list[tuple[float, int]]]:
+    """Publish a one-tick block of ``robot_state(step)`` stamped with the wall time every 5 ms
+    (200 Hz) from a thread until the block ends; yields the (wall time s, step) of each sent."""
+    published: list[tuple[float, int]] = []
+    stop = threading.Event()
+
+    def publish() -> None:
+        step = 0
+        while not stop.is_set():
+            now = time.time()
+            bus.publish(ROBOT_TICKS_KEY, one_tick(robot_state(step, t=now)))
+            published.append((now, step))
+            step += 1
+            time.sleep(0.005)
+
+    publisher = threading.Thread(target=publish)
+    publisher.start()
+    try:
+        yield published
+    finally:
+        stop.set()
+        publisher.join()
+
+
 def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
     from tests.test_recorder import open_client_bus
 
@@ -216,26 +241,11 @@ def test_kill_9_recorder_then_info_recover_and_replay(tmp_path):
         recorder = start_recorder(log_dir, endpoint)
         try:
             path = handshake(bus, log_dir)
-            published: list[tuple[float, int]] = []  # (wall time, step)
-            stop = threading.Event()
-
-            def publish() -> None:
-                step = 0
-                while not stop.is_set():
-                    now = time.time()
-                    bus.publish(ROBOT_TICKS_KEY, one_tick(robot_state(step, t=now)))
-                    published.append((now, step))
-                    step += 1
-                    time.sleep(0.005)  # 200 Hz
-
-            publisher = threading.Thread(target=publish)
-            publisher.start()
-            time.sleep(1.5)
-            killed_at = time.time()
-            recorder.send_signal(signal.SIGKILL)
-            recorder.wait(timeout=PATIENCE_S)
-            stop.set()
-            publisher.join()
+            with publishing_ticks(bus) as published:
+                time.sleep(1.5)
+                killed_at = time.time()
+                recorder.send_signal(signal.SIGKILL)
+                recorder.wait(timeout=PATIENCE_S)
         finally:
             if recorder.poll() is None:
                 recorder.kill()
