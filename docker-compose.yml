@@ -69,6 +69,7 @@ services:
     ports: ["${RAILSTEP_PUBLISH_ADDR:-127.0.0.1}:8000:8000"]
     environment:
       ZENOH_CONFIG: /etc/railstep/zenoh/secrets/api.json5
+      PYTHONMALLOC: malloc  # memory comes back after a connection flood; see services/common/allocator.py
       # off loopback every command needs this bearer token; the api refuses to start without
       RAILSTEP_API_TOKEN: ${RAILSTEP_API_TOKEN:?set RAILSTEP_API_TOKEN to the API bearer token}
     # /health answers 200 once the robot, pattern generator, navigator and recorder are alive

@@ -19,7 +19,7 @@ import urllib.error
 import urllib.request
 
 from schemas.dataflow import up_services
-from services.common.allocator import jemalloc_environment
+from services.common.allocator import jemalloc_environment, small_objects_environment
 from services.common.cli import LOG_LEVEL_ENV, level_name, log_level
 from services.common.control_link import add_control_link_argument
 from services.common.credentials import ensure_credentials
@@ -111,6 +111,9 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
         if flow.name == "recorder":
             allocator = jemalloc_environment(os.environ)  # see services.common.allocator
             specs.append(service(flow.name, "--log-dir", args.log_dir, stop_last=True, **allocator))
+        elif flow.name == "api":
+            allocator = small_objects_environment(os.environ)  # see services.common.allocator
+            specs.append(service(flow.name, *extra["api"], **allocator))
         else:
             specs.append(service(flow.name, *extra.get(flow.name, [])))
     return specs

@@ -44,8 +44,17 @@ def test_the_recorder_is_started_on_jemalloc_where_it_is_installed(monkeypatch):
     monkeypatch.delenv("LD_PRELOAD", raising=False)
     [recorder] = [s for s in up_cmd.process_specs(parse()) if s.name == "recorder"]
     assert dict(recorder.env) == jemalloc_environment({})
-    others = [s for s in up_cmd.process_specs(parse()) if s.name != "recorder"]
+    others = [s for s in up_cmd.process_specs(parse()) if s.name not in ("recorder", "api")]
     assert all(not s.env for s in others)
+
+
+def test_the_api_is_started_with_its_python_objects_on_the_c_allocator(monkeypatch):
+    monkeypatch.delenv("PYTHONMALLOC", raising=False)
+    [api] = [s for s in up_cmd.process_specs(parse()) if s.name == "api"]
+    assert dict(api.env) == {"PYTHONMALLOC": "malloc"}
+    monkeypatch.setenv("PYTHONMALLOC", "debug")  # chosen already: kept
+    [api] = [s for s in up_cmd.process_specs(parse()) if s.name == "api"]
+    assert not api.env
 
 
 def test_the_foxglove_bridge_serves_on_loopback_at_the_port_asked_for_and_0_turns_it_off():

@@ -7,7 +7,8 @@ messages/s) on its own with both cores busy, it grew 65.0 -> 80.6 MiB in 10 minu
 writer never more than 529 messages behind; with jemalloc preloaded it stayed at 64.4-65.3 MiB
 (``bench/bench_recorder_allocator.py`` measures both). So ``railstep up`` and the container
 start the recorder on jemalloc where it is installed (Debian/Ubuntu: ``libjemalloc2``), and the
-recorder says which allocator it got.
+recorder says which allocator it got. The api runs its Python objects on glibc's malloc
+instead (``small_objects_environment``) and hands free pages back after a connection flood.
 """
 
 from __future__ import annotations
@@ -31,6 +32,21 @@ def jemalloc_environment(environ: Mapping[str, str]) -> dict[str, str]:
     if not jemalloc_installed() or environ.get("LD_PRELOAD"):
         return {}
     return {"LD_PRELOAD": JEMALLOC}
+
+
+def small_objects_environment(environ: Mapping[str, str]) -> dict[str, str]:
+    """Variables to add to ``environ`` so that a child Python takes its small objects from
+    the C allocator (``PYTHONMALLOC=malloc``) instead of pymalloc; none if the child's
+    allocator is chosen already (that is kept).
+
+    For the api: pymalloc frees a 1 MiB arena only once every object in it is gone, so the
+    HTTP protocols of a flood of slow-body connections, interleaved with the api's own
+    objects, left it 50 % larger after the flood; from glibc's malloc, whose free pages the
+    api hands back after a churn of connections (``release_free_memory``), 4 %
+    (``bench/bench_api_flood.py``)."""
+    if environ.get("PYTHONMALLOC"):
+        return {}
+    return {"PYTHONMALLOC": "malloc"}
 
 
 def allocator_in_use(maps: Path = Path("/proc/self/maps")) -> str:
