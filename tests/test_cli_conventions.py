@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from operator_cli.cli import SUBCOMMANDS
+from operator_cli.cli import SUBCOMMANDS, build_parser
 from services.common.cli import railstep_version
 from tests.test_bus import free_tcp_endpoint
 
@@ -90,3 +90,25 @@ def test_quiet_and_the_log_level_variable_silence_info_lines():
     assert "routing on" not in _router_log("-q")
     assert "routing on" not in _router_log(env={"RAILSTEP_LOG_LEVEL": "error"})
     _router_log("-v")  # accepted, and info lines still show
+
+
+@pytest.mark.parametrize(
+    ("command", "option", "value"),
+    [
+        ("navigator", "--workspace-radius", "-1"),
+        ("navigator", "--workspace-radius", "nan"),
+        ("navigator", "--deadman-timeout", "0"),
+        ("robot", "--command-wait", "-0.1"),
+        ("robot", "--command-timeout", "inf"),
+        ("robot", "--speed", "-5"),
+    ],
+)
+def test_a_number_out_of_its_range_is_refused_before_anything_starts(
+    command, option, value, capsys
+):
+    parser = build_parser(command)
+    with pytest.raises(SystemExit) as exit_info:
+        parser.parse_args([command, option, value])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert option in error and value in error, error

@@ -160,6 +160,14 @@ def positive_number(text: str) -> float:
     return value
 
 
+def non_negative_number(text: str) -> float:
+    """A finite number >= 0 (argparse type), in the unit the option names."""
+    value = _parsed(text, float, "number")
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def run_standalone(
     prog: str,
     description: str | None,

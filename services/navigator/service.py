@@ -42,6 +42,7 @@ from schemas import (
 from schemas.keys import NAVIGATOR_SERVICE
 from schemas.rates import LATCH_QUERY_TIMEOUT_S, NAVIGATOR_GOAL_REFRESH_S
 from services.common.bus import Bus
+from services.common.cli import positive_number
 from services.common.process import ServiceProcess
 from services.common.zenoh_config import add_zenoh_arguments
 from services.navigator.errors import NavigatorError
@@ -61,10 +62,16 @@ REPLY_KEYS: dict[type[Message], str] = {Milestone: MILESTONE_KEY, StopCommand: S
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The navigator's flags: workspace radius (m), dead-man timeout (s), zenoh's."""
     parser.add_argument(
-        "--workspace-radius", type=float, default=WORKSPACE_RADIUS_M, help="m from the origin"
+        "--workspace-radius",
+        type=positive_number,
+        default=WORKSPACE_RADIUS_M,
+        help="m from the origin",
     )
     parser.add_argument(
-        "--deadman-timeout", type=float, default=HEARTBEAT_TIMEOUT_S, help="s of operator silence"
+        "--deadman-timeout",
+        type=positive_number,
+        default=HEARTBEAT_TIMEOUT_S,
+        help="s of operator silence",
     )
     add_zenoh_arguments(parser, user="navigator")
 

@@ -11,6 +11,7 @@ import sys
 
 from planar import Pose2
 from robot_sim.registry import backend_names
+from services.common.cli import non_negative_number, positive_number
 from services.common.control_link import add_control_link_argument
 from services.common.zenoh_config import add_zenoh_arguments
 from services.robot.core import COMMAND_TIMEOUT_S, default_stance
@@ -29,26 +30,12 @@ COMMAND_WAIT_S = 0.05
 COMMAND_LAG_TICKS = 0
 
 
-def _speed(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"speed must be a finite number >= 0, got {text}")
-    return value
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The robot's flags, then the zenoh ones."""
     parser.add_argument("--backend", choices=backend_names(), default="pybullet")
     parser.add_argument(
         "--speed",
-        type=_speed,
+        type=non_negative_number,
         default=1.0,
         metavar="F",
         help="simulated time runs F x wall time (default 1 = real time; 0 = as fast as possible)",
@@ -66,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--command-timeout",
-        type=_positive,
+        type=positive_number,
         default=COMMAND_TIMEOUT_S,
         metavar="S",
         help=f"robot-time s without a fresh command before the watchdog holds "
@@ -74,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--command-wait",
-        type=float,
+        type=non_negative_number,
         default=COMMAND_WAIT_S,
         metavar="S",
         help="wall s a tick waits for the command answering a recent state while the pattern "

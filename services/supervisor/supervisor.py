@@ -49,10 +49,12 @@ class Supervisor:
         self._env = {**os.environ, **(env or {}), "PYTHONUNBUFFERED": "1"}
 
     def start(self) -> None:
+        """Spawn every child once, in the order given (the router first)."""
         for child in self.children:
             self._spawn(child)
 
     def pids(self) -> dict[str, int]:
+        """The pid of each child process running now, by service name."""
         return {c.spec.name: c.process.pid for c in self.children if c.process is not None}
 
     def poll(self, now: float) -> None:
