@@ -85,7 +85,7 @@ class Watch:
         self.fell = False
         self.hold_ends: list[float] = []
         self.appeared: dict[str, list[float]] = {}
-        self.track: list[tuple[float, float, float]] = []  # (wall s, x, y) of each view
+        self.track: list[tuple[float, float, float, float]] = []  # wall s, robot t, x, y
         self._holding = False
         self._lock = threading.Lock()
         bus.subscribe(ROBOT_VIEW_KEY, self._on_view)
@@ -94,7 +94,7 @@ class Watch:
     def _on_view(self, _key: str, view) -> None:
         with self._lock:
             self.view, self.fell = view, self.fell or view.fallen
-            self.track.append((time.time(), view.base[0], view.base[1]))
+            self.track.append((time.time(), view.t, view.base[0], view.base[1]))
             if self._holding and not view.holding:
                 self.hold_ends.append(time.time())
             self._holding = view.holding
@@ -113,21 +113,32 @@ class Watch:
         with self._lock:
             return next((t for t in times if t >= after), None)
 
-    def walking_on_at(self, goal: tuple[float, float, float], after: float) -> float:
+    def walking_on_at(
+        self, goal: tuple[float, float, float], after: float, end_m: float
+    ) -> tuple[float, float]:
         """When the longest stall of the walk to ``goal`` since ``after`` ended (wall s): of
-        the views seen since, not yet within ARRIVED_M + PROGRESS_M of the goal, the one that
-        waited longest for a later view PROGRESS_M closer; that later view's time."""
+        the views seen since, not yet within PROGRESS_M of ARRIVED_M (or of ``end_m``, where
+        the walk ended) of the goal (its last small steps are no stall), the one that waited longest
+        for a later view PROGRESS_M closer: that later view's time, and how far from the goal
+        (m) the stall began."""
         with self._lock:
-            track = [(t, math.hypot(x - goal[0], y - goal[1])) for t, x, y in self.track]
+            track = [(t, math.hypot(x - goal[0], y - goal[1])) for t, _, x, y in self.track]
         track = [(t, d) for t, d in track if t >= after]
-        longest, ended = -1.0, after
+        longest, ended, at_m = -1.0, after, math.nan
         for i, (t, d) in enumerate(track):
-            if d <= ARRIVED_M + PROGRESS_M:
+            if d <= max(end_m, ARRIVED_M) + PROGRESS_M:
                 break
             later = next((u for u, e in track[i + 1 :] if e <= d - PROGRESS_M), None)
             if later is not None and later - t > longest:
-                longest, ended = later - t, later
-        return ended
+                longest, ended, at_m = later - t, later, d
+        return ended, at_m
+
+    def robot_time_between(self, start: float, end: float) -> float:
+        """Robot s from the first view at or after wall ``start`` to the last at or before wall
+        ``end``: with the wall s, the pace the stack kept (nan: no view in between)."""
+        with self._lock:
+            times = [t for wall, t, _, _ in self.track if start <= wall <= end]
+        return times[-1] - times[0] if times else math.nan
 
     def distance_to(self, goal: tuple[float, float, float]) -> float:
         with self._lock:
@@ -195,7 +206,12 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
                 lambda d=left, g=goal: watch.distance_to(g) <= max(d - PROGRESS_M, ARRIVED_M)
             )
             final = stack.wait(standing_still(stack))
-            walking_on = watch.walking_on_at(goal, killed) - killed
+            end_m = pose_error(final, *goal)[0]
+            resumed, stall_m = watch.walking_on_at(goal, killed, end_m)
+            walking_on = resumed - killed
+            # robot s the stack ran over the stall: a robot held up (a low pace) or a walk
+            # that stood still (the robot's clock went on)
+            robot_s = watch.robot_time_between(killed, resumed)
             timing = phases(tmp_path / "up.err", watch, victim, killed)
             hold_end = watch.first_after(watch.hold_ends, killed)
             timing.update(
@@ -207,6 +223,8 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
             print(
                 f"{victim} kill {k + 1}: "
                 + ", ".join(f"{p} {timing[p]:.2f}" for p in PHASES if timing.get(p) is not None)
+                + f" (longest stall from {stall_m:.2f} m of the goal, which it stopped "
+                f"{end_m:.2f} m from; robot s kill to walking on: {robot_s:.2f})"
             )
             assert not watch.fell, final
             assert pose_error(final, *goal)[0] <= ARRIVED_M, (final, goal)
