@@ -37,6 +37,7 @@ from pathlib import Path
 
 from schemas import JointCommand, RobotState
 from schemas import control_link as wire
+from services.common.errors import ControlLinkError
 from services.common.rejections import RejectionLog
 from services.common.zenoh_config import (
     CREDENTIALS_FILE,
@@ -56,10 +57,6 @@ _SUN_PATH_MAX = 107  # bytes of a unix socket path (sockaddr_un.sun_path, NUL ex
 _PEERCRED = struct.Struct("3i")  # struct ucred: pid, uid, gid
 _DEAD = select.POLLHUP | select.POLLERR | getattr(select, "POLLRDHUP", 0)
 _WIRE_KEY = "control link"  # the rejection log's key for bad frames
-
-
-class ControlLinkError(Exception):
-    """The link cannot be opened here (path, permissions, a live robot already there)."""
 
 
 def add_control_link_argument(parser: argparse.ArgumentParser, role: str) -> None:

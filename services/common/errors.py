@@ -16,5 +16,10 @@ class ZenohConfigError(BusError, ValueError):
     """A zenoh configuration flag, key or value was refused."""
 
 
+class ControlLinkError(RailstepError):
+    """The robot <-> pattern generator control link cannot be opened here (its path, its
+    permissions, a live robot already listening there)."""
+
+
 class RecordingError(RailstepError):
     """An MCAP recording could not be written or read."""
