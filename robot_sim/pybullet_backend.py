@@ -1,4 +1,4 @@
-"""The humanoid in PyBullet: 1/600 s physics, joint position servos, measured observations.
+"""The humanoid in PyBullet: 1 ms physics, joint position servos, measured observations.
 
 Settings that made a robot of this size walk open loop (measured): POSITION_CONTROL with a servo
 of 100 1/s (positionGain = 100/s x the physics step: PyBullet's servo asks for a joint velocity
@@ -17,12 +17,13 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   0.81x walking, worst touchdown 0.88 mm / 0.36 deg (1.03 mm / 0.48 deg before). PyBullet
   then reports the base by its COM, 2 cm above the pelvis origin, and the soles exist only as
   an offset of the feet: `_measure` and `set_base_pose` convert.
-- Three physics steps of 1/600 s per 5 ms tick instead of five of 1 ms (servo rate kept):
-  with the merged links every walk passes (worst 1.21 mm / 0.49 deg) and the standing drift
-  stays 0.0000 deg/min, 0.0000 mm/min after walks to -50, +69, 0, 180 and -120 deg; physics
-  0.68x of before per tick. Before the merge, steps of 2 ms (with the servo gain unscaled)
+- Physics steps of 1 ms, five per 5 ms tick. Three of 1/600 s (servo rate kept) passed every
+  walk of the walking tests (worst 1.21 mm / 0.49 deg), held the standing drift at 0.0000
+  deg/min and cost 0.68x per tick, but in `railstep up --speed 5`'s soak (tests/test_soak.py,
+  random targets every 2-6 s) the robot fell twice, at 176 s and 226 s of robot time, while
+  the same soak on 1 ms steps ran its 900 s without a fall, side by side: too little margin. Before the merge, steps of 2 ms (with the servo gain unscaled)
   made it fall; steps of 2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
-- Solver iterations: 30. With 20 the 1/600 s steps fell in 4 walks, with 10 even at 1 ms
+- Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
   (2 walks), with 5 in 7; 20 at 1 ms merged passed but did not cost measurably less walking.
 - solverResidualThreshold 1e-3 (the solver stops early): every walk passed, 0.77x standing,
   but no measurable gain walking (0.97-1.02x, within the noise); left at PyBullet's 1e-7.
@@ -62,8 +63,8 @@ from robot_sim.backend import Contacts, MeasuringBackend, Observation, _frozen, 
 from robot_sim.kinematics import solve_whole_body, standing_target
 from schemas.rates import JOINT_COMMAND_PERIOD_S
 
-#: Physics step (s): three per 5 ms tick; see the module docstring.
-PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 3
+#: Physics step (s): five per 5 ms tick; see the module docstring.
+PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 5
 #: Servo stiffness (1/s): PyBullet's positionGain is this times the physics step, since its
 #: position servo asks for a joint velocity of positionGain * error / step.
 SERVO_RATE = 100.0
