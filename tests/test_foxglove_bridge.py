@@ -253,7 +253,11 @@ def test_the_scene_channels_are_advertised_and_streamed_after_subscribing(bridge
             step += 1
             publish_scene(bridge, step)
             client.receive_until(lambda: False, timeout=0.05)
-            return all(client.received(topic) for topic in FOXGLOVE_TOPICS)
+            # A scene built before the bridge heard its first tick has no measured feet yet.
+            return all(client.received(topic) for topic in FOXGLOVE_TOPICS) and {
+                "feet/measured",
+                "com/measured",
+            } <= {e["id"] for m in client.received(SCENE_TOPIC) for e in m["entities"]}
 
         assert wait_until(every_channel_heard), {
             t: len(client.received(t)) for t in FOXGLOVE_TOPICS
