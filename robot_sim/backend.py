@@ -8,6 +8,7 @@ import this module and never the reverse; `robot_sim.registry` builds them by na
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
@@ -73,7 +74,7 @@ class RobotBackend(Protocol):
         ...
 
 
-class MeasuringBackend:
+class MeasuringBackend(ABC):
     """What both backends share: the latest Observation, measured on demand.
 
     A subclass implements `_measure() -> Observation` (no simulation step) and calls `_observe()`
@@ -82,8 +83,9 @@ class MeasuringBackend:
 
     _obs: Observation | None = None
 
-    def _measure(self) -> Observation:  # pragma: no cover - every backend overrides it
-        raise NotImplementedError
+    @abstractmethod
+    def _measure(self) -> Observation:
+        """The robot as it is now (no simulation step)."""
 
     def _observe(self) -> Observation:
         """Measure now and keep it as the latest observation."""

@@ -21,8 +21,9 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   walk of the walking tests (worst 1.21 mm / 0.49 deg), held the standing drift at 0.0000
   deg/min and cost 0.68x per tick, but in `railstep up --speed 5`'s soak (tests/test_soak.py,
   random targets every 2-6 s) the robot fell twice, at 176 s and 226 s of robot time, while
-  the same soak on 1 ms steps ran its 900 s without a fall, side by side: too little margin. Before the merge, steps of 2 ms (with the servo gain unscaled)
-  made it fall; steps of 2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
+  the same soak on 1 ms steps ran its 900 s without a fall, side by side: too little margin.
+  Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
+  2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
 - Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
   (2 walks), with 5 in 7; 20 at 1 ms merged passed but did not cost measurably less walking.
 - solverResidualThreshold 1e-3 (the solver stops early): every walk passed, 0.77x standing,

@@ -52,7 +52,7 @@ def json_safe(value: object, depth: int = 0) -> object:
 
 def _shorten(text: str) -> str:
     """``text`` cut to ``_MAX_ECHO_CHARS``, lone surrogates (which JSON parses but UTF-8
-    cannot encode) written as ``\\udXXX`` escapes."""
+    cannot encode) written as backslash escapes (``\\ud800`` for U+D800)."""
     text = text if len(text) <= _MAX_ECHO_CHARS else text[:_MAX_ECHO_CHARS] + "..."
     return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
