@@ -54,10 +54,14 @@ OVERSIZED_BYTES = 2 << 20  # twice the 1 MiB every session and the router accept
 # key, a summary line each if the flood outlasts the 10 s period (it does not here).
 MAX_REJECTION_LINES = 8
 FLOODS = 4  # the flood in rounds: memory measured after each
-# memory: interpreter noise on the first flood, not the 130 MB of the issue; then flat
+# private memory (RssAnon): interpreter noise on the first flood, not the 130 MB of the issue;
+# then flat
 MAX_RSS_GROWTH_KIB = 16 * 1024
-ROUTER_FIRST_FLOOD_KIB = 32 * 1024
 FLAT_KIB = 4 * 1024  # over the floods after the first
+# Shared memory (RssShmem): zenoh puts a message over 3 KiB in its sender's shared-memory pool
+# (16 MiB, transport/shared_memory), and a local receiver maps that pool once; the router maps
+# the flooding client's, in the first or second round. One pool, never more.
+MAX_SHARED_GROWTH_KIB = 20 * 1024
 
 
 class Up:
@@ -256,11 +260,17 @@ def test_every_socket_the_stack_listens_on_is_on_loopback(up):
     assert off_loopback == [], off_loopback
 
 
-def rss_kib(pid: int) -> int:
+def memory_kib(pid: int) -> tuple[int, int]:
+    """(private, shared) resident KiB of a process: RssAnon, and RssShmem (mapped shared memory,
+    zenoh's pools, owned by their senders and counted once by the system)."""
+    fields = {}
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    raise AssertionError(f"no VmRSS for {pid}")
+        name, _, value = line.partition(":")
+        fields[name] = value
+    try:
+        return int(fields["RssAnon"].split()[0]), int(fields["RssShmem"].split()[0])
+    except KeyError as missing:
+        raise AssertionError(f"no {missing} for {pid}") from None
 
 
 def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up, viewer):
@@ -269,12 +279,12 @@ def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up,
     logs = Samples()
     listener = viewer.declare_subscriber("railstep/log/**", logs)
     pids = up.children()
-    rss: list[dict[str, int]] = []
+    rss: list[dict[str, tuple[int, int]]] = []
     # a foreign client's session: without railstep's own size filter, the router's must act
     operator = zenoh.open(insert(up.session_config("operator"), "low_pass_filter", []))
     try:
         for flood in range(FLOODS):
-            rss.append({name: rss_kib(pid) for name, pid in pids.items()})
+            rss.append({name: memory_kib(pid) for name, pid in pids.items()})
             for i in range(MALFORMED // FLOODS):
                 operator.put(TARGET_KEY, b'{"t": 1, "x": "left", "y": %d}' % i)
             for _ in range(OVERSIZED // FLOODS):
@@ -283,7 +293,7 @@ def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up,
             operator.put("railstep/log/operator", done)
             assert logs.wait_for(lambda items, done=done: any(p == done for _, p in items))
             time.sleep(2.0)  # the services' log lines trail the flood
-        rss.append({name: rss_kib(pid) for name, pid in pids.items()})
+        rss.append({name: memory_kib(pid) for name, pid in pids.items()})
         # a valid target still gets through and is taken
         here = robot_state(up)
         goal = Target(t=1.0, x=here["base"][0], y=here["base"][1], source="operator")
@@ -296,17 +306,16 @@ def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up,
     lines = [p for _, p in logs.items if b"dropped message on" in p]
     print(f"{MALFORMED} malformed + {OVERSIZED} oversized: {len(lines)} log lines")
     for name in pids:
-        print(f"  {name}: RSS KiB before and after each flood {[r[name] for r in rss]}")
+        private, shared = ([r[name][i] for r in rss] for i in (0, 1))
+        print(f"  {name}: KiB before and after each flood: private {private}, shared {shared}")
     assert 1 <= len(lines) <= MAX_REJECTION_LINES, [line[:200] for line in lines]
     assert up.children() == pids, "a service died or was restarted"
     assert up.healthy()
     for name in pids:
-        history = [r[name] for r in rss]
-        # the router reassembles an oversized message before its filter drops it: its buffers
-        # grow once (~22 MB at 2 MiB messages), then never again
-        first = ROUTER_FIRST_FLOOD_KIB if name == "router" else MAX_RSS_GROWTH_KIB
-        assert history[1] - history[0] < first, (name, history)
-        assert history[-1] - history[1] < FLAT_KIB, (name, history)
+        private, shared = ([r[name][i] for r in rss] for i in (0, 1))
+        assert private[1] - private[0] < MAX_RSS_GROWTH_KIB, (name, private)
+        assert private[-1] - private[1] < FLAT_KIB, (name, private)
+        assert shared[-1] - shared[0] < MAX_SHARED_GROWTH_KIB, (name, shared)
 
 
 def test_a_respawning_robot_gets_its_last_state_from_the_latches_and_no_fake_one(up):
