@@ -3,7 +3,8 @@
 One zenoh session; liveliness `railstep/alive/robot` once subscribed. Its controller: the
 pattern generator on the control link (services/common/control_link.py) while one is connected
 there -- each tick's state sent to it, its command read back -- else over the bus: latest
-`railstep/joint/command` kept, `railstep/robot/state` published every 5 ms tick of robot time.
+`railstep/joint/command` kept, `railstep/robot/state` published every 5 ms tick of robot time
+while anyone subscribes to it (zenoh's matching status: with the link up, usually nobody).
 For the others (services/robot/feed.py) the same state on
 `railstep/robot/view` at ROBOT_VIEW_RATE_HZ (the decimated view) and every tick's state and
 joints in blocks on `railstep/robot/ticks` (the recorder's). Log records from INFO up go to
@@ -208,7 +209,8 @@ def _loop(
                 command = slot.take()
             out = core.tick(command, TICK_S)
             linked = link is not None and link.send_state(out.robot_state)  # first: it waits
-            bus.publish(ROBOT_STATE_KEY, out.robot_state)  # the controller's, if on the bus
+            if bus.listened(ROBOT_STATE_KEY):  # a controller on the bus, or a tool: ~0.1 ms
+                bus.publish(ROBOT_STATE_KEY, out.robot_state)
             feed.tick(out)
             delay = pacer.delay(core.t, time.monotonic())
             if delay > 0:
