@@ -25,6 +25,18 @@ Frames (``<`` little-endian; ``d`` float64, ``I`` uint32, ``Q`` uint64, ``B`` ui
 - IDLE PG -> robot: t d: the state stamped t was handled and has no command (robot fallen,
   waiting for the watchdog's hold): a lockstep robot need not wait for one.
 
+The pipeline (the robot's ``--command-lag L``, 0 <= L <= MAX_COMMAND_LAG_TICKS ticks): the
+pattern generator answers every STATE, in the order sent, none skipped, with one COMMAND or one
+IDLE frame stamped with that state's t (robot time names the state: it rises by one tick per
+state). The robot's tick after it sent state k executes exactly the answer to state k - L
+(L = 0: strict lockstep), waiting up to its ``--command-wait`` for it, never an older or a newer
+one; an answer that has not come by then is missed (the robot keeps its last command, and its
+watchdog stands it after ``--command-timeout``) and dropped when it comes. So a command executes
+L ticks (L x 5 ms of robot time) after the state it answers, no more, no less, and the
+pattern generator computes while the robot steps whenever L >= 1. The robot counts and prints
+at exit: the ticks that had an answer due, those that executed it, the waits, the misses, the
+late answers and the superseded ones (answers passed over: 0 while the contract is kept).
+
 Decoding refuses a frame of another version, an unknown kind, the wrong length or a
 non-finite number with FrameError; what it returns is validated by the same pydantic models
 as the bus messages.
@@ -76,6 +88,10 @@ DRIVER_USER: Final = "pattern-generator"
 
 #: Frames per second each way: one state and one answer per 5 ms tick of robot time.
 RATE_HZ: Final = rates.JOINT_COMMAND_RATE_HZ
+
+#: The largest command lag (ticks) the robot accepts: a command then executes at most 20 ms of
+#: robot time after the state it answers.
+MAX_COMMAND_LAG_TICKS: Final = 4
 
 #: The socket's directory inside the state directory (mode 0700; the socket 0600).
 SOCKET_SUBDIR: Final = "control-link"

@@ -25,6 +25,7 @@ from robot_sim import model
 from schemas import Contacts, JointCommand, RobotState
 from schemas import control_link as wire
 from services.common.control_link import (
+    AnswerPipeline,
     ControlLinkError,
     LinkClient,
     LinkServer,
@@ -198,16 +199,21 @@ def test_states_and_commands_cross_and_the_lockstep_wait_returns_on_the_answer(s
         client = LinkClient(socket_path, CREDENTIAL)
         assert connect_until_up(client)
         assert server.send_state(state(t=0.5))
-        assert not server.wait_for_answer(0.5, 0.05)  # nobody answered yet
+        assert not server.wait_for_answer(0.05)  # nobody answered yet
         client.wait(5.0)
         assert client.receive_states() == [state(t=0.5)]
         assert client.send_command(command(t=0.5))
-        assert server.wait_for_answer(0.5, 5.0)
+        assert server.wait_for_answer(5.0)
         assert server.take() == command(t=0.5)
-        assert server.take() is None
+        assert server.send_state(state(t=0.505))
+        client.wait(5.0)
+        assert client.receive_states() == [state(t=0.505)]
         assert client.send_idle(0.505)
-        assert server.wait_for_answer(0.505, 5.0)
+        assert server.wait_for_answer(5.0)
         assert server.take() is None  # an idle frame is no command
+        assert (server.pipeline.expected, server.pipeline.on_time) == (2, 2)
+        # only the first wait had to wait (and timed out): the answers came before the others
+        assert server.pipeline.late_waits == 1 and server.pipeline.superseded == 0
         client.close()
         assert wait(lambda: (server.take(), not server.connected)[1])
         assert not server.send_state(state(t=0.51))
@@ -280,10 +286,11 @@ def test_bad_frames_from_the_driver_are_dropped_with_one_log_line(socket_path, c
         client = LinkClient(socket_path, None)
         assert connect_until_up(client)
         assert wait(lambda: (server.take(), server.connected)[1])
+        assert server.send_state(state(t=2.0))
         for frame in (_inf_command_frame(), b"\x09\x06", wire.encode_state(state()), b"\x01"):
             client._send(frame)
         client.send_command(command(t=2.0, seq=9))
-        assert server.wait_for_answer(2.0, 5.0)
+        assert server.wait_for_answer(5.0)
         assert server.take() == command(t=2.0, seq=9)  # the good one, and only it
         assert server.rejections.rejected == 4 and server.connected
         client.close()
@@ -319,9 +326,80 @@ def test_a_client_thread_answers_a_lockstep_loop(socket_path):
         answered = []
         for k in range(1000):
             server.send_state(state(t=k * 0.005))
-            answered.append(server.wait_for_answer(k * 0.005, 5.0))
+            answered.append(server.wait_for_answer(5.0))
             taken = server.take()
             assert taken is not None and taken.seq == k
         done.set()
         thread.join()
         assert all(answered)
+
+
+@pytest.mark.parametrize("lag", [1, 2])
+def test_with_a_lag_each_tick_takes_exactly_the_answer_to_the_state_lag_ticks_back(
+    socket_path, lag
+):
+    """A thousand ticks at `lag`: the client thread answers every state in order; each tick
+    executes the answer to the state `lag` sends back, never an older or newer one."""
+    with LinkServer(socket_path, None, lag=lag) as server:
+        client = LinkClient(socket_path, None)
+        assert connect_until_up(client)
+        done = threading.Event()
+
+        def answer() -> None:
+            while not done.is_set():
+                client.wait(0.05)
+                for s in client.receive_states():
+                    client.send_command(command(t=s.t, seq=round(s.t * 200)))
+
+        thread = threading.Thread(target=answer, daemon=True)
+        thread.start()
+        assert wait(lambda: (server.take(), server.connected)[1])
+        taken = []
+        for k in range(1000):
+            command_taken = server.take()
+            taken.append(None if command_taken is None else command_taken.seq)
+            server.send_state(state(t=k * 0.005))
+            assert server.wait_for_answer(5.0)
+        done.set()
+        thread.join()
+    assert taken == [None] * (lag + 1) + list(range(1000 - lag - 1))
+    pipeline = server.pipeline
+    assert pipeline.expected == pipeline.on_time == 1000 - lag - 1
+    assert pipeline.missed == pipeline.late == pipeline.superseded == 0
+
+
+# --- the pipeline alone ---------------------------------------------------------------------
+
+
+def test_the_pipeline_takes_the_due_answer_counts_a_miss_and_drops_its_late_answer():
+    pipeline = AnswerPipeline(lag=1)
+    assert pipeline.take() is None and pipeline.expected == 0  # nothing due yet
+    pipeline.sent(0.0)
+    assert pipeline.take() is None and pipeline.expected == 0  # one state: due after two
+    pipeline.sent(0.005)
+    pipeline.arrived(0.005, command(t=0.005, seq=1))  # newer than due: kept for its tick
+    assert pipeline.answered()  # a later state's answer: the due one will not come first
+    assert pipeline.take() is None and pipeline.missed == 1  # the answer to 0.0 never came
+    pipeline.arrived(0.0, command(t=0.0, seq=0))  # it comes late: dropped, never executed
+    assert pipeline.late == 1
+    pipeline.sent(0.010)
+    assert pipeline.take() == command(t=0.005, seq=1)
+    pipeline.sent(0.015)
+    pipeline.arrived(0.010, None)  # idle: answered, no command
+    assert pipeline.answered() and pipeline.take() is None
+    assert (pipeline.expected, pipeline.on_time, pipeline.missed) == (3, 2, 1)
+    assert pipeline.superseded == 0
+    assert "2/3 ticks (66.67%)" in pipeline.summary()
+
+
+def test_the_pipeline_counts_an_answer_passed_over_as_superseded_and_refuses_a_negative_lag():
+    pipeline = AnswerPipeline(lag=0)
+    pipeline.sent(1.0)
+    pipeline.arrived(0.5, command(t=0.5))  # answers a state this pipeline never had due
+    pipeline.arrived(1.0, command(t=1.0))
+    assert pipeline.take() == command(t=1.0)
+    assert pipeline.superseded == 1 and pipeline.on_time == 1
+    pipeline.reset()
+    assert pipeline.due_t is None and pipeline.take() is None
+    with pytest.raises(ValueError, match="lag"):
+        AnswerPipeline(lag=-1)

@@ -5,7 +5,10 @@ Secured (a router with the dictionary and the ACL, credentials in the state dire
 pattern generator drives over the link in lockstep while foreign peers -- a wrong credential,
 the right one while the driver is connected, a raw client skipping the handshake -- are
 refused and never drive. Open (--insecure) with one tick of command lag: it walks on the
-link too. With the robot's link off: the pattern generator falls back to zenoh, as before.
+link too, each tick executing the answer to the state one tick back (>= 99% of the ticks,
+none superseded), and a pattern generator killed mid-walk leaves the robot standing on its
+watchdog until a new one takes over and walks on. With the robot's link off: the pattern
+generator falls back to zenoh, as before.
 """
 
 from __future__ import annotations
@@ -41,6 +44,11 @@ ARRIVED_M = 0.05
 # (it tries every RECONNECT_S of wall time): one second of ticks.
 ZENOH_AT_START = 200
 REPORT = re.compile(r"commands accepted=(\d+) .*control link: (\d+) commands")
+PIPELINE = re.compile(
+    r"lag (\d+): answer to the state \d+ tick\(s\) back on (\d+)/(\d+) ticks .* "
+    r"(\d+) superseded"
+)
+ON_TIME_SHARE = 0.99  # issue 16: ticks executing the answer to the state `lag` ticks back
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -65,6 +73,7 @@ class Stack:
         def log(name: str):
             return (tmp / f"{name}.log").open("w")
 
+        self.flags, self.log_file = flags, log
         self.processes = [
             start("services.router", *router, stderr=log("router")),
             start("services.robot", *robot, *flags, stdout=subprocess.PIPE, stderr=log("robot"),
@@ -96,6 +105,25 @@ class Stack:
         stop(self.processes[1:])
         stop(self.processes[:1])
         self.report = self.processes[1].stdout.read()
+
+    def restart_pattern_generator(self, *extra: str) -> None:
+        """Kill the pattern generator (-9, mid-whatever) and start a new one."""
+        old = self.processes[2]
+        old.kill()
+        old.wait(timeout=15)
+        self.processes[2] = start(
+            "services.pattern_generator", *extra, *self.flags,
+            stderr=self.log_file("pattern-generator-2"),
+        )  # fmt: skip
+
+    def pipeline(self) -> tuple[int, float, int]:
+        """(the lag, the share of ticks that executed the answer to the state that many
+        ticks back, answers superseded) from the robot's exit line."""
+        match = PIPELINE.search(self.report)
+        assert match, self.report
+        lag, on_time, expected, superseded = (int(g) for g in match.groups())
+        assert expected > 0, self.report
+        return lag, on_time / expected, superseded
 
     def link_figures(self) -> tuple[int, int]:
         """(commands the robot accepted, commands that came over the link)."""
@@ -175,6 +203,36 @@ def test_open_bus_with_one_tick_of_lag_walks_on_the_link(tmp_path):
     assert "no credential: --insecure" in stack.log("robot")
     accepted, over_link = stack.link_figures()
     assert over_link >= accepted - ZENOH_AT_START, stack.report
+    lag, share, superseded = stack.pipeline()
+    assert lag == 1 and share >= ON_TIME_SHARE and superseded == 0, stack.report
+    print(stack.report.strip().splitlines()[-1])
+
+
+def test_at_one_tick_of_lag_a_pattern_generator_killed_mid_walk_leaves_the_robot_standing(
+    tmp_path,
+):
+    """Killed once walking: the robot's watchdog stands it (holding, never fallen), the new
+    pattern generator takes over on the link and walks on to the goal."""
+    stack = Stack(tmp_path, secure=False, robot=("--command-lag", "1"))
+    held: list[bool] = []
+
+    def kill() -> None:
+        stack.restart_pattern_generator()
+        with stack.bus() as bus:
+            views = Inbox()
+            bus.subscribe(ROBOT_VIEW_KEY, views)
+            held.append(wait_until(lambda: any(v.holding for v in views.messages()), PATIENCE_S))
+
+    try:
+        states = walk_to_goal(stack, kill)
+    finally:
+        stack.stop()
+    assert held == [True]
+    assert not any(s.fallen for s in states)
+    assert "watchdog holds=0" not in stack.report, stack.report
+    assert "control link to the robot up" in stack.log("pattern-generator-2")
+    lag, share, superseded = stack.pipeline()
+    assert lag == 1 and share >= ON_TIME_SHARE and superseded == 0, stack.report
     print(stack.report.strip().splitlines()[-1])
 
 

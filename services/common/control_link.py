@@ -14,8 +14,16 @@ and unless ``--insecure`` only one that proves it holds the pattern generator's 
 second peer is refused while the first is connected. Each refusal is one log line.
 
 The robot's loop runs the link on its own thread, no hop: `LinkServer.send_state` after the
-tick, `LinkServer.wait_for_answer` (poll on the socket) for the lockstep, `LinkServer.take`
-before the next tick. Only the handshake runs on a helper thread, off the hot path.
+tick, `LinkServer.wait_for_answer` (poll on the socket) for the answer the next tick needs,
+`LinkServer.take` before the next tick. Only the handshake runs on a helper thread, off the
+hot path.
+
+The pipeline (`AnswerPipeline`, the contract of ``schemas.control_link``): the pattern
+generator answers every state, in order, with a command or an idle frame stamped with that
+state's t. With a command lag of L ticks the tick after state k has been sent executes exactly
+the answer to state k - L (lockstep at L = 0), waiting for it up to the robot's command wait;
+never an older or a newer one. An answer that has not come by then is missed (the robot goes
+on as when commands stop: the last one, then the watchdog) and, should it come later, dropped.
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ import stat
 import struct
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 from schemas import JointCommand, RobotState
@@ -127,30 +136,124 @@ def peer_credentials(sock: socket.socket) -> tuple[int, int, int]:
     return _PEERCRED.unpack(raw)
 
 
+class AnswerPipeline:
+    """Which answer each robot tick executes on the control link, and the account of it; pure
+    (no socket, no clock).
+
+    ``lag`` (ticks, >= 0): the tick after state k was sent takes the answer to state k - lag.
+    The robot calls `sent` for each state it sends, `take` once before each tick, and feeds
+    every answer that arrives (a command, or None for an idle frame) to `arrived`. States are
+    named by their robot time t (s), which each answer echoes exactly.
+
+    Counted: ``expected`` ticks that had an answer due; ``on_time`` of them took it;
+    ``missed`` did not (it had not come); ``late`` answers that came after their tick had gone
+    without them (dropped); ``superseded`` answers that came in time but were passed over by a
+    tick taking a later one (0 while the pattern generator answers every state in order);
+    ``late_waits`` ticks whose answer was not there yet when the robot was ready to wait.
+    """
+
+    MAX_QUEUED = 64  # answers held at most (a peer answering states never sent cannot grow it)
+
+    def __init__(self, lag: int) -> None:
+        if lag < 0:
+            raise ValueError(f"command lag must be >= 0 ticks, got {lag}")
+        self.lag = lag
+        self.expected = self.on_time = self.missed = self.late = 0
+        self.superseded = self.late_waits = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the states sent and the answers held (a new peer: nothing is due from it
+        until it has answered a state of its own); the counts are kept."""
+        self._sent: deque[float] = deque(maxlen=self.lag + 1)
+        self._answers: deque[tuple[float, JointCommand | None]] = deque(maxlen=self.MAX_QUEUED)
+        self._closed_through = -float("inf")  # robot time of the last state whose tick went
+        self.answered_t = -float("inf")  # robot time of the newest state answered
+
+    @property
+    def due_t(self) -> float | None:
+        """Robot time (s) of the state the next tick executes the answer to, None while fewer
+        than lag + 1 states were sent."""
+        return self._sent[0] if len(self._sent) > self.lag else None
+
+    def sent(self, t: float) -> None:
+        """A state stamped ``t`` (robot s) went to the pattern generator."""
+        self._sent.append(t)
+
+    def arrived(self, t: float, command: JointCommand | None) -> None:
+        """The answer to the state stamped ``t``: a command, or None (an idle frame)."""
+        self.answered_t = max(self.answered_t, t)
+        if t <= self._closed_through:
+            self.late += 1
+            return
+        self._answers.append((t, command))
+
+    def answered(self) -> bool:
+        """The answer the next tick takes has come (or nothing is due, or a later one came:
+        answers come in order, so the due one never will)."""
+        due = self.due_t
+        return due is None or self.answered_t >= due
+
+    def waiting(self) -> None:
+        """The robot is ready for the next tick and its answer has not come: count the wait."""
+        self.late_waits += 1
+
+    def take(self) -> JointCommand | None:
+        """The command the tick about to run executes: the answer to the due state, None when
+        nothing is due, the answer is idle, or it has not come (missed)."""
+        due = self.due_t
+        if due is None:
+            return None
+        self.expected += 1
+        self._closed_through = due
+        answers = self._answers
+        while answers and answers[0][0] < due:
+            answers.popleft()
+            self.superseded += 1
+        if answers and answers[0][0] == due:
+            self.on_time += 1
+            return answers.popleft()[1]
+        self.missed += 1
+        return None
+
+    @property
+    def on_time_share(self) -> float:
+        """on_time / expected (1.0 before any answer was due)."""
+        return self.on_time / self.expected if self.expected else 1.0
+
+    def summary(self) -> str:
+        """The account, for the robot's exit line."""
+        return (
+            f"lag {self.lag}: answer to the state {self.lag} tick(s) back on {self.on_time}/"
+            f"{self.expected} ticks ({100 * self.on_time_share:.2f}%), {self.late_waits} late "
+            f"waits, {self.missed} missed, {self.late} late answers dropped, "
+            f"{self.superseded} superseded"
+        )
+
+
 class LinkServer:
     """The robot's end: listens at ``path``, takes one authenticated pattern generator.
 
     ``credential``: the pattern generator's bus password (None: no credential asked, an
     ``--insecure`` stack; the filesystem permissions and the uid check still hold).
+    ``lag``: the command lag in ticks (`AnswerPipeline`).
     Not thread-safe beyond the handshake thread: the loop's thread calls everything else.
     """
 
-    def __init__(self, path: Path, credential: bytes | None) -> None:
+    def __init__(self, path: Path, credential: bytes | None, lag: int = 0) -> None:
         self.path = path
         self.credential = credential
         self.rejections = RejectionLog(logger)
         self.refused = 0  # peers turned away (uid, credential, busy)
         self.commands = 0  # commands received over the link
-        self.superseded = 0  # received but replaced by a newer one before a tick took them
         self.dropped_states = 0  # states not sent: the peer's buffer was full
+        self.pipeline = AnswerPipeline(lag)  # which answer each tick takes, and the account
         self._listener: socket.socket | None = None
         self._lock = threading.Lock()
         self._peer: socket.socket | None = None
         self._peer_pid = 0
         self._pending: tuple[socket.socket, int] | None = None
         self._poll = select.poll()
-        self._command: JointCommand | None = None
-        self._answered_t = -1.0
         self._answered_at = -float("inf")  # wall s (monotonic) of the last answer
         self._closing = threading.Event()
         self._thread: threading.Thread | None = None
@@ -228,14 +331,15 @@ class LinkServer:
     # --- the loop's calls ---------------------------------------------------------------
 
     def take(self) -> JointCommand | None:
-        """The newest command received and not yet taken, or None (reads what has arrived
-        without waiting; installs a newly authenticated peer)."""
+        """The command the tick about to run executes: the answer to the state ``lag`` ticks
+        before the last one sent, or None (not due, idle, or missed: `AnswerPipeline.take`).
+        Reads what has arrived without waiting; installs a newly authenticated peer."""
         if self._pending is not None:
             self._install_pending()
-        if self._peer is not None:
-            self._drain()
-        command, self._command = self._command, None
-        return command
+        if self._peer is None:
+            return None
+        self._drain()
+        return self.pipeline.take()
 
     def send_state(self, state: RobotState) -> bool:
         """Send ``state`` to the connected pattern generator; False when none (or its buffer
@@ -247,6 +351,7 @@ class LinkServer:
             return False
         try:
             peer.send(wire.encode_state(state))
+            self.pipeline.sent(state.t)
             return True
         except BlockingIOError:
             self.dropped_states += 1
@@ -255,12 +360,18 @@ class LinkServer:
             self._drop_peer(f"send failed: {error}")
             return False
 
-    def wait_for_answer(self, state_t: float, timeout: float) -> bool:
-        """Wait up to ``timeout`` wall s for a command (or an idle frame) answering a state
-        stamped ``state_t`` (robot s) or later; True when one came. Polls the socket on the
-        caller's thread."""
+    def wait_for_answer(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` wall s for the answer (a command or an idle frame) the next
+        tick takes; True when it came (or none is due). Reads what has arrived first; a wait
+        that polls counts as a late wait. Polls the socket on the caller's thread."""
+        pipeline = self.pipeline
+        if self._peer is not None:
+            self._drain()
+        if pipeline.answered():
+            return True
+        pipeline.waiting()
         deadline = time.monotonic() + timeout
-        while self._answered_t < state_t - 1e-9:
+        while not pipeline.answered():
             if self._peer is None:
                 return False
             left = deadline - time.monotonic()
@@ -273,7 +384,7 @@ class LinkServer:
     # --- internals ----------------------------------------------------------------------
 
     def _drain(self) -> None:
-        """Read every frame that has arrived; keep the newest command."""
+        """Read every frame that has arrived into the pipeline."""
         peer = self._peer
         while peer is not None:
             try:
@@ -294,14 +405,10 @@ class LinkServer:
             if kind == wire.COMMAND:
                 command = wire.decode_command(frame)
                 self.commands += 1
-                if self._command is not None:
-                    self.superseded += 1
-                if self._command is None or command.t >= self._command.t:
-                    self._command = command
-                self._answered_t = max(self._answered_t, command.t)
+                self.pipeline.arrived(command.t, command)
                 self._answered_at = time.monotonic()
             elif kind == wire.IDLE:
-                self._answered_t = max(self._answered_t, wire.decode_idle(frame))
+                self.pipeline.arrived(wire.decode_idle(frame), None)
                 self._answered_at = time.monotonic()
             else:
                 raise wire.FrameError(f"unexpected {wire.KIND_NAMES[kind]} frame")
@@ -319,7 +426,7 @@ class LinkServer:
         self._peer, self._peer_pid = sock, pid
         self._poll = select.poll()
         self._poll.register(sock, select.POLLIN | _DEAD)
-        self._answered_t = -1.0
+        self.pipeline.reset()
         self._answered_at = time.monotonic()  # newly connected: wait for its first answers
         logger.info("pattern generator (pid %d) drives the robot over the control link", pid)
 
@@ -329,7 +436,7 @@ class LinkServer:
         if peer is None:
             return
         peer.close()
-        self._command = None
+        self.pipeline.reset()
         if why is not None:
             logger.warning(
                 "control link to the pattern generator (pid %d) lost (%s): commands over zenoh",

@@ -127,22 +127,28 @@ def serve_link(
     feed: CommandFeed,
 ) -> None:
     """One turn on the control link: wait up to POLL_S for states, take the milestones that
-    came meanwhile, answer the newest state on the link (a command, or an idle frame), and
-    publish step requests on the bus (the commands sent into `feed`)."""
+    came meanwhile, then answer every state that came, in order, none skipped (the robot
+    executes exactly the answer to the state its command lag back: `AnswerPipeline`): with
+    its command, or an idle frame when it has none. Step requests go on the bus, the
+    commands sent into `feed` too."""
     link.wait(POLL_S)
     states = link.receive_states()
     if not states:  # the robot is quiet: its commands go to the recorder
         feed.flush()
-    commanded = False
-    for out in handle(node, [*drain_waiting(events), *states]):
-        if isinstance(out, JointCommand):
-            if link.send_command(out):
-                commanded = True
-                feed.add(out)
-        else:
-            bus.publish(STEP_REQUEST_KEY, out)
-    if states and not commanded:
-        link.send_idle(states[-1].t)
+    for message in drain_waiting(events):  # milestones (no bus states while the link is up)
+        if isinstance(message, Milestone):
+            node.on_milestone(message)
+    for state in states:
+        commanded = False
+        for out in node.on_robot_state(state):
+            if isinstance(out, JointCommand):
+                if link.send_command(out):
+                    commanded = True
+                    feed.add(out)
+            else:
+                bus.publish(STEP_REQUEST_KEY, out)
+        if not commanded:
+            link.send_idle(state.t)
 
 
 def drain_waiting(events: queue.Queue[Message]) -> list[Message]:

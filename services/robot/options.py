@@ -11,6 +11,7 @@ import sys
 
 from planar import Pose2
 from robot_sim.registry import backend_names
+from schemas.control_link import MAX_COMMAND_LAG_TICKS
 from services.common.cli import non_negative_number, positive_number
 from services.common.control_link import add_control_link_argument
 from services.common.zenoh_config import add_zenoh_arguments
@@ -89,7 +90,7 @@ def add_command_lag_argument(parser: argparse.ArgumentParser, help_text: str) ->
     parser.add_argument(
         "--command-lag",
         type=int,
-        choices=range(0, 5),
+        choices=range(0, MAX_COMMAND_LAG_TICKS + 1),
         default=COMMAND_LAG_TICKS,
         metavar="TICKS",
         help=help_text,

@@ -123,7 +123,7 @@ def open_link(proc: ServiceProcess, args: argparse.Namespace) -> LinkServer | No
             "(run railstep up, or pass --insecure on an open bus): commands over zenoh"
         )
         return None
-    link = LinkServer(path, credential)
+    link = LinkServer(path, credential, lag=args.command_lag)
     try:
         link.start()
     except ControlLinkError as error:
@@ -137,7 +137,7 @@ def link_summary(link: LinkServer | None) -> str:
     if link is None:
         return "control link off"
     return (
-        f"control link: {link.commands} commands, {link.superseded} superseded, "
+        f"control link: {link.commands} commands, {link.pipeline.summary()}; "
         f"{link.dropped_states} states dropped, {link.refused} peers refused, "
         f"{link.rejections.rejected} bad frames"
     )
@@ -193,7 +193,9 @@ def _loop(
     that long (wall s) for the command answering the state `command_lag` ticks back (lockstep
     at lag 0). The controller is the pattern generator on the control `link` while one is
     connected there (the state goes to it first, before the bus, and the wait polls the
-    socket on this thread), else whoever publishes `railstep/joint/command`."""
+    socket on this thread; the tick executes exactly that answer, never an older or newer
+    one: `AnswerPipeline`, whose lag is the link's), else whoever publishes
+    `railstep/joint/command` (the newest command is executed)."""
     bus: Bus = proc.bus
     slot = LatestSlot()
     feed = StateFeed(bus)  # everything for the others (services/robot/feed.py)
@@ -217,11 +219,10 @@ def _loop(
                 proc.wait(delay)
             if command_wait <= 0:
                 continue
-            answered_t = out.robot_state.t - command_lag * TICK_S
             if linked and link.live():
-                link.wait_for_answer(answered_t, command_wait)
+                link.wait_for_answer(command_wait)
             elif not linked and slot.controller_live():  # someone answers: wait for it
-                slot.wait_for_answer(answered_t, command_wait)
+                slot.wait_for_answer(out.robot_state.t - command_lag * TICK_S, command_wait)
     finally:
         feed.close()
     return time.monotonic() - start
