@@ -14,6 +14,10 @@ from dataclasses import dataclass, field
 from services.supervisor.policy import RestartPolicy
 
 log = logging.getLogger("railstep.up")
+# Between the services' exit and the recorder's stop (wall s): what a service put as it exited
+# (the robot's last, shorter block of ticks) may still be on its way through the router. Without
+# it, the Ctrl-C test once found the recording 5 ticks short of the robot's count.
+IN_FLIGHT_S = 0.1
 
 
 @dataclass
@@ -70,9 +74,11 @@ class Supervisor:
                 self._spawn(child)
 
     def stop(self, grace_s: float = 1.0) -> None:
-        """SIGTERM the services together, then each stop-last one in reverse start order (the
-        recorder, then the router); SIGKILL what lingers past `grace_s`."""
+        """SIGTERM the services together, then, IN_FLIGHT_S after they exited, each stop-last
+        one in reverse start order (the recorder, then the router); SIGKILL what lingers past
+        `grace_s` (wall s)."""
         self._terminate([c for c in self.children if not c.spec.stop_last], grace_s)
+        time.sleep(IN_FLIGHT_S)
         for child in reversed([c for c in self.children if c.spec.stop_last]):
             self._terminate([child], grace_s)
 
