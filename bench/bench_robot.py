@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import time
@@ -60,7 +61,8 @@ class _PerJointCommand(PyBulletBackend):
 
 
 class _TimedCore:
-    """A RobotCore on one backend, each part of its tick timed (s, summed over ticks)."""
+    """A RobotCore on one backend, each part of its tick timed (s of this thread's CPU, summed
+    over ticks: CPU time, so that other processes taking the cores do not count)."""
 
     PARTS = ("physics", "measure", "command", "messages", "rest")
 
@@ -72,36 +74,35 @@ class _TimedCore:
         self.fallen = False
         for name, part in (("_measure", "measure"), ("_command", "command")):
             setattr(backend, name, self._timed(getattr(backend, name), part))
-        for name in ("_robot_state", "_joint_state"):
-            setattr(self.core, name, self._timed(getattr(self.core, name), "messages"))
+        self.core._robot_state = self._timed(self.core._robot_state, "messages")  # type: ignore[method-assign]
         self._step = backend.step
         backend.step = self._timed_step  # type: ignore[method-assign]
 
     def _timed(self, fn, part: str):  # type: ignore[no-untyped-def]
         def timed(*args):  # type: ignore[no-untyped-def]
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             out = fn(*args)
-            self.spent[part] += time.perf_counter() - t0
+            self.spent[part] += time.thread_time() - t0
             return out
 
         return timed
 
     def _timed_step(self, targets, dt=JOINT_COMMAND_PERIOD_S):  # type: ignore[no-untyped-def]
         before = self.spent["measure"] + self.spent["command"]
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         obs = self._step(targets, dt)
         inner = self.spent["measure"] + self.spent["command"] - before
-        self.spent["physics"] += time.perf_counter() - t0 - inner
+        self.spent["physics"] += time.thread_time() - t0 - inner
         return obs
 
     def run(self, commands: list[np.ndarray], seq0: int) -> None:
         """One tick per joint-target vector, each a fresh command stamped on robot time."""
         for i, q in enumerate(commands):
             cmd = joint_command_message(self.core.t, q, seq0 + i)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             parts = sum(self.spent.values())
             result = self.core.tick(cmd)
-            self.spent["rest"] += time.perf_counter() - t0 - (sum(self.spent.values()) - parts)
+            self.spent["rest"] += time.thread_time() - t0 - (sum(self.spent.values()) - parts)
             self.ticks += 1
             self.fallen |= result.robot_state.fallen
 
@@ -122,15 +123,19 @@ def _walk_targets(steps: int = 8) -> list[np.ndarray]:
 
 
 def bench_robot_tick(chunk: int = 50) -> None:
-    """RobotCore ticks of a walk on the settings before issue 16 and on today's, interleaved in
-    chunks so both see the same machine load: the tick broken down and robot-alone ticks/s."""
+    """RobotCore ticks of a walk on the settings before issue 16, on five physics calls per tick
+    (before batching) and on today's, interleaved in chunks so all see the same machine load:
+    the tick's CPU broken down, physics (the stepSimulation calls) and Python (state reads and
+    Observation: measure; motor command; messages; the core's own: rest) apart."""
     targets = _walk_targets()
     cores = {
-        "before (30 it, 18 links, per-joint commands)": _TimedCore(
+        "before issue 16 (18 links, per-joint commands)": _TimedCore(
             _PerJointCommand(**LEGACY_SOLVER)
         ),
-        "now (defaults)": _TimedCore(PyBulletBackend()),
+        "five physics calls per tick": _TimedCore(PyBulletBackend(batch_steps=False)),
+        "now (defaults: one call per tick)": _TimedCore(PyBulletBackend()),
     }
+    load = os.getloadavg()[0]
     try:
         for start in range(0, len(targets), chunk):
             for timed in cores.values():
@@ -139,17 +144,26 @@ def bench_robot_tick(chunk: int = 50) -> None:
         for timed in cores.values():
             timed.backend.close()
     rates = {}
-    print(f"robot tick of a {len(targets)}-tick walk (RobotCore + PyBullet, in-process, no zenoh):")
+    print(
+        f"robot tick of a {len(targets)}-tick walk (RobotCore + PyBullet, in-process, no zenoh), "
+        f"CPU us per tick; load average {load:.2f} -> {os.getloadavg()[0]:.2f} on "
+        f"{os.cpu_count()} cores:"
+    )
     for name, timed in cores.items():
         us = timed.per_tick_us()
         rates[name] = 1e6 / us["total"]
-        parts = ", ".join(f"{k} {us[k]:.0f}" for k in _TimedCore.PARTS)
+        python = us["total"] - us["physics"]
+        parts = ", ".join(f"{k} {us[k]:.0f}" for k in _TimedCore.PARTS[1:])
         print(
-            f"  {name}: {us['total']:.0f} us/tick ({parts} us) = {rates[name]:,.0f} ticks/s "
-            f"= {rates[name] * JOINT_COMMAND_PERIOD_S:.1f}x real time; fell: {timed.fallen}"
+            f"  {name}: {us['total']:.0f} us = physics {us['physics']:.0f} + Python {python:.0f} "
+            f"({parts}) = {rates[name] * JOINT_COMMAND_PERIOD_S:.1f}x real time alone; "
+            f"fell: {timed.fallen}"
         )
-    before, now = rates.values()
-    print(f"  robot alone: {now / before:.2f}x the ticks/s of before")
+    before, five, now = rates.values()
+    print(
+        f"  robot alone: {now / before:.2f}x the ticks/s of before issue 16, "
+        f"{now / five:.2f}x those of five calls"
+    )
 
 
 def bench_messages(n: int = 3000) -> None:

@@ -31,6 +31,15 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   deterministicOverlappingPairs cost 1.23x; filtering the collisions of every link but the
   feet against the floor, split impulse off, a larger minimum solver island: no gain (these
   also must not go: a kneeling robot is fallen by its shanks' contact).
+- One stepSimulation call per tick: PyBullet's numSubSteps runs the five 1 ms steps in one call
+  (fixedTimeStep 5 ms), which spares four calls into the physics server per tick: 0.90x the
+  physics CPU of a walk (bench/bench_robot.py), with the same dynamics bit for bit
+  (tests/test_robot_pybullet.py compares every observation of a walk). The catch: the server
+  turns a motor's force into the impulse it may apply per step with the call's time step (5
+  ms), not the substep's (1 ms), so the force limit a command passes is divided by the substep
+  count; a step() of a time that is no whole number of ticks takes its remainder in single
+  steps (the engine switched back, and the command re-sent with its force unscaled). Contact
+  forces come back divided the same way (only the centre of pressure, a ratio, uses them).
 The settings before are `LEGACY_SOLVER`; bench/bench_robot.py runs both side by side.
 
 Solver: pyramid friction (cone friction made the standing robot creep in yaw).
@@ -75,12 +84,15 @@ SOLVER_ITERATIONS = 30
 SOLVER_RESIDUAL_THRESHOLD = 1e-7
 #: Weld the fixed-joint links (torso, head, arms, soles) into their parents at load.
 MERGE_FIXED_LINKS = True
+#: Run a tick's physics steps in one stepSimulation call (PyBullet's numSubSteps).
+BATCH_STEPS = True
 #: The settings before issue 16, for side-by-side benchmarks.
 LEGACY_SOLVER = {
     "physics_dt": 0.001,
     "solver_iterations": 30,
     "solver_residual_threshold": 1e-7,
     "merge_fixed_links": False,
+    "batch_steps": False,
 }
 _NO_ROTATION = (0.0, 0.0, 0.0, 1.0)
 
@@ -193,6 +205,7 @@ class PyBulletBackend(MeasuringBackend):
         solver_iterations: int = SOLVER_ITERATIONS,
         solver_residual_threshold: float = SOLVER_RESIDUAL_THRESHOLD,
         merge_fixed_links: bool = MERGE_FIXED_LINKS,
+        batch_steps: bool = BATCH_STEPS,
         friction_anchor: bool = True,
         urdf_path: Path = model.URDF_PATH,
     ) -> None:
@@ -285,6 +298,15 @@ class PyBulletBackend(MeasuringBackend):
         self._forces = [float(force)] * model.NUM_JOINTS
         self.t = 0.0
         self._targets = np.zeros(model.NUM_JOINTS)
+        # Physics steps per stepSimulation call (`batch`): a tick's worth when batching, if the
+        # server's substep (the call's time step / batch) is physics_dt exactly and Bullet's
+        # accumulator then counts exactly `batch` substeps in each call; else 1.
+        batch = max(1, round(JOINT_COMMAND_PERIOD_S / physics_dt))
+        call_dt = batch * physics_dt
+        exact = call_dt / batch == physics_dt and int(call_dt / physics_dt) == batch
+        self.batch = batch if batch_steps and exact else 1
+        self._substeps = 1  # the engine's setting now
+        self._call_forces = self._forces  # force limits (N m) as sent for `_substeps` per call
 
     # --- interface --------------------------------------------------------------------------
 
@@ -297,8 +319,7 @@ class PyBulletBackend(MeasuringBackend):
         for j, angle in zip(self.joint_indices, sol.q, strict=True):
             p.resetJointState(self.robot_id, j, float(angle), 0.0, physicsClientId=cid)
         self._command(sol.q)
-        for _ in range(round(self.settle_time / self.physics_dt)):
-            p.stepSimulation(physicsClientId=cid)
+        self._advance(round(self.settle_time / self.physics_dt))
         self.t = 0.0
         return self._observe()
 
@@ -306,9 +327,7 @@ class PyBulletBackend(MeasuringBackend):
         """Hold the 12 position targets (rad) for dt (s), in physics steps of `physics_dt`."""
         n = max(1, round(dt / self.physics_dt))
         self._command(joint_targets)
-        cid = self.client
-        for _ in range(n):
-            p.stepSimulation(physicsClientId=cid)
+        self._advance(n)
         self.t += n * self.physics_dt
         return self._observe()
 
@@ -335,11 +354,40 @@ class PyBulletBackend(MeasuringBackend):
 
     # --- internals --------------------------------------------------------------------------
 
+    def _advance(self, n: int) -> None:
+        """Simulate n physics steps of physics_dt under the current command: whole batches in
+        one call each, the rest one by one."""
+        cid = self.client
+        batches, rest = divmod(n, self.batch)
+        for substeps, calls in ((self.batch, batches), (1, rest)):
+            if calls:
+                self._use_substeps(substeps)
+                for _ in range(calls):
+                    p.stepSimulation(physicsClientId=cid)
+
+    def _use_substeps(self, substeps: int) -> None:
+        """Make each stepSimulation call run `substeps` steps of physics_dt, and re-send the
+        command: its force limit becomes an impulse per step with the call's time step."""
+        if substeps == self._substeps:
+            return
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=substeps * self.physics_dt,
+            numSubSteps=substeps if substeps > 1 else 0,
+            physicsClientId=self.client,
+        )
+        self._substeps = substeps
+        self._call_forces = [f / substeps for f in self._forces]
+        self._send_command()
+
     def _command(self, joint_targets: np.ndarray) -> None:
         targets = np.asarray(joint_targets, dtype=float)
         if targets.shape != (model.NUM_JOINTS,):
             raise ValueError(f"expected {model.NUM_JOINTS} joint targets, got {targets.shape}")
         self._targets = targets.copy()
+        self._send_command()
+
+    def _send_command(self) -> None:
+        """The position servos on `_targets`, their force limits scaled for `_substeps`."""
         p.setJointMotorControlArray(
             self.robot_id,
             self.joint_indices,
@@ -347,7 +395,7 @@ class PyBulletBackend(MeasuringBackend):
             targetPositions=self._targets.tolist(),
             positionGains=self._position_gains,
             velocityGains=self._velocity_gains,
-            forces=self._forces,
+            forces=self._call_forces,
             physicsClientId=self.client,
         )
 
@@ -386,6 +434,8 @@ class PyBulletBackend(MeasuringBackend):
                 fsum += fn
                 fx += fn * point[0]
                 fy += fn * point[1]
+        # fn is the contact impulse over the call's time step: a fifth of the force when batched;
+        # the centre of pressure, a ratio of them, does not care.
         cop = (fx / fsum, fy / fsum) if fsum > 0.0 else None
         return Observation(
             t=self.t,

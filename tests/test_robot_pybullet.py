@@ -273,3 +273,28 @@ def test_joint_speed_limit_holds_under_array_commands() -> None:
         assert 1.0 < top <= 1.5 * 1.001  # unclamped it passes 10 rad/s
     finally:
         backend.close()
+
+
+def test_batched_steps_simulate_the_same_robot_bit_for_bit() -> None:
+    """A tick's five physics steps in one stepSimulation call (numSubSteps, the default) give the
+    very observations of five calls: over a COM shift in ticks, and across the switch to single
+    steps and back (a step of 1 ms, one of 7 ms: a batch and two single steps)."""
+    batched, single = PyBulletBackend(), PyBulletBackend(batch_steps=False)
+    try:
+        assert (batched.batch, single.batch) == (5, 1)
+        for backend in (batched, single):
+            backend.reset(LEFT, RIGHT)
+        plan = [(q, 0.005) for q in _com_shift_targets(0.03, 150, 30)]
+        plan[60:60] = [(plan[59][0], 0.001), (plan[59][0], 0.007)]
+        for q, dt in plan:
+            a, b = batched.step(q, dt), single.step(q, dt)
+            assert a.t == b.t
+            assert a.base == b.base and a.left_sole == b.left_sole
+            # The server reports contact forces as impulse / call time step, a fifth when
+            # batched: the centre of pressure, a ratio of them, differs by rounding only.
+            assert a.cop == pytest.approx(b.cop, abs=1e-12)
+            assert np.array_equal(a.q, b.q) and np.array_equal(a.dq, b.dq)
+        assert not a.fallen and a.base[1] == pytest.approx(0.03, abs=0.01)
+    finally:
+        batched.close()
+        single.close()
