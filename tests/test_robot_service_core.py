@@ -6,7 +6,9 @@ physics is deterministic, so the replay on a fresh backend repeats the walk tick
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 
 import numpy as np
 import pytest
@@ -26,6 +28,7 @@ from services.robot.core import (
     check_command,
     default_stance,
 )
+from services.robot.feed import robot_tick
 from services.robot.pacing import LatestSlot, Pacer
 from services.simulation import plans
 from services.simulation.walk import footstep_source, walk
@@ -297,6 +300,21 @@ def test_custom_initial_stance() -> None:
     assert out.robot_state.left_foot[:2] == pytest.approx((0.3, 0.2), abs=1e-6)
     assert out.robot_state.right_foot[3] == pytest.approx(0.5, abs=1e-6)
     assert out.robot_state.base[5] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_non_finite_joint_measurements_never_go_out(backend) -> None:
+    """A tick's joint angles and rates are validated where they leave the robot: the JointState
+    and the recorder block's RobotTick of a tick measuring a NaN or an infinity raise."""
+    out = RobotCore(backend).tick()
+    assert robot_tick(out, 0.0).positions == out.joint_state.positions == out.positions
+    for field in ("positions", "velocities"):
+        for bad in (math.nan, math.inf):
+            values = (bad,) + getattr(out, field)[1:]
+            broken = dataclasses.replace(out, **{field: values})
+            with pytest.raises(ValueError):
+                robot_tick(broken, 0.0)
+            with pytest.raises(ValueError):
+                broken.joint_state  # noqa: B018 (the property validates)
 
 
 def test_latest_slot_keeps_only_the_newest() -> None:

@@ -33,7 +33,7 @@ from robot_sim import model
 from robot_sim.backend import Observation, RobotBackend
 from robot_sim.kinematics import leg_fk, leg_ik, rot_z, standing_joint_angles, yaw_of
 from schemas import JOINT_COMMAND_PERIOD_S, JointCommand, JointState, RobotState
-from services.robot.messages import joint_state_message, robot_state_message
+from services.robot.messages import floats, robot_state_message
 
 logger = logging.getLogger("railstep.robot")
 
@@ -76,13 +76,25 @@ class Counters:
 
 @dataclass(frozen=True)
 class TickResult:
-    """What one tick produced: the messages to publish, whether the watchdog holds, the targets
-    (rad)."""
+    """What one tick produced: the measured state to publish, the measured joint angles (rad)
+    and rates (rad/s) in `model.JOINT_NAMES` order as floats, whether the watchdog holds, the
+    targets (rad)."""
 
     robot_state: RobotState
-    joint_state: JointState
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
     holding: bool
     targets: np.ndarray = field(repr=False)
+
+    @property
+    def joint_state(self) -> JointState:
+        """The tick's JointState (built on demand: the robot publishes none per tick, the
+        recorder's blocks carry positions and velocities, validated there).
+
+        Raises ValueError if a joint angle or rate is not finite."""
+        return JointState(
+            t=self.robot_state.t, positions=self.positions, velocities=self.velocities
+        )
 
 
 def default_stance() -> tuple[Pose2, Pose2]:
@@ -261,7 +273,10 @@ class RobotCore:
         self._report_fall()
         self._targets = targets
         self.counters.ticks += 1
-        return TickResult(self._robot_state(), self._joint_state(), self._holding, targets)
+        obs = self.obs
+        return TickResult(
+            self._robot_state(), floats(obs.q), floats(obs.dq), self._holding, targets
+        )
 
     def _report_fall(self) -> None:
         """Log a fall once: a toppling body can pass back under the fall thresholds for a few
@@ -319,9 +334,6 @@ class RobotCore:
         walking = bool(getattr(last, "walking", False)) and not self._holding
         step = int(getattr(last, "step", 0))
         return robot_state_message(self.obs, step=step, walking=walking, holding=self._holding)
-
-    def _joint_state(self) -> JointState:
-        return joint_state_message(self.obs)
 
 
 def _leg(q: np.ndarray, k: int) -> np.ndarray:

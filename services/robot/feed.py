@@ -21,9 +21,8 @@ from services.robot.core import TickResult
 
 def robot_tick(out: TickResult, age_s: float) -> RobotTick:
     """Tick `out` as a block's RobotTick, measured `age_s` wall seconds before the block."""
-    joints = out.joint_state
     return RobotTick(
-        state=out.robot_state, positions=joints.positions, velocities=joints.velocities, age_s=age_s
+        state=out.robot_state, positions=out.positions, velocities=out.velocities, age_s=age_s
     )
 
 

@@ -48,8 +48,8 @@ def joint_state_message(obs: Observation) -> JointState:
     """
     return JointState(
         t=float(obs.t),
-        positions=_floats(obs.q),
-        velocities=_floats(obs.dq),
+        positions=floats(obs.q),
+        velocities=floats(obs.dq),
     )
 
 
@@ -59,15 +59,16 @@ def joint_command_message(
     """A JointCommand of 12 positions (rad, JOINT_NAMES order) at ``t`` (s), numbered ``seq``."""
     return JointCommand(
         t=float(t),
-        positions=_floats(positions),
+        positions=floats(positions),
         seq=seq,
         step=step,
         walking=walking,
     )
 
 
-def _floats(values: np.ndarray | Iterable[float]) -> tuple[float, ...]:
-    """`values` as a tuple of Python floats (an array's tolist() is the fast way there)."""
+def floats(values: np.ndarray | Iterable[float]) -> tuple[float, ...]:
+    """`values` as a tuple of Python floats (an array's tolist() is the fast way there); no
+    check of their values."""
     if isinstance(values, np.ndarray):
         return tuple(values.astype(float, copy=False).tolist())
     return tuple(float(v) for v in values)
