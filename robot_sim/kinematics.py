@@ -48,6 +48,7 @@ __all__ = [
     "leg_ik",
     "leg_link_frames",
     "solve_whole_body",
+    "solve_whole_body_floats",
     "standing_joint_angles",
     "whole_body_ik",
     "yaw_of",
@@ -180,9 +181,12 @@ def _ik(
     try:
         return lc.ik(pelvis_pos, pelvis_rot, sole_pos, sole_rot, side, check_limits)
     except lc.Unreachable as e:
-        raise UnreachableError(
-            side, e.reason, np.array(sole_pos), np.array(e.hip), e.distance
-        ) from None
+        raise _unreachable(side, sole_pos, e) from None
+
+
+def _unreachable(side: str, sole_pos: tuple[float, ...], e: lc.Unreachable) -> UnreachableError:
+    """The public error for leg_chain's: the `side` sole target at sole_pos (m, world)."""
+    return UnreachableError(side, e.reason, np.array(sole_pos), np.array(e.hip), e.distance)
 
 
 def leg_ik(
@@ -298,28 +302,63 @@ def solve_whole_body(
 
     Newton-Broyden on the pelvis position, started from the nominal posture's COM offset and
     Jacobian. Raises UnreachableError if a sole target cannot be reached on the way, or
-    ValueError if the iteration does not converge.
+    ValueError if the iteration does not converge. See `solve_whole_body_floats` for the
+    same on plain floats.
+    """
+    guess = None if pelvis_guess is None else _v(pelvis_guess)
+    q, pelvis, com, iterations = solve_whole_body_floats(target, guess, tol, max_iter)
+    rot = _yaw_frame(float(target.pelvis_yaw), math.copysign(1.0, target.pelvis_yaw))[0]
+    return WholeBodySolution(np.array(q), np.array(pelvis), _np_m(rot), np.array(com), iterations)
+
+
+def solve_whole_body_floats(
+    target: TaskSpaceTarget,
+    pelvis_guess: lc.Vec | None = None,
+    tol: float = 1e-7,
+    max_iter: int = 20,
+) -> tuple[tuple[float, ...], lc.Vec, lc.Vec, int]:
+    """`solve_whole_body` on plain floats, for a caller ticking every 5 ms: returns the 12 joint
+    angles (rad), the pelvis position (m, world), the COM reached (m, world) and the number
+    of evaluations. pelvis_guess: (x, y, z) m, world.
+
+    Each evaluation is `leg_chain.leg_ik_moment` per leg: the same angles as the leg IK and
+    the COM to rounding of summing over the leg chains' links.
     """
     cx, cy, cz = (float(v) for v in target.com)
     yaw = float(target.pelvis_yaw)
     rot, jac = _yaw_frame(yaw, math.copysign(1.0, yaw))
-    lpos, lrot = _v(target.left_sole[:3]), lc.rz(target.left_sole[3])
-    rpos, rrot = _v(target.right_sole[:3]), lc.rz(target.right_sole[3])
+    ls, rs = target.left_sole, target.right_sole
+    left = lc.sole_target((float(ls[0]), float(ls[1]), float(ls[2])), lc.rz(ls[3]), "left")
+    right = lc.sole_target((float(rs[0]), float(rs[1]), float(rs[2])), lc.rz(rs[3]), "right")
     offset, _ = _nominal_linearisation()
+    ux, uy, uz = lc.apply(rot, _UPPER_COM_IN_PELVIS)
     if pelvis_guess is None:
         ox, oy, oz = lc.apply(rot, offset)
         p = (cx + ox, cy + oy, cz + oz)
     else:
         p = _v(pelvis_guess)
+    mu, total = _UPPER_MASS, TOTAL_MASS
     err_prev: lc.Vec | None = None
     step: lc.Vec | None = None
     err: lc.Vec = (math.inf, math.inf, math.inf)
     for it in range(1, max_iter + 1):
-        q = _ik(p, rot, lpos, lrot, "left") + _ik(p, rot, rpos, rrot, "right")
-        com = _com(p, rot, q)
+        try:
+            ql, lx, ly, lz = lc.leg_ik_moment(p, rot, left)
+        except lc.Unreachable as e:
+            raise _unreachable("left", ls[:3], e) from None
+        try:
+            qr, rx, ry, rz = lc.leg_ik_moment(p, rot, right)
+        except lc.Unreachable as e:
+            raise _unreachable("right", rs[:3], e) from None
+        # The whole-body COM as `_com` sums it: upper body, left leg, right leg.
+        com = (
+            (mu * (p[0] + ux) + lx + rx) / total,
+            (mu * (p[1] + uy) + ly + ry) / total,
+            (mu * (p[2] + uz) + lz + rz) / total,
+        )
         err = (cx - com[0], cy - com[1], cz - com[2])
         if max(abs(err[0]), abs(err[1]), abs(err[2])) < tol:
-            return WholeBodySolution(np.array(q), np.array(p), _np_m(rot), np.array(com), it)
+            return ql + qr, p, com, it
         if step is not None and err_prev is not None:
             # Broyden update of d(com)/d(pelvis) from the last step: J += (dc - J s) s^T / s.s
             dc = (err_prev[0] - err[0], err_prev[1] - err[1], err_prev[2] - err[2])

@@ -15,7 +15,7 @@ from robot_sim.kinematics import (
     NOMINAL_COM_HEIGHT,
     TaskSpaceTarget,
     UnreachableError,
-    solve_whole_body,
+    solve_whole_body_floats,
 )
 from services.pattern_generator.config import PatternConfig, PatternSample
 
@@ -41,6 +41,8 @@ class JointCommander:
     COM-per-pelvis ratio (~0.8), so most ticks converge on the first evaluation. tol (m) is the
     COM error accepted: 0.1 mm is far below what 5 ms position servos track.
     An unreachable or non-converging target keeps the previous command (counted in `failures`).
+    Plain floats throughout (`solve_whole_body_floats`): NumPy's per-call cost on 3-vectors
+    was most of a tick's.
     """
 
     def __init__(
@@ -49,35 +51,43 @@ class JointCommander:
         self.tol = tol
         self.com_per_pelvis = com_per_pelvis
         self.pelvis_gain = pelvis_gain
-        self._pelvis: np.ndarray | None = None
-        self._com: np.ndarray | None = None
-        self._q: np.ndarray | None = None
+        self._pelvis: tuple[float, float, float] | None = None  # last solution (m, world)
+        self._com: tuple[float, float, float] | None = None
+        self._q: tuple[float, ...] | None = None
         self._corr = (0.0, 0.0)  # COM correction of the last command (m)
         self.failures = 0
         self.iterations = 0
 
     def __call__(self, sample: PatternSample, base: tuple[float, ...] | None = None) -> np.ndarray:
-        """Joint targets (rad) for `sample`. base: the measured pelvis (x, y, z, roll, pitch,
-        yaw; world, m and rad); with `pelvis_gain` > 0 the COM target moves by gain x
-        (commanded - measured pelvis, horizontally) so the servos' lag and a body tipping over
-        are pushed back.
+        """Joint targets (rad) for `sample`, as an array; see `joint_targets`."""
+        return np.array(self.joint_targets(sample, base))
+
+    def joint_targets(
+        self, sample: PatternSample, base: tuple[float, ...] | None = None
+    ) -> tuple[float, ...]:
+        """Joint targets (rad, `model.JOINT_NAMES` order) for `sample`. base: the measured
+        pelvis (x, y, z, roll, pitch, yaw; world, m and rad); with `pelvis_gain` > 0 the COM
+        target moves by gain x (commanded - measured pelvis, horizontally) so the servos' lag
+        and a body tipping over are pushed back.
 
         Raises UnreachableError (a ValueError) only when no previous command can be kept.
         """
         target = self._with_pelvis_feedback(task_space_target(sample), base)
         guess = None
         if self._pelvis is not None and self._com is not None:
-            guess = self._pelvis + (np.asarray(target.com) - self._com) / self.com_per_pelvis
+            c, p, c0, k = target.com, self._pelvis, self._com, self.com_per_pelvis
+            guess = (p[0] + (c[0] - c0[0]) / k, p[1] + (c[1] - c0[1]) / k,
+                     p[2] + (c[2] - c0[2]) / k)  # fmt: skip
         try:
-            sol = solve_whole_body(target, pelvis_guess=guess, tol=self.tol)
+            q, pelvis, com, iterations = solve_whole_body_floats(target, guess, tol=self.tol)
         except (UnreachableError, ValueError):
             self.failures += 1
             if self._q is None:
                 raise
             return self._q
-        self.iterations += sol.iterations
-        self._pelvis, self._com, self._q = sol.pelvis_pos, sol.com, sol.q
-        return sol.q
+        self.iterations += iterations
+        self._pelvis, self._com, self._q = pelvis, com, q
+        return q
 
     def _with_pelvis_feedback(
         self, target: TaskSpaceTarget, base: tuple[float, ...] | None

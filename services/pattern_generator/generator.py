@@ -297,9 +297,10 @@ class PatternGenerator:
         if ev.started or ev.liftoff or ev.touchdown:
             self._ref = self._rebuild()
         ref = self._ref.window(k, self.gains.horizon + 1)
-        self.preview.step(ref[0], ref[1:])
+        ref_now = (float(ref[0, 0]), float(ref[0, 1]))
+        self.preview.step(ref_now, ref[1:])
         self.tick_count = k + 1
-        return self._sample(k, ref[0], ev, measured)
+        return self._sample(k, ref_now, ev, measured)
 
     def _touchdown(self, k: int, a: _Step, measured: Stance | None, ev: _TickEvents) -> PointMap:
         """Step `a` lands at tick `k`: re-anchor on the measured feet, then stand or go on.
@@ -395,7 +396,7 @@ class PatternGenerator:
         )
 
     def _sample(
-        self, k: int, ref_now: np.ndarray, ev: _TickEvents, measured: Stance | None
+        self, k: int, ref_now: Point, ev: _TickEvents, measured: Stance | None
     ) -> PatternSample:
         """The targets at the end of tick `k`."""
         cfg = self.config
@@ -409,8 +410,7 @@ class PatternGenerator:
                 phase = "single"
                 t_sw = (k + 1 - a.start - cfg.n_ds) * cfg.dt
                 soles[a.swing_side] = self._swing_sole(a, t_sw, measured)
-        st = self.preview.state
-        zmp = self.preview.zmp()
+        cx, cy, vx, vy = self.preview.com_xy()
         left, right = soles["left"], soles["right"]
         return PatternSample(
             tick=k,
@@ -418,10 +418,10 @@ class PatternGenerator:
             phase=phase,
             support=a.support_side if a is not None else None,
             step_index=a.index if a is not None else self.steps_started - 1,
-            com=(float(st[0, 0]), float(st[0, 1]), gz + cfg.com_height),
-            com_vel=(float(st[1, 0]), float(st[1, 1])),
-            zmp_ref=(float(ref_now[0]), float(ref_now[1])),
-            zmp=(float(zmp[0]), float(zmp[1])),
+            com=(cx, cy, gz + cfg.com_height),
+            com_vel=(vx, vy),
+            zmp_ref=ref_now,
+            zmp=self.preview.zmp_xy(),
             pelvis_yaw=self._pelvis(k, left[3], right[3], phase == "single"),
             left_sole=left,
             right_sole=right,

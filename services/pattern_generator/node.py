@@ -169,7 +169,7 @@ class PatternGeneratorNode:
         pg = self.pg
         assert pg is not None
         try:
-            q = self.command(sample, state.base)
+            q = self.command.joint_targets(sample, state.base)
         except ValueError as error:  # no previous command to keep (UnreachableError included)
             logger.warning("no joint command at %.3f s: %s", state.t, error)
             return []
@@ -177,7 +177,7 @@ class PatternGeneratorNode:
             JointCommand(
                 t=state.t,
                 names=model.JOINT_NAMES,
-                positions=tuple(float(v) for v in q),
+                positions=q,
                 seq=self.seq,
                 step=max(0, sample.step_index),
                 walking=pg.active is not None,

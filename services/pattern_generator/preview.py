@@ -112,47 +112,94 @@ def preview_gains(
 
 
 class PreviewAxes:
-    """Preview servo for the two horizontal axes at once (columns x, y).
+    """Preview servo for the two horizontal axes at once (x, y; world, m).
 
     State: COM position/velocity/acceleration per axis and the summed ZMP error (eq. 14).
-    No clock: each call to `step` advances one gains.dt.
+    No clock: each call to `step` advances one gains.dt. The state is kept as plain floats
+    (one 3-vector per axis): on 3x2 arrays NumPy's per-call cost is most of a tick's; only the
+    preview sum over the N future references is a NumPy dot.
     """
 
     def __init__(self, gains: PreviewGains, com_xy: tuple[float, float]) -> None:
         self.gains = gains
-        self.state = np.zeros((3, 2))  # rows c, dc, ddc; columns x, y (world, m)
-        self.state[0] = com_xy
-        self.err_sum = np.zeros(2)
-        self._gi = gains.gi
-        self._gx = np.asarray(gains.gx)
+        self._x = (float(com_xy[0]), 0.0, 0.0)  # c, dc, ddc along x (m, m/s, m/s^2)
+        self._y = (float(com_xy[1]), 0.0, 0.0)
+        self._err = (0.0, 0.0)  # summed ZMP error (m)
+        self._gi = float(gains.gi)
+        self._gx = tuple(float(v) for v in gains.gx)
         self._gd = np.asarray(gains.gd)
-        self._a = gains.a
-        self._b = gains.b[:, None]  # (3, 1): broadcasts against the (2,) jerk
-        self._c = gains.c
+        self._a = tuple(float(v) for v in np.asarray(gains.a).ravel())
+        self._b = tuple(float(v) for v in gains.b)
+        self._c = tuple(float(v) for v in gains.c)
+
+    @property
+    def state(self) -> np.ndarray:
+        """(3, 2): rows c, dc, ddc (m, m/s, m/s^2); columns x, y (world). A copy."""
+        return np.array([self._x, self._y]).T
+
+    @property
+    def err_sum(self) -> np.ndarray:
+        """Summed ZMP error (x, y), m. A copy."""
+        return np.array(self._err)
 
     @property
     def com(self) -> np.ndarray:
         """COM position (x, y), m, world."""
-        return self.state[0]
+        return np.array((self._x[0], self._y[0]))
 
     @property
     def com_vel(self) -> np.ndarray:
         """COM velocity (x, y), m/s, world."""
-        return self.state[1]
+        return np.array((self._x[1], self._y[1]))
+
+    def com_xy(self) -> tuple[float, float, float, float]:
+        """COM position and velocity as floats: (x, y, vx, vy), m and m/s, world."""
+        return self._x[0], self._y[0], self._x[1], self._y[1]
 
     def zmp(self) -> np.ndarray:
         """Cart-table ZMP of the current state, eq. (8) (m, world)."""
-        return self.gains.c @ self.state
+        return np.array(self.zmp_xy())
 
-    def step(self, ref_now: np.ndarray, ref_future: np.ndarray) -> np.ndarray:
-        """Advance one dt. ref_now: p_ref[k] (2,); ref_future: p_ref[k+1..k+N] (N, 2).
+    def zmp_xy(self) -> tuple[float, float]:
+        """`zmp` as floats (x, y), m, world: p = C x, eq. (8)."""
+        c0, c1, c2 = self._c
+        x, y = self._x, self._y
+        return c0 * x[0] + c1 * x[1] + c2 * x[2], c0 * y[0] + c1 * y[1] + c2 * y[2]
 
-        Returns the jerk applied (2,), m/s^3.
+    def step(
+        self, ref_now: tuple[float, float] | np.ndarray, ref_future: np.ndarray
+    ) -> tuple[float, float]:
+        """Advance one dt. ref_now: p_ref[k] (x, y); ref_future: p_ref[k+1..k+N] (N, 2), m.
+
+        Returns the jerk applied (x, y), m/s^3.
         """
-        self.err_sum += self._c @ self.state - ref_now
-        u = -self._gi * self.err_sum - self._gx @ self.state - self._gd @ ref_future
-        self.state = self._a @ self.state + self._b * u
-        return u
+        preview_x, preview_y = (self._gd @ ref_future).tolist()  # sum_j Gd[j-1] p_ref[k+j]
+        zx, zy = self.zmp_xy()
+        ex, ey = self._err
+        ex += zx - float(ref_now[0])
+        ey += zy - float(ref_now[1])
+        self._err = (ex, ey)
+        ux = self._control(self._x, ex, preview_x)
+        uy = self._control(self._y, ey, preview_y)
+        self._x = self._advance(self._x, ux)
+        self._y = self._advance(self._y, uy)
+        return ux, uy
+
+    def _control(self, s: tuple[float, float, float], err: float, preview: float) -> float:
+        """Jerk u[k] = -Gi sum(e) - Gx x[k] - preview sum (eq. 14), one axis (m/s^3)."""
+        g0, g1, g2 = self._gx
+        return -self._gi * err - (g0 * s[0] + g1 * s[1] + g2 * s[2]) - preview
+
+    def _advance(self, s: tuple[float, float, float], u: float) -> tuple[float, float, float]:
+        """x[k+1] = A x[k] + B u[k], eq. (11), one axis."""
+        a0, a1, a2, a3, a4, a5, a6, a7, a8 = self._a
+        b0, b1, b2 = self._b
+        s0, s1, s2 = s
+        return (
+            (a0 * s0 + a1 * s1 + a2 * s2) + b0 * u,
+            (a3 * s0 + a4 * s1 + a5 * s2) + b1 * u,
+            (a6 * s0 + a7 * s1 + a8 * s2) + b2 * u,
+        )
 
     def transform(
         self, rot: float, before: tuple[float, float], after: tuple[float, float]
@@ -161,9 +208,9 @@ class PreviewAxes:
         to `after` -- the re-anchoring at touchdown (positions rotate about the anchor,
         velocities and accelerations only rotate)."""
         cr, sr = math.cos(rot), math.sin(rot)
-        m = np.array([[cr, -sr], [sr, cr]])
-        rel = self.state[0] - np.asarray(before)
-        self.state[0] = np.asarray(after) + m @ rel
-        self.state[1] = m @ self.state[1]
-        self.state[2] = m @ self.state[2]
-        self.err_sum = m @ self.err_sum
+        (x0, x1, x2), (y0, y1, y2) = self._x, self._y
+        rx, ry = x0 - before[0], y0 - before[1]
+        self._x = (after[0] + (cr * rx - sr * ry), cr * x1 - sr * y1, cr * x2 - sr * y2)
+        self._y = (after[1] + (sr * rx + cr * ry), sr * x1 + cr * y1, sr * x2 + cr * y2)
+        ex, ey = self._err
+        self._err = (cr * ex - sr * ey, sr * ex + cr * ey)
