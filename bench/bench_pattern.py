@@ -2,14 +2,27 @@
 
 Run: .venv/bin/python bench/bench_pattern.py [--steps 20] [--stride 0.05]
 Goals: pattern generator + IK p99 <= 0.5 ms per tick; 20-step PyBullet walk >= 5x real time.
+
+Issue 16, old code path against new in one run: the pattern generator node's CPU per 5 ms tick
+(`PatternGeneratorNode.on_robot_state`, the service's whole tick core: pattern, IK, messages)
+on the same walk, once with the code of a baseline commit (extracted into a temporary
+directory, run in its own interpreter) and once with this tree's, alternately, three times
+each; printed with the load average, the ratio, and how far the two walks' joint commands
+differ. RAILSTEP_PG_BASELINE (a commit, default 2527022: before the issue 16 work on the
+pattern generator) chooses the old path.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
 import statistics
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -161,6 +174,90 @@ def bench_leg_moment(n: int = 20000) -> tuple[float, float]:
     return out[0], out[1]
 
 
+REPO = Path(__file__).resolve().parents[1]
+BASELINE = os.environ.get("RAILSTEP_PG_BASELINE", "2527022")
+
+# Runs in the interpreter of one code tree (its root first on sys.path): a walk of the robot
+# core, the navigator node and the pattern generator node in lockstep (tests/lockstep.py) to
+# a target that takes straight, turning and sideways steps; the pattern generator node's
+# calls are timed in process CPU. Prints {"cpu_s", "ticks", "q"} as JSON.
+_NODE_HARNESS = """
+import json, sys, time
+from robot_sim.kinematic_backend import KinematicBackend
+from schemas import JointCommand, Target
+from tests.lockstep import Lockstep
+
+stack = Lockstep(KinematicBackend())
+stack.send_target(Target(t=0.0, x=0.6, y=0.2, theta=0.8, source="bench"))
+node, spent, commands = stack.pgn, [0.0, 0], []
+on_robot_state = node.on_robot_state
+
+def timed(state):
+    t0 = time.process_time()
+    out = on_robot_state(state)
+    spent[0] += time.process_time() - t0
+    spent[1] += 1
+    commands.extend(m.positions for m in out if isinstance(m, JointCommand))
+    return out
+
+node.on_robot_state = timed
+stack.run(float(sys.argv[1]))
+print(json.dumps({"cpu_s": spent[0], "ticks": spent[1], "q": commands}))
+"""
+
+
+def _node_run(tree: Path, seconds: float) -> dict:  # type: ignore[type-arg]
+    """One timed walk (`_NODE_HARNESS`) with the code of `tree`."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run(
+        [sys.executable, "-c", _NODE_HARNESS, str(seconds)],
+        cwd=tree, env=env, capture_output=True, text=True, check=True, timeout=600,
+    )  # fmt: skip
+    return json.loads(out.stdout.splitlines()[-1])
+
+
+def bench_node_old_vs_new(
+    baseline: str = BASELINE, seconds: float = 12.0, rounds: int = 3
+) -> dict[str, float]:
+    """CPU per tick (s) of the pattern generator node with the baseline's code and this tree's,
+    the same walk alternately `rounds` times each (median), the load average around it, and
+    the largest difference (rad) between the two walks' joint commands."""
+    with tempfile.TemporaryDirectory(prefix="railstep-pg-baseline-") as tmp:
+        archive = subprocess.run(
+            ["git", "-C", str(REPO), "archive", "--format=tar", baseline],
+            capture_output=True, check=True,
+        )  # fmt: skip
+        tar_path = Path(tmp) / "baseline.tar"
+        tar_path.write_bytes(archive.stdout)
+        old_tree = Path(tmp) / "tree"
+        with tarfile.open(tar_path) as tar:
+            tar.extractall(old_tree, filter="data")
+        load_before = os.getloadavg()[0]
+        old: list[float] = []
+        new: list[float] = []
+        q_old = q_new = None
+        for _ in range(rounds):
+            for tree, times in ((old_tree, old), (REPO, new)):
+                run = _node_run(tree, seconds)
+                times.append(run["cpu_s"] / run["ticks"])
+                if tree == REPO:
+                    q_new = np.array(run["q"])
+                else:
+                    q_old = np.array(run["q"])
+        load_after = os.getloadavg()[0]
+    assert q_old is not None and q_new is not None
+    same_shape = q_old.shape == q_new.shape
+    return {
+        "old_s": statistics.median(old),
+        "new_s": statistics.median(new),
+        "ratio": statistics.median(old) / statistics.median(new),
+        "load_before": load_before,
+        "load_after": load_after,
+        "ticks": float(len(q_new)),
+        "max_dq": float(np.max(np.abs(q_old - q_new))) if same_shape else math.inf,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20)
@@ -175,6 +272,17 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  PG + IK  : median {t['pg_ik_median_ms']:.3f} ms  mean {t['pg_ik_mean_ms']:.3f} ms"
         f"  p99 {t['pg_ik_p99_ms']:.3f} ms  (goal p99 <= 0.5 ms)"
+    )
+    ab = bench_node_old_vs_new()
+    print(
+        f"pattern generator node CPU per 5 ms tick (on_robot_state: pattern, IK, messages), "
+        f"old code ({BASELINE}) vs this tree, same walk, median of 3 each, load average "
+        f"{ab['load_before']:.2f} -> {ab['load_after']:.2f}:"
+    )
+    print(
+        f"  old {1e3 * ab['old_s']:.3f} ms  new {1e3 * ab['new_s']:.3f} ms  "
+        f"-> {ab['ratio']:.2f}x cheaper (goal >= 2x, new <= 0.25 ms); joint commands of the "
+        f"{ab['ticks']:.0f} ticks differ by at most {ab['max_dq']:.1e} rad"
     )
     before, after = bench_leg_moment()
     print(
