@@ -8,10 +8,13 @@ the control link (the unix socket that bypasses the router, `services/common/con
    tick of lag (the physics step overlaps the pattern generator's work), each over zenoh
    (`--control-link off`) and over the control link, interleaved in one run (A/B on the same
    load). Measured over a window after start-up: ticks per wall second, the robot's share of
-   fresh commands (computed from a state at most one tick old, its exit line) and the CPU per
-   tick of robot, pattern generator and router (from /proc).
+   fresh commands (computed from a state at most one tick old, its exit line), on the link
+   the share of ticks that executed exactly the answer to the state `lag` ticks back and the
+   answers superseded (the pipeline's account, its exit line), and the CPU per tick of robot,
+   pattern generator and router (from /proc).
 2. The whole `railstep up --speed 5` (recorder included) walking to a new target every 5 s,
-   over zenoh and over the control link (the default).
+   over zenoh and over the control link at up's default lag, then over the link at lag 0 and
+   lag 1 side by side.
 
 Printed: ticks per wall second and the multiple of real time (200 ticks/s = 1x), CPU per tick,
 the link / zenoh ratios, and for the whole stack each service's CPU as a share of one core and
@@ -54,6 +57,30 @@ def client(router: str) -> list[str]:
 
 WARMUP_S = 2.0  # after the robot's first state: the link is up, the caches warm
 FRESH = re.compile(r"fresh commands (\d+)/(\d+) ticks")
+PIPELINE = re.compile(r"tick\(s\) back on (\d+)/(\d+) ticks .* (\d+) superseded")
+
+
+@dataclass
+class Pipeline:
+    """The robot exit line's control-link account: share of due ticks that executed exactly
+    their answer (1.0 with none due, or the link off: then `superseded` is None)."""
+
+    on_time: float = 1.0
+    superseded: int | None = None
+
+    def __str__(self) -> str:
+        if self.superseded is None:
+            return "no link"
+        return f"on time {self.on_time:.2%}, superseded {self.superseded}"
+
+
+def pipeline_of(report: str) -> Pipeline:
+    """The robot exit line's pipeline account."""
+    match = PIPELINE.search(report)
+    if match is None:
+        return Pipeline()
+    on_time, due, superseded = (int(g) for g in match.groups())
+    return Pipeline(on_time / due if due else 1.0, superseded)
 
 
 @dataclass
@@ -64,6 +91,7 @@ class PairRun:
     rate: float
     fresh: float
     cpu_ms: dict[str, float]
+    pipeline: Pipeline
 
     @property
     def cpu_total_ms(self) -> float:
@@ -133,7 +161,7 @@ def unpaced_pair(lag: int | None, link: bool = False) -> PairRun:
         shutil.rmtree(state, ignore_errors=True)
     ticks = max(1.0, (t1 - t0) / TICK_S)
     cpu_ms = {name: (cpu1[name] - cpu0[name]) / ticks * 1e3 for name in processes}
-    return PairRun(ticks / wall, fresh_share(report), cpu_ms)
+    return PairRun(ticks / wall, fresh_share(report), cpu_ms, pipeline_of(report))
 
 
 def cpu_seconds_by_service(parent: int) -> dict[str, float]:
@@ -156,14 +184,18 @@ def cpu_seconds_by_service(parent: int) -> dict[str, float]:
     return found
 
 
-def whole_stack(speed: float, link: bool = True) -> tuple[float, dict[str, float], float]:
-    """Ticks per wall second, each service's share of one core while walking, and the robot's
-    fresh-command share, over the control link (`link`, the default) or zenoh."""
+def whole_stack(
+    speed: float, link: bool = True, lag: int | None = None
+) -> tuple[float, dict[str, float], float, Pipeline]:
+    """Ticks per wall second, each service's share of one core while walking, the robot's
+    fresh-command share and its pipeline account, over the control link (`link`, the default)
+    or zenoh, at `lag` ticks of command lag (None: up's default)."""
     router, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    lag_flags = [] if lag is None else ["--command-lag", str(lag)]
     up = subprocess.Popen(
         [sys.executable, "-m", "operator_cli.cli", "up", "--speed", str(speed), "--port",
          str(port), "--router", router, "--log-dir", "/tmp/railstep-bench-logs",
-         "--control-link", "auto" if link else "off"],
+         "--control-link", "auto" if link else "off", *lag_flags],
         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
     url = f"http://127.0.0.1:{port}"
@@ -178,13 +210,14 @@ def whole_stack(speed: float, link: bool = True) -> tuple[float, dict[str, float
         up.send_signal(signal.SIGINT)
         out = up.communicate(timeout=30)[0]
     shares = {name: (after[name] - before.get(name, 0.0)) / wall for name in sorted(after)}
-    return robot_rate(out), shares, fresh_share(out)
+    return robot_rate(out), shares, fresh_share(out), pipeline_of(out)
 
 
 def print_pair(name: str, run: PairRun) -> None:
     cpu = ", ".join(f"{k} {v:.2f}" for k, v in run.cpu_ms.items())
     print(f"  {name:22s} {run.rate:6.0f} ticks/s = {run.rate / TICKS_PER_S:.2f}x, fresh "
-          f"{run.fresh:6.1%}, CPU/tick {run.cpu_total_ms:.2f} ms ({cpu})")  # fmt: skip
+          f"{run.fresh:6.1%}, {run.pipeline}, CPU/tick {run.cpu_total_ms:.2f} ms "
+          f"({cpu})")  # fmt: skip
 
 
 def main() -> None:
@@ -204,10 +237,10 @@ def main() -> None:
               f"{link.cpu_total_ms / zenoh.cpu_total_ms:.2f}")  # fmt: skip
     print(f"  lag 1 / lag 0 over the link: {runs[1, True].rate / runs[0, True].rate:.2f}")
     stacks = {link: whole_stack(5.0, link) for link in (False, True)}
-    for link, (rate, shares, fresh) in stacks.items():
+    for link, (rate, shares, fresh, pipeline) in stacks.items():
         how = "control link" if link else "zenoh, --control-link off"
         print(f"railstep up --speed 5, walking, {how}: {rate:.0f} ticks/s = "
-              f"{rate / TICKS_PER_S:.2f}x, fresh {fresh:.1%}")  # fmt: skip
+              f"{rate / TICKS_PER_S:.2f}x, fresh {fresh:.1%}, {pipeline}")  # fmt: skip
         print(f"  CPU, share of one core ({sum(shares.values()):.0%} of {os.cpu_count()} cores):")
         for name, share in shares.items():
             print(f"    {name:18s} {share:5.0%}")
@@ -215,9 +248,15 @@ def main() -> None:
         cores = per_tick * 5 * TICKS_PER_S
         print(f"  CPU per tick {per_tick * 1e3:.2f} ms: 5x (1000 ticks/s) would take {cores:.1f} "
               f"cores, the robot's serial loop {alone_share(alone.rate):.0%} of one")  # fmt: skip
-    (zr, zs, _), (lr, ls, _) = stacks[False], stacks[True]
+    (zr, zs, *_), (lr, ls, *_) = stacks[False], stacks[True]
     print(f"  link / zenoh: ticks/s {lr / zr:.2f}, CPU per tick "
           f"{(sum(ls.values()) / lr) / (sum(zs.values()) / zr):.2f}")  # fmt: skip
+    lags = {lag: whole_stack(5.0, True, lag) for lag in (0, 1)}  # side by side, one load
+    for lag, (rate, shares, fresh, pipeline) in lags.items():
+        print(f"railstep up --speed 5 --command-lag {lag}, walking, control link: {rate:.0f} "
+              f"ticks/s = {rate / TICKS_PER_S:.2f}x, fresh {fresh:.1%}, {pipeline}, CPU per "
+              f"tick {sum(shares.values()) / rate * 1e3:.2f} ms")  # fmt: skip
+    print(f"  lag 1 / lag 0, whole stack: ticks/s {lags[1][0] / lags[0][0]:.2f}")
 
 
 def alone_share(alone_rate: float) -> float:

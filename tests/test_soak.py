@@ -2,9 +2,11 @@
 with a random world target every 2-6 s, watched over Zenoh and REST: the robot never falls, no
 service is restarted, every service's resident memory stays flat (< 5% growth after warm-up),
 and the MCAP recording is complete -- every 5 ms robot state from the first the recorder heard
-to the robot's last. RAILSTEP_SOAK_S (simulated s) and RAILSTEP_SOAK_SPEED shorten or speed it.
+to the robot's last. RAILSTEP_SOAK_S (simulated s) and RAILSTEP_SOAK_SPEED shorten or speed it;
+RAILSTEP_SOAK_LAG passes ``--command-lag`` to ``railstep up`` (unset: up's default).
 
-The figures (speed reached, memory per service, message counts) are printed.
+The figures (speed reached, memory per service, message counts, the robot's exit line with its
+control-link pipeline account) are printed, the robot's line also when the soak fails.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from tests.test_stack_e2e import Stack
 
 SOAK_S = float(os.environ.get("RAILSTEP_SOAK_S", "3600"))
 SOAK_SPEED = float(os.environ.get("RAILSTEP_SOAK_SPEED", "5"))
+SOAK_LAG = os.environ.get("RAILSTEP_SOAK_LAG")  # ticks of command lag, or None
 WARM_UP_S = max(60.0, 0.1 * SOAK_S)  # simulated s before the memory baseline
 TARGET_EVERY_S = (2.0, 6.0)  # simulated s between two targets
 TARGET_RADIUS_M = 0.8  # world targets drawn uniformly in this disc, yaw uniform
@@ -65,7 +68,8 @@ def random_target(rng: random.Random) -> dict:
 def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete_mcap(
     tmp_path, record_property
 ):
-    stack = Stack(tmp_path, speed=SOAK_SPEED)
+    lag = () if SOAK_LAG is None else ("--command-lag", SOAK_LAG)
+    stack = Stack(tmp_path, speed=SOAK_SPEED, up_args=lag)
     latest = LatestState()
     try:
         stack.wait_healthy()
@@ -99,9 +103,10 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
     finally:
         if stack.process.poll() is None:
             stack.stop()
+        up_stdout = stack.process.stdout.read()
+        print("".join(f"\n  {line}" for line in up_stdout.splitlines() if "robot: stopped" in line))
     assert latest.fallen_at is None, f"fell at {latest.fallen_at:.2f} s"
     assert baseline is not None
-    up_stdout = stack.process.stdout.read()
     print(f"\nsoak: {sim:.0f} s simulated in {wall:.0f} s wall = {sim / wall:.2f}x, "
           f"{targets} targets, 0 falls, 0 restarts")  # fmt: skip
     growth = {n: final[n] / baseline[n] - 1.0 for n in pids}

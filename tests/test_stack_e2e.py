@@ -18,6 +18,7 @@ import sys
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -43,9 +44,11 @@ SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "ap
 
 class Stack:
     """``railstep up`` in its own state directory: secured (credentials made there, the
-    router's ACL) unless ``insecure``."""
+    router's ACL) unless ``insecure``; ``up_args``: more of up's flags (e.g. --command-lag)."""
 
-    def __init__(self, tmp: Path, speed: float = SPEED, insecure: bool = False) -> None:
+    def __init__(
+        self, tmp: Path, speed: float = SPEED, insecure: bool = False, up_args: Sequence[str] = ()
+    ) -> None:
         self.router = free_tcp_endpoint()
         self.port = int(free_tcp_endpoint().rsplit(":", 1)[1])
         self.foxglove_port = int(free_tcp_endpoint().rsplit(":", 1)[1])
@@ -72,6 +75,7 @@ class Stack:
                 "--foxglove-port",
                 str(self.foxglove_port),
                 *security,
+                *up_args,
             ],
             stdout=subprocess.PIPE,
             stderr=(tmp / "up.err").open("w"),
