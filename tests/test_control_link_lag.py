@@ -1,0 +1,105 @@
+"""Walking with the control link's pipelining lag, on the real PyBullet robot (DIRECT), exactly
+repeatable: the backend behind a delay line of ``lag`` ticks executes each tick the targets
+computed from the state ``lag`` ticks older than lockstep would (what the robot does at
+``--command-lag 1``: the tick after state k executes the answer to state k - 1).
+
+At one tick of lag the walks of test_walk_pybullet keep their accuracy (no fall, every
+touchdown within 5 mm and 2 deg of its milestone, the final stance within 1.5 cm and 3 deg),
+and the service cores in one process stand up under the soak's random world targets.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import deque
+
+import numpy as np
+import pytest
+
+from robot_sim.backend import Observation
+from schemas import JOINT_COMMAND_PERIOD_S
+
+pybullet_backend = pytest.importorskip("robot_sim.pybullet_backend")
+
+LAG_TICKS = 1
+SOAK_LAG_S = 120.0  # simulated s of the soak's target stream at lag 1 (in one process)
+
+
+class DelayedBackend:
+    """``backend`` whose `step` executes the targets given ``lag`` steps before (the first
+    ``lag`` steps hold the targets it was standing on); everything else is ``backend``'s."""
+
+    def __init__(self, backend, lag: int) -> None:  # type: ignore[no-untyped-def]
+        self.backend, self.lag = backend, lag
+        self._line: deque[np.ndarray] = deque()
+
+    def reset(self, left_sole, right_sole) -> Observation:  # type: ignore[no-untyped-def]
+        """Reset the robot; the delay line starts empty."""
+        self._line.clear()
+        return self.backend.reset(left_sole, right_sole)
+
+    def step(self, joint_targets: np.ndarray, dt: float = JOINT_COMMAND_PERIOD_S) -> Observation:
+        """Step ``dt`` s on the targets ``lag`` steps old (until there are some: these)."""
+        self._line.append(np.array(joint_targets, dtype=float))
+        targets = self._line.popleft() if len(self._line) > self.lag else self._line[0]
+        return self.backend.step(targets, dt)
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        return getattr(self.backend, name)
+
+
+def test_the_delay_line_executes_the_targets_lag_steps_back() -> None:
+    class Recorder:
+        def __init__(self) -> None:
+            self.stepped: list[float] = []
+
+        def step(self, targets, dt):  # type: ignore[no-untyped-def]
+            self.stepped.append(float(targets[0]))
+
+    recorder = Recorder()
+    delayed = DelayedBackend(recorder, 2)
+    for k in range(5):
+        delayed.step(np.full(12, float(k)))
+    assert recorder.stepped == [0.0, 0.0, 0.0, 1.0, 2.0]
+
+
+@pytest.mark.parametrize(
+    "name", ["straight_20", "turn_180_in_place", "pivot_turns", "random_landing_area"]
+)
+def test_at_one_tick_of_lag_the_walks_land_within_5_mm_and_2_deg(name: str) -> None:
+    from services.simulation.walk import footstep_source, walk
+    from tests.test_walk_pybullet import PLANS, START, check_walk
+
+    backend = pybullet_backend.PyBulletBackend()
+    try:
+        result = walk(
+            DelayedBackend(backend, LAG_TICKS), footstep_source(PLANS[name]), start=START,
+            max_time=40.0,
+        )  # fmt: skip
+    finally:
+        backend.close()
+    check_walk(result, PLANS[name])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12])
+def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
+    """The soak's random world targets every 2-6 s through the service cores, lag 1 (slow
+    suite: ~4 min on a loaded 2-core machine)."""
+    from schemas import Target
+    from tests.lockstep import Lockstep
+    from tests.test_soak import TARGET_EVERY_S, random_target
+
+    rng = random.Random(seed)
+    backend = pybullet_backend.PyBulletBackend()
+    try:
+        stack = Lockstep(DelayedBackend(backend, LAG_TICKS))
+        state = stack.tick()
+        while stack.t < SOAK_LAG_S and not state.fallen:
+            target = Target(t=stack.t, frame="world", source="soak", **random_target(rng))
+            stack.send_target(target)
+            state = stack.run(rng.uniform(*TARGET_EVERY_S))
+    finally:
+        backend.close()
+    assert not state.fallen, f"fell at {state.t:.2f} s"
+    assert stack.core.counters.holds == 0
