@@ -66,7 +66,7 @@ class _TimedCore:
 
     PARTS = ("physics", "measure", "command", "messages", "rest")
 
-    def __init__(self, backend: PyBulletBackend) -> None:
+    def __init__(self, backend: PyBulletBackend, joint_state_per_tick: bool = False) -> None:
         self.backend = backend
         self.core = RobotCore(backend)
         self.spent = dict.fromkeys(self.PARTS, 0.0)
@@ -74,7 +74,15 @@ class _TimedCore:
         self.fallen = False
         for name, part in (("_measure", "measure"), ("_command", "command")):
             setattr(backend, name, self._timed(getattr(backend, name), part))
-        self.core._robot_state = self._timed(self.core._robot_state, "messages")  # type: ignore[method-assign]
+        messages = self.core._robot_state
+        if joint_state_per_tick:  # as before: a JointState validated every tick
+
+            def messages():  # type: ignore[no-untyped-def]
+                joint_state_message(self.core.obs)
+                return robot_state()
+
+            robot_state = self.core._robot_state
+        self.core._robot_state = self._timed(messages, "messages")  # type: ignore[method-assign]
         self._step = backend.step
         backend.step = self._timed_step  # type: ignore[method-assign]
 
@@ -124,15 +132,18 @@ def _walk_targets(steps: int = 8) -> list[np.ndarray]:
 
 def bench_robot_tick(chunk: int = 50) -> None:
     """RobotCore ticks of a walk on the settings before issue 16, on five physics calls per tick
-    (before batching) and on today's, interleaved in chunks so all see the same machine load:
-    the tick's CPU broken down, physics (the stepSimulation calls) and Python (state reads and
-    Observation: measure; motor command; messages; the core's own: rest) apart."""
+    with a JointState per tick (as before the last two changes) and on today's, interleaved in
+    chunks so all see the same machine load: the tick's CPU broken down, physics (the
+    stepSimulation calls) and Python (state reads and Observation: measure; motor command;
+    messages; the core's own: rest) apart."""
     targets = _walk_targets()
     cores = {
-        "before issue 16 (18 links, per-joint commands)": _TimedCore(
-            _PerJointCommand(**LEGACY_SOLVER)
+        "before issue 16 (18 links, per-joint commands, JointState per tick)": _TimedCore(
+            _PerJointCommand(**LEGACY_SOLVER), joint_state_per_tick=True
         ),
-        "five physics calls per tick": _TimedCore(PyBulletBackend(batch_steps=False)),
+        "five physics calls per tick, JointState per tick": _TimedCore(
+            PyBulletBackend(batch_steps=False), joint_state_per_tick=True
+        ),
         "now (defaults: one call per tick)": _TimedCore(PyBulletBackend()),
     }
     load = os.getloadavg()[0]
