@@ -18,17 +18,22 @@ import fcntl
 import json
 import logging
 import os
+import struct
 import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Literal, NamedTuple
 
+from mcap._chunk_builder import ChunkBuilder
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex, Statistics
 from mcap.writer import CompressionType, Writer
 
+from schemas.errors import MessageError
 from schemas.messages import Message
 from schemas.rates import MCAP_FLUSH_PERIOD_S
-from schemas.registry import check_key_for, encode, json_schema, schema_name
+from schemas.registry import check_key_for, encode, json_schema, model_for_key, schema_name
 from services.common.closing import Closing
 from services.common.errors import RecordingError
 from services.common.mcap_chunk_index_spill import spill_chunk_indexes
@@ -49,6 +54,8 @@ from services.common.mcap_read import (
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
+    "ChunkAppender",
+    "EncodedMessage",
     "LIBRARY",
     "MCAP_MAGIC",
     "MESSAGE_ENCODING",
@@ -78,6 +85,88 @@ _COMPRESSION = {
 }
 LIBRARY = "railstep"
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes; the timer usually closes chunks well before
+
+
+class EncodedMessage(NamedTuple):
+    """A message already encoded as JSON, to write: canonical key, its model, the JSON, log and
+    publish time (ns)."""
+
+    key: str
+    model: type[Message]
+    payload: bytes
+    log_time_ns: int
+    publish_time_ns: int
+
+
+# A Message record's header: opcode, record length, channel id, sequence, log and publish time.
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+_MESSAGE_FIELDS_SIZE = _MESSAGE_HEADER.size - 9  # the record length counts what follows it
+
+
+class ChunkAppender:
+    """Adds messages to an mcap ``Writer``'s open chunk as ``Writer.add_message`` does, byte for
+    byte, at a third of its cost: one packed header per message, no record object.
+
+    Why: at 1,000 ticks/s the recorder writes 3,000 messages a second; mcap's add_message
+    builds a record dataclass and five small writes and seeks per message (~15 us).
+    It reaches into mcap's private chunk builder and statistics (``Writer.__chunk_builder``,
+    ``__statistics``, ``__chunk_size``, ``__maybe_finalize_chunk``), so it checks it finds them
+    (``available``; else messages go through ``add_message``) and
+    ``tests/test_mcap.py`` checks the files are the same as add_message writes.
+    """
+
+    def __init__(self, writer: Writer) -> None:
+        self._writer = writer
+        self._builder = getattr(writer, "_Writer__chunk_builder", None)
+        self._statistics = getattr(writer, "_Writer__statistics", None)
+        self._chunk_size = getattr(writer, "_Writer__chunk_size", None)
+        self._maybe_finalize = getattr(writer, "_Writer__maybe_finalize_chunk", None)
+        self.available = (
+            isinstance(self._builder, ChunkBuilder)
+            and isinstance(self._statistics, Statistics)
+            and isinstance(self._chunk_size, int)
+            and callable(self._maybe_finalize)
+            and hasattr(self._builder.record_writer, "_buffer")
+        )
+        if not self.available:
+            logger.info("this mcap's writer is not the one known: messages go one by one")
+
+    def add(self, messages: Iterable[tuple[int, int, int, int, bytes]]) -> None:
+        """Add each (channel id, sequence, log time, publish time, data) in order."""
+        if not self.available:
+            for channel_id, sequence, log_time, publish_time, data in messages:
+                self._writer.add_message(channel_id, log_time, data, publish_time, sequence)
+            return
+        builder, statistics = self._builder, self._statistics
+        counts = statistics.channel_message_counts
+        indices = builder.message_indices
+        buffer = builder.record_writer._buffer
+        pack = _MESSAGE_HEADER.pack
+        for channel_id, sequence, log_time, publish_time, data in messages:
+            if statistics.message_count == 0 or log_time < statistics.message_start_time:
+                statistics.message_start_time = log_time
+            if log_time > statistics.message_end_time:
+                statistics.message_end_time = log_time
+            counts[channel_id] = counts.get(channel_id, 0) + 1
+            statistics.message_count += 1
+            if builder.num_messages == 0 or log_time < builder.message_start_time:
+                builder.message_start_time = log_time
+            if log_time > builder.message_end_time:
+                builder.message_end_time = log_time
+            index = indices.get(channel_id)
+            if not index:
+                index = indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+            offset = buffer.tell()
+            index.records.append((log_time, offset))
+            builder.num_messages += 1
+            buffer.write(
+                pack(Opcode.MESSAGE, _MESSAGE_FIELDS_SIZE + len(data), channel_id, sequence,
+                     log_time, publish_time)
+            )  # fmt: skip
+            buffer.write(data)
+            if offset + _MESSAGE_HEADER.size + len(data) > self._chunk_size:
+                self._maybe_finalize()
+                buffer = builder.record_writer._buffer  # a new chunk: a new buffer
 
 
 class Attachment(NamedTuple):
@@ -131,6 +220,7 @@ class McapLogWriter(Closing):
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
         )
         self._chunk_indexes = spill_chunk_indexes(self._writer, self.path.parent)
+        self._appender = ChunkAppender(self._writer)
         self._writer.start(profile="", library=LIBRARY)
         for name, values in (metadata or {}).items():
             self._writer.add_metadata(name, dict(values))
@@ -204,6 +294,34 @@ class McapLogWriter(Closing):
                     sequence=self._written,
                 )
                 self._written += 1
+
+    def write_encoded(self, messages: Iterable[EncodedMessage]) -> None:
+        """Record each message already encoded (a block's ticks), in order, under one lock.
+
+        The caller vouches that each payload is the JSON of a valid ``model`` message (e.g. a
+        slice of a validated block, ``services.recorder.block_json``); each (key, model) pair
+        is checked once."""
+        checked: set[tuple[str, type[Message]]] = set()
+        messages = list(messages)
+        for message in messages:
+            if (message.key, message.model) not in checked:
+                if model_for_key(message.key) is not message.model:
+                    raise MessageError(
+                        f"{message.key}: expects {model_for_key(message.key).__name__}, "
+                        f"got {message.model.__name__}"
+                    )
+                checked.add((message.key, message.model))
+        with self._lock:
+            if self._closed:
+                raise RecordingError(f"{self.path}: writer is closed")
+            first = self._written
+            # channels first: registering one writes into the open chunk
+            channels = [self._channel_for(m.key, m.model) for m in messages]
+            self._appender.add(
+                (channel, first + k, m.log_time_ns, m.publish_time_ns, m.payload)
+                for k, (channel, m) in enumerate(zip(channels, messages, strict=True))
+            )
+            self._written += len(messages)
 
     @property
     def bytes_written(self) -> int:

@@ -32,6 +32,7 @@ from typing import Any, NamedTuple, Protocol
 
 from schemas.keys import JOINT_COMMAND_KEY, JOINT_STATE_KEY, ROBOT_STATE_KEY
 from schemas.messages import (
+    JointCommand,
     JointCommands,
     JointState,
     LogRecord,
@@ -39,10 +40,14 @@ from schemas.messages import (
     Milestone,
     NavigatorPlan,
     RobotState,
+    RobotTick,
     RobotTicks,
     Target,
 )
+from schemas.registry import encode
+from services.common.mcap_log import EncodedMessage, seconds_to_ns
 from services.recorder import foxglove
+from services.recorder.block_json import slice_joint_commands, slice_robot_ticks
 from services.recorder.foxglove_schemas import FRAME_TRANSFORMS, LOG, SCENE_UPDATE, foxglove_schema
 
 TF_TOPIC = "foxglove/tf"
@@ -96,7 +101,8 @@ class FoxgloveDeriver:
         self._scene_period_ns = round(1e9 / scene_rate_hz)
         self._body_period_ns = round(body_period_s * 1e9)
         self._state: RobotState | None = None
-        self._joints: JointState | None = None
+        # a block's tick stands for its JointState until one is needed (a few ticks in 20)
+        self._joints: JointState | RobotTick | None = None
         self._milestones: OrderedDict[int, Milestone] = OrderedDict()
         self._target: tuple[float, float, float] | None = None
         self._rail: tuple[tuple[float, float], tuple[float, float]] | None = None
@@ -116,18 +122,13 @@ class FoxgloveDeriver:
             newest = message.ticks[-1]
             out = self.on_message(ROBOT_STATE_KEY, newest.state, time_ns)
             return out + self.on_message(JOINT_STATE_KEY, newest.joint_state(), time_ns)
+        if isinstance(message, JointState):
+            return self.on_joints(message, time_ns)
+        if isinstance(message, RobotState):
+            return self.on_state(message, time_ns)
         out = self.tick(time_ns)
         scene_now = False
-        if isinstance(message, JointState):
-            self._joints = message
-            if self._state is not None and self._due(self._last_tf_ns, self._tf_period_ns, time_ns):
-                self._last_tf_ns = time_ns
-                tf = foxglove.frame_transforms(self._state, message, time_ns)
-                out.append(Derived(TF_TOPIC, FRAME_TRANSFORMS, _json(tf), time_ns))
-        elif isinstance(message, RobotState):
-            self._state = message
-            scene_now = self._due(self._last_scene_ns, self._scene_period_ns, time_ns)
-        elif isinstance(message, Milestone):
+        if isinstance(message, Milestone):
             self._on_milestone(message)
             scene_now = True
         elif isinstance(message, NavigatorPlan):
@@ -146,6 +147,31 @@ class FoxgloveDeriver:
             self._last_scene_ns = time_ns
             out.append(Derived(SCENE_TOPIC, SCENE_UPDATE, _json(self._scene(time_ns)), time_ns))
         return out
+
+    def on_state(self, state: RobotState, time_ns: int) -> list[Derived]:
+        """What a robot state arriving at ``time_ns`` gives: the scene when due."""
+        out = self.tick(time_ns)
+        self._state = state
+        if self._due(self._last_scene_ns, self._scene_period_ns, time_ns):
+            self._last_scene_ns = time_ns
+            out.append(Derived(SCENE_TOPIC, SCENE_UPDATE, _json(self._scene(time_ns)), time_ns))
+        return out
+
+    def on_joints(self, joints: JointState | RobotTick, time_ns: int) -> list[Derived]:
+        """What joint measurements (a JointState, or a block's tick, which holds them)
+        arriving at ``time_ns`` give: the frame transforms when due."""
+        out = self.tick(time_ns)
+        self._joints = joints
+        if self._state is not None and self._due(self._last_tf_ns, self._tf_period_ns, time_ns):
+            self._last_tf_ns = time_ns
+            tf = foxglove.frame_transforms(self._state, self._joint_state(), time_ns)
+            out.append(Derived(TF_TOPIC, FRAME_TRANSFORMS, _json(tf), time_ns))
+        return out
+
+    def _joint_state(self) -> JointState | None:
+        if isinstance(self._joints, RobotTick):
+            self._joints = self._joints.joint_state()
+        return self._joints
 
     def tick(self, time_ns: int) -> list[Derived]:
         """The periodic robot body, if due at ``time_ns``."""
@@ -180,7 +206,7 @@ class FoxgloveDeriver:
         return foxglove.scene(
             time_ns,
             state=self._state,
-            joints=self._joints,
+            joints=self._joint_state(),
             milestones=sorted(self._milestones.values(), key=lambda m: m.i),
             target=self._target,
             rail=self._rail,
@@ -204,6 +230,38 @@ def unpack(message: Message) -> list[tuple[str, Message, float]]:
     if isinstance(message, JointCommands):
         return [(JOINT_COMMAND_KEY, tick.command, tick.age_s) for tick in message.ticks]
     return []
+
+
+def encoded_ticks(
+    message: Message, payload: bytes | None = None
+) -> list[tuple[str, type[Message], bytes, float, float]] | None:
+    """The per-tick messages a block holds, oldest first, each as (canonical key, model, its
+    JSON, its stamp t in s, its age in wall s before the block was published); None for a
+    message that is no block. ``payload``: the block's JSON, which ``message`` was validated
+    from; each tick's JSON is cut from it when it can be (``block_json``), else encoded."""
+    if payload is not None and not isinstance(payload, bytes):
+        payload = bytes(payload)
+    if isinstance(message, RobotTicks):
+        ticks = message.ticks
+        stamps = [tick.state.t for tick in ticks]
+        sliced = None if payload is None else slice_robot_ticks(payload, stamps)
+        if sliced is None:
+            sliced = [(encode(tick.state), encode(tick.joint_state())) for tick in ticks]
+        out: list[tuple[str, type[Message], bytes, float, float]] = []
+        for tick, t, (state_json, joints_json) in zip(ticks, stamps, sliced, strict=True):
+            out.append((ROBOT_STATE_KEY, RobotState, state_json, t, tick.age_s))
+            out.append((JOINT_STATE_KEY, JointState, joints_json, t, tick.age_s))
+        return out
+    if isinstance(message, JointCommands):
+        ticks = message.ticks
+        commands = None if payload is None else slice_joint_commands(payload, len(ticks))
+        if commands is None:
+            commands = [encode(tick.command) for tick in ticks]
+        return [
+            (JOINT_COMMAND_KEY, JointCommand, data, tick.command.t, tick.age_s)
+            for tick, data in zip(ticks, commands, strict=True)
+        ]
+    return None
 
 
 @dataclass(frozen=True)
@@ -245,6 +303,9 @@ class Writer(Protocol):
 
     def write_many(self, items: Iterable[tuple[str, Message, int]]) -> None:
         """Write each (canonical key, railstep message, log time in ns), in order."""
+
+    def write_encoded(self, messages: Iterable[EncodedMessage]) -> None:
+        """Write each message already encoded as JSON (valid for its model), in order."""
 
     def write_json(
         self,
@@ -312,28 +373,45 @@ class Recorder:
         """Record ``message`` received on canonical ``key`` now."""
         self.record(key, message, self._clock_ns())
 
-    def record(self, key: str, message: Message, now: int) -> None:
+    def record(self, key: str, message: Message, now: int, payload: bytes | None = None) -> None:
         """Record ``message`` received on canonical ``key`` at ``now`` (wall clock, ns); a block
-        as the per-tick messages it holds (see the module's docstring)."""
+        as the per-tick messages it holds (see the module's docstring). ``payload``: the JSON
+        ``message`` was validated from, if at hand (a block's ticks are then cut from it)."""
         with self._lock:
             if self._closed or self._writer is None:
                 return
             # Rotate first: a message at or past the limit opens the next part.
             self._maybe_rotate_locked(now)
-            ticks = unpack(message)
-            if not ticks:
+            ticks = encoded_ticks(message, payload)
+            if ticks is None:
                 self._write_locked(key, message, now)
                 return
-            logged_ticks = []
-            for tick_key, tick_message, age_s in ticks:
+            encoded = []
+            last_tick_ns = self._last_tick_ns
+            for tick_key, model, data, t, age_s in ticks:
                 logged = now - round(age_s * 1e9)
-                # never before the channel's previous tick: replay orders by log time
-                logged = max(logged, self._last_tick_ns.get(tick_key, logged - 1) + 1)
-                self._last_tick_ns[tick_key] = logged
-                logged_ticks.append((tick_key, tick_message, logged))
-            self._writer.write_many(logged_ticks)  # one lock, one check per channel
-            for tick_key, tick_message, logged in logged_ticks:
-                self._derive_locked(tick_key, tick_message, logged)
+                previous = last_tick_ns.get(tick_key)
+                if previous is not None and logged <= previous:
+                    logged = previous + 1  # never before the channel's previous tick: replay
+                    # orders by log time
+                last_tick_ns[tick_key] = logged
+                encoded.append(EncodedMessage(tick_key, model, data, logged, seconds_to_ns(t)))
+            self._writer.write_encoded(encoded)  # one lock, one check per channel
+            if self._deriver is not None:
+                self._derive_block_locked(message, encoded)
+
+    def _derive_block_locked(self, block: Message, encoded: list[EncodedMessage]) -> None:
+        """The Foxglove channels of a block's ticks, as if each per-tick message came alone:
+        ``encoded`` holds them in ``encoded_ticks``'s order."""
+        assert self._deriver is not None
+        deriver, clock = self._deriver, self._derive_clock_locked
+        if isinstance(block, RobotTicks):
+            for tick, state, joints in zip(block.ticks, encoded[::2], encoded[1::2], strict=True):
+                self._write_derived_locked(deriver.on_state(tick.state, clock(state.log_time_ns)))
+                self._write_derived_locked(deriver.on_joints(tick, clock(joints.log_time_ns)))
+        else:  # commands: only the periodic body is due
+            for command in encoded:
+                self._write_derived_locked(deriver.tick(clock(command.log_time_ns)))
 
     def _write_locked(self, key: str, message: Message, log_time_ns: int) -> None:
         assert self._writer is not None
@@ -374,6 +452,8 @@ class Recorder:
             return list(self._files)
 
     def _write_derived_locked(self, derived: list[Derived]) -> None:
+        if not derived:
+            return
         assert self._writer is not None
         for item in derived:
             self._writer.write_json(

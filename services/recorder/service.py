@@ -153,7 +153,7 @@ class Inbox:
                 self._rejections.reject(key, str(error))
                 continue
             try:
-                self._recorder.record(key, message, received_ns)
+                self._recorder.record(key, message, received_ns, payload)
             except Exception:  # one bad message must not end the recording
                 logger.exception("cannot record a message on %s", key)
 
