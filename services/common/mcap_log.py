@@ -141,32 +141,52 @@ class ChunkAppender:
         counts = statistics.channel_message_counts
         indices = builder.message_indices
         buffer = builder.record_writer._buffer
-        pack = _MESSAGE_HEADER.pack
+        pack, header_size, chunk_size = _MESSAGE_HEADER.pack, _MESSAGE_HEADER.size, self._chunk_size
+        message_id = Opcode.MESSAGE
+        added = 0  # to the open chunk, whose times are kept in the locals until it closes
         for channel_id, sequence, log_time, publish_time, data in messages:
-            if statistics.message_count == 0 or log_time < statistics.message_start_time:
-                statistics.message_start_time = log_time
-            if log_time > statistics.message_end_time:
-                statistics.message_end_time = log_time
+            if builder.num_messages + added == 0:
+                first = last = log_time
+            elif added == 0:
+                first, last = builder.message_start_time, builder.message_end_time
+            if log_time < first:
+                first = log_time
+            if log_time > last:
+                last = log_time
             counts[channel_id] = counts.get(channel_id, 0) + 1
-            statistics.message_count += 1
-            if builder.num_messages == 0 or log_time < builder.message_start_time:
-                builder.message_start_time = log_time
-            if log_time > builder.message_end_time:
-                builder.message_end_time = log_time
             index = indices.get(channel_id)
             if not index:
                 index = indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
             offset = buffer.tell()
             index.records.append((log_time, offset))
-            builder.num_messages += 1
-            buffer.write(
-                pack(Opcode.MESSAGE, _MESSAGE_FIELDS_SIZE + len(data), channel_id, sequence,
-                     log_time, publish_time)
-            )  # fmt: skip
+            size = len(data)
+            buffer.write(pack(message_id, size + _MESSAGE_FIELDS_SIZE, channel_id, sequence,
+                              log_time, publish_time))  # fmt: skip
             buffer.write(data)
-            if offset + _MESSAGE_HEADER.size + len(data) > self._chunk_size:
-                self._maybe_finalize()
+            added += 1
+            if offset + header_size + size > chunk_size:  # mcap's rule: past the size, close
+                self._close_chunk(added, first, last)
+                added = 0
                 buffer = builder.record_writer._buffer  # a new chunk: a new buffer
+        if added:
+            self._note(added, first, last)
+
+    def _note(self, added: int, first: int, last: int) -> None:
+        """Count ``added`` messages logged from ``first`` to ``last`` (ns) in the open chunk and
+        the file's statistics, as add_message does message by message."""
+        builder, statistics = self._builder, self._statistics
+        if builder.num_messages == 0 or first < builder.message_start_time:
+            builder.message_start_time = first
+        builder.message_end_time = max(builder.message_end_time, last)
+        builder.num_messages += added
+        if statistics.message_count == 0 or first < statistics.message_start_time:
+            statistics.message_start_time = first
+        statistics.message_end_time = max(statistics.message_end_time, last)
+        statistics.message_count += added
+
+    def _close_chunk(self, added: int, first: int, last: int) -> None:
+        self._note(added, first, last)
+        self._maybe_finalize()
 
 
 class Attachment(NamedTuple):
@@ -221,6 +241,7 @@ class McapLogWriter(Closing):
         )
         self._chunk_indexes = spill_chunk_indexes(self._writer, self.path.parent)
         self._appender = ChunkAppender(self._writer)
+        self._checked: set[tuple[str, type[Message]]] = set()  # (key, model) pairs that match
         self._writer.start(profile="", library=LIBRARY)
         for name, values in (metadata or {}).items():
             self._writer.add_metadata(name, dict(values))
@@ -300,17 +321,16 @@ class McapLogWriter(Closing):
 
         The caller vouches that each payload is the JSON of a valid ``model`` message (e.g. a
         slice of a validated block, ``services.recorder.block_json``); each (key, model) pair
-        is checked once."""
-        checked: set[tuple[str, type[Message]]] = set()
+        is checked once a file."""
         messages = list(messages)
         for message in messages:
-            if (message.key, message.model) not in checked:
+            if (message.key, message.model) not in self._checked:
                 if model_for_key(message.key) is not message.model:
                     raise MessageError(
                         f"{message.key}: expects {model_for_key(message.key).__name__}, "
                         f"got {message.model.__name__}"
                     )
-                checked.add((message.key, message.model))
+                self._checked.add((message.key, message.model))
         with self._lock:
             if self._closed:
                 raise RecordingError(f"{self.path}: writer is closed")

@@ -65,6 +65,7 @@ TF_RATE_HZ = 50.0  # the 200 Hz joint stream would triple the file for no visibl
 SCENE_RATE_HZ = 10.0  # feet and COM from robot states; milestones and targets go out at once
 BODY_PERIOD_S = 1.0  # the static robot body again, so a seek anywhere finds one close by
 PLANNED_STEPS_SHOWN = 40  # planned footsteps kept in the scene, most recent indices
+_SCHEMAS = {name: foxglove_schema(name) for name in set(FOXGLOVE_TOPICS.values())}  # built once
 # A block's ticks are logged up to a block period before the block arrives, so the clock the
 # Foxglove channels are derived on can run back that much: held where it was instead (a scene
 # re-sent each tick otherwise, as after a clock step). A larger step back is a clock step.
@@ -459,7 +460,7 @@ class Recorder:
             self._writer.write_json(
                 item.topic,
                 item.schema_name,
-                foxglove_schema(item.schema_name),
+                _SCHEMAS[item.schema_name],
                 item.payload,
                 log_time_ns=item.time_ns,
                 publish_time_ns=item.time_ns,
