@@ -16,7 +16,9 @@ class SlowWriter:
         self.released = threading.Event()
         self.recorded = 0
 
-    def record(self, key: str, message: object, receive_time_ns: int) -> None:
+    def record(
+        self, key: str, message: object, receive_time_ns: int, payload: bytes | None = None
+    ) -> None:
         self.released.wait()
         self.recorded += 1
         self.last = (key, message)
