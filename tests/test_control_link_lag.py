@@ -6,6 +6,10 @@ computed from the state ``lag`` ticks older than lockstep would (what the robot 
 At one tick of lag the walks of test_walk_pybullet keep their accuracy (no fall, every
 touchdown within 5 mm and 2 deg of its milestone, the final stance within 1.5 cm and 3 deg),
 and the service cores in one process stand up under the soak's random world targets.
+Why lockstep stays the default: a pattern generator that misses its answers for 12 ticks
+mid-walk (descheduled past the robot's wait; the robot holds its last command, then jumps to
+the fresh one) is ridden out in lockstep; at lag 1 the same freeze at 2.45 s or 2.9 s of this
+walk grew into a fall (issue 16's 600 s lag-1 soak fell that way).
 """
 
 from __future__ import annotations
@@ -99,6 +103,35 @@ def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
             target = Target(t=stack.t, frame="world", source="soak", **random_target(rng))
             stack.send_target(target)
             state = stack.run(rng.uniform(*TARGET_EVERY_S))
+    finally:
+        backend.close()
+    assert not state.fallen, f"fell at {state.t:.2f} s"
+    assert stack.core.counters.holds == 0
+
+
+FREEZE_TICKS = 12  # commands missed in a row mid-walk (~0.5 s wall of a descheduled PG at 5x)
+
+
+@pytest.mark.parametrize("freeze_at", [2.45, 2.9])
+def test_in_lockstep_a_twelve_tick_freeze_of_the_commands_mid_walk_is_ridden_out(
+    freeze_at: float,
+) -> None:
+    """Walking to a world target, the commands stop for FREEZE_TICKS ticks at ``freeze_at``
+    (robot s): the robot holds its last command, then takes the fresh one; it never falls."""
+    from schemas import Target
+    from tests.lockstep import Lockstep
+
+    backend = pybullet_backend.PyBulletBackend()
+    try:
+        stack = Lockstep(backend)
+        stack.tick()
+        goal = Target(t=stack.t, frame="world", source="test", x=0.6, y=-0.3, theta=2.5)
+        stack.send_target(goal)
+        stack.run(freeze_at)
+        stack.link_up = False
+        stack.run(FREEZE_TICKS * JOINT_COMMAND_PERIOD_S)
+        stack.link_up = True
+        state = stack.run(12.0 - stack.t)
     finally:
         backend.close()
     assert not state.fallen, f"fell at {state.t:.2f} s"

@@ -23,11 +23,14 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 # A simulated robot may wait for its controller: on a busy machine simulated time then slows
 # instead of the watchdog cutting into a swing. Only while commands keep coming (see pacing).
 COMMAND_WAIT_S = 0.05
-# Lag 0 is strict lockstep: each tick waits for the answer to the state it just published,
-# which capped robot + pattern generator at ~3x real time on a 2-core machine (0.9 ms waiting on
-# top of 0.7 ms of physics). One tick of lag overlaps the two (~4.8x), but with every core busy
-# the pattern generator then skips states (answering only the newest), and a soak at 3.8x fell
-# after 46 s; lockstep did not. So lockstep by default; lag for fast runs on a quiet machine.
+# Lag 0 is strict lockstep: each tick waits for the answer to the state it just sent. One tick
+# of lag overlaps the physics step with the pattern generator's work (3.61x vs 2.83x real time
+# unpaced, bench_sim_speed) and, on the control link, each tick then executes exactly the
+# answer to the state one tick back (AnswerPipeline). But a walk at lag 1 damps a disturbance
+# less: the 600 s soak of railstep up --command-lag 1 fell at 330.7 s after ~10 answers in a row
+# missed the wait mid-swing (a loaded machine), and in one process a 12-tick command freeze
+# mid-walk that lockstep rides out threw the lag-1 robot 2 times in 6 (docs/architecture.md).
+# So lockstep by default; lag for fast runs on a quiet machine.
 COMMAND_LAG_TICKS = 0
 
 
