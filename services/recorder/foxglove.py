@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from robot_sim import kinematics, model
+from robot_sim import leg_chain as lc
 from schemas.messages import JointState, LogRecord, Milestone, RobotState, Target
 from services.recorder.foxglove_schemas import LINE_TYPE, LOG_LEVEL
 
@@ -65,27 +66,32 @@ def colour(r: float, g: float, b: float, a: float = 1.0) -> Json:
 
 def quaternion(rotation: np.ndarray) -> Json:
     """Unit quaternion {x, y, z, w} of a proper rotation matrix (Shepperd's method)."""
-    m = np.asarray(rotation, dtype=float)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    return quaternion_of(tuple(float(v) for v in np.asarray(rotation, dtype=float).ravel()))
+
+
+def quaternion_of(m: lc.Mat) -> Json:
+    """Unit quaternion {x, y, z, w} of a proper rotation given as a row-major 9-tuple."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    trace = m00 + m11 + m22
     if trace > 0:
         s = 2.0 * math.sqrt(1.0 + trace)
-        w, x = 0.25 * s, (m[2, 1] - m[1, 2]) / s
-        y, z = (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        w, x = (m[2, 1] - m[1, 2]) / s, 0.25 * s
-        y, z = (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        w, x = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s
-        y, z = 0.25 * s, (m[1, 2] + m[2, 1]) / s
+        w, x = 0.25 * s, (m21 - m12) / s
+        y, z = (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        w, x = (m21 - m12) / s, 0.25 * s
+        y, z = (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        w, x = (m02 - m20) / s, (m01 + m10) / s
+        y, z = 0.25 * s, (m12 + m21) / s
     else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        w, x = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s
-        y, z = (m[1, 2] + m[2, 1]) / s, 0.25 * s
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        w, x = (m10 - m01) / s, (m02 + m20) / s
+        y, z = (m12 + m21) / s, 0.25 * s
     if w < 0:  # one canonical sign: easier to compare
         w, x, y, z = -w, -x, -y, -z
-    return {"x": float(x), "y": float(y), "z": float(z), "w": float(w)}
+    return {"x": x, "y": y, "z": z, "w": w}
 
 
 def yaw_quaternion(yaw: float) -> Json:
@@ -113,33 +119,47 @@ def joint_vector(joints: JointState) -> np.ndarray:
     return np.array([by_name.get(name, 0.0) for name in model.JOINT_NAMES])
 
 
-def _transform(parent: str, child: str, position, rotation, time_ns: int) -> Json:
+def _transform(parent: str, child: str, position: lc.Vec, rotation: lc.Mat, time: Json) -> Json:
     return {
-        "timestamp": stamp(time_ns),
+        "timestamp": time,
         "parent_frame_id": parent,
         "child_frame_id": child,
-        "translation": vector3(position),
-        "rotation": quaternion(rotation),
+        "translation": {"x": position[0], "y": position[1], "z": position[2]},
+        "rotation": quaternion_of(rotation),
     }
 
 
+_LEG_LINK_NAMES = {side: tuple(link.name for link in model.leg_links(side)) for side in model.SIDES}
+
+
 def frame_transforms(state: RobotState, joints: JointState, time_ns: int) -> Json:
-    """``foxglove.FrameTransforms`` of every link: world -> pelvis -> ... -> each sole."""
+    """``foxglove.FrameTransforms`` of every link: world -> pelvis -> ... -> each sole.
+
+    On plain floats (leg_chain's 9-tuples): at 50 Hz the NumPy version's small-array overhead
+    was most of the recorder's Foxglove cost."""
     x, y, z, roll, pitch, yaw = state.base
-    pelvis_pos, pelvis_rot = np.array([x, y, z]), base_rotation(roll, pitch, yaw)
-    q = joint_vector(joints)
-    transforms = [_transform(WORLD_FRAME, PELVIS_FRAME, pelvis_pos, pelvis_rot, time_ns)]
+    pelvis_pos = (float(x), float(y), float(z))
+    pelvis_rot = lc.rot_axis(lc.rot_axis(lc.rz(yaw), "y", pitch), "x", roll)  # Rz Ry Rx
+    by_name = dict(zip(joints.names, joints.positions, strict=True))
+    q = tuple(float(by_name.get(name, 0.0)) for name in model.JOINT_NAMES)
+    time = stamp(time_ns)
+    transforms = [_transform(WORLD_FRAME, PELVIS_FRAME, pelvis_pos, pelvis_rot, time)]
     for link in model.UPPER_LINKS:
-        xyz = model.UPPER_XYZ[link.name]
-        transforms.append(_transform(PELVIS_FRAME, link.name, xyz, np.eye(3), time_ns))
+        xyz = tuple(float(v) for v in model.UPPER_XYZ[link.name])
+        transforms.append(_transform(PELVIS_FRAME, link.name, xyz, lc.IDENTITY, time))
     for offset, side in ((0, "left"), (6, "right")):
-        frames = kinematics.leg_link_frames(pelvis_pos, pelvis_rot, q[offset : offset + 6], side)
+        frames = lc.chain(pelvis_pos, pelvis_rot, q[offset : offset + 6], side)
         parent, parent_pos, parent_rot = PELVIS_FRAME, pelvis_pos, pelvis_rot
-        for link, (position, rotation) in zip(model.leg_links(side), frames, strict=True):
-            relative_pos = parent_rot.T @ (position - parent_pos)
-            relative_rot = parent_rot.T @ rotation
-            transforms.append(_transform(parent, link.name, relative_pos, relative_rot, time_ns))
-            parent, parent_pos, parent_rot = link.name, position, rotation
+        for name, (position, rotation) in zip(_LEG_LINK_NAMES[side], frames, strict=True):
+            offset_in_world = (
+                position[0] - parent_pos[0],
+                position[1] - parent_pos[1],
+                position[2] - parent_pos[2],
+            )
+            relative_pos = lc.apply_t(parent_rot, offset_in_world)
+            relative_rot = lc.mul_t(parent_rot, rotation)
+            transforms.append(_transform(parent, name, relative_pos, relative_rot, time))
+            parent, parent_pos, parent_rot = name, position, rotation
     return {"transforms": transforms}
 
 
