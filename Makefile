@@ -22,8 +22,13 @@ run: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/railstep figures --out out
 
+# The pure tests on every core (pytest-xdist), then the ones that start processes, one at a
+# time; both run even if the first fails, and either failing fails the target.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	@status=0; \
+	$(BIN)/python -m pytest -q -m 'pure and not slow' -n auto || status=1; \
+	$(BIN)/python -m pytest -q -m 'not pure and not slow' || status=1; \
+	exit $$status
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

@@ -11,7 +11,50 @@ import os
 import tempfile
 from pathlib import Path
 
+import pytest
+
 from services.common.zenoh_config import STATE_DIR_ENV, ZENOH_CONFIG_ENV
+
+# Modules that start no process, open no socket or zenoh session and wait on no clock: pure
+# algorithms, PyBullet DIRECT in process, the service cores in lockstep. `make test` runs them
+# on every core (pytest-xdist), then the others one at a time; tests/test_pure_modules.py checks
+# that none of these uses what would make it depend on the machine's load. A new module is
+# not pure until it is listed here.
+PURE_MODULES = frozenset(
+    {
+        "test_bus_log",
+        "test_errors",
+        "test_ik",
+        "test_mcap_chunk_index_spill",
+        "test_navigator_deadlock",
+        "test_navigator_edges",
+        "test_navigator_geometry",
+        "test_navigator_paper",
+        "test_navigator_properties",
+        "test_operator_core",
+        "test_operator_hold",
+        "test_operator_raw_terminal",
+        "test_pattern_acceptance",
+        "test_pattern_fallen",
+        "test_pattern_generator",
+        "test_pattern_node",
+        "test_pattern_preview",
+        "test_pattern_swing",
+        "test_robot_kinematic",
+        "test_robot_messages",
+        "test_robot_model",
+        "test_robot_pybullet",
+        "test_robot_view",
+        "test_schemas",
+        "test_standing_drift",
+        "test_targets",
+        "test_walk_kinematic",
+        "test_walk_pybullet",
+        "test_walk_random",
+        "test_walk_scenarios",
+        "test_watchdog_takeover",
+    }
+)
 
 
 def pytest_configure(config) -> None:
@@ -20,3 +63,10 @@ def pytest_configure(config) -> None:
     blocker.write_text("tests give railstep up --state-dir or --insecure\n")
     os.environ[STATE_DIR_ENV] = str(blocker / "railstep")
     os.environ.pop(ZENOH_CONFIG_ENV, None)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Mark every test of a PURE_MODULES module ``pure``."""
+    for item in items:
+        if item.module is not None and item.module.__name__.rsplit(".", 1)[-1] in PURE_MODULES:
+            item.add_marker(pytest.mark.pure)

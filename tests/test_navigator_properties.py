@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -55,11 +56,20 @@ def unbounded_walks(draw):
     return params, stance, targets
 
 
-@CASES
+# Derandomized in `make test` (the same 500 cases every run: a new draw must not fail a landing
+# by luck); `make soak` draws 5,000 new ones each run.
+@settings(CASES, max_examples=500, derandomize=True)
 @given(walks())
 def test_every_step_lands_in_the_area_apart_from_the_support_foot_and_reaches_the_held_target(
     walk,
 ):
+    walk_and_hold(*walk)
+
+
+@pytest.mark.slow
+@settings(CASES, max_examples=5000)
+@given(walks())
+def test_every_step_lands_in_the_area_and_reaches_the_held_target_on_new_draws(walk):
     walk_and_hold(*walk)
 
 

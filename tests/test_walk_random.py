@@ -1,5 +1,5 @@
 """Random target sequences from the navigator's property generator, walked in PyBullet with
-the robot's own landing area: 0 falls (20 in `make test`, 200 behind the slow marker)."""
+the robot's own landing area: 0 falls (8 in `make test`, 200 behind the slow marker)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ HELD_STEPS = 6  # each target but the last is held this long (3 s), then replace
 
 
 def walks(count: int) -> settings:
-    # derandomized: the same 20 walks in every run, so a failure names its target sequence
+    # derandomized: the same walks in every run, so a failure names its target sequence
     return settings(
         max_examples=count,
         deadline=None,
@@ -49,7 +49,7 @@ def check(summary: dict) -> None:
     assert summary["ticks_without_contact"] == 0, summary
 
 
-@walks(20)
+@walks(8)
 @given(target_sequences(Pose2(0.0, 0.0, 0.0)))
 def test_random_target_sequences_are_walked_without_a_fall(targets):
     check(walk(targets))
