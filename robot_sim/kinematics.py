@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,9 +56,11 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class TaskSpaceTarget:
-    """What the pattern generator asks of the whole body at one instant (world frame, SI)."""
+class TaskSpaceTarget(NamedTuple):
+    """What the pattern generator asks of the whole body at one instant (world frame, SI).
+
+    A NamedTuple (immutable): the pattern generator builds one or two every 5 ms tick.
+    """
 
     com: tuple[float, float, float]  # desired whole-body COM in world, m
     pelvis_yaw: float  # rad; pelvis roll = pitch = 0
@@ -279,8 +282,9 @@ def _nominal_linearisation() -> tuple[lc.Vec, lc.Mat]:
 
 
 @functools.lru_cache(maxsize=4)
-def _yaw_frame(yaw: float, sign: float) -> tuple[lc.Mat, lc.Mat]:
-    """Pelvis rotation for `yaw` (rad) and the nominal COM Jacobian turned into world, R J R^T.
+def _yaw_frame(yaw: float, sign: float) -> tuple[lc.Mat, lc.Mat, lc.Vec]:
+    """Pelvis rotation for `yaw` (rad), the nominal COM Jacobian turned into world, R J R^T,
+    and the upper body's COM from the pelvis origin (m, world).
 
     Cached: the pelvis yaw stays the same tick after tick through single support and standing.
     `sign` (of the yaw) keys 0.0 and -0.0 apart, which compare equal but rotate to zeros of
@@ -288,7 +292,20 @@ def _yaw_frame(yaw: float, sign: float) -> tuple[lc.Mat, lc.Mat]:
     """
     rot = lc.rz(yaw)
     _, jac_local = _nominal_linearisation()
-    return rot, lc.mul(rot, lc.mul(jac_local, lc.mul_t(rot, lc.IDENTITY)))
+    jac = lc.mul(rot, lc.mul(jac_local, lc.mul_t(rot, lc.IDENTITY)))
+    return rot, jac, lc.apply(rot, _UPPER_COM_IN_PELVIS)
+
+
+@functools.lru_cache(maxsize=8)
+def _sole_target(
+    x: float, y: float, z: float, yaw: float, sign: float, side: str
+) -> tuple[object, ...]:
+    """`leg_chain.sole_target` of the `side` sole at (x, y, z) m and `yaw` rad (world).
+
+    Cached: the support sole stays put through a step, and standing both do. `sign` (of the
+    yaw) keys 0.0 and -0.0 apart, as in `_yaw_frame`.
+    """
+    return lc.sole_target((float(x), float(y), float(z)), lc.rz(yaw), side)
 
 
 def solve_whole_body(
@@ -324,19 +341,18 @@ def solve_whole_body_floats(
     Each evaluation is `leg_chain.leg_ik_moment` per leg: the same angles as the leg IK and
     the COM to rounding of summing over the leg chains' links.
     """
-    cx, cy, cz = (float(v) for v in target.com)
+    c = target.com
+    cx, cy, cz = float(c[0]), float(c[1]), float(c[2])
     yaw = float(target.pelvis_yaw)
-    rot, jac = _yaw_frame(yaw, math.copysign(1.0, yaw))
+    rot, jac, (ux, uy, uz) = _yaw_frame(yaw, math.copysign(1.0, yaw))
     ls, rs = target.left_sole, target.right_sole
-    left = lc.sole_target((float(ls[0]), float(ls[1]), float(ls[2])), lc.rz(ls[3]), "left")
-    right = lc.sole_target((float(rs[0]), float(rs[1]), float(rs[2])), lc.rz(rs[3]), "right")
-    offset, _ = _nominal_linearisation()
-    ux, uy, uz = lc.apply(rot, _UPPER_COM_IN_PELVIS)
+    left = _sole_target(ls[0], ls[1], ls[2], ls[3], math.copysign(1.0, ls[3]), "left")
+    right = _sole_target(rs[0], rs[1], rs[2], rs[3], math.copysign(1.0, rs[3]), "right")
     if pelvis_guess is None:
-        ox, oy, oz = lc.apply(rot, offset)
+        ox, oy, oz = lc.apply(rot, _nominal_linearisation()[0])
         p = (cx + ox, cy + oy, cz + oz)
     else:
-        p = _v(pelvis_guess)
+        p = (float(pelvis_guess[0]), float(pelvis_guess[1]), float(pelvis_guess[2]))
     mu, total = _UPPER_MASS, TOTAL_MASS
     err_prev: lc.Vec | None = None
     step: lc.Vec | None = None
@@ -357,7 +373,7 @@ def solve_whole_body_floats(
             (mu * (p[2] + uz) + lz + rz) / total,
         )
         err = (cx - com[0], cy - com[1], cz - com[2])
-        if max(abs(err[0]), abs(err[1]), abs(err[2])) < tol:
+        if abs(err[0]) < tol and abs(err[1]) < tol and abs(err[2]) < tol:
             return ql + qr, p, com, it
         if step is not None and err_prev is not None:
             # Broyden update of d(com)/d(pelvis) from the last step: J += (dc - J s) s^T / s.s

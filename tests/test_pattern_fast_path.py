@@ -4,8 +4,9 @@ The tick core runs on plain floats: the preview servo's state (`preview.PreviewA
 whole-body IK (`kinematics.solve_whole_body_floats` on `leg_chain.leg_ik_moment`) and the
 joint commander. Here the same walk is planned twice, tick for tick on the same measurements:
 by the fast code, and by the NumPy formulation it replaced, kept below as the reference
-(cart-table state as a (3, 2) array, the whole-body COM summed over `leg_chain.chain`'s link
-frames, the leg angles from `leg_chain.ik`). They must agree to rounding.
+(cart-table state as a (3, 2) array, the preview sum as the dot of the gains with the
+reference window, the whole-body COM summed over `leg_chain.chain`'s link frames, the leg
+angles from `leg_chain.ik`). They must agree to rounding.
 """
 
 from __future__ import annotations
@@ -52,10 +53,10 @@ class ReferencePreview:
         zmp = self.gains.c @ self.state  # eq. (8)
         return float(zmp[0]), float(zmp[1])
 
-    def step(self, ref_now, ref_future):  # type: ignore[no-untyped-def]
+    def step_previewed(self, ref_x, ref_y, preview_x, preview_y):  # type: ignore[no-untyped-def]
         g = self.gains
-        self.err_sum += g.c @ self.state - np.asarray(ref_now)
-        u = -g.gi * self.err_sum - g.gx @ self.state - g.gd @ ref_future
+        self.err_sum += g.c @ self.state - np.array([ref_x, ref_y])
+        u = -g.gi * self.err_sum - g.gx @ self.state - np.array([preview_x, preview_y])
         self.state = g.a @ self.state + g.b[:, None] * u
         return u
 
@@ -85,7 +86,7 @@ def reference_com(pelvis, rot, q) -> tuple[float, float, float]:  # type: ignore
 def reference_solve(target: k.TaskSpaceTarget, guess, tol: float):  # type: ignore[no-untyped-def]
     """The whole-body IK's Newton-Broyden iteration on `ik` and `reference_com`."""
     c = np.asarray(target.com, dtype=float)
-    rot, jac = k._yaw_frame(float(target.pelvis_yaw), math.copysign(1.0, target.pelvis_yaw))
+    rot, jac, _ = k._yaw_frame(float(target.pelvis_yaw), math.copysign(1.0, target.pelvis_yaw))
     jac = np.array(jac).reshape(3, 3)
     soles = {s: getattr(target, f"{s}_sole") for s in model.SIDES}
     offset = np.array(k._nominal_linearisation()[0])
@@ -147,6 +148,11 @@ def test_a_turning_walk_commands_the_same_joints_as_the_reference_formulation() 
     for _ in range((len(incs) + 4) * fast.config.n_step):
         measured = measured_stance(obs)
         a, b = fast.tick(measured), ref.tick(measured)
+        # The reference now and the preview sum the tick used, against the plain window.
+        window = fast._ref.window(a.tick, fast.gains.horizon + 1)
+        terms = fast._ref.preview_terms(a.tick, fast.gains.gd)
+        assert terms[:2] == window[0].tolist()
+        worst_com = max(worst_com, *np.abs(terms[2:] - fast.gains.gd @ window[1:]))
         assert (a.phase, a.step_index, a.touchdown) == (b.phase, b.step_index, b.touchdown)
         worst_com = max(
             worst_com, *(abs(x - y) for x, y in zip(a.com + a.zmp, b.com + b.zmp, strict=True))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from schemas.rates import JOINT_COMMAND_PERIOD_S, STEP_PERIOD_S
 from services.pattern_generator.footstep import Side
@@ -59,9 +59,12 @@ class PatternConfig:
 Phase = Literal["stand", "double", "single"]
 
 
-@dataclass(frozen=True)
-class PatternSample:
-    """Targets for the end of this tick, t = (tick + 1) * dt; world frame, m and rad."""
+class PatternSample(NamedTuple):
+    """Targets for the end of this tick, t = (tick + 1) * dt; world frame, m and rad.
+
+    A NamedTuple (immutable, like the frozen dataclass it was): one is built every 5 ms tick,
+    and a frozen dataclass's field-by-field __init__ cost four times as much.
+    """
 
     tick: int
     t: float

@@ -296,11 +296,10 @@ class PatternGenerator:
             ev.liftoff = True
         if ev.started or ev.liftoff or ev.touchdown:
             self._ref = self._rebuild()
-        ref = self._ref.window(k, self.gains.horizon + 1)
-        ref_now = (float(ref[0, 0]), float(ref[0, 1]))
-        self.preview.step(ref_now, ref[1:])
+        ref_x, ref_y, preview_x, preview_y = self._ref.preview_terms(k, self.gains.gd)
+        self.preview.step_previewed(ref_x, ref_y, preview_x, preview_y)
         self.tick_count = k + 1
-        return self._sample(k, ref_now, ev, measured)
+        return self._sample(k, (ref_x, ref_y), ev, measured)
 
     def _touchdown(self, k: int, a: _Step, measured: Stance | None, ev: _TickEvents) -> PointMap:
         """Step `a` lands at tick `k`: re-anchor on the measured feet, then stand or go on.

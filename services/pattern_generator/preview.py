@@ -173,11 +173,21 @@ class PreviewAxes:
 
         Returns the jerk applied (x, y), m/s^3.
         """
-        preview_x, preview_y = (self._gd @ ref_future).tolist()  # sum_j Gd[j-1] p_ref[k+j]
+        preview_x, preview_y = (self._gd @ ref_future).tolist()
+        return self.step_previewed(float(ref_now[0]), float(ref_now[1]), preview_x, preview_y)
+
+    def step_previewed(
+        self, ref_x: float, ref_y: float, preview_x: float, preview_y: float
+    ) -> tuple[float, float]:
+        """`step` with the preview sum given: ref_x, ref_y: p_ref[k] (m); preview_x, preview_y:
+        sum_{j=1..N} Gd[j-1] p_ref[k+j] (m) per axis (see `ZmpReference.preview_terms`).
+
+        Returns the jerk applied (x, y), m/s^3.
+        """
         zx, zy = self.zmp_xy()
         ex, ey = self._err
-        ex += zx - float(ref_now[0])
-        ey += zy - float(ref_now[1])
+        ex += zx - ref_x
+        ey += zy - ref_y
         self._err = (ex, ey)
         ux = self._control(self._x, ex, preview_x)
         uy = self._control(self._y, ey, preview_y)

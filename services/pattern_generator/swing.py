@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from planar import Pose2, compose, relative_pose, wrap_angle
+from planar import Pose2, wrap_angle
 
 
 def quintic(tau: float) -> tuple[float, float]:
@@ -34,18 +34,26 @@ class SwingTrajectory:
     duration: float
     height: float
     ground_z: float = 0.0
+    # The landing pose and the moves (m, rad; yaw the short way) `sample` blends, worked out
+    # once for the ticks of a whole swing.
+    _moves: tuple[float, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        s, e = self.start, self.end
+        moves = (e.x - s.x, e.y - s.y, wrap_angle(e.theta - s.theta), wrap_angle(e.theta))
+        object.__setattr__(self, "_moves", moves)
 
     def sample(self, t: float) -> tuple[float, float, float, float]:
         """Sole (x, y, z, yaw) at time t (s) since liftoff; clamped outside [0, duration]."""
         tau = min(1.0, max(0.0, t / self.duration))
-        s, _ = quintic(tau)
-        dyaw = wrap_angle(self.end.theta - self.start.theta)
-        x = self.start.x + s * (self.end.x - self.start.x)
-        y = self.start.y + s * (self.end.y - self.start.y)
-        z = self.ground_z + self.height * math.sin(math.pi * tau) ** 2
         if tau >= 1.0:  # land exactly on the target, no rounding left in the yaw sum
-            return self.end.x, self.end.y, self.ground_z, wrap_angle(self.end.theta)
-        return x, y, z, wrap_angle(self.start.theta + s * dyaw)
+            return self.end.x, self.end.y, self.ground_z, self._moves[3]
+        t2 = tau * tau
+        s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)  # quintic(tau)
+        start = self.start
+        dx, dy, dyaw, _ = self._moves
+        z = self.ground_z + self.height * math.sin(math.pi * tau) ** 2
+        return start.x + s * dx, start.y + s * dy, z, wrap_angle(start.theta + s * dyaw)
 
     def velocity(self, t: float) -> tuple[float, float, float, float]:
         """d/dt of `sample` (m/s, rad/s)."""
@@ -81,7 +89,15 @@ def corrected_swing(
     twisting the legs further apart would spin it more.
     """
     x, y, z, yaw = swing.sample(t)
-    cx, cy, cyaw = compose(planned_support, relative_pose((x, y, yaw), measured_support))
+    # compose(planned, relative_pose((x, y, yaw), measured)), written out (planar's formulas).
+    mx, my, myaw = measured_support[0], measured_support[1], measured_support[2]
+    px, py, pyaw = planned_support[0], planned_support[1], planned_support[2]
+    c, s = math.cos(-myaw), math.sin(-myaw)
+    lx, ly = x - mx, y - my
+    lx, ly = c * lx - s * ly, s * lx + c * ly
+    c, s = math.cos(pyaw), math.sin(pyaw)
+    cx, cy = px + (c * lx - s * ly), py + (s * lx + c * ly)
+    cyaw = wrap_angle(pyaw + wrap_angle(yaw - myaw))
     dx, dy, dyaw = cx - x, cy - y, wrap_angle(cyaw - yaw)
     lim_xy, lim_yaw = limit
     norm = math.hypot(dx, dy)

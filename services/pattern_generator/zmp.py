@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from planar import Pose2
 
@@ -36,6 +37,9 @@ class ZmpReference:
         self.points = p
         self._cache_k0 = 0
         self._cache = np.empty((0, 2))
+        self._terms_k0 = 0
+        self._terms: list[list[float]] = []
+        self._terms_weights: np.ndarray | None = None
 
     def at(self, k: float) -> np.ndarray:
         """Reference at tick k, (2,)."""
@@ -58,3 +62,20 @@ class ZmpReference:
             cache.flags.writeable = False
             self._cache_k0, self._cache, lo = k0, cache, 0
         return self._cache[lo : lo + n]
+
+    def preview_terms(self, k: int, weights: np.ndarray, block: int = 48) -> list[float]:
+        """[p_ref[k] x, y, sum_{j=1..N} weights[j-1] p_ref[k+j] x, y] (m), N = len(weights):
+        the reference now and the preview sum of Kajita 2003 eq. (14) for tick k.
+
+        Worked out for `block` ticks at once (one matrix product over the sliding windows)
+        and cached, as the preview asks tick after tick and the reference is rebuilt only at
+        step events; the sums are those of `weights @ window(k + 1, N)` up to rounding.
+        """
+        lo = k - self._terms_k0
+        if weights is not self._terms_weights or lo < 0 or lo >= len(self._terms):
+            n = weights.shape[0]
+            ref = self.window(k, block + n)
+            sums = sliding_window_view(ref[1:], n, axis=0) @ weights  # (block, 2)
+            self._terms = np.hstack((ref[:block], sums)).tolist()
+            self._terms_k0, self._terms_weights, lo = k, weights, 0
+        return self._terms[lo]
