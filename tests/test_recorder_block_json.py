@@ -32,7 +32,7 @@ from schemas import (
 from schemas.registry import decode
 from services.common.mcap_log import ChunkAppender, McapLogWriter, read_recording
 from services.recorder.block_json import SLICEABLE, slice_joint_commands, slice_robot_ticks
-from services.recorder.core import Recorder
+from services.recorder.core import BODY_TOPIC, SCENE_TOPIC, TF_TOPIC, FoxgloveDeriver, Recorder
 
 BLOCKS = synthetic_blocks(6)
 
@@ -152,3 +152,26 @@ def test_a_recording_of_blocks_is_the_same_cut_from_the_payload_or_encoded(tmp_p
             errors = list(Draft202012Validator(json.loads(schema.data)).iter_errors(
                 json.loads(message.data)))  # fmt: skip
             assert errors == [], (channel.topic, errors[:1])
+
+
+def test_the_derivers_block_path_gives_what_tick_by_tick_gives():
+    """FoxgloveDeriver.on_robot_ticks skips the ticks where nothing is due: the Foxglove
+    messages are those of on_state and on_joints called for every tick, a clock step back
+    included."""
+    by_block, by_tick = FoxgloveDeriver(), FoxgloveDeriver()
+    out_block, out_tick = [], []
+    now = 10**18
+    for index, (robot_payload, _) in enumerate(BLOCKS * 8):
+        ticks = decode(ROBOT_TICKS_KEY, robot_payload).ticks
+        if index == 20:
+            now -= 3_000_000_000  # NTP steps the clock back
+        times = []
+        for _ in ticks:
+            now += 4_000_000
+            times.append((now, now + 1))
+        out_block += by_block.on_robot_ticks(ticks, times)
+        for tick, (state_ns, joints_ns) in zip(ticks, times, strict=True):
+            out_tick += by_tick.on_state(tick.state, state_ns)
+            out_tick += by_tick.on_joints(tick, joints_ns)
+    assert out_block == out_tick
+    assert {derived.topic for derived in out_block} == {TF_TOPIC, SCENE_TOPIC, BODY_TOPIC}

@@ -25,6 +25,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Literal, NamedTuple
 
+import mcap.writer
+import zstandard
 from mcap._chunk_builder import ChunkBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex, Statistics
@@ -87,6 +89,31 @@ LIBRARY = "railstep"
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes; the timer usually closes chunks well before
 
 
+ZSTD_LEVEL = 1
+"""zstd level of the chunks. mcap compresses at zstandard's default, 3; on a recording's
+JSON, level 1 took 2.4x less CPU for a 5% *smaller* chunk (0.25 s of a 5x stack, 320 kB:
+3.7 ms -> 1.5 ms, 129 -> 123 kB)."""
+
+
+class _ZstdAtLevel:
+    """The ``zstandard`` module as mcap's writer uses it (``zstandard.compress(data)``), but
+    compressing at ZSTD_LEVEL. A compressor per chunk: one is not safe across threads, and
+    writers in different threads close chunks at once."""
+
+    def compress(self, data: bytes) -> bytes:
+        """``data`` as one zstd frame (content size in its header, as zstandard.compress)."""
+        return zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(data)
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(zstandard, name)
+
+
+if getattr(mcap.writer, "zstandard", None) is zstandard:
+    mcap.writer.zstandard = _ZstdAtLevel()  # the one name mcap's writer compresses by
+else:
+    logger.info("this mcap's writer compresses otherwise: its own zstd level is kept")
+
+
 class EncodedMessage(NamedTuple):
     """A message already encoded as JSON, to write: canonical key, its model, the JSON, log and
     publish time (ns)."""
@@ -143,6 +170,8 @@ class ChunkAppender:
         buffer = builder.record_writer._buffer
         pack, header_size, chunk_size = _MESSAGE_HEADER.pack, _MESSAGE_HEADER.size, self._chunk_size
         message_id = Opcode.MESSAGE
+        offset = buffer.tell()
+        parts: list[bytes] = []  # written to the chunk in one go
         added = 0  # to the open chunk, whose times are kept in the locals until it closes
         for channel_id, sequence, log_time, publish_time, data in messages:
             if builder.num_messages + added == 0:
@@ -157,18 +186,22 @@ class ChunkAppender:
             index = indices.get(channel_id)
             if not index:
                 index = indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
-            offset = buffer.tell()
             index.records.append((log_time, offset))
             size = len(data)
-            buffer.write(pack(message_id, size + _MESSAGE_FIELDS_SIZE, channel_id, sequence,
+            parts.append(pack(message_id, size + _MESSAGE_FIELDS_SIZE, channel_id, sequence,
                               log_time, publish_time))  # fmt: skip
-            buffer.write(data)
+            parts.append(data)
             added += 1
-            if offset + header_size + size > chunk_size:  # mcap's rule: past the size, close
+            offset += header_size + size
+            if offset > chunk_size:  # mcap's rule: a chunk past its size closes
+                buffer.write(b"".join(parts))
+                parts.clear()
                 self._close_chunk(added, first, last)
                 added = 0
                 buffer = builder.record_writer._buffer  # a new chunk: a new buffer
+                offset = buffer.tell()
         if added:
+            buffer.write(b"".join(parts))
             self._note(added, first, last)
 
     def _note(self, added: int, first: int, last: int) -> None:

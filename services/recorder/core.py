@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -168,6 +168,32 @@ class FoxgloveDeriver:
             tf = foxglove.frame_transforms(self._state, self._joint_state(), time_ns)
             out.append(Derived(TF_TOPIC, FRAME_TRANSFORMS, _json(tf), time_ns))
         return out
+
+    def on_robot_ticks(
+        self, ticks: Sequence[RobotTick], times_ns: Sequence[tuple[int, int]]
+    ) -> list[Derived]:
+        """What a block's ticks give, tick i's state arriving at ``times_ns[i][0]`` and its
+        joints at ``times_ns[i][1]``: what on_state and on_joints one after the other give,
+        without calling them for the ticks where nothing is due (most of them)."""
+        out: list[Derived] = []
+        quiet_from, quiet_until = self._quiet_interval()
+        for tick, (state_ns, joints_ns) in zip(ticks, times_ns, strict=True):
+            if quiet_from <= state_ns < quiet_until and quiet_from <= joints_ns < quiet_until:
+                self._state, self._joints = tick.state, tick
+                continue
+            out += self.on_state(tick.state, state_ns)
+            out += self.on_joints(tick, joints_ns)
+            quiet_from, quiet_until = self._quiet_interval()
+        return out
+
+    def _quiet_interval(self) -> tuple[int, int]:
+        """[from, until) (ns): the times at which neither the body, nor the scene, nor the
+        frame transforms are due (an empty interval until each has been sent once)."""
+        lasts = (self._last_body_ns, self._last_scene_ns, self._last_tf_ns)
+        if self._state is None or any(last is None for last in lasts):
+            return 0, 0
+        periods = (self._body_period_ns, self._scene_period_ns, self._tf_period_ns)
+        return max(lasts), min(last + period for last, period in zip(lasts, periods, strict=True))
 
     def _joint_state(self) -> JointState | None:
         if isinstance(self._joints, RobotTick):
@@ -407,9 +433,11 @@ class Recorder:
         assert self._deriver is not None
         deriver, clock = self._deriver, self._derive_clock_locked
         if isinstance(block, RobotTicks):
-            for tick, state, joints in zip(block.ticks, encoded[::2], encoded[1::2], strict=True):
-                self._write_derived_locked(deriver.on_state(tick.state, clock(state.log_time_ns)))
-                self._write_derived_locked(deriver.on_joints(tick, clock(joints.log_time_ns)))
+            times = [
+                (clock(state.log_time_ns), clock(joints.log_time_ns))
+                for state, joints in zip(encoded[::2], encoded[1::2], strict=True)
+            ]
+            self._write_derived_locked(deriver.on_robot_ticks(block.ticks, times))
         else:  # commands: only the periodic body is due
             for command in encoded:
                 self._write_derived_locked(deriver.tick(clock(command.log_time_ns)))
