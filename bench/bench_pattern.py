@@ -156,6 +156,24 @@ def bench_walk(steps: int, stride: float) -> dict[str, float]:
     }
 
 
+def bench_leg_evaluation(n: int = 20000) -> tuple[float, float]:
+    """us per evaluation of one leg in the whole-body IK: `leg_chain.ik` then `moment` (before
+    issue 16's pattern generator work) and `leg_chain.leg_ik_moment` (the angles to the bit)."""
+    from robot_sim import leg_chain as lc
+
+    pelvis, rot = (0.01, 0.0, 0.2), lc.rz(0.3)
+    sole, sole_rot = (0.02, 0.05, 0.0), lc.rz(0.4)
+    target = lc.sole_target(sole, sole_rot, "left")
+    t0 = time.process_time()
+    for _ in range(n):
+        lc.moment(pelvis, rot, lc.ik(pelvis, rot, sole, sole_rot, "left"), "left")
+    t1 = time.process_time()
+    for _ in range(n):
+        lc.leg_ik_moment(pelvis, rot, target)
+    t2 = time.process_time()
+    return (t1 - t0) / n * 1e6, (t2 - t1) / n * 1e6
+
+
 def bench_leg_moment(n: int = 20000) -> tuple[float, float]:
     """us per call of the whole-body IK's COM moment of one leg: summed over `leg_chain.chain`'s
     frame list (before issue 16) and in one pass (`leg_chain.moment`, equal to the bit)."""
@@ -288,6 +306,11 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  IK leg COM moment (2 per IK evaluation): {before:.1f} us summed over the chain's "
         f"frames (before) -> {after:.1f} us in one pass ({after / before:.2f}x)"
+    )
+    before, after = bench_leg_evaluation()
+    print(
+        f"  IK evaluation of one leg (2 per whole-body IK evaluation): ik + moment {before:.1f} us "
+        f"-> leg_ik_moment {after:.1f} us ({before / after:.2f}x cheaper)"
     )
     w = bench_walk(args.steps, args.stride)
     print(f"PyBullet {args.steps}-step walk, stride {args.stride} m:")

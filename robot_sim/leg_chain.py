@@ -271,6 +271,13 @@ def sole_target(sole_pos: Vec, sole_rot: Mat, side: str) -> tuple[object, ...]:
     return (side, tuple(sole_rot), (ax, ay, az), moment_fixed)
 
 
+# `ik`'s constants and math functions, bound once for `leg_ik_moment` (the same values).
+_A2, _B2, _2AB, _MINUS_A = THIGH * THIGH, SHANK * SHANK, 2 * THIGH * SHANK, -THIGH
+_TWO_PI = 2 * math.pi
+_acos, _atan2, _cos, _sin, _sqrt = math.acos, math.atan2, math.cos, math.sin, math.sqrt
+_remainder = math.remainder
+
+
 def leg_ik_moment(
     pelvis_pos: Vec, pelvis_rot: Mat, target: tuple[object, ...]
 ) -> tuple[tuple[float, ...], float, float, float]:
@@ -307,25 +314,24 @@ def leg_ik_moment(
     rx = s0 * dx + s3 * dy + s6 * dz
     ry = s1 * dx + s4 * dy + s7 * dz
     rz_ = s2 * dx + s5 * dy + s8 * dz
-    dist = math.sqrt(rx * rx + ry * ry + rz_ * rz_)
+    dist = _sqrt(rx * rx + ry * ry + rz_ * rz_)
     if dist > MAX_REACH:
         raise Unreachable("beyond leg reach", (hx, hy, hz), dist)
     if rz_ <= 0.0:
         raise Unreachable("hip not above the ankle in the foot frame", (hx, hy, hz), dist)
-    a, b = THIGH, SHANK
-    knee = math.acos(min(1.0, (dist * dist - a * a - b * b) / (2 * a * b)))
-    ankle_roll = math.atan2(ry, rz_)
-    ankle_pitch = math.atan2(-a * math.sin(knee), b + a * math.cos(knee)) - math.atan2(
-        rx, math.sqrt(ry * ry + rz_ * rz_)
+    knee = _acos(min(1.0, (dist * dist - _A2 - _B2) / _2AB))
+    ankle_roll = _atan2(ry, rz_)
+    ankle_pitch = _atan2(_MINUS_A * _sin(knee), SHANK + THIGH * _cos(knee)) - _atan2(
+        rx, _sqrt(ry * ry + rz_ * rz_)
     )
-    ankle_pitch = math.remainder(ankle_pitch, 2 * math.pi)
+    ankle_pitch = _remainder(ankle_pitch, _TWO_PI)
     # U = S Rx(-q5), then the thigh T = U Ry(-q4-q3) (as `_rot_x`, `_rot_y`).
-    c, s = math.cos(-ankle_roll), math.sin(-ankle_roll)
+    c, s = _cos(-ankle_roll), _sin(-ankle_roll)
     u1, u2 = s1 * c + s2 * s, s2 * c - s1 * s
     u4, u5 = s4 * c + s5 * s, s5 * c - s4 * s
     u7, u8 = s7 * c + s8 * s, s8 * c - s7 * s
     thigh_angle = -ankle_pitch - knee
-    ct, st = math.cos(thigh_angle), math.sin(thigh_angle)
+    ct, st = _cos(thigh_angle), _sin(thigh_angle)
     t0, t2 = s0 * ct - u2 * st, s0 * st + u2 * ct
     t3, t5 = s3 * ct - u5 * st, s3 * st + u5 * ct
     t6, t8 = s6 * ct - u8 * st, s6 * st + u8 * ct
@@ -335,10 +341,10 @@ def leg_ik_moment(
     m6 = r2 * t0 + r5 * t3 + r8 * t6
     m7 = r2 * u1 + r5 * u4 + r8 * u7
     m8 = r2 * t2 + r5 * t5 + r8 * t8
-    hip_yaw = math.atan2(-m1, m4)
-    cy, sy = math.cos(hip_yaw), math.sin(hip_yaw)
-    hip_roll = math.atan2(m7, -m1 * sy + m4 * cy)
-    hip_pitch = math.atan2(-m6, m8)
+    hip_yaw = _atan2(-m1, m4)
+    cy, sy = _cos(hip_yaw), _sin(hip_yaw)
+    hip_roll = _atan2(m7, -m1 * sy + m4 * cy)
+    hip_pitch = _atan2(-m6, m8)
     if not (
         lo0 <= hip_yaw <= hi0 and lo1 <= hip_roll <= hi1 and lo2 <= hip_pitch <= hi2
         and lo3 <= knee <= hi3 and lo4 <= ankle_pitch <= hi4 and lo5 <= ankle_roll <= hi5
@@ -346,11 +352,11 @@ def leg_ik_moment(
         q = (hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch, ankle_roll)
         _check_limits(q, side, (hx, hy, hz), dist)
     # Hip links: R Rz(q0) (m0 c0 + Rx(q1) m1 c1).
-    cr, sr = math.cos(hip_roll), math.sin(hip_roll)
+    cr, sr = _cos(hip_roll), _sin(hip_roll)
     wx, wy, wz = y0 + l0, y1 + (cr * l1 - sr * l2), y2 + (sr * l1 + cr * l2)
     wx, wy = cy * wx - sy * wy, sy * wx + cy * wy
     # Thigh, shank, ankle pitch link: U (Ry(-q4-q3) (m2 c2 + m3 k) + Ry(-q4) m3 c3 + m4 c4).
-    cp, sp = math.cos(-ankle_pitch), math.sin(-ankle_pitch)
+    cp, sp = _cos(-ankle_pitch), _sin(-ankle_pitch)
     vx = (ct * t0_ + st * t2_) + (cp * k0 + sp * k2) + a0
     vy = t1_ + k1 + a1
     vz = (ct * t2_ - st * t0_) + (cp * k2 - sp * k0) + a2
