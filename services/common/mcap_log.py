@@ -22,12 +22,14 @@ import struct
 import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
+from itertools import chain
 from pathlib import Path
 from typing import IO, Literal, NamedTuple
 
 import mcap.writer
 import zstandard
 from mcap._chunk_builder import ChunkBuilder
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex, Statistics
 from mcap.writer import CompressionType, Writer
@@ -116,7 +118,7 @@ else:
 
 class EncodedMessage(NamedTuple):
     """A message already encoded as JSON, to write: canonical key, its model, the JSON, log and
-    publish time (ns)."""
+    publish time (ns). A plain tuple of these fields does as well (cheaper to make)."""
 
     key: str
     model: type[Message]
@@ -128,6 +130,19 @@ class EncodedMessage(NamedTuple):
 # A Message record's header: opcode, record length, channel id, sequence, log and publish time.
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 _MESSAGE_FIELDS_SIZE = _MESSAGE_HEADER.size - 9  # the record length counts what follows it
+
+
+class _MessageIndex(MessageIndex):
+    """mcap's MessageIndex, written with one pack for all its entries (not two per entry):
+    the same bytes."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        """This index as an MCAP MessageIndex record on ``stream``."""
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(struct.pack(f"<{2 * len(self.records)}Q", *chain.from_iterable(self.records)))
+        stream.finish_record()
 
 
 class ChunkAppender:
@@ -185,7 +200,7 @@ class ChunkAppender:
             counts[channel_id] = counts.get(channel_id, 0) + 1
             index = indices.get(channel_id)
             if not index:
-                index = indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+                index = indices[channel_id] = _MessageIndex(channel_id=channel_id, records=[])
             index.records.append((log_time, offset))
             size = len(data)
             parts.append(pack(message_id, size + _MESSAGE_FIELDS_SIZE, channel_id, sequence,
@@ -356,23 +371,25 @@ class McapLogWriter(Closing):
         slice of a validated block, ``services.recorder.block_json``); each (key, model) pair
         is checked once a file."""
         messages = list(messages)
-        for message in messages:
-            if (message.key, message.model) not in self._checked:
-                if model_for_key(message.key) is not message.model:
+        for key, model, *_ in messages:
+            if (key, model) not in self._checked:
+                if model_for_key(key) is not model:
                     raise MessageError(
-                        f"{message.key}: expects {model_for_key(message.key).__name__}, "
-                        f"got {message.model.__name__}"
+                        f"{key}: expects {model_for_key(key).__name__}, got {model.__name__}"
                     )
-                self._checked.add((message.key, message.model))
+                self._checked.add((key, model))
         with self._lock:
             if self._closed:
                 raise RecordingError(f"{self.path}: writer is closed")
             first = self._written
             # channels first: registering one writes into the open chunk
-            channels = [self._channel_for(m.key, m.model) for m in messages]
+            channel_for = self._channel_for
+            channels = [channel_for(key, model) for key, model, *_ in messages]
             self._appender.add(
-                (channel, first + k, m.log_time_ns, m.publish_time_ns, m.payload)
-                for k, (channel, m) in enumerate(zip(channels, messages, strict=True))
+                (channel, first + k, log_time, publish_time, payload)
+                for k, (channel, (_, _, payload, log_time, publish_time)) in enumerate(
+                    zip(channels, messages, strict=True)
+                )
             )
             self._written += len(messages)
 

@@ -45,7 +45,7 @@ from schemas.messages import (
     Target,
 )
 from schemas.registry import encode
-from services.common.mcap_log import EncodedMessage, seconds_to_ns
+from services.common.mcap_log import EncodedMessage
 from services.recorder import foxglove
 from services.recorder.block_json import slice_joint_commands, slice_robot_ticks
 from services.recorder.foxglove_schemas import FRAME_TRANSFORMS, LOG, SCENE_UPDATE, foxglove_schema
@@ -65,6 +65,7 @@ TF_RATE_HZ = 50.0  # the 200 Hz joint stream would triple the file for no visibl
 SCENE_RATE_HZ = 10.0  # feet and COM from robot states; milestones and targets go out at once
 BODY_PERIOD_S = 1.0  # the static robot body again, so a seek anywhere finds one close by
 PLANNED_STEPS_SHOWN = 40  # planned footsteps kept in the scene, most recent indices
+LOG_TIME = EncodedMessage._fields.index("log_time_ns")  # in a plain EncodedMessage tuple
 _SCHEMAS = {name: foxglove_schema(name) for name in set(FOXGLOVE_TOPICS.values())}  # built once
 # A block's ticks are logged up to a block period before the block arrives, so the clock the
 # Foxglove channels are derived on can run back that much: held where it was instead (a scene
@@ -422,7 +423,7 @@ class Recorder:
                     logged = previous + 1  # never before the channel's previous tick: replay
                     # orders by log time
                 last_tick_ns[tick_key] = logged
-                encoded.append(EncodedMessage(tick_key, model, data, logged, seconds_to_ns(t)))
+                encoded.append((tick_key, model, data, logged, round(t * 1e9)))  # EncodedMessage
             self._writer.write_encoded(encoded)  # one lock, one check per channel
             if self._deriver is not None:
                 self._derive_block_locked(message, encoded)
@@ -434,13 +435,13 @@ class Recorder:
         deriver, clock = self._deriver, self._derive_clock_locked
         if isinstance(block, RobotTicks):
             times = [
-                (clock(state.log_time_ns), clock(joints.log_time_ns))
+                (clock(state[LOG_TIME]), clock(joints[LOG_TIME]))
                 for state, joints in zip(encoded[::2], encoded[1::2], strict=True)
             ]
             self._write_derived_locked(deriver.on_robot_ticks(block.ticks, times))
         else:  # commands: only the periodic body is due
             for command in encoded:
-                self._write_derived_locked(deriver.tick(clock(command.log_time_ns)))
+                self._write_derived_locked(deriver.tick(clock(command[LOG_TIME])))
 
     def _write_locked(self, key: str, message: Message, log_time_ns: int) -> None:
         assert self._writer is not None
