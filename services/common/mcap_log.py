@@ -395,16 +395,9 @@ class McapLogWriter(Closing):
 
     @property
     def bytes_written(self) -> int:
-        """Bytes handed to the OS so far (complete chunks; the open chunk is in memory).
-
-        Not under the writer's lock: asked once a message, it would wait out the flush
-        timer's compression; the file's own lock keeps ``tell`` whole."""
-        if not self._closed:
-            try:
-                return self._file.tell()
-            except ValueError:  # closed meanwhile
-                pass
-        return self.path.stat().st_size
+        """Bytes handed to the OS so far (complete chunks; the open chunk is in memory)."""
+        with self._lock:
+            return self.path.stat().st_size if self._closed else self._file.tell()
 
     def write_json(
         self,
