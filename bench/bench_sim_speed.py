@@ -40,6 +40,7 @@ from schemas import JOINT_COMMAND_PERIOD_S as TICK_S
 from schemas import ROBOT_VIEW_KEY, RobotState
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
+from services.supervisor.spare import is_spare
 
 SECONDS = 20.0
 TICKS_PER_S = 200.0
@@ -178,7 +179,8 @@ def cpu_seconds_by_service(parent: int) -> dict[str, float]:
                 name = words[words.index("operator_cli.cli") + 1]
             else:
                 continue
-            found[name] = cpu_seconds(entry.name)
+            if not is_spare(entry.name, name):  # a warm spare waits: not the service
+                found[name] = cpu_seconds(entry.name)
         except (OSError, ValueError):  # the process ended meanwhile
             continue
     return found

@@ -19,6 +19,7 @@ from services.common.cli import (
     log_level,
     logging_parent,
 )
+from services.supervisor.spare import wait_if_spare
 
 # name -> (module, help); each module has `add_arguments(parser)` and `run(args) -> int`.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -81,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"railstep {args.command}: {error}", file=sys.stderr)
         return 2
     logging.basicConfig(level=level, stream=sys.stderr)  # services reconfigure with their name
+    if not wait_if_spare(args.command):  # `railstep up`'s warm spare of a service, no longer needed
+        return 0
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:

@@ -68,6 +68,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="open bus: no authentication, no ACL (development only)",
     )
+    parser.add_argument(
+        "--no-spares",
+        action="store_true",
+        help="no warm spare per service (each ~40-90 MB; a killed service then restarts "
+        "from a fresh interpreter)",
+    )
 
 
 INSECURE_BANNER = """
@@ -92,7 +98,7 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
 
     def service(name: str, *extra: str, stop_last: bool = False, **env: str) -> ProcessSpec:
         argv = [sys.executable, "-m", "operator_cli.cli", name, *extra, *client]
-        return ProcessSpec(name, argv, stop_last, env)
+        return ProcessSpec(name, argv, stop_last, env, spare=not args.no_spares)
 
     # Both ends of the control link, on the same socket (by default one per router endpoint
     # in the state directory): the hot path bypasses the router.
@@ -105,7 +111,7 @@ def process_specs(args: argparse.Namespace) -> list[ProcessSpec]:
     expected = [flow.name for flow in started if flow.health]
     api = ["--host", "127.0.0.1", "--port", str(args.port), "--expect", *expected]
     bridge = ["--host", FOXGLOVE_HOST, "--port", str(args.foxglove_port)]
-    specs = [ProcessSpec("router", router, stop_last=True)]
+    specs = [ProcessSpec("router", router, stop_last=True, spare=not args.no_spares)]
     extra = {"robot": robot, "pattern-generator": link, "api": api, "foxglove": bridge}
     for flow in started:
         if flow.name == "recorder":

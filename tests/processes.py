@@ -6,12 +6,13 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from schemas import ROBOT_STATE_KEY
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
+from services.supervisor.spare import SPARE_NAME, is_spare
 from tests.waiting import Inbox, wait_until
 
 WALKING_SERVICES = ("robot", "pattern-generator", "navigator")
@@ -86,10 +87,8 @@ def publish_until_walking(bus: ZenohBus, states, target, patience_s: float) -> b
     return wait_until(walking, patience_s)
 
 
-def up_children(up_pid: int) -> dict[str, int]:
-    """Stack process name -> pid of every process ``railstep up`` (pid ``up_pid``) started,
-    read from /proc (what each child's command line runs, whatever ``up`` says)."""
-    found = {}
+def _up_processes(up_pid: int) -> Iterator[tuple[Path, str]]:
+    """(/proc entry, stack process name) of every process ``railstep up`` started."""
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
@@ -101,7 +100,26 @@ def up_children(up_pid: int) -> dict[str, int]:
         if ppid != up_pid:
             continue
         if "services.router" in words:
-            found["router"] = int(entry.name)
+            yield entry, "router"
         elif "operator_cli.cli" in words:  # not an exiting child with no command line left
-            found[words[words.index("operator_cli.cli") + 1]] = int(entry.name)
+            yield entry, words[words.index("operator_cli.cli") + 1]
+
+
+def up_children(up_pid: int) -> dict[str, int]:
+    """Stack process name -> pid of every process ``railstep up`` (pid ``up_pid``) started
+    and that serves (its warm spares left out), read from /proc (what each child's command
+    line runs, whatever ``up`` says)."""
+    return {name: int(e.name) for e, name in _up_processes(up_pid) if not is_spare(e.name, name)}
+
+
+def up_spares(up_pid: int) -> dict[str, int]:
+    """Stack process name -> pid of each warm spare of ``railstep up`` (pid ``up_pid``) that
+    is imported and waiting (services/supervisor/spare.py)."""
+    found = {}
+    for entry, name in _up_processes(up_pid):
+        try:
+            if is_spare(entry.name, name) and (entry / "comm").read_text().strip() == SPARE_NAME:
+                found[name] = int(entry.name)
+        except OSError:
+            continue
     return found

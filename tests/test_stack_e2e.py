@@ -34,6 +34,7 @@ from schemas import (
 from schemas.rates import JOINT_STATE_PERIOD_S
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config, with_credentials
+from tests.processes import up_children, up_spares
 from tests.test_api import BAD_TARGETS
 from tests.test_bus import Inbox, free_tcp_endpoint
 
@@ -134,24 +135,12 @@ class Stack:
         self.wait(healthy)
 
     def children(self) -> dict[str, int]:
-        """name -> pid of every process `up` started (from /proc, whatever `up` says)."""
-        found = {}
-        for entry in Path("/proc").iterdir():
-            if not entry.name.isdigit():
-                continue
-            try:
-                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-                cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if int(stat[1]) != self.process.pid:
-                continue
-            words = [w.decode() for w in cmdline if w]
-            if "services.router" in words:
-                found["router"] = int(entry.name)
-            elif "operator_cli.cli" in words:  # not an exiting child with no command line left
-                found[words[words.index("operator_cli.cli") + 1]] = int(entry.name)
-        return found
+        """name -> pid of every service `up` started (from /proc, whatever `up` says)."""
+        return up_children(self.process.pid)
+
+    def spares(self) -> dict[str, int]:
+        """name -> pid of every warm spare of `up` waiting (from /proc)."""
+        return up_spares(self.process.pid)
 
     def stop(self) -> float:
         started = time.monotonic()
@@ -259,20 +248,23 @@ def test_bad_input_against_the_running_server_is_never_a_500(stack):
 
 
 def test_a_navigator_killed_mid_walk_is_restarted_and_the_walk_goes_on_unasked(stack):
-    """The target is posted once: the new navigator reads the goal memory the old one left on
-    the latched railstep/navigator/goal."""
+    """The target is posted once: the new navigator, `up`'s warm spare, reads the goal memory
+    the old one left on the latched railstep/navigator/goal."""
     start = stack.state()
     bx, by, *_ = start["base"]
     goal = (bx - 0.5, by + 0.2, 0.3)
     stack.post("/target", {"x": goal[0], "y": goal[1], "theta": goal[2]})
+    stack.wait(lambda: "navigator" in stack.spares())  # its warm spare, imported, waiting
+    spare = stack.spares()["navigator"]
     stack.wait(lambda: stack.state()["step"] >= start["step"] + 1)
     old = stack.children()["navigator"]
     os.kill(old, signal.SIGKILL)
     stack.wait(lambda: stack.children().get("navigator") not in (None, old))
+    assert stack.children()["navigator"] == spare  # no new interpreter: the spare serves
     stack.wait(lambda: stack.state()["services"]["navigator"])
-    # the robot stood while no navigator answered (a slow restart on a loaded machine):
-    # standing still now would be before the resumed walk, not at its end
-    stack.wait(lambda: stack.state()["mode"] == "walking")
+    # the robot may have stood while no navigator answered, or walked on without a pause (the
+    # spare serves within a tick or two): standing still counts once it is at the goal
+    stack.wait(lambda: pose_error(stack.state(), *goal)[0] <= 0.03)
     final = stack.wait(standing_still(stack))
     distance, yaw_error = pose_error(final, *goal)
     assert distance <= 0.03 and yaw_error <= 0.05, final

@@ -14,6 +14,7 @@ from services.common.cli import command_parser
 from services.common.errors import BusError, ZenohConfigError
 from services.common.process import configure_logging
 from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT, ROUTER_CONFIG, start_router
+from services.supervisor.spare import wait_if_spare
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,6 +29,8 @@ def main(argv: list[str] | None = None) -> int:
         help="user:password file: authentication and the ACL on (default: an open bus)",
     )
     args = parser.parse_args(argv)
+    if not wait_if_spare("router"):  # `railstep up`'s warm spare of the router, no longer needed
+        return 0
     log = configure_logging("router", args)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -1,5 +1,6 @@
 """The process supervisor of `railstep up`: each service its own OS process, restarted with
-back-off when it dies, stopped in order (the recorder last, so the log holds the end)."""
+back-off when it dies (by its warm spare where it has one: services/supervisor/spare.py),
+stopped in order (the recorder last, so the log holds the end)."""
 
 from __future__ import annotations
 
@@ -12,12 +13,17 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from services.supervisor.policy import RestartPolicy
+from services.supervisor.spare import GO, SPARE_ENV
 
 log = logging.getLogger("railstep.up")
 # Between the services' exit and the recorder's stop (wall s): what a service put as it exited
 # (the robot's last, shorter block of ticks) may still be on its way through the router. Without
 # it, the Ctrl-C test once found the recording 5 ticks short of the robot's count.
 IN_FLIGHT_S = 0.1
+# A spare is started once its service has run this long (wall s), and at most one spare every
+# SPARE_STAGGER_S: its imports (0.5-1 s of CPU) stay off the stack's start and off a restart.
+SPARE_AFTER_S = 10.0
+SPARE_STAGGER_S = 2.0
 
 
 @dataclass
@@ -29,6 +35,7 @@ class ProcessSpec:
     argv: Sequence[str]
     stop_last: bool = False  # the router and the recorder outlive the others
     env: Mapping[str, str] = field(default_factory=dict)  # on top of the supervisor's own
+    spare: bool = False  # keep a warm spare to restart it (its program calls wait_if_spare)
 
 
 @dataclass
@@ -38,6 +45,7 @@ class Supervised:
 
     spec: ProcessSpec
     process: subprocess.Popen | None = None
+    spare: subprocess.Popen | None = None  # started, imported, waiting for GO
     started_at: float = 0.0
     restart_at: float | None = None
     restarts: int = 0
@@ -51,6 +59,7 @@ class Supervisor:
     def __init__(self, specs: Sequence[ProcessSpec], env: dict[str, str] | None = None) -> None:
         self.children = [Supervised(spec) for spec in specs]
         self._env = {**os.environ, **(env or {}), "PYTHONUNBUFFERED": "1"}
+        self._last_spare_at = -SPARE_STAGGER_S  # monotonic s
 
     def start(self) -> None:
         """Spawn every child once, in the order given (the router first)."""
@@ -71,12 +80,59 @@ class Supervisor:
                 child.process, child.restart_at = None, now + delay
             if child.process is None and child.restart_at is not None and now >= child.restart_at:
                 child.restarts += 1
-                self._spawn(child)
+                if not self._activate_spare(child):
+                    self._spawn(child)
+        self._keep_spares(now)
+
+    def spare_pids(self) -> dict[str, int]:
+        """The pid of each waiting spare, by service name."""
+        return {c.spec.name: c.spare.pid for c in self.children if c.spare is not None}
+
+    def _keep_spares(self, now: float) -> None:
+        """Start one missing spare if one is due (see SPARE_AFTER_S); forget dead ones."""
+        for child in self.children:
+            if child.spare is not None and child.spare.poll() is not None:
+                log.warning("%s's spare exited with %s", child.spec.name, child.spare.returncode)
+                child.spare = None
+        if now - self._last_spare_at < SPARE_STAGGER_S:
+            return
+        for child in self.children:
+            if self._spare_due(child, now):
+                child.spare = self._popen(child, spare=True)
+                self._last_spare_at = now
+                log.debug("%s's spare started (pid %d)", child.spec.name, child.spare.pid)
+                return
+
+    @staticmethod
+    def _spare_due(child: Supervised, now: float) -> bool:
+        """Whether ``child`` wants a spare now: it keeps one, has none, and has served
+        SPARE_AFTER_S."""
+        if not child.spec.spare or child.spare is not None or child.process is None:
+            return False
+        return child.process.poll() is None and now - child.started_at >= SPARE_AFTER_S
+
+    def _activate_spare(self, child: Supervised) -> bool:
+        """Run ``child``'s spare as the service; False if it has none ready."""
+        spare, child.spare = child.spare, None
+        if spare is None or spare.poll() is not None:
+            return False
+        try:
+            spare.stdin.write(GO.encode())
+            spare.stdin.close()
+        except OSError:  # it died just now
+            spare.kill()
+            spare.wait()
+            return False
+        child.process = spare
+        child.started_at, child.restart_at = time.monotonic(), None
+        log.info("%s started (pid %d, its warm spare)", child.spec.name, spare.pid)
+        return True
 
     def stop(self, grace_s: float = 1.0) -> None:
         """SIGTERM the services together, then, IN_FLIGHT_S after they exited, each stop-last
         one in reverse start order (the recorder, then the router); SIGKILL what lingers past
         `grace_s` (wall s)."""
+        self._stop_spares()
         self._terminate([c for c in self.children if not c.spec.stop_last], grace_s)
         time.sleep(IN_FLIGHT_S)
         for child in reversed([c for c in self.children if c.spec.stop_last]):
@@ -98,9 +154,27 @@ class Supervisor:
                 child.process.kill()
                 child.process.wait()
 
+    def _stop_spares(self) -> None:
+        """End every waiting spare (it holds nothing: SIGKILL)."""
+        spares = [c.spare for c in self.children if c.spare is not None]
+        for child in self.children:
+            child.spare = None
+        for spare in spares:
+            spare.kill()
+        for spare in spares:
+            spare.wait()
+
     def _spawn(self, child: Supervised) -> None:
-        # A new session: the terminal's Ctrl-C reaches `up` alone, which stops them in order.
-        env = {**self._env, **child.spec.env}
-        child.process = subprocess.Popen(child.spec.argv, env=env, start_new_session=True)
+        child.process = self._popen(child, spare=False)
         child.started_at, child.restart_at = time.monotonic(), None
         log.info("%s started (pid %d)", child.spec.name, child.process.pid)
+
+    def _popen(self, child: Supervised, *, spare: bool) -> subprocess.Popen:
+        # A new session: the terminal's Ctrl-C reaches `up` alone, which stops them in order.
+        env = {**self._env, **child.spec.env}
+        if not spare:
+            return subprocess.Popen(child.spec.argv, env=env, start_new_session=True)
+        env[SPARE_ENV] = "1"
+        return subprocess.Popen(
+            child.spec.argv, env=env, start_new_session=True, stdin=subprocess.PIPE
+        )
