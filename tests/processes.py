@@ -123,3 +123,16 @@ def up_spares(up_pid: int) -> dict[str, int]:
         except OSError:
             continue
     return found
+
+
+def memory_kib(pid: int) -> tuple[int, int]:
+    """(private, shared) resident KiB of a process: RssAnon, and RssShmem (mapped shared memory,
+    zenoh's pools, owned by their senders and counted once by the system)."""
+    fields = {}
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        name, _, value = line.partition(":")
+        fields[name] = value
+    try:
+        return int(fields["RssAnon"].split()[0]), int(fields["RssShmem"].split()[0])
+    except KeyError as missing:
+        raise AssertionError(f"no {missing} for {pid}") from None

@@ -38,7 +38,7 @@ from schemas.registry import encode
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config, read_credentials, with_credentials
 from tests.api_harness import robot_state as robot_state_message
-from tests.processes import up_children
+from tests.processes import memory_kib, up_children
 from tests.test_bus import free_tcp_endpoint, wait_until
 from tests.test_security_zenoh import REFUSED_TIMEOUT_MS, Samples, insert
 
@@ -258,19 +258,6 @@ def test_every_socket_the_stack_listens_on_is_on_loopback(up):
     assert {router_port, up.port, up.foxglove_port} <= ports, sockets
     off_loopback = [s for s in sockets if s[1] not in ("127.0.0.1", "::1")]
     assert off_loopback == [], off_loopback
-
-
-def memory_kib(pid: int) -> tuple[int, int]:
-    """(private, shared) resident KiB of a process: RssAnon, and RssShmem (mapped shared memory,
-    zenoh's pools, owned by their senders and counted once by the system)."""
-    fields = {}
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        name, _, value = line.partition(":")
-        fields[name] = value
-    try:
-        return int(fields["RssAnon"].split()[0]), int(fields["RssShmem"].split()[0])
-    except KeyError as missing:
-        raise AssertionError(f"no {missing} for {pid}") from None
 
 
 def test_malformed_and_oversized_messages_cost_a_few_log_lines_and_no_memory(up, viewer):

@@ -1,6 +1,7 @@
 """Soak (slow suite, `make soak`): `railstep up` for an hour of simulated time at 5x real time
 with a random world target every 2-6 s, watched over Zenoh and REST: the robot never falls, no
-service is restarted, every service's resident memory stays flat (< 5% growth after warm-up),
+service is restarted, every service's private memory (RssAnon) stays flat (< 5% growth after
+warm-up; zenoh's shared-memory pools, RssShmem, fill up to their 16 MiB and are printed apart),
 and the MCAP recording is complete -- every 5 ms robot state from the first the recorder heard
 to the robot's last. RAILSTEP_SOAK_S (simulated s) and RAILSTEP_SOAK_SPEED shorten or speed it;
 RAILSTEP_SOAK_LAG passes ``--command-lag`` to ``railstep up`` (unset: up's default).
@@ -24,6 +25,7 @@ import pytest
 from schemas import ROBOT_STATE_KEY
 from services.common.bus import ZenohBus
 from services.common.mcap_log import is_complete
+from tests.processes import memory_kib
 from tests.test_stack_e2e import Stack
 
 SOAK_S = float(os.environ.get("RAILSTEP_SOAK_S", "3600"))
@@ -51,13 +53,6 @@ class LatestState:
         self.t = max(self.t, state.t)
         if state.fallen and self.fallen_at is None:
             self.fallen_at = state.t
-
-
-def rss_kib(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    raise AssertionError(f"no VmRSS for pid {pid}")
 
 
 def random_target(rng: random.Random) -> dict:
@@ -91,14 +86,15 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
                     next_target = latest.t + rng.uniform(*TARGET_EVERY_S)
                 if time.monotonic() >= next_check:
                     assert stack.children() == pids, "a service was restarted"
-                    rss = {name: rss_kib(pid) for name, pid in pids.items()}
+                    rss = {name: memory_kib(pid)[0] for name, pid in pids.items()}
                     if baseline is None and latest.t >= WARM_UP_S:
                         baseline = rss
                     peak = {n: max(peak.get(n, 0), v) for n, v in rss.items()}
                     next_check = time.monotonic() + 10.0
                 time.sleep(0.05)
             wall, sim = time.monotonic() - wall0, latest.t - sim0
-            final = {name: rss_kib(pid) for name, pid in pids.items()}
+            final = {name: memory_kib(pid)[0] for name, pid in pids.items()}
+            shared = {name: memory_kib(pid)[1] for name, pid in pids.items()}
             assert stack.children() == pids, "a service was restarted"
     finally:
         if stack.process.poll() is None:
@@ -111,9 +107,10 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
           f"{targets} targets, 0 falls, 0 restarts")  # fmt: skip
     growth = {n: final[n] / baseline[n] - 1.0 for n in pids}
     for name in sorted(pids):
-        print(f"  {name:18s} RSS {baseline[name] / 1024:7.1f} MiB after warm-up -> "
+        print(f"  {name:18s} private {baseline[name] / 1024:7.1f} MiB after warm-up -> "
               f"{final[name] / 1024:7.1f} MiB at the end ({100 * growth[name]:+.1f}%), "
-              f"peak {peak[name] / 1024:.1f} MiB")  # fmt: skip
+              f"peak {peak[name] / 1024:.1f} MiB; "
+              f"shared {shared[name] / 1024:.1f} MiB")  # fmt: skip
     record_property("soak_speed", sim / wall)
     record_property("soak_rss_growth", json.dumps(growth))
     check_recording_complete(stack.log_dir, up_stdout)
