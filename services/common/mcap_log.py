@@ -21,7 +21,7 @@ import os
 import struct
 import threading
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from itertools import chain
 from pathlib import Path
 from typing import IO, Literal, NamedTuple
@@ -127,6 +127,7 @@ class EncodedMessage(NamedTuple):
     publish_time_ns: int
 
 
+_NO_TIME = 1 << 64  # later than any log time (ns, uint64)
 # A Message record's header: opcode, record length, channel id, sequence, log and publish time.
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")
 _MESSAGE_FIELDS_SIZE = _MESSAGE_HEADER.size - 9  # the record length counts what follows it
@@ -184,35 +185,37 @@ class ChunkAppender:
         indices = builder.message_indices
         buffer = builder.record_writer._buffer
         pack, header_size, chunk_size = _MESSAGE_HEADER.pack, _MESSAGE_HEADER.size, self._chunk_size
-        message_id = Opcode.MESSAGE
+        message_id, fields_size = Opcode.MESSAGE, _MESSAGE_FIELDS_SIZE
         offset = buffer.tell()
         parts: list[bytes] = []  # written to the chunk in one go
-        added = 0  # to the open chunk, whose times are kept in the locals until it closes
+        add_part = parts.append
+        indexed: dict[int, Callable] = {}  # channel id: its index's records.append
+        added, first, last = 0, _NO_TIME, -1  # the open chunk's, kept here until it closes
         for channel_id, sequence, log_time, publish_time, data in messages:
-            if builder.num_messages + added == 0:
-                first = last = log_time
-            elif added == 0:
-                first, last = builder.message_start_time, builder.message_end_time
             if log_time < first:
                 first = log_time
             if log_time > last:
                 last = log_time
             counts[channel_id] = counts.get(channel_id, 0) + 1
-            index = indices.get(channel_id)
-            if not index:
-                index = indices[channel_id] = _MessageIndex(channel_id=channel_id, records=[])
-            index.records.append((log_time, offset))
+            index_record = indexed.get(channel_id)
+            if index_record is None:
+                index = indices.get(channel_id)
+                if not index:
+                    index = indices[channel_id] = _MessageIndex(channel_id=channel_id, records=[])
+                index_record = indexed[channel_id] = index.records.append
+            index_record((log_time, offset))
             size = len(data)
-            parts.append(pack(message_id, size + _MESSAGE_FIELDS_SIZE, channel_id, sequence,
-                              log_time, publish_time))  # fmt: skip
-            parts.append(data)
+            add_part(pack(message_id, size + fields_size, channel_id, sequence, log_time,
+                          publish_time))  # fmt: skip
+            add_part(data)
             added += 1
             offset += header_size + size
             if offset > chunk_size:  # mcap's rule: a chunk past its size closes
                 buffer.write(b"".join(parts))
                 parts.clear()
                 self._close_chunk(added, first, last)
-                added = 0
+                added, first, last = 0, _NO_TIME, -1
+                indexed.clear()  # the next chunk's indexes are new
                 buffer = builder.record_writer._buffer  # a new chunk: a new buffer
                 offset = buffer.tell()
         if added:
@@ -383,8 +386,8 @@ class McapLogWriter(Closing):
                 raise RecordingError(f"{self.path}: writer is closed")
             first = self._written
             # channels first: registering one writes into the open chunk
-            channel_for = self._channel_for
-            channels = [channel_for(key, model) for key, model, *_ in messages]
+            ids, channel_for = self._channel_ids, self._channel_for
+            channels = [ids.get(key) or channel_for(key, model) for key, model, *_ in messages]
             self._appender.add(
                 (channel, first + k, log_time, publish_time, payload)
                 for k, (channel, (_, _, payload, log_time, publish_time)) in enumerate(
