@@ -400,7 +400,8 @@ class PatternGenerator:
         """The targets at the end of tick `k`."""
         cfg = self.config
         gz = cfg.ground_z
-        soles = {s: (p.x, p.y, gz, p.theta) for s, p in self.feet.items()}
+        lf, rf = self.feet["left"], self.feet["right"]
+        left, right = (lf.x, lf.y, gz, lf.theta), (rf.x, rf.y, gz, rf.theta)
         a = self.active
         phase: Phase = "stand"
         if a is not None:
@@ -408,9 +409,12 @@ class PatternGenerator:
             if a.swing is not None and k >= a.start + cfg.n_ds:
                 phase = "single"
                 t_sw = (k + 1 - a.start - cfg.n_ds) * cfg.dt
-                soles[a.swing_side] = self._swing_sole(a, t_sw, measured)
+                swing = self._swing_sole(a, t_sw, measured)
+                if a.swing_side == "left":
+                    left = swing
+                else:
+                    right = swing
         cx, cy, vx, vy = self.preview.com_xy()
-        left, right = soles["left"], soles["right"]
         return PatternSample(
             tick=k,
             t=(k + 1) * cfg.dt,

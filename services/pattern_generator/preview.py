@@ -184,32 +184,31 @@ class PreviewAxes:
 
         Returns the jerk applied (x, y), m/s^3.
         """
-        zx, zy = self.zmp_xy()
-        ex, ey = self._err
-        ex += zx - ref_x
-        ey += zy - ref_y
-        self._err = (ex, ey)
-        ux = self._control(self._x, ex, preview_x)
-        uy = self._control(self._y, ey, preview_y)
-        self._x = self._advance(self._x, ux)
-        self._y = self._advance(self._y, uy)
-        return ux, uy
-
-    def _control(self, s: tuple[float, float, float], err: float, preview: float) -> float:
-        """Jerk u[k] = -Gi sum(e) - Gx x[k] - preview sum (eq. 14), one axis (m/s^3)."""
+        c0, c1, c2 = self._c
         g0, g1, g2 = self._gx
-        return -self._gi * err - (g0 * s[0] + g1 * s[1] + g2 * s[2]) - preview
-
-    def _advance(self, s: tuple[float, float, float], u: float) -> tuple[float, float, float]:
-        """x[k+1] = A x[k] + B u[k], eq. (11), one axis."""
+        gi = self._gi
         a0, a1, a2, a3, a4, a5, a6, a7, a8 = self._a
         b0, b1, b2 = self._b
-        s0, s1, s2 = s
-        return (
-            (a0 * s0 + a1 * s1 + a2 * s2) + b0 * u,
-            (a3 * s0 + a4 * s1 + a5 * s2) + b1 * u,
-            (a6 * s0 + a7 * s1 + a8 * s2) + b2 * u,
+        (x0, x1, x2), (y0, y1, y2) = self._x, self._y
+        ex, ey = self._err
+        # The summed ZMP error with p = C x, eq. (8); the jerk of eq. (14).
+        ex += (c0 * x0 + c1 * x1 + c2 * x2) - ref_x
+        ey += (c0 * y0 + c1 * y1 + c2 * y2) - ref_y
+        self._err = (ex, ey)
+        ux = -gi * ex - (g0 * x0 + g1 * x1 + g2 * x2) - preview_x
+        uy = -gi * ey - (g0 * y0 + g1 * y1 + g2 * y2) - preview_y
+        # x[k+1] = A x[k] + B u[k], eq. (11), per axis.
+        self._x = (
+            (a0 * x0 + a1 * x1 + a2 * x2) + b0 * ux,
+            (a3 * x0 + a4 * x1 + a5 * x2) + b1 * ux,
+            (a6 * x0 + a7 * x1 + a8 * x2) + b2 * ux,
         )
+        self._y = (
+            (a0 * y0 + a1 * y1 + a2 * y2) + b0 * uy,
+            (a3 * y0 + a4 * y1 + a5 * y2) + b1 * uy,
+            (a6 * y0 + a7 * y1 + a8 * y2) + b2 * uy,
+        )
+        return ux, uy
 
     def transform(
         self, rot: float, before: tuple[float, float], after: tuple[float, float]
