@@ -181,7 +181,8 @@ def recorder_cpu_per_tick(ticks: int = 2000) -> tuple[float, float]:
             # received as at SPEED x real time: the Foxglove channels are rate-limited on wall time
             started = time.process_time()
             for key, payload, received in payloads:
-                recorder.record(key, decode(key, payload), epoch + round(received / SPEED * 1e9))
+                at = epoch + round(received / SPEED * 1e9)
+                recorder.record(key, decode(key, payload), at, payload)  # as its Inbox hands it
             recorder.close()
             return (time.process_time() - started) / ticks
 

@@ -36,6 +36,7 @@ PURE_MODULES = frozenset(
         "test_operator_raw_terminal",
         "test_pattern_acceptance",
         "test_pattern_fallen",
+        "test_pattern_fast_path",
         "test_pattern_generator",
         "test_pattern_node",
         "test_pattern_preview",
