@@ -27,6 +27,7 @@ from services.common.bus import Bus
 from services.common.errors import BusError
 
 logger = logging.getLogger("railstep.blocks")
+SENT_GRACE_S = 0.05  # wall s, see BlockPublisher.close
 
 Item = TypeVar("Item")
 
@@ -70,6 +71,15 @@ class BlockPublisher(Generic[Item]):
         self._held.append((item, self._clock()))
         if len(self._held) >= self._size:
             self.flush()
+
+    def close(self) -> None:
+        """Publish what is held (`flush`), then give zenoh SENT_GRACE_S to send it before the
+        caller closes the bus: without it the robot's last block was missing from a Ctrl-C
+        recording about once in 15 runs."""
+        published = self.published
+        self.flush()
+        if self.published != published:
+            time.sleep(SENT_GRACE_S)
 
     def flush(self) -> None:
         """Publish what is held as one (shorter) block; nothing when nothing is held."""

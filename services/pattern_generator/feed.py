@@ -39,4 +39,4 @@ class CommandFeed:
 
     def close(self) -> None:
         """Publish the commands still held; the bus stays open."""
-        self._blocks.flush()
+        self._blocks.close()

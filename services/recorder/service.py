@@ -104,6 +104,11 @@ def _check(args: argparse.Namespace) -> str | None:
 # Messages waiting for the writer before the recorder says it cannot keep up: about a second
 # of a stack's traffic at 1x. Each waiting message is a few KB of Python objects.
 BACKLOG_WARNING = 1000
+# After a stop request the recorder still takes messages until none came for QUIET_S, for at
+# most LINGER_S (wall s): the full suite found a Ctrl-C recording short of the robot's last,
+# shorter block about once in 15 runs (5 and 9 ticks short).
+QUIET_S = 0.1
+LINGER_S = 0.3  # well inside the 1 s railstep up gives it before SIGKILL
 
 
 class Inbox:
@@ -122,11 +127,20 @@ class Inbox:
         self._thread = threading.Thread(target=self._drain, name="recorder-writer", daemon=True)
         self._warn_at = BACKLOG_WARNING
         self.peak_backlog = 0
+        self.last_received_s = time.monotonic()  # when the bus last handed a payload
         self._rejections = RejectionLog(logger)  # a flood of bad payloads: a few lines
         self._thread.start()
 
     def __call__(self, key: str, payload: bytes) -> None:
-        self._queue.put((key, payload, time.time_ns()))  # receive time, before any wait
+        received_ns = time.time_ns()  # receive time, before any wait
+        self.last_received_s = time.monotonic()
+        self._queue.put((key, payload, received_ns))
+
+    def wait_quiet(self, quiet_s: float, at_most_s: float) -> None:
+        """Return once nothing has arrived for ``quiet_s`` (wall s), or after ``at_most_s``."""
+        deadline = time.monotonic() + at_most_s
+        while (now := time.monotonic()) < deadline and now - self.last_received_s < quiet_s:
+            time.sleep(min(quiet_s, deadline - now) / 4)
 
     def watch_backlog(self) -> None:
         """Log when the writer falls behind: at BACKLOG_WARNING waiting messages, then at each
@@ -235,6 +249,9 @@ def run(args: argparse.Namespace) -> int:
                 while not proc.wait(TICK_S):
                     recorder.tick()
                     inbox.watch_backlog()
+                # Stopped last (railstep up, compose): what the others put as they exited (the
+                # robot's last, shorter block) may still be on its way through the router.
+                inbox.wait_quiet(QUIET_S, LINGER_S)
             finally:
                 for latch in latches:
                     latch.close()

@@ -47,4 +47,4 @@ class StateFeed:
 
     def close(self) -> None:
         """Publish the ticks still held (a shorter block); the bus stays open."""
-        self._blocks.flush()
+        self._blocks.close()

@@ -16,10 +16,6 @@ from services.supervisor.policy import RestartPolicy
 from services.supervisor.spare import GO, SPARE_ENV
 
 log = logging.getLogger("railstep.up")
-# Between the services' exit and the recorder's stop (wall s): what a service put as it exited
-# (the robot's last, shorter block of ticks) may still be on its way through the router. Without
-# it, the Ctrl-C test once found the recording 5 ticks short of the robot's count.
-IN_FLIGHT_S = 0.1
 # A spare is started once its service has run this long (wall s), and at most one spare every
 # SPARE_STAGGER_S: its imports (0.5-1 s of CPU) stay off the stack's start and off a restart.
 SPARE_AFTER_S = 10.0
@@ -129,12 +125,11 @@ class Supervisor:
         return True
 
     def stop(self, grace_s: float = 1.0) -> None:
-        """SIGTERM the services together, then, IN_FLIGHT_S after they exited, each stop-last
-        one in reverse start order (the recorder, then the router); SIGKILL what lingers past
-        `grace_s` (wall s)."""
+        """SIGTERM the services together, then each stop-last one in reverse start order (the
+        recorder, which takes what is still in flight, then the router); SIGKILL what lingers
+        past `grace_s` (wall s)."""
         self._stop_spares()
         self._terminate([c for c in self.children if not c.spec.stop_last], grace_s)
-        time.sleep(IN_FLIGHT_S)
         for child in reversed([c for c in self.children if c.spec.stop_last]):
             self._terminate([child], grace_s)
 
