@@ -135,7 +135,9 @@ def start_robot(tmp_path: Path) -> Iterator:
     bus.close()
 
 
-@pytest.mark.parametrize("backend", ["kinematic", "pybullet"])
+# The kinematic backend's process is the same shell (its core is covered by the pure tests):
+# behind the slow marker, to keep `make test` inside its time.
+@pytest.mark.parametrize("backend", [pytest.param("kinematic", marks=pytest.mark.slow), "pybullet"])
 def test_robot_process_publishes_survives_garbage_and_stops_on_sigterm(start_robot, backend):
     robot = start_robot("--speed", "0", "--backend", backend, "--command-timeout", "1000")
     bus = robot.bus

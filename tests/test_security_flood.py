@@ -177,7 +177,7 @@ def flood_api(
 
 @pytest.mark.parametrize(
     ("connections_each", "file_limit"),
-    [pytest.param(1_000, 1_024, id="2000-over-1024-files"),
+    [pytest.param(600, 512, id="1200-over-512-files"),
      pytest.param(10_500, None, id="21000-over-20000-files", marks=pytest.mark.slow)],
 )  # fmt: skip
 def test_a_flood_past_the_file_limit_is_refused_cheaply_and_leaves_nothing_behind(

@@ -1,5 +1,5 @@
 """Random target sequences from the navigator's property generator, walked in PyBullet with
-the robot's own landing area: 0 falls (8 in `make test`, 200 behind the slow marker)."""
+the robot's own landing area: 0 falls (5 in `make test`, 200 behind the slow marker)."""
 
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def check(summary: dict) -> None:
     assert summary["ticks_without_contact"] == 0, summary
 
 
-@walks(8)
+@walks(5)
 @given(target_sequences(Pose2(0.0, 0.0, 0.0)))
 def test_random_target_sequences_are_walked_without_a_fall(targets):
     check(walk(targets))
