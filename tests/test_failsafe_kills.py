@@ -176,7 +176,7 @@ def summary(victim: str, kills: list[dict[str, float | None]]) -> str:
 
 @pytest.mark.parametrize("victim", SERVICES)
 def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim, tmp_path):
-    stack = Stack(tmp_path, speed=SPEED)
+    stack = Stack(tmp_path, speed=SPEED, spares=True)
     settle_s = RestartPolicy().healthy_after + 0.5
     bus = None
     try:

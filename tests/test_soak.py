@@ -64,7 +64,7 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
     tmp_path, record_property
 ):
     lag = () if SOAK_LAG is None else ("--command-lag", SOAK_LAG)
-    stack = Stack(tmp_path, speed=SOAK_SPEED, up_args=lag)
+    stack = Stack(tmp_path, speed=SOAK_SPEED, up_args=lag, spares=True)
     latest = LatestState()
     try:
         stack.wait_healthy()

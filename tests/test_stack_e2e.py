@@ -45,10 +45,17 @@ SERVICES = ("router", "recorder", "robot", "pattern-generator", "navigator", "ap
 
 class Stack:
     """``railstep up`` in its own state directory: secured (credentials made there, the
-    router's ACL) unless ``insecure``; ``up_args``: more of up's flags (e.g. --command-lag)."""
+    router's ACL) unless ``insecure``; ``up_args``: more of up's flags (e.g. --command-lag).
+    ``spares``: up's warm spares as a user gets them; off unless a test restarts services (a
+    long-lived stack's seven spares cost ~5 s of CPU, taken from the tests beside them)."""
 
     def __init__(
-        self, tmp: Path, speed: float = SPEED, insecure: bool = False, up_args: Sequence[str] = ()
+        self,
+        tmp: Path,
+        speed: float = SPEED,
+        insecure: bool = False,
+        up_args: Sequence[str] = (),
+        spares: bool = False,
     ) -> None:
         self.router = free_tcp_endpoint()
         self.port = int(free_tcp_endpoint().rsplit(":", 1)[1])
@@ -76,6 +83,7 @@ class Stack:
                 "--foxglove-port",
                 str(self.foxglove_port),
                 *security,
+                *([] if spares else ["--no-spares"]),
                 *up_args,
             ],
             stdout=subprocess.PIPE,
@@ -151,7 +159,7 @@ class Stack:
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    stack = Stack(tmp_path_factory.mktemp("stack"))
+    stack = Stack(tmp_path_factory.mktemp("stack"), spares=True)
     try:
         stack.wait_healthy()
         stack.bus = ZenohBus(stack.bus_config())
