@@ -22,12 +22,13 @@ run: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/railstep figures --out out
 
-# The pure tests on every core (pytest-xdist), then the ones that start processes, one at a
-# time; both run even if the first fails, and either failing fails the target.
+# The pure tests on every core (pytest-xdist); then the rest on two workers, the modules that
+# start stacks one at a time on one of them (tests/conftest.py EXCLUSIVE_MODULES). Both runs
+# go on if the first fails, and either failing fails the target.
 test: $(STAMP)
 	@status=0; \
 	$(BIN)/python -m pytest -q -m 'pure and not slow' -n auto || status=1; \
-	$(BIN)/python -m pytest -q -m 'not pure and not slow' || status=1; \
+	$(BIN)/python -m pytest -q -m 'not pure and not slow' -n 2 --dist loadgroup || status=1; \
 	exit $$status
 
 bench: $(STAMP)

@@ -23,6 +23,7 @@ from services.common.zenoh_config import STATE_DIR_ENV, ZENOH_CONFIG_ENV
 PURE_MODULES = frozenset(
     {
         "test_bus_log",
+        "test_control_link_lag",
         "test_errors",
         "test_ik",
         "test_mcap_chunk_index_spill",
@@ -65,9 +66,56 @@ def pytest_configure(config) -> None:
     os.environ[STATE_DIR_ENV] = str(blocker / "railstep")
     os.environ.pop(ZENOH_CONFIG_ENV, None)
 
+# Modules that start a stack or services whose timing matters (walks, restarts, floods, soak):
+# `make test` runs these one after another on one pytest-xdist worker, never two at once,
+# while the other worker takes the remaining modules that are not pure (in-process servers and
+# buses, one-shot commands). Anything not listed here shares the machine with them.
+EXCLUSIVE_MODULES = frozenset(
+    {
+        "test_api_zenoh",
+        "test_bus_open_hint",
+        "test_bus_session",
+        "test_cli_conventions",
+        "test_control_link_process",
+        "test_failsafe_kills",
+        "test_failsafe_network",
+        "test_failsafe_robot",
+        "test_foxglove_bridge",
+        "test_fuzz_bus",
+        "test_log_tools",
+        "test_monitor_browser",
+        "test_navigator_node",
+        "test_navigator_restart",
+        "test_operator_joystick",
+        "test_operator_pty",
+        "test_operator_stack_e2e",
+        "test_recorder",
+        "test_recorder_blocks",
+        "test_replay",
+        "test_replay_redrive",
+        "test_robot_respawn",
+        "test_robot_service_process",
+        "test_security_api",
+        "test_security_flood",
+        "test_security_http",
+        "test_security_stack",
+        "test_security_stop_path",
+        "test_security_up",
+        "test_security_zenoh",
+        "test_soak",
+        "test_stack_e2e",
+        "test_stack_netns",
+        "test_steer_e2e",
+    }
+)
+
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """Mark every test of a PURE_MODULES module ``pure``."""
+    """Mark every test of a PURE_MODULES module ``pure``; put every test of an
+    EXCLUSIVE_MODULES module in one xdist group (one worker, one test at a time)."""
     for item in items:
-        if item.module is not None and item.module.__name__.rsplit(".", 1)[-1] in PURE_MODULES:
+        module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else ""
+        if module in PURE_MODULES:
             item.add_marker(pytest.mark.pure)
+        elif module in EXCLUSIVE_MODULES:
+            item.add_marker(pytest.mark.xdist_group("exclusive"))
