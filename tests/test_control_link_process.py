@@ -17,8 +17,10 @@ import argparse
 import math
 import os
 import re
+import shutil
 import socket
 import subprocess
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -57,7 +59,11 @@ class Stack:
     """Router, robot, pattern generator, navigator; the robot's report and each log kept."""
 
     def __init__(self, tmp: Path, *, secure: bool, robot=(), pattern_generator=()) -> None:
-        self.tmp, self.router, self.state = tmp, free_tcp_endpoint(), tmp / "state"
+        # The state (the link's socket in it) under a short path: a unix socket's path holds
+        # at most 107 bytes, and pytest-xdist's tmp_path alone came to ~90 (the robot then says
+        # "cannot listen on ...: AF_UNIX path too long" and drives over zenoh).
+        self.state = Path(tempfile.mkdtemp(prefix="rs-"))
+        self.tmp, self.router = tmp, free_tcp_endpoint()
         router = ["--listen", self.router]
         flags = [*client_flags(self.router), "--state-dir", str(self.state)]
         if secure:
@@ -105,6 +111,7 @@ class Stack:
         stop(self.processes[1:])
         stop(self.processes[:1])
         self.report = self.processes[1].stdout.read()
+        shutil.rmtree(self.state, ignore_errors=True)
 
     def restart_pattern_generator(self, *extra: str) -> None:
         """Kill the pattern generator (-9, mid-whatever) and start a new one."""
