@@ -66,6 +66,7 @@ def pytest_configure(config) -> None:
     os.environ[STATE_DIR_ENV] = str(blocker / "railstep")
     os.environ.pop(ZENOH_CONFIG_ENV, None)
 
+
 # Modules that start a stack or services whose timing matters (walks, restarts, floods, soak):
 # `make test` runs these one after another on one pytest-xdist worker, never two at once,
 # while the other worker takes the remaining modules that are not pure (in-process servers and
