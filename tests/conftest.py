@@ -67,15 +67,14 @@ def pytest_configure(config) -> None:
     os.environ.pop(ZENOH_CONFIG_ENV, None)
 
 
-# Modules that start a stack or services whose timing matters (walks, restarts, floods, soak):
+# Modules that start a stack or services whose timing matters (walks, restarts, floods, soak,
+# memory, delivery deadlines):
 # `make test` runs these one after another on one pytest-xdist worker, never two at once,
 # while the other worker takes the remaining modules that are not pure (in-process servers and
 # buses, one-shot commands). Anything not listed here shares the machine with them.
 EXCLUSIVE_MODULES = frozenset(
     {
-        "test_api_zenoh",
         "test_bus_open_hint",
-        "test_bus_session",
         "test_cli_conventions",
         "test_control_link_process",
         "test_failsafe_kills",
@@ -83,20 +82,13 @@ EXCLUSIVE_MODULES = frozenset(
         "test_failsafe_robot",
         "test_foxglove_bridge",
         "test_fuzz_bus",
-        "test_log_tools",
         "test_monitor_browser",
-        "test_navigator_node",
         "test_navigator_restart",
-        "test_operator_joystick",
-        "test_operator_pty",
         "test_operator_stack_e2e",
         "test_recorder",
         "test_recorder_blocks",
-        "test_replay",
-        "test_replay_redrive",
         "test_robot_respawn",
         "test_robot_service_process",
-        "test_security_api",
         "test_security_flood",
         "test_security_http",
         "test_security_stack",
