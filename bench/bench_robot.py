@@ -131,20 +131,20 @@ def _walk_targets(steps: int = 8) -> list[np.ndarray]:
 
 
 def bench_robot_tick(chunk: int = 50) -> None:
-    """RobotCore ticks of a walk on the settings before issue 16, on 30 solver iterations, five
-    physics calls per tick and a JointState per tick (as before the last three changes) and on
-    today's, interleaved in chunks so all see the same machine load: the tick's CPU broken
-    down, physics (the stepSimulation calls) and Python (state reads and Observation: measure;
-    motor command; messages; the core's own: rest) apart."""
+    """RobotCore ticks of a walk on the settings before issue 16, on five physics calls per tick
+    with a JointState per tick (as before the last two changes) and on today's, interleaved in
+    chunks so all see the same machine load: the tick's CPU broken down, physics (the
+    stepSimulation calls) and Python (state reads and Observation: measure; motor command;
+    messages; the core's own: rest) apart."""
     targets = _walk_targets()
     cores = {
         "before issue 16 (18 links, per-joint commands, JointState per tick)": _TimedCore(
             _PerJointCommand(**LEGACY_SOLVER), joint_state_per_tick=True
         ),
-        "30 iterations, five physics calls per tick, JointState per tick": _TimedCore(
-            PyBulletBackend(solver_iterations=30, batch_steps=False), joint_state_per_tick=True
+        "five physics calls per tick, JointState per tick": _TimedCore(
+            PyBulletBackend(batch_steps=False), joint_state_per_tick=True
         ),
-        "now (defaults: 20 iterations, one call per tick)": _TimedCore(PyBulletBackend()),
+        "now (defaults: one call per tick)": _TimedCore(PyBulletBackend()),
     }
     load = os.getloadavg()[0]
     try:
@@ -173,7 +173,7 @@ def bench_robot_tick(chunk: int = 50) -> None:
     before, five, now = rates.values()
     print(
         f"  robot alone: {now / before:.2f}x the ticks/s of before issue 16, "
-        f"{now / five:.2f}x those of 30 iterations in five calls"
+        f"{now / five:.2f}x those of five calls"
     )
 
 
@@ -264,9 +264,11 @@ def bench_kinematic(n: int = 2000) -> None:
 #: The solver settings of the module docstring of robot_sim/pybullet_backend.py, for `--sweep`.
 SWEEP: dict[str, dict[str, Any]] = {
     "before (LEGACY_SOLVER)": dict(LEGACY_SOLVER),
-    "now (defaults: 1 ms, 20 iterations)": {},
-    "now, 30 iterations": {"solver_iterations": 30},
-    "now, 10 iterations": {"solver_iterations": 10},
+    "merged links, 1 ms": {"physics_dt": 0.001},
+    "merged, 1 ms, 20 iterations": {"physics_dt": 0.001, "solver_iterations": 20},
+    "merged, 1 ms, 10 iterations": {"physics_dt": 0.001, "solver_iterations": 10},
+    "now (defaults)": {},
+    "now, 20 iterations": {"solver_iterations": 20},
     "now, residual 1e-3": {"solver_residual_threshold": 1e-3},
     "merged, 2.5 ms steps": {"physics_dt": 0.0025},
 }

@@ -24,13 +24,8 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   the same soak on 1 ms steps ran its 900 s without a fall, side by side: too little margin.
   Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
   2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
-- Solver iterations: 20, 0.86x the physics CPU of 30 on a walk (the solver always runs all
-  of them: its residual never gets under the threshold below; reportSolverAnalytics). At 1 ms
-  merged, 20 passed the walking tests (tests/test_walk_pybullet.py, test_walk_random.py,
-  test_standing_drift.py; on their 16 walks worst touchdown 0.84 mm / 0.36 deg, 0.88 mm /
-  0.41 deg with 30) and the whole-stack soak (tests/test_soak.py, random targets, 600 s asked
-  at 5x, 0.55x reached on the shared machine, load average 10-12) without a fall. With
-  20 steps of 1/600 s it fell in 4 walks, with 10 even at 1 ms (2 walks), with 5 in 7.
+- Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
+  (2 walks), with 5 in 7; 20 at 1 ms merged passed but did not cost measurably less walking.
 - solverResidualThreshold 1e-3 (the solver stops early): every walk passed, 0.77x standing,
   but no measurable gain walking (0.97-1.02x, within the noise); left at PyBullet's 1e-7.
   deterministicOverlappingPairs cost 1.23x; filtering the collisions of every link but the
@@ -84,7 +79,7 @@ PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 5
 #: position servo asks for a joint velocity of positionGain * error / step.
 SERVO_RATE = 100.0
 #: Solver iterations per physics step (PyBullet's default is 50); see the module docstring.
-SOLVER_ITERATIONS = 20
+SOLVER_ITERATIONS = 30
 #: The solver stops iterating once no constraint row changes by more than this (m/s).
 SOLVER_RESIDUAL_THRESHOLD = 1e-7
 #: Weld the fixed-joint links (torso, head, arms, soles) into their parents at load.
