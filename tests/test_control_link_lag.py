@@ -14,7 +14,6 @@ walk grew into a fall (issue 16's 600 s lag-1 soak fell that way).
 
 from __future__ import annotations
 
-import random
 from collections import deque
 
 import numpy as np
@@ -90,19 +89,14 @@ def test_at_one_tick_of_lag_the_walks_land_within_5_mm_and_2_deg(name: str) -> N
 def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
     """The soak's random world targets every 2-6 s through the service cores, lag 1 (slow
     suite: ~4 min on a loaded 2-core machine)."""
-    from schemas import Target
     from tests.lockstep import Lockstep
-    from tests.test_soak import TARGET_EVERY_S, random_target
+    from tests.test_soak import walk_random_targets
 
-    rng = random.Random(seed)
     backend = pybullet_backend.PyBulletBackend()
     try:
-        stack = Lockstep(DelayedBackend(backend, LAG_TICKS))
-        state = stack.tick()
-        while stack.t < SOAK_LAG_S and not state.fallen:
-            target = Target(t=stack.t, frame="world", source="soak", **random_target(rng))
-            stack.send_target(target)
-            state = stack.run(rng.uniform(*TARGET_EVERY_S))
+        stack, state = walk_random_targets(
+            Lockstep(DelayedBackend(backend, LAG_TICKS)), seed, SOAK_LAG_S
+        )
     finally:
         backend.close()
     assert not state.fallen, f"fell at {state.t:.2f} s"

@@ -145,20 +145,26 @@ def test_an_hour_of_the_soak_targets_in_lockstep_never_falls(seed: int) -> None:
     """The same kind of target stream through the service cores in one process: repeatable,
     so a fall here is a walking bug to replay (seeds 11 and 12 fell at 400 s and 2844 s before
     a late 'stay put' answer stopped being refused)."""
-    from schemas import Target
     from tests.lockstep import Lockstep
 
     pybullet_backend = pytest.importorskip("robot_sim.pybullet_backend")
-    rng = random.Random(seed)
     backend = pybullet_backend.PyBulletBackend()
     try:
-        stack = Lockstep(backend)
-        state = stack.tick()
-        while stack.t < SOAK_S and not state.fallen:
-            target = Target(t=stack.t, frame="world", source="soak", **random_target(rng))
-            stack.send_target(target)
-            state = stack.run(rng.uniform(*TARGET_EVERY_S))
+        stack, state = walk_random_targets(Lockstep(backend), seed, SOAK_S)
     finally:
         backend.close()
     assert not state.fallen, f"fell at {state.t:.2f} s"
     assert stack.core.counters.holds == 0
+
+
+def walk_random_targets(stack, seed: int, seconds: float):  # type: ignore[no-untyped-def]
+    """Drive ``stack`` (a tests.lockstep.Lockstep) with the soak's random world targets
+    (``seed``) for ``seconds`` of robot time or until it falls: (stack, its last state)."""
+    from schemas import Target
+
+    rng = random.Random(seed)
+    state = stack.tick()
+    while stack.t < seconds and not state.fallen:
+        stack.send_target(Target(t=stack.t, frame="world", source="soak", **random_target(rng)))
+        state = stack.run(rng.uniform(*TARGET_EVERY_S))
+    return stack, state

@@ -166,10 +166,6 @@ class Supervisor:
 
     def _popen(self, child: Supervised, *, spare: bool) -> subprocess.Popen:
         # A new session: the terminal's Ctrl-C reaches `up` alone, which stops them in order.
-        env = {**self._env, **child.spec.env}
-        if not spare:
-            return subprocess.Popen(child.spec.argv, env=env, start_new_session=True)
-        env[SPARE_ENV] = "1"
-        return subprocess.Popen(
-            child.spec.argv, env=env, start_new_session=True, stdin=subprocess.PIPE
-        )
+        env = {**self._env, **child.spec.env, **({SPARE_ENV: "1"} if spare else {})}
+        stdin = subprocess.PIPE if spare else None  # a spare waits for GO there
+        return subprocess.Popen(child.spec.argv, env=env, start_new_session=True, stdin=stdin)
