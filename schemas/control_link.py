@@ -12,8 +12,9 @@ Frames (``<`` little-endian; ``d`` float64, ``I`` uint32, ``Q`` uint64, ``B`` ui
 - CHALLENGE robot -> PG on accept: flags B (bit 0: a credential is required), nonce 32 bytes.
 - HELLO PG -> robot: user 32 bytes (UTF-8, NUL padded), its nonce 32 bytes, mac 32 bytes =
   HMAC-SHA256(the PG's bus password, HELLO_CONTEXT + robot nonce); zeros without a credential.
-- WELCOME robot -> PG: mac 32 bytes = HMAC-SHA256(password, WELCOME_CONTEXT + PG nonce), so the
-  pattern generator knows it drives the robot of its bus (zeros without a credential).
+- WELCOME robot -> PG: lag B (the robot's command lag in ticks, see the pipeline below), mac 32
+  bytes = HMAC-SHA256(password, WELCOME_CONTEXT + lag byte + PG nonce), so the pattern
+  generator knows it drives the robot of its bus, at that lag (zeros without a credential).
 - REFUSED robot -> PG: why, UTF-8 (the only variable-length frame, at most MAX_REASON bytes).
 - STATE robot -> PG, each tick: t d (robot s), base 6d [x, y, z m, roll, pitch, yaw rad],
   left_foot 4d and right_foot 4d [x, y, z m, yaw rad], cop 2d [x, y m] (zeros when none),
@@ -33,7 +34,9 @@ state). The robot's tick after it sent state k executes exactly the answer to st
 one; an answer that has not come by then is missed (the robot keeps its last command, and its
 watchdog stands it after ``--command-timeout``) and dropped when it comes. So a command executes
 L ticks (L x 5 ms of robot time) after the state it answers, no more, no less, and the
-pattern generator computes while the robot steps whenever L >= 1. The robot counts and prints
+pattern generator computes while the robot steps whenever L >= 1. So the pattern generator,
+told L in the WELCOME, answers state k with its pattern L ticks ahead of the state's time and
+its measured pelvis extrapolated as far: the command is the one for the tick that executes it. The robot counts and prints
 at exit: the ticks that had an answer due, those that executed it, the waits, the misses, the
 late answers and the superseded ones (answers passed over: 0 while the contract is kept).
 
@@ -54,7 +57,7 @@ from schemas import rates
 from schemas.errors import MessageError
 from schemas.messages import JOINT_COUNT, Contacts, JointCommand, RobotState
 
-VERSION: Final = 1
+VERSION: Final = 2  # 2: the WELCOME carries the command lag
 
 # Frame kinds (the second byte).
 CHALLENGE: Final = 1
@@ -79,8 +82,8 @@ MAC_BYTES: Final = 32
 USER_BYTES: Final = 32
 MAX_REASON: Final = 200
 CREDENTIAL_REQUIRED: Final = 0x01
-HELLO_CONTEXT: Final = b"railstep control link v1 hello"
-WELCOME_CONTEXT: Final = b"railstep control link v1 welcome"
+HELLO_CONTEXT: Final = b"railstep control link v2 hello"
+WELCOME_CONTEXT: Final = b"railstep control link v2 welcome"
 
 #: The user whose bus password opens the link: only the pattern generator drives the robot
 #: (as only it may put ``railstep/joint/command`` under the router's ACL).
@@ -99,7 +102,7 @@ SOCKET_SUBDIR: Final = "control-link"
 _HEADER = struct.Struct("<BB")
 _CHALLENGE = struct.Struct(f"<BBB{NONCE_BYTES}s")
 _HELLO = struct.Struct(f"<BB{USER_BYTES}s{NONCE_BYTES}s{MAC_BYTES}s")
-_WELCOME = struct.Struct(f"<BB{MAC_BYTES}s")
+_WELCOME = struct.Struct(f"<BBB{MAC_BYTES}s")
 _STATE = struct.Struct("<BBd6d4d4d2dIB")
 _COMMAND = struct.Struct(f"<BBd{JOINT_COUNT}dQIB")
 _IDLE = struct.Struct("<BBd")
@@ -174,14 +177,25 @@ def decode_hello(frame: bytes) -> tuple[str, bytes, bytes]:
         raise FrameError("hello frame with a user name that is not UTF-8") from None
 
 
-def encode_welcome(mac: bytes) -> bytes:
-    """The robot's acceptance, with its mac of the pattern generator's nonce."""
-    return _WELCOME.pack(VERSION, WELCOME, mac)
+def welcome_context(lag: int) -> bytes:
+    """What the WELCOME's mac covers besides the pattern generator's nonce: the lag too."""
+    return WELCOME_CONTEXT + bytes((lag,))
 
 
-def decode_welcome(frame: bytes) -> bytes:
-    """The mac of a WELCOME frame."""
-    return _unpack(_WELCOME, WELCOME, frame)[0]
+def encode_welcome(lag: int, mac: bytes) -> bytes:
+    """The robot's acceptance: its command lag (ticks), its mac of `welcome_context(lag)` and
+    the pattern generator's nonce."""
+    if not 0 <= lag <= MAX_COMMAND_LAG_TICKS:
+        raise ValueError(f"command lag {lag} outside 0..{MAX_COMMAND_LAG_TICKS} ticks")
+    return _WELCOME.pack(VERSION, WELCOME, lag, mac)
+
+
+def decode_welcome(frame: bytes) -> tuple[int, bytes]:
+    """(command lag in ticks, mac) of a WELCOME frame."""
+    lag, mac = _unpack(_WELCOME, WELCOME, frame)
+    if lag > MAX_COMMAND_LAG_TICKS:
+        raise FrameError(f"welcome frame with a command lag of {lag} ticks")
+    return lag, mac
 
 
 def encode_refused(reason: str) -> bytes:

@@ -17,10 +17,11 @@ class Lockstep:
     together every TICK_S (5 ms) of robot time; faults are the switches ``link_up`` and
     kill/restart_pattern_generator."""
 
-    def __init__(self, backend) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, backend, lookahead: int = 0) -> None:  # type: ignore[no-untyped-def]
         self.core = RobotCore(backend)
         self.nav = NavigatorNode(robot_navigator_params())
-        self.pgn: PatternGeneratorNode | None = PatternGeneratorNode()
+        self.lookahead = lookahead  # the pattern generator's (a backend with a command lag)
+        self.pgn: PatternGeneratorNode | None = PatternGeneratorNode(lookahead=lookahead)
         self.link_up = True
         self.command: JointCommand | None = None
         self.states: list[RobotState] = []
@@ -43,7 +44,7 @@ class Lockstep:
 
     def restart_pattern_generator(self) -> None:
         """A fresh pattern generator node, knowing nothing of the walk so far."""
-        self.pgn = PatternGeneratorNode()
+        self.pgn = PatternGeneratorNode(lookahead=self.lookahead)
 
     def tick(self) -> RobotState:
         """One robot tick (TICK_S): the last command in, the state out to both nodes (unless

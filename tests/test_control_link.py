@@ -108,8 +108,8 @@ def _inf_command_frame() -> bytes:
         (b"\x01", "truncated"),
         (wire.encode_state(state())[:-1], "bytes, expected"),
         (wire.encode_state(state()) + b"\0", "bytes, expected"),
-        (b"\x02" + wire.encode_state(state())[1:], "version 2"),
-        (b"\x01\x63" + wire.encode_state(state())[2:], "unknown kind"),
+        (bytes([wire.VERSION - 1]) + wire.encode_state(state())[1:], "version 1"),
+        (bytes([wire.VERSION, 0x63]) + wire.encode_state(state())[2:], "unknown kind"),
         (wire.encode_command(command()), "expected a state frame"),
         (_nan_state_frame(), "non-finite"),
         (wire.encode_state(state())[:-1] + b"\x80", "unknown flags"),
@@ -119,6 +119,20 @@ def _inf_command_frame() -> bytes:
 def test_bad_state_frames_are_refused(frame, why):
     with pytest.raises(wire.FrameError, match=why):
         wire.decode_state(frame)
+
+
+def test_the_welcome_carries_the_command_lag_within_its_bounds():
+    mac = bytes(range(wire.MAC_BYTES))
+    for lag in range(wire.MAX_COMMAND_LAG_TICKS + 1):
+        assert wire.decode_welcome(wire.encode_welcome(lag, mac)) == (lag, mac)
+    with pytest.raises(ValueError, match="command lag"):
+        wire.encode_welcome(wire.MAX_COMMAND_LAG_TICKS + 1, mac)
+    too_far = bytearray(wire.encode_welcome(0, mac))
+    too_far[2] = wire.MAX_COMMAND_LAG_TICKS + 1
+    with pytest.raises(wire.FrameError, match="command lag"):
+        wire.decode_welcome(bytes(too_far))
+    # the lag is under the mac: a welcome whose lag was changed does not verify
+    assert wire.welcome_context(0) != wire.welcome_context(1)
 
 
 def test_bad_command_frames_are_refused():
@@ -343,6 +357,7 @@ def test_with_a_lag_each_tick_takes_exactly_the_answer_to_the_state_lag_ticks_ba
     with LinkServer(socket_path, None, lag=lag) as server:
         client = LinkClient(socket_path, None)
         assert connect_until_up(client)
+        assert client.lag == lag  # the welcome says it: the pattern generator answers ahead
         done = threading.Event()
 
         def answer() -> None:

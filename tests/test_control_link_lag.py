@@ -1,7 +1,9 @@
 """Walking with the control link's pipelining lag, on the real PyBullet robot (DIRECT), exactly
 repeatable: the backend behind a delay line of ``lag`` ticks executes each tick the targets
 computed from the state ``lag`` ticks older than lockstep would (what the robot does at
-``--command-lag 1``: the tick after state k executes the answer to state k - 1).
+``--command-lag 1``: the tick after state k executes the answer to state k - 1); the service
+cores' pattern generator then runs that many ticks ahead (its lookahead, which the control
+link's welcome tells it).
 
 At one tick of lag the walks of test_walk_pybullet keep their accuracy (no fall, every
 touchdown within 5 mm and 2 deg of its milestone, the final stance within 1.5 cm and 3 deg),
@@ -95,7 +97,7 @@ def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
     backend = pybullet_backend.PyBulletBackend()
     try:
         stack, state = walk_random_targets(
-            Lockstep(DelayedBackend(backend, LAG_TICKS)), seed, SOAK_LAG_S
+            Lockstep(DelayedBackend(backend, LAG_TICKS), lookahead=LAG_TICKS), seed, SOAK_LAG_S
         )
     finally:
         backend.close()

@@ -18,9 +18,11 @@ import math
 import os
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -238,6 +240,36 @@ def test_at_one_tick_of_lag_a_pattern_generator_killed_mid_walk_leaves_the_robot
     assert not any(s.fallen for s in states)
     assert "watchdog holds=0" not in stack.report, stack.report
     assert "control link to the robot up" in stack.log("pattern-generator-2")
+    lag, share, superseded = stack.pipeline()
+    assert lag == 1 and share >= ON_TIME_SHARE and superseded == 0, stack.report
+    print(stack.report.strip().splitlines()[-1])
+
+
+STALL_S = 0.3  # a pattern generator descheduled this long mid-walk (a loaded machine)
+MISSED = re.compile(r"(\d+) missed")
+
+
+def test_at_one_tick_of_lag_a_stalled_pattern_generator_is_waited_for_not_missed(tmp_path):
+    """The pattern generator stopped (SIGSTOP) for STALL_S mid-walk: the robot's tick waits
+    for the answer it is due (simulated time pauses) instead of going on without it, so no
+    command is missed and the watchdog never holds; the pattern generator was told the lag."""
+    stack = Stack(tmp_path, secure=False, robot=("--command-lag", "1"))
+
+    def stall() -> None:
+        time.sleep(0.5)  # mid-step
+        pattern_generator = stack.processes[2]
+        pattern_generator.send_signal(signal.SIGSTOP)
+        time.sleep(STALL_S)
+        pattern_generator.send_signal(signal.SIGCONT)
+
+    try:
+        states = walk_to_goal(stack, stall)
+    finally:
+        stack.stop()
+    assert not any(s.fallen or s.holding for s in states)
+    assert "watchdog holds=0" in stack.report, stack.report
+    assert int(MISSED.search(stack.report)[1]) == 0, stack.report
+    assert "(command lag 1 ticks)" in stack.log("pattern-generator")
     lag, share, superseded = stack.pipeline()
     assert lag == 1 and share >= ON_TIME_SHARE and superseded == 0, stack.report
     print(stack.report.strip().splitlines()[-1])

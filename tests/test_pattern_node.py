@@ -129,3 +129,64 @@ def test_a_late_answer_to_stay_put_replaces_the_queued_step_with_one_in_place() 
     [queued] = pgn.pg.pending
     assert queued.right == (0.002, -0.044, 0.01)
     assert pgn.refused == 0
+
+
+def _walking_states(node: PatternGeneratorNode, ticks: int, vx: float = 0.1) -> list:
+    """``node`` fed ``ticks`` standing states whose pelvis slides at ``vx`` (m/s), each
+    milestone of a 5 cm step forward given as soon as it is asked for, except for the request
+    of the (re)start (with a lookahead it comes after more pattern ticks): (pattern sample,
+    step requests asked for) after each state."""
+    seen = []
+    for k in range(ticks):
+        t = k * 0.005
+        state = _state(t).model_copy(update={"base": (vx * t, 0.0, 0.2, 0.0, 0.0, 0.0)})
+        out = node.on_robot_state(state)
+        asked = [m.i for m in out if isinstance(m, StepRequest) and k > 0]
+        for i in asked:
+            x = 0.05 * (i + 1)
+            left, right = ((x, 0.044, 0.0), (x - 0.05, -0.044, 0.0)) if i % 2 == 0 else (
+                (x - 0.05, 0.044, 0.0), (x, -0.044, 0.0))  # fmt: skip
+            node.on_milestone(_milestone(i, "left" if i % 2 == 0 else "right", left, right))
+        seen.append((node.last_sample, asked))
+    return seen
+
+
+def test_with_a_lookahead_each_state_gets_the_pattern_lockstep_gives_the_state_after() -> None:
+    # At command lag 1 the answer to state k executes one tick later than lockstep's would,
+    # so it must be the pattern lockstep samples for state k + 1 (schemas/control_link.py).
+    lockstep = _walking_states(PatternGeneratorNode(), 400)
+    ahead = _walking_states(PatternGeneratorNode(lookahead=1), 399)
+    for k, (sample, _asked) in enumerate(ahead):
+        assert sample.tick == lockstep[k + 1][0].tick
+        assert sample.com == lockstep[k + 1][0].com
+        assert sample.left_sole == lockstep[k + 1][0].left_sole
+        assert sample.right_sole == lockstep[k + 1][0].right_sole
+    assert [a for _s, a in ahead if a] == [a for _s, a in lockstep[1:] if a]
+    assert sum(len(a) for _s, a in lockstep) >= 3  # it walked steps, not only stood
+
+
+def test_the_measured_pelvis_is_extrapolated_by_the_lookahead_for_the_feedback() -> None:
+    from services.pattern_generator.node import extrapolated_pelvis
+
+    state = _state(0.010).model_copy(update={"base": (0.012, -0.004, 0.2, 0.01, 0.02, 0.3)})
+    ahead = extrapolated_pelvis(state, (0.005, 0.010, -0.003, 0.2), 0.005)
+    assert ahead[:2] == pytest.approx((0.014, -0.005), abs=1e-12)
+    assert ahead[2:] == state.base[2:]  # height and attitude as measured
+    assert extrapolated_pelvis(state, (0.010, 0.0, 0.0), 0.005) == state.base  # no older state
+
+
+def test_a_lookahead_change_moves_the_pattern_to_it_over_the_next_states() -> None:
+    node = PatternGeneratorNode()
+    node.on_robot_state(_state(0.0))
+    node.on_robot_state(_state(0.005))
+    node.set_lookahead(2)  # a control link at lag 2 came up
+    node.on_robot_state(_state(0.010))
+    assert node.pg is not None and node.pg.tick_count == 5  # 3 states + 2 ahead
+    node.set_lookahead(0)  # back to the bus
+    assert node.on_robot_state(_state(0.015)) == []  # two ticks ahead already: none to run
+    node.on_robot_state(_state(0.020))
+    assert node.pg.tick_count == 5
+    node.on_robot_state(_state(0.025))
+    assert node.pg.tick_count == 6
+    with pytest.raises(ValueError, match="lookahead"):
+        node.set_lookahead(-1)

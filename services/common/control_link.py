@@ -487,8 +487,9 @@ class LinkServer:
                 # Installed before the welcome goes out: once welcomed, the peer's frames and
                 # the loop's states must find each other.
                 self._pending = (sock, pid)
+                lag = self.pipeline.lag
                 welcome = wire.encode_welcome(
-                    _mac(self.credential, wire.WELCOME_CONTEXT, peer_nonce)
+                    lag, _mac(self.credential, wire.welcome_context(lag), peer_nonce)
                 )
                 try:
                     sock.send(welcome)
@@ -532,12 +533,14 @@ class LinkClient:
     bus password; None for ``--insecure``), receives states, sends commands.
 
     `connect` is cheap to call every loop: it tries at most every RECONNECT_S and logs only
-    when the outcome changes. Every other call is for the service loop's thread.
+    when the outcome changes. Every other call is for the service loop's thread. ``lag``: the
+    robot's command lag (ticks), as its WELCOME said (0 before any).
     """
 
     def __init__(self, path: Path, credential: bytes | None) -> None:
         self.path = path
         self.credential = credential
+        self.lag = 0
         self.rejections = RejectionLog(logger)
         self._sock: socket.socket | None = None
         self._poll = select.poll()
@@ -565,8 +568,8 @@ class LinkClient:
         self._poll = select.poll()
         self._poll.register(self._sock, select.POLLIN | _DEAD)
         self._last_failure = None
-        logger.info("control link to the robot up on %s: states and commands bypass zenoh",
-                    self.path)  # fmt: skip
+        logger.info("control link to the robot up on %s (command lag %d ticks): states and "
+                    "commands bypass zenoh", self.path, self.lag)  # fmt: skip
         return True
 
     def _handshake(self) -> socket.socket:
@@ -600,12 +603,13 @@ class LinkClient:
             answer = self._recv_handshake(sock)
             if wire.frame_kind(answer) == wire.REFUSED:
                 raise ControlLinkError(f"the robot refused: {wire.decode_refused(answer)}")
-            robot_mac = wire.decode_welcome(answer)
+            lag, robot_mac = wire.decode_welcome(answer)
             if required and not hmac.compare_digest(
-                robot_mac, _mac(self.credential, wire.WELCOME_CONTEXT, mine)
+                robot_mac, _mac(self.credential, wire.welcome_context(lag), mine)
             ):
                 raise ControlLinkError("the robot end does not hold the bus credential")
             sock.setblocking(False)
+            self.lag = lag
             return sock
         except BaseException:
             sock.close()

@@ -37,12 +37,30 @@ def stance_of(state: RobotState) -> Stance:
     return stance_from_soles(state.left_foot, state.right_foot)
 
 
+def extrapolated_pelvis(
+    state: RobotState, previous: tuple[float, ...], ahead_s: float
+) -> tuple[float, ...]:
+    """`state`'s measured pelvis (x, y, z, roll, pitch, yaw; world, m and rad) ``ahead_s``
+    seconds later: x and y moved on at their velocity since ``previous`` (its robot time t,
+    then its pelvis), the rest as measured (the pelvis feedback uses x and y only); as measured
+    when ``previous`` is not older than ``state``."""
+    dt = state.t - previous[0]
+    if dt <= 0.0:
+        return state.base
+    x, y, *rest = state.base
+    ahead = ahead_s / dt
+    return (x + ahead * (x - previous[1]), y + ahead * (y - previous[2]), *rest)
+
+
 class PatternGeneratorNode:
     """Owns a PatternGenerator; `on_robot_state` ticks it, `on_milestone` feeds it.
 
     config: the pattern's (its dt, s, is the robot's tick). min_step (m, rad): a milestone
     moving its foot less counts as standing (see StepAcceptance). pelvis_gain: see
-    JointCommander.
+    JointCommander. lookahead (ticks, >= 0): the robot executes the answer to a state this
+    many ticks after the tick that follows it (its command lag, `schemas.control_link`), so
+    the pattern runs that far ahead of the state's time and the measured pelvis the feedback
+    compares with is extrapolated as far.
     """
 
     def __init__(
@@ -50,8 +68,12 @@ class PatternGeneratorNode:
         config: PatternConfig | None = None,
         min_step: tuple[float, float] = MIN_STEP,
         pelvis_gain: float = PELVIS_GAIN,
+        lookahead: int = 0,
     ) -> None:
+        if lookahead < 0:
+            raise ValueError(f"lookahead must be >= 0 ticks, got {lookahead}")
         self.config = config or default_config()
+        self.lookahead = lookahead
         self.pelvis_gain = pelvis_gain
         self.accept = StepAcceptance(min_step)
         self.pg: PatternGenerator | None = None
@@ -65,6 +87,16 @@ class PatternGeneratorNode:
         self._missed_reported = 0
         self._robot_held = False  # the last state said the robot's watchdog was in control
         self._waiting_for_hold = False  # started while the robot walks someone else's step
+        self._previous_base: tuple[float, ...] | None = None  # (t, *base) of the last state
+        self._shift = 0  # pattern ticks owed (or, negative, run ahead) by a lookahead change
+
+    def set_lookahead(self, ticks: int) -> None:
+        """The robot's command lag is now ``ticks`` (a new control link, or none: 0); the
+        pattern moves to that many ticks ahead over the next states."""
+        if ticks < 0:
+            raise ValueError(f"lookahead must be >= 0 ticks, got {ticks}")
+        self._shift += ticks - self.lookahead
+        self.lookahead = ticks
 
     @property
     def refused(self) -> int:
@@ -118,13 +150,23 @@ class PatternGeneratorNode:
         ticks = self._ticks_due(state, measured)
         self.last_t, self._robot_held = state.t, state.holding
         asked = self._advance(ticks, measured)
+        base = self._pelvis_ahead(state)
         if ticks == 0 or self.last_sample is None:
             return []
-        return self._messages(state, self.last_sample, asked)
+        return self._messages(state, base, self.last_sample, asked)
+
+    def _pelvis_ahead(self, state: RobotState) -> tuple[float, ...]:
+        """The measured pelvis `lookahead` ticks after `state` (`extrapolated_pelvis`; the
+        state's own right after a restart)."""
+        previous, self._previous_base = self._previous_base, (state.t, *state.base)
+        if self.lookahead == 0 or previous is None:
+            return state.base
+        return extrapolated_pelvis(state, previous, self.lookahead * self.config.dt)
 
     def _ticks_due(self, state: RobotState, measured: Stance) -> int:
-        """Pattern ticks to run for `state`: 1 after a (re)start, else the robot time since the
-        last state in ticks (states may come late or be dropped: catch up)."""
+        """Pattern ticks to run for `state`: 1 + lookahead after a (re)start (the pattern then
+        runs lookahead ticks ahead of the robot), else the robot time since the last state in
+        ticks (states may come late or be dropped: catch up)."""
         gap = None if self.last_t is None else state.t - self.last_t
         # While the robot's watchdog is in control (and on the tick it hands back) the plan no
         # longer drives it: start afresh from the measured state, so the pattern that takes
@@ -137,10 +179,14 @@ class PatternGeneratorNode:
                 logger.warning("%s (gap %s s): pattern restarted", reason, gap)
             self.pg = PatternGenerator(measured, self.config, com_xy=measured_com_xy(state))
             self.command = JointCommander(pelvis_gain=self.pelvis_gain)
-            return 1
+            self._previous_base, self._shift = None, 0
+            return 1 + self.lookahead
         ticks = max(0, round(gap / self.config.dt))
         if ticks > 1:  # never answered those: the command goes out stamped for now only
             self._count_missed(ticks - 1)
+        shifted = ticks + self._shift
+        ticks = max(0, shifted)
+        self._shift = shifted - ticks
         return ticks
 
     def _count_missed(self, missed: int) -> None:
@@ -163,13 +209,14 @@ class PatternGeneratorNode:
         return asked
 
     def _messages(
-        self, state: RobotState, sample: PatternSample, asked: bool
+        self, state: RobotState, base: tuple[float, ...], sample: PatternSample, asked: bool
     ) -> list[JointCommand | StepRequest]:
-        """The joint command for `sample` (none if the IK has none), and the step request."""
+        """The joint command for `sample` with the pelvis feedback on `base` (none if the IK
+        has none), and the step request."""
         pg = self.pg
         assert pg is not None
         try:
-            q = self.command.joint_targets(sample, state.base)
+            q = self.command.joint_targets(sample, base)
         except ValueError as error:  # no previous command to keep (UnreachableError included)
             logger.warning("no joint command at %.3f s: %s", state.t, error)
             return []

@@ -106,6 +106,7 @@ def serve_bus(
 ) -> None:
     """One turn over the bus: wait up to POLL_S for messages, answer them on the bus (the
     commands into `feed` too)."""
+    node.set_lookahead(0)  # the robot over the bus executes the newest command
     try:
         first = events.get(timeout=POLL_S)
     except queue.Empty:  # the robot is quiet: its commands go to the recorder
@@ -131,6 +132,7 @@ def serve_link(
     executes exactly the answer to the state its command lag back: `AnswerPipeline`): with
     its command, or an idle frame when it has none. Step requests go on the bus, the
     commands sent into `feed` too."""
+    node.set_lookahead(link.lag)  # the robot's command lag: answer for the tick that executes
     link.wait(POLL_S)
     states = link.receive_states()
     if not states:  # the robot is quiet: its commands go to the recorder

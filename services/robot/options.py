@@ -21,8 +21,11 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 
 
 # A simulated robot may wait for its controller: on a busy machine simulated time then slows
-# instead of the watchdog cutting into a swing. Only while commands keep coming (see pacing).
-COMMAND_WAIT_S = 0.05
+# instead of the watchdog cutting into a swing. Only while commands keep coming (answered in
+# the last 0.5 s, see pacing and the control link), so a dead or hung controller costs one wait
+# and then the watchdog: as long as that window, since a pattern generator descheduled past a
+# shorter wait (50 ms until issue 16) left the robot holding its last command mid-swing.
+COMMAND_WAIT_S = 0.5
 # Lag 0 is strict lockstep: each tick waits for the answer to the state it just sent. One tick
 # of lag overlaps the physics step with the pattern generator's work (3.61x vs 2.83x real time
 # unpaced, bench_sim_speed) and, on the control link, each tick then executes exactly the
