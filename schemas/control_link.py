@@ -36,9 +36,10 @@ watchdog stands it after ``--command-timeout``) and dropped when it comes. So a 
 L ticks (L x 5 ms of robot time) after the state it answers, no more, no less, and the
 pattern generator computes while the robot steps whenever L >= 1. So the pattern generator,
 told L in the WELCOME, answers state k with its pattern L ticks ahead of the state's time and
-its measured pelvis extrapolated as far: the command is the one for the tick that executes it. The robot counts and prints
-at exit: the ticks that had an answer due, those that executed it, the waits, the misses, the
-late answers and the superseded ones (answers passed over: 0 while the contract is kept).
+its measured pelvis extrapolated as far: the command is the one for the tick that executes
+it. The robot counts and prints at exit: the ticks that had an answer due, those that
+executed it, the waits, the misses, the late answers and the superseded ones (answers passed
+over: 0 while the contract is kept).
 
 Decoding refuses a frame of another version, an unknown kind, the wrong length or a
 non-finite number with FrameError; what it returns is validated by the same pydantic models
