@@ -18,7 +18,10 @@ from services.supervisor.spare import GO, SPARE_ENV
 log = logging.getLogger("railstep.up")
 # A spare is started once its service has run this long (wall s), and at most one spare every
 # SPARE_STAGGER_S: its imports (0.5-1 s of CPU) stay off the stack's start and off a restart.
-SPARE_AFTER_S = 10.0
+# 3 s, not 10: killed every 10-12 s (tests/test_failsafe_kills.py), a service whose spare came
+# 10 s after its restart was often killed while that spare still imported (median 0.8-1.3 s
+# from the kill to the successor's first log line, 140 kills at 5x).
+SPARE_AFTER_S = 3.0
 SPARE_STAGGER_S = 2.0
 
 
