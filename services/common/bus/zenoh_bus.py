@@ -4,6 +4,7 @@ import argparse
 import logging
 import os
 import threading
+import time
 import weakref
 from collections.abc import Callable
 
@@ -20,6 +21,7 @@ logger = logging.getLogger("railstep.bus")
 
 # Puts that block rather than drop under load (commands, the recorder's blocks): the contract's.
 _BLOCKING_KEYS = keys.RELIABLE_KEYS
+LISTENED_TTL_S = 0.1  # how long `listened`'s answer stands (wall s)
 
 
 class ZenohBus(Bus):
@@ -48,6 +50,7 @@ class ZenohBus(Bus):
         self._pid = os.getpid()
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._listened: dict[str, tuple[float, bool]] = {}  # wire key -> (asked at, answer)
         self._entities: set[Subscription] = set()
         self._session: zenoh.Session | None = open_session(
             config if config is not None else zenoh.Config(), cancelled
@@ -112,12 +115,20 @@ class ZenohBus(Bus):
 
     def listened(self, key: str) -> bool:
         """Whether zenoh knows a subscriber matching canonical ``key`` (its publisher's
-        matching status; it may learn of one a moment after the subscriber appeared)."""
+        matching status; it may learn of one a moment after the subscriber appeared, and this
+        asks zenoh at most every LISTENED_TTL_S: ~37 us a call in a walking stack, 200 a
+        second on the robot's loop)."""
         wire_key = keys.with_prefix(key, self.prefix)
+        now = time.monotonic()
+        asked = self._listened.get(wire_key)
+        if asked is not None and now - asked[0] < LISTENED_TTL_S:
+            return asked[1]
         try:
-            return bool(self._publisher(wire_key).matching_status.matching)
+            answer = bool(self._publisher(wire_key).matching_status.matching)
         except zenoh.ZError as error:
             raise BusError(f"cannot tell who listens on {wire_key}: {error}") from error
+        self._listened[wire_key] = (now, answer)
+        return answer
 
     def _subscribe_raw(
         self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling
