@@ -16,6 +16,7 @@ walk grew into a fall (issue 16's 600 s lag-1 soak fell that way).
 
 from __future__ import annotations
 
+import os
 from collections import deque
 
 import numpy as np
@@ -27,7 +28,9 @@ from schemas import JOINT_COMMAND_PERIOD_S
 pybullet_backend = pytest.importorskip("robot_sim.pybullet_backend")
 
 LAG_TICKS = 1
-SOAK_LAG_S = 120.0  # simulated s of the soak's target stream at lag 1 (in one process)
+# Simulated s of the soak's target stream at lag 1 (in one process); 600 ran 0 falls on seeds
+# 11, 12 and 13 (2026-12-17).
+SOAK_LAG_S = float(os.environ.get("RAILSTEP_LAG_SOAK_S", "120"))
 
 
 class DelayedBackend:
@@ -87,7 +90,7 @@ def test_at_one_tick_of_lag_the_walks_land_within_5_mm_and_2_deg(name: str) -> N
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [11, 12])
+@pytest.mark.parametrize("seed", [11, 12, 13])
 def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
     """The soak's random world targets every 2-6 s through the service cores, lag 1 (slow
     suite: ~4 min on a loaded 2-core machine)."""

@@ -9,9 +9,10 @@ feet down and stands, and the pattern that takes over once it stands walks on. A
 navigator reads the goal memory its predecessor latched when it is back; a dead robot's
 successor stands where the latched view last saw it.
 
-Each victim has run `RestartPolicy.healthy_after` (10 s) before it is killed: the supervisor's
+Each victim has served `RestartPolicy.healthy_after` (10 s) before it is killed: the supervisor's
 back-off (0.05 s doubling to 5 s) is for crash loops, and a service killed every few
-seconds would be measured in one.
+seconds would be measured in one. Served, not run: a warm spare's process is older than its
+service (it waited), and counting its age once made the router's back-off climb to 5 s.
 
 Printed per victim (wall s from the kill, max / median over the kills; the issue's goal is
 walking on within 3 s): when `up` noticed the death, when it spawned the successor, when the
@@ -50,13 +51,6 @@ ARRIVED_M = 0.05
 PHASES = ("noticed", "spawned", "imported", "live", "healthy", "hold end", "walking on")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120 + 40 * KILLS)]
-
-
-def process_age_s(pid: int) -> float:
-    """How long process ``pid`` has run (s), from /proc."""
-    start_ticks = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
-    uptime_s = float(Path("/proc/uptime").read_text().split()[0])
-    return uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
 
 
 LOG_LINE = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (\S+) \w+ (.*)$")
@@ -185,9 +179,10 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
         watch = Watch(bus)
         stack.wait(lambda: watch.view is not None)
         kills = []
+        serving_since = time.monotonic()  # the victim serves at least since the stack is up
         for k in range(KILLS):
             old = stack.children()[victim]
-            stack.wait(lambda o=old: process_age_s(o) >= settle_s)
+            stack.wait(lambda s=serving_since: time.monotonic() - s >= settle_s)
             watch.forget()
             x, y, _, _, _, yaw = stack.state()["base"]
             sign = 1.0 if k % 2 == 0 else -1.0
@@ -197,6 +192,7 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
             os.kill(old, signal.SIGKILL)
             killed = time.time()
             stack.wait(lambda o=old: stack.children().get(victim) not in (None, o))
+            serving_since = time.monotonic()  # its successor serves: the supervisor's clock
             if victim != "router":
                 stack.wait(lambda t=killed: watch.first_after(watch.appeared.get(victim, []), t))
             stack.wait_healthy()

@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from planar import Pose2, compose
+from planar import Pose2, Stance, compose
 from planar import relative_pose as relative
 from services.pattern_generator.footstep import Footstep
 from services.simulation import plans
@@ -202,3 +202,41 @@ def test_random_steering_every_one_to_four_seconds_stays_up() -> None:
 def test_random_steering_soak(seed: int) -> None:
     state, _ = steer_randomly(seed=seed, every=(1.0, 4.0))
     assert not state.fallen, f"fell at {state.t:.2f} s"
+
+
+# The last steps before the hour soak's fall (2026-12-17, lockstep, every command on time, fell
+# at 3202.45 s of robot time), world poses as the milestones gave them: a walk turning left,
+# then the target swung right and the same foot swung twice. Walked from the stance before them.
+SOAK_FALL_START = Stance(Pose2(0.0666, 0.2687, 0.3787), Pose2(0.1036, 0.1973, 0.3913))
+SOAK_FALL_STEPS = [
+    ("left", (0.1077, 0.3558, 0.4704)),
+    ("right", (0.1522, 0.2887, 0.4827)),
+    ("left", (0.1542, 0.4534, 0.5726)),
+    ("right", (0.2074, 0.3926, 0.5865)),
+    ("left", (0.2030, 0.5546, 0.6786)),
+    ("left", (0.1609, 0.5173, 0.3365)),  # the same foot again: toe-in at the area's -0.25 rad
+    ("right", (0.1414, 0.4155, 0.0111)),
+    ("left", (0.1835, 0.5169, -0.2389)),
+]
+
+
+def _soak_fall_plan() -> list[Footstep]:
+    feet = {"left": SOAK_FALL_START.left, "right": SOAK_FALL_START.right}
+    steps = []
+    for side, pose in SOAK_FALL_STEPS:
+        feet[side] = Pose2(*pose)
+        steps.append(Footstep(side, feet["left"], feet["right"]))  # type: ignore[arg-type]
+    return steps
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 16's hour soak fall, not fixed yet: the left swing of the 5th step scuffs the "
+    "ground (yaw 0.09 rad past its target at 9 mm), the robot hops off its right foot and the "
+    "left is still 2.5 cm up when the same foot lifts again; on the right foot alone the body "
+    "then pirouettes (-0.6 rad in 0.5 s) and falls. With a right step after the 5th instead, "
+    "nothing slips (the right sole's yaw within 0.001 rad).",
+)
+def test_the_hour_soaks_last_steps_same_foot_twice_after_a_turn_stay_up() -> None:
+    steps = _soak_fall_plan()
+    check_walk(run_walk(footstep_source(steps), start=SOAK_FALL_START), steps)

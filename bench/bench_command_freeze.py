@@ -1,0 +1,63 @@
+"""A dead controller's freeze at each command lag: the service cores in one process (robot core on
+PyBullet DIRECT, pattern generator node, navigator node) walk to a world target and the
+commands stop for FREEZE_TICKS ticks at one of FREEZE_AT (robot s), then come back; printed:
+at which instants the robot fell, in lockstep, at one tick of lag with the pattern generator's
+lookahead (what `railstep up --command-lag 1` runs) and at one tick without it (before issue
+16's lookahead). Exactly repeatable: no clock, no process.
+
+Run: ``.venv/bin/python -m bench.bench_command_freeze``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from schemas import JOINT_COMMAND_PERIOD_S, Target  # noqa: E402
+
+FREEZE_TICKS = 12  # commands missed in a row mid-walk
+FREEZE_AT = (2.45, 2.9, 3.3, 3.7, 4.1, 4.5)  # robot s of the walk: mid-swing and mid-support
+WALK_S = 12.0
+VARIANTS = {  # name: (command lag in ticks, the pattern generator's lookahead in ticks)
+    "lockstep": (0, 0),
+    "lag 1, lookahead 1": (1, 1),
+    "lag 1, no lookahead": (1, 0),
+}
+
+
+def fell(lag: int, lookahead: int, freeze_at: float) -> bool:
+    """Whether the walk with a freeze at ``freeze_at`` (robot s) fell."""
+    from robot_sim.pybullet_backend import PyBulletBackend
+    from tests.lockstep import Lockstep
+    from tests.test_control_link_lag import DelayedBackend
+
+    backend = PyBulletBackend()
+    try:
+        stack = Lockstep(DelayedBackend(backend, lag) if lag else backend, lookahead=lookahead)
+        stack.tick()
+        stack.send_target(Target(t=stack.t, frame="world", source="bench", x=0.6, y=-0.3,
+                                 theta=2.5))  # fmt: skip
+        stack.run(freeze_at)
+        stack.link_up = False
+        stack.run(FREEZE_TICKS * JOINT_COMMAND_PERIOD_S)
+        stack.link_up = True
+        return stack.run(WALK_S - stack.t).fallen
+    finally:
+        backend.close()
+
+
+def main() -> None:
+    started = time.monotonic()
+    for name, (lag, lookahead) in VARIANTS.items():
+        falls = [at for at in FREEZE_AT if fell(lag, lookahead, at)]
+        where = ", ".join(f"{at:g} s" for at in falls) or "none"
+        print(f"{name:20s}: {len(falls)} falls in {len(FREEZE_AT)} freezes of "
+              f"{FREEZE_TICKS} ticks (at {where})", flush=True)  # fmt: skip
+    print(f"({time.monotonic() - started:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
