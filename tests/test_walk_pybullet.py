@@ -231,11 +231,14 @@ def _soak_fall_plan() -> list[Footstep]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 16's hour soak fall, not fixed yet: the left swing of the 5th step scuffs the "
-    "ground (yaw 0.09 rad past its target at 9 mm), the robot hops off its right foot and the "
-    "left is still 2.5 cm up when the same foot lifts again; on the right foot alone the body "
-    "then pirouettes (-0.6 rad in 0.5 s) and falls. With a right step after the 5th instead, "
-    "nothing slips (the right sole's yaw within 0.001 rad).",
+    reason="issue 16's hour soak fall, not fixed yet. The 5th step lands the left sole 13.7 cm "
+    "beside and 8.6 cm ahead of the right, near the landing area's corner, and the 6th swings "
+    "the left again, so the ZMP never leaves the right foot and the COM stays over it: the left "
+    "target is beyond the leg's reach from 60 ms before touchdown (the whole-body IK fails, the "
+    "command freezes), the sole scuffs and stays 2 cm up, and the robot then pirouettes on its "
+    "right foot (-0.6 rad in 0.5 s) and falls. A right step after the 5th instead: no slip. "
+    "Pulling the target within reach (tried) still leaves the sole 2 cm up: the plan itself "
+    "must keep a step reachable from a COM that stays on the support foot.",
 )
 def test_the_hour_soaks_last_steps_same_foot_twice_after_a_turn_stay_up() -> None:
     steps = _soak_fall_plan()
