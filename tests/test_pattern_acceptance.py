@@ -37,6 +37,10 @@ STEPPING = QueueView(stepping=True, late=False, queued="right")
         (replace(STEPPING, queued=None, late=True), None, "taken"),
         (replace(STEPPING, deferred=True), "left", "deferred"),  # still after the stop
         (replace(STEPPING, deferred=True), None, "taken"),  # the deferred step cancelled
+        # The same foot twice (support of the step in progress): stop on both feet first.
+        (replace(STEPPING, queued=None, active="left"), "left", "deferred"),
+        (replace(STEPPING, queued=None, active="left"), "right", "taken"),  # alternating
+        (replace(STEPPING, active="left"), "left", "refused"),  # a swap of the queued one
     ],
 )
 def test_judge(view: QueueView, support: str | None, outcome: str) -> None:

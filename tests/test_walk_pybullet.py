@@ -229,17 +229,14 @@ def _soak_fall_plan() -> list[Footstep]:
     return steps
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 16's hour soak fall, not fixed yet. The 5th step lands the left sole 13.7 cm "
-    "beside and 8.6 cm ahead of the right, near the landing area's corner, and the 6th swings "
-    "the left again, so the ZMP never leaves the right foot and the COM stays over it: the left "
-    "target is beyond the leg's reach from 60 ms before touchdown (the whole-body IK fails, the "
-    "command freezes), the sole scuffs and stays 2 cm up, and the robot then pirouettes on its "
-    "right foot (-0.6 rad in 0.5 s) and falls. A right step after the 5th instead: no slip. "
-    "Pulling the target within reach (tried) still leaves the sole 2 cm up: the plan itself "
-    "must keep a step reachable from a COM that stays on the support foot.",
-)
 def test_the_hour_soaks_last_steps_same_foot_twice_after_a_turn_stay_up() -> None:
+    """The hour soak's fall (issue 16): the 5th step lands the left sole 13.7 cm beside and
+    8.6 cm ahead of the right, and the 6th swings the left again. Taken directly, the ZMP never
+    left the right foot, the COM stayed over it, the left target went beyond the leg's reach
+    60 ms before touchdown (the whole-body IK failed, the command froze), the sole stayed 2 cm
+    up and the robot pirouetted on its right foot (-0.6 rad in 0.5 s) and fell. The same foot
+    twice is now deferred: the robot stops on both feet first."""
     steps = _soak_fall_plan()
-    check_walk(run_walk(footstep_source(steps), start=SOAK_FALL_START), steps)
+    result = run_walk(footstep_source(steps), start=SOAK_FALL_START)
+    check_walk(result, steps)
+    assert result.deferred == 1  # the left's second swing, after a stop

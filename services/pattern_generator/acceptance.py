@@ -43,6 +43,7 @@ class QueueView:
     late: bool
     queued: Side | None
     deferred: bool = False
+    active: Side | None = None  # support foot of the step in progress
 
 
 def judge(view: QueueView, support: Side | None) -> Submission:
@@ -53,7 +54,12 @@ def judge(view: QueueView, support: Side | None) -> Submission:
     - "refused" (the queued step stays): a step on the other support foot than the one
       queued, or a stop within `lock_time` of the end;
     - "deferred": a step within `lock_time` of the end where a stop was planned -- the robot
-      stops, stands `start_delay` s, then takes it.
+      stops, stands `start_delay` s, then takes it; and, at any time, a step on the support
+      foot of the step in progress (the same foot swings twice): directly, the ZMP would never
+      leave that support, so the COM stays over it and the landing it heads for may be out of
+      the swing leg's reach (the hour soak's fall: a landing 13.7 cm to the side, the leg 2 cm
+      short of the ground, then a pirouette on the support foot). Stopping first puts the
+      robot on both feet before the same foot lifts again.
 
     Standing, the same holds for a queued first step within `lock_time` of its start:
     swapping its support foot or cancelling it is refused.
@@ -64,7 +70,8 @@ def judge(view: QueueView, support: Side | None) -> Submission:
     if view.deferred or view.queued is None:  # a stop is planned
         if support is None:
             return "taken"
-        return "deferred" if view.late or view.deferred else "taken"
+        same_foot = support == view.active
+        return "deferred" if view.late or view.deferred or same_foot else "taken"
     if support is None:
         return "refused" if view.late else "taken"
     # The COM already heads for the queued support foot: never swap it.

@@ -188,7 +188,9 @@ class PatternGenerator:
             late = self.next_start is not None and self.next_start - self.tick_count <= lock
             return QueueView(stepping=False, late=late, queued=queued)
         late = a.start + self.config.n_step - self.tick_count <= lock
-        return QueueView(True, late, queued, deferred=self._defer_until is not None)
+        return QueueView(
+            True, late, queued, deferred=self._defer_until is not None, active=a.support_side
+        )
 
     def _n_start(self) -> int:
         """Ticks of standing before a step from rest: the start delay, at least the settling."""
