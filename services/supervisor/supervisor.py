@@ -17,11 +17,13 @@ from services.supervisor.spare import GO, SPARE_ENV
 
 log = logging.getLogger("railstep.up")
 # A spare is started once its service has run this long (wall s), and at most one spare every
-# SPARE_STAGGER_S: its imports (0.5-1 s of CPU) stay off the stack's start and off a restart.
-# 3 s, not 10: killed every 10-12 s (tests/test_failsafe_kills.py), a service whose spare came
-# 10 s after its restart was often killed while that spare still imported (median 0.8-1.3 s
-# from the kill to the successor's first log line, 140 kills at 5x).
-SPARE_AFTER_S = 3.0
+# SPARE_STAGGER_S: its imports (0.5-1 s of CPU) stay off the stack's start and off a restart,
+# and off the walk's recovery after one (the issue 16 goal: walking on within 3 s). Measured
+# with a kill every 10-12 s (tests/test_failsafe_kills.py, 5x): at 10 s the next kill often
+# came while the spare still imported (median 0.8-1.3 s from a kill to the successor's first
+# log line); at 3 s its imports competed with the recovery (router: walking on median 1.1 ->
+# 3.2 s). 6 s is after the recovery and, with 1-2 s of imports, before a kill 10 s on.
+SPARE_AFTER_S = 6.0
 SPARE_STAGGER_S = 2.0
 
 
