@@ -8,10 +8,12 @@ link's welcome tells it).
 At one tick of lag the walks of test_walk_pybullet keep their accuracy (no fall, every
 touchdown within 5 mm and 2 deg of its milestone, the final stance within 1.5 cm and 3 deg),
 and the service cores in one process stand up under the soak's random world targets.
-Why lockstep stays the default: a pattern generator that misses its answers for 12 ticks
-mid-walk (descheduled past the robot's wait; the robot holds its last command, then jumps to
-the fresh one) is ridden out in lockstep; at lag 1 the same freeze at 2.45 s or 2.9 s of this
-walk grew into a fall (issue 16's 600 s lag-1 soak fell that way).
+One reason lockstep stays the default: commands that stop for 12 ticks mid-walk (the robot
+holds its last command, then jumps to the fresh one) at 2.45 s or 2.9 s of this walk are
+ridden out in lockstep; at lag 1 the freeze at 2.9 s grows into a fall (and at 2.45 s too
+without the pattern generator's lookahead; six instants: bench/bench_command_freeze.py).
+Since the robot waits up to 0.5 s for a live pattern generator, such a freeze takes a dead
+or hung one.
 """
 
 from __future__ import annotations

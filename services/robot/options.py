@@ -28,12 +28,12 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 COMMAND_WAIT_S = 0.5
 # Lag 0 is strict lockstep: each tick waits for the answer to the state it just sent. One tick
 # of lag overlaps the physics step with the pattern generator's work (3.61x vs 2.83x real time
-# unpaced, bench_sim_speed) and, on the control link, each tick then executes exactly the
-# answer to the state one tick back (AnswerPipeline). But a walk at lag 1 damps a disturbance
-# less: the 600 s soak of railstep up --command-lag 1 fell at 330.7 s after ~10 answers in a row
-# missed the wait mid-swing (a loaded machine), and in one process a 12-tick command freeze
-# mid-walk that lockstep rides out threw the lag-1 robot 2 times in 6 (docs/architecture.md).
-# So lockstep by default; lag for fast runs on a quiet machine.
+# for the robot and pattern generator alone, bench_sim_speed) and, on the control link, each
+# tick then executes exactly the answer to the state one tick back (AnswerPipeline), which the
+# pattern generator computes for that tick (its lookahead). But the whole stack gains only
+# 1.06x from it on two cores, and a walk at lag 1 damps a disturbance less: a 12-tick command
+# freeze mid-walk threw the lag-1 robot 2 times in 6, the lockstep one 1 time
+# (bench_command_freeze). So lockstep by default; lag for fast runs on a quiet machine.
 COMMAND_LAG_TICKS = 0
 
 
