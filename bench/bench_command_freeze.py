@@ -16,9 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from schemas import JOINT_COMMAND_PERIOD_S, Target  # noqa: E402
+from tests.test_control_link_lag import FREEZE_TICKS  # noqa: E402
 
-FREEZE_TICKS = 12  # commands missed in a row mid-walk
 FREEZE_AT = (2.45, 2.9, 3.3, 3.7, 4.1, 4.5)  # robot s of the walk: mid-swing and mid-support
 WALK_S = 12.0
 VARIANTS = {  # name: (command lag in ticks, the pattern generator's lookahead in ticks)
@@ -30,23 +29,9 @@ VARIANTS = {  # name: (command lag in ticks, the pattern generator's lookahead i
 
 def fell(lag: int, lookahead: int, freeze_at: float) -> bool:
     """Whether the walk with a freeze at ``freeze_at`` (robot s) fell."""
-    from robot_sim.pybullet_backend import PyBulletBackend
-    from tests.lockstep import Lockstep
-    from tests.test_control_link_lag import DelayedBackend
+    from tests.test_control_link_lag import walk_with_a_freeze
 
-    backend = PyBulletBackend()
-    try:
-        stack = Lockstep(DelayedBackend(backend, lag) if lag else backend, lookahead=lookahead)
-        stack.tick()
-        stack.send_target(Target(t=stack.t, frame="world", source="bench", x=0.6, y=-0.3,
-                                 theta=2.5))  # fmt: skip
-        stack.run(freeze_at)
-        stack.link_up = False
-        stack.run(FREEZE_TICKS * JOINT_COMMAND_PERIOD_S)
-        stack.link_up = True
-        return stack.run(WALK_S - stack.t).fallen
-    finally:
-        backend.close()
+    return walk_with_a_freeze(lag, lookahead, freeze_at, WALK_S)[1].fallen
 
 
 def main() -> None:

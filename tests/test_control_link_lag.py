@@ -113,18 +113,16 @@ def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
 FREEZE_TICKS = 12  # commands missed in a row mid-walk (~0.5 s wall of a descheduled PG at 5x)
 
 
-@pytest.mark.parametrize("freeze_at", [2.45, 2.9])
-def test_in_lockstep_a_twelve_tick_freeze_of_the_commands_mid_walk_is_ridden_out(
-    freeze_at: float,
-) -> None:
-    """Walking to a world target, the commands stop for FREEZE_TICKS ticks at ``freeze_at``
-    (robot s): the robot holds its last command, then takes the fresh one; it never falls."""
+def walk_with_a_freeze(lag: int, lookahead: int, freeze_at: float, walk_s: float = 12.0):  # type: ignore[no-untyped-def]
+    """The service cores in one process at ``lag`` ticks of command lag (the pattern generator
+    ``lookahead`` ticks ahead) walk to a world target for ``walk_s`` robot s, the commands
+    stopping for FREEZE_TICKS ticks at ``freeze_at`` (robot s): (the stack, its last state)."""
     from schemas import Target
     from tests.lockstep import Lockstep
 
     backend = pybullet_backend.PyBulletBackend()
     try:
-        stack = Lockstep(backend)
+        stack = Lockstep(DelayedBackend(backend, lag) if lag else backend, lookahead=lookahead)
         stack.tick()
         goal = Target(t=stack.t, frame="world", source="test", x=0.6, y=-0.3, theta=2.5)
         stack.send_target(goal)
@@ -132,8 +130,17 @@ def test_in_lockstep_a_twelve_tick_freeze_of_the_commands_mid_walk_is_ridden_out
         stack.link_up = False
         stack.run(FREEZE_TICKS * JOINT_COMMAND_PERIOD_S)
         stack.link_up = True
-        state = stack.run(12.0 - stack.t)
+        return stack, stack.run(walk_s - stack.t)
     finally:
         backend.close()
+
+
+@pytest.mark.parametrize("freeze_at", [2.45, 2.9])
+def test_in_lockstep_a_twelve_tick_freeze_of_the_commands_mid_walk_is_ridden_out(
+    freeze_at: float,
+) -> None:
+    """Walking to a world target, the commands stop for FREEZE_TICKS ticks at ``freeze_at``
+    (robot s): the robot holds its last command, then takes the fresh one; it never falls."""
+    stack, state = walk_with_a_freeze(0, 0, freeze_at)
     assert not state.fallen, f"fell at {state.t:.2f} s"
     assert stack.core.counters.holds == 0
