@@ -18,9 +18,10 @@ Printed per victim (wall s from the kill, max / median over the kills; the issue
 walking on within 3 s): when `up` noticed the death, when it spawned the successor, when the
 successor's imports were done (its "starting with" log line), when its liveliness token was
 seen, when /health answered again, when the robot's watchdog hold (if any) ended, and when it
-walked on: the end of the walk's longest stall since the kill (from a view of the robot to the
-first later one PROGRESS_M closer to the goal; a victim the walk does not need, the recorder's,
-costs none). Walking on is the issue's figure; the phases say where its time went.
+walked on (`walking_on`: its first progress after the kill, or the end of its last stall, a
+wait for PROGRESS_M of progress longer than any of its gait's; a victim the walk does not need,
+the recorder's, costs none). Walking on is the issue's figure; the phases say where its time
+went. tests/test_kill_metric.py checks the measure on made-up tracks.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ SPEED = float(os.environ.get("RAILSTEP_KILL_SPEED", "5"))
 RESTART_BOUND_S = 10.0  # a safety net; each time is printed (the issue's goal: 3 s)
 WALK_M = 1.0  # each walk: long enough to be mid-walk at the kill, with steps left after it
 PROGRESS_M = 0.02  # closer to the goal by this: the walk has resumed
+# robot s: a walk at its gait gets PROGRESS_M closer within this; its longest such wait was
+# 0.30-0.50 robot s over 12 walks of WALK_M at 5x without kills (2026-12-17)
+GAIT_PAUSE_S = 1.0
 ARRIVED_M = 0.05
 PHASES = ("noticed", "spawned", "imported", "live", "healthy", "hold end", "walking on")
 
@@ -68,6 +72,44 @@ def log_times(path: Path, after: float) -> list[tuple[float, str, str]]:
         if stamp >= after:
             found.append((stamp, match[2], match[3]))
     return found
+
+
+def walking_on(
+    track: list[tuple[float, float, float, float]],
+    goal: tuple[float, float, float],
+    after: float,
+    end_m: float,
+) -> tuple[float, float, float]:
+    """When the walk to ``goal`` seen as ``track`` (wall s, robot s, x, y per view of the robot)
+    was walking again after wall ``after`` (the kill): the later of its first view PROGRESS_M
+    closer to the goal than the last view before ``after`` (so views that stopped coming
+    count) and the end of its last stall, a view that waited longer than GAIT_PAUSE_S of robot
+    time (or across a robot restart, whose clock starts again) for one PROGRESS_M closer.
+    Views within PROGRESS_M of ARRIVED_M (or of ``end_m``, where the walk ended) of the goal
+    are its last small steps, no stall.
+
+    Returns (wall s, the longest such wait in robot s, how far from the goal it began, m).
+    """
+    views = [(w, t, math.hypot(x - goal[0], y - goal[1])) for w, t, x, y in track]
+    before = [v for v in views if v[0] < after]
+    views = [v for v in views if v[0] >= after]
+    if before:  # the kill instant, as the robot was last seen before it
+        views.insert(0, (after, before[-1][1], before[-1][2]))
+    final_m = max(end_m, ARRIVED_M) + PROGRESS_M
+    resumed = next((w for w, _, d in views[1:] if d <= views[0][2] - PROGRESS_M), after)
+    longest, at_m = 0.0, math.nan
+    for i, (_, t, d) in enumerate(views):
+        if d <= final_m:
+            break
+        later = next(((w, u) for w, u, e in views[i + 1 :] if e <= d - PROGRESS_M), None)
+        if later is None:
+            continue
+        wait = later[1] - t if later[1] >= t else math.inf
+        if wait > longest:
+            longest, at_m = wait, d
+        if wait > GAIT_PAUSE_S:
+            resumed = max(resumed, later[0])
+    return resumed, longest, at_m
 
 
 class Watch:
@@ -109,23 +151,11 @@ class Watch:
 
     def walking_on_at(
         self, goal: tuple[float, float, float], after: float, end_m: float
-    ) -> tuple[float, float]:
-        """When the longest stall of the walk to ``goal`` since ``after`` ended (wall s): of
-        the views seen since, not yet within PROGRESS_M of ARRIVED_M (or of ``end_m``, where
-        the walk ended) of the goal (its last small steps are no stall), the one that waited longest
-        for a later view PROGRESS_M closer: that later view's time, and how far from the goal
-        (m) the stall began."""
+    ) -> tuple[float, float, float]:
+        """`walking_on` of the views seen so far."""
         with self._lock:
-            track = [(t, math.hypot(x - goal[0], y - goal[1])) for t, _, x, y in self.track]
-        track = [(t, d) for t, d in track if t >= after]
-        longest, ended, at_m = -1.0, after, math.nan
-        for i, (t, d) in enumerate(track):
-            if d <= max(end_m, ARRIVED_M) + PROGRESS_M:
-                break
-            later = next((u for u, e in track[i + 1 :] if e <= d - PROGRESS_M), None)
-            if later is not None and later - t > longest:
-                longest, ended, at_m = later - t, later, d
-        return ended, at_m
+            track = list(self.track)
+        return walking_on(track, goal, after, end_m)
 
     def robot_time_between(self, start: float, end: float) -> float:
         """Robot s from the first view at or after wall ``start`` to the last at or before wall
@@ -203,7 +233,7 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
             )
             final = stack.wait(standing_still(stack))
             end_m = pose_error(final, *goal)[0]
-            resumed, stall_m = watch.walking_on_at(goal, killed, end_m)
+            resumed, longest_s, stall_m = watch.walking_on_at(goal, killed, end_m)
             walking_on = resumed - killed
             # robot s the stack ran over the stall: a robot held up (a low pace) or a walk
             # that stood still (the robot's clock went on)
@@ -219,8 +249,9 @@ def test_a_service_killed_mid_walk_is_restarted_and_the_robot_never_falls(victim
             print(
                 f"{victim} kill {k + 1}: "
                 + ", ".join(f"{p} {timing[p]:.2f}" for p in PHASES if timing.get(p) is not None)
-                + f" (longest stall from {stall_m:.2f} m of the goal, which it stopped "
-                f"{end_m:.2f} m from; robot s kill to walking on: {robot_s:.2f})"
+                + f" (longest wait for {PROGRESS_M:g} m of progress {longest_s:.2f} robot s, "
+                f"from {stall_m:.2f} m of the goal, which it stopped {end_m:.2f} m from; "
+                f"robot s kill to walking on: {robot_s:.2f})"
             )
             assert not watch.fell, final
             assert pose_error(final, *goal)[0] <= ARRIVED_M, (final, goal)
