@@ -26,6 +26,7 @@ PURE_MODULES = frozenset(
         "test_control_link_lag",
         "test_errors",
         "test_ik",
+        "test_kill_metric",
         "test_mcap_chunk_index_spill",
         "test_navigator_deadlock",
         "test_navigator_edges",

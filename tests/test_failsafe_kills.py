@@ -21,7 +21,7 @@ seen, when /health answered again, when the robot's watchdog hold (if any) ended
 walked on (`walking_on`: its first progress after the kill, or the end of its last stall, a
 wait for PROGRESS_M of progress longer than any of its gait's; a victim the walk does not need,
 the recorder's, costs none). Walking on is the issue's figure; the phases say where its time
-went. tests/test_kill_metric.py checks the measure on made-up tracks.
+went. tests/kill_measure.py has the measure, tests/test_kill_metric.py checks it.
 """
 
 from __future__ import annotations
@@ -41,17 +41,13 @@ import pytest
 from schemas import ROBOT_VIEW_KEY, RobotState
 from services.common.bus import ZenohBus
 from services.supervisor.policy import RestartPolicy
+from tests.kill_measure import ARRIVED_M, PROGRESS_M, walking_on
 from tests.test_stack_e2e import SERVICES, Stack, pose_error, standing_still
 
 KILLS = int(os.environ.get("RAILSTEP_KILLS", "20"))
 SPEED = float(os.environ.get("RAILSTEP_KILL_SPEED", "5"))
 RESTART_BOUND_S = 10.0  # a safety net; each time is printed (the issue's goal: 3 s)
 WALK_M = 1.0  # each walk: long enough to be mid-walk at the kill, with steps left after it
-PROGRESS_M = 0.02  # closer to the goal by this: the walk has resumed
-# robot s: a walk at its gait gets PROGRESS_M closer within this; its longest such wait was
-# 0.30-0.50 robot s over 12 walks of WALK_M at 5x without kills (2026-12-17)
-GAIT_PAUSE_S = 1.0
-ARRIVED_M = 0.05
 PHASES = ("noticed", "spawned", "imported", "live", "healthy", "hold end", "walking on")
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120 + 40 * KILLS)]
@@ -72,44 +68,6 @@ def log_times(path: Path, after: float) -> list[tuple[float, str, str]]:
         if stamp >= after:
             found.append((stamp, match[2], match[3]))
     return found
-
-
-def walking_on(
-    track: list[tuple[float, float, float, float]],
-    goal: tuple[float, float, float],
-    after: float,
-    end_m: float,
-) -> tuple[float, float, float]:
-    """When the walk to ``goal`` seen as ``track`` (wall s, robot s, x, y per view of the robot)
-    was walking again after wall ``after`` (the kill): the later of its first view PROGRESS_M
-    closer to the goal than the last view before ``after`` (so views that stopped coming
-    count) and the end of its last stall, a view that waited longer than GAIT_PAUSE_S of robot
-    time (or across a robot restart, whose clock starts again) for one PROGRESS_M closer.
-    Views within PROGRESS_M of ARRIVED_M (or of ``end_m``, where the walk ended) of the goal
-    are its last small steps, no stall.
-
-    Returns (wall s, the longest such wait in robot s, how far from the goal it began, m).
-    """
-    views = [(w, t, math.hypot(x - goal[0], y - goal[1])) for w, t, x, y in track]
-    before = [v for v in views if v[0] < after]
-    views = [v for v in views if v[0] >= after]
-    if before:  # the kill instant, as the robot was last seen before it
-        views.insert(0, (after, before[-1][1], before[-1][2]))
-    final_m = max(end_m, ARRIVED_M) + PROGRESS_M
-    resumed = next((w for w, _, d in views[1:] if d <= views[0][2] - PROGRESS_M), after)
-    longest, at_m = 0.0, math.nan
-    for i, (_, t, d) in enumerate(views):
-        if d <= final_m:
-            break
-        later = next(((w, u) for w, u, e in views[i + 1 :] if e <= d - PROGRESS_M), None)
-        if later is None:
-            continue
-        wait = later[1] - t if later[1] >= t else math.inf
-        if wait > longest:
-            longest, at_m = wait, d
-        if wait > GAIT_PAUSE_S:
-            resumed = max(resumed, later[0])
-    return resumed, longest, at_m
 
 
 class Watch:

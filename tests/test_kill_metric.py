@@ -1,4 +1,4 @@
-"""The kill test's "walking on" measure (tests/test_failsafe_kills.walking_on) on made-up tracks
+"""The kill test's "walking on" measure (tests/kill_measure.walking_on) on made-up tracks
 of a walk: its gait's pauses are no stall wherever they fall; a stall, a robot restart and views
 that stopped coming are counted from the kill."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.test_failsafe_kills import walking_on
+from tests.kill_measure import walking_on
 
 GOAL = (1.0, 0.0, 0.0)
 KILL = 10.05  # wall s: between two views
