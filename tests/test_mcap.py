@@ -2,6 +2,7 @@
 
 import json
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -27,6 +28,7 @@ from schemas import (
 )
 from services.common.errors import RecordingError
 from services.common.mcap_log import (
+    MCAP_MAGIC,
     McapLogWriter,
     is_complete,
     iter_recording,
@@ -157,6 +159,28 @@ def test_unfinished_file_reads_up_to_last_flush(tmp_path):
         steps = [r.message.step for r in read_recording(tmp_path / "cut_short.mcap")]
         assert steps == list(range(len(steps)))
     assert [r.message.step for r in read_recording(path)] == list(range(150))
+
+
+@pytest.mark.parametrize("magic_at_end", [False, True])
+def test_a_cut_file_whose_last_bytes_look_like_a_footer_is_unfinished(tmp_path, magic_at_end):
+    """Any bytes can end a cut file: here a footer record pointing its summary at an offset no
+    file has (seeking there raised EINVAL from inside is_complete)."""
+    path = tmp_path / "cut.mcap"
+    writer = McapLogWriter(path, flush_period_s=3600)
+    for step in range(20):
+        writer.write(ROBOT_STATE_KEY, robot_state(step))
+    writer.flush()
+    flushed = path.read_bytes()
+    writer.close()
+    footer = struct.pack("<BQQQI", 0x02, 20, 2**63 + 1, 0, 0)  # opcode, length, start, offset, crc
+    tail = MCAP_MAGIC if magic_at_end else bytes(len(MCAP_MAGIC))
+    (tmp_path / "odd.mcap").write_bytes(flushed + footer + tail)
+    assert not is_complete(tmp_path / "odd.mcap")
+    assert [r.message.step for r in read_recording(tmp_path / "odd.mcap")] == list(range(20))
+    for length in range(0, 2 * len(MCAP_MAGIC) + 40):  # the magic alone, and just past it
+        (tmp_path / "short.mcap").write_bytes(flushed[:length])
+        assert not is_complete(tmp_path / "short.mcap")
+        assert read_recording(tmp_path / "short.mcap") == []
 
 
 CHILD = textwrap.dedent(

@@ -8,6 +8,7 @@ through its index in log-time order, a cut one linearly up to its last complete 
 
 import fcntl
 import logging
+import os
 import struct
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import IO, NamedTuple
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.reader import FOOTER_SIZE, NonSeekingReader, SeekingReader
 from mcap.records import Channel, Schema
 from mcap.records import Message as McapMessage
 
@@ -77,11 +78,23 @@ def is_being_written(path: str | Path) -> bool:
 
 
 def is_complete(path: str | Path) -> bool:
-    """Whether the file was finished (has its summary); False for one cut short by a crash."""
+    """Whether the file was finished (has its summary); False for one cut short by a crash.
+
+    A finished file ends with the MCAP magic, right after its footer. The last bytes of a cut
+    one can parse as a footer by chance, its summary offset anywhere (seeking there failed
+    with EINVAL), so the magic is checked first and a summary that cannot be read is none.
+    """
     with _open_recording(path) as stream:
+        size = os.fstat(stream.fileno()).st_size
+        if size < 2 * len(MCAP_MAGIC) + FOOTER_SIZE:
+            return False
+        stream.seek(size - len(MCAP_MAGIC))
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            return False
+        stream.seek(0)
         try:
             return SeekingReader(stream).get_summary() is not None
-        except TRUNCATION_ERRORS:
+        except (*TRUNCATION_ERRORS, OSError):
             return False
 
 
