@@ -80,6 +80,9 @@ def test_a_robot_killed_mid_walk_and_standing_comes_back_where_it_was(tmp_path):
         assert first.t > last.t  # the clock went on: no reset to 0
         assert base_distance(first, last) <= NEAR_M + 0.02, (last, first)  # a step half done
         assert not first.fallen
+        # The respawned robot stands until its new pattern's first step (~0.6 s of robot time,
+        # longer in wall s on a loaded machine): standing still counts once it is at the goal.
+        stack.wait(lambda: pose_error(stack.state(), *goal)[0] <= ARRIVED_M)
         final = stack.wait(standing_still(stack))
         assert final["mode"] != "fallen", final
         assert pose_error(final, *goal)[0] <= ARRIVED_M, (final, goal)

@@ -4,7 +4,6 @@ import argparse
 import logging
 import os
 import threading
-import time
 import weakref
 from collections.abc import Callable
 
@@ -21,7 +20,6 @@ logger = logging.getLogger("railstep.bus")
 
 # Puts that block rather than drop under load (commands, the recorder's blocks): the contract's.
 _BLOCKING_KEYS = keys.RELIABLE_KEYS
-LISTENED_TTL_S = 0.1  # how long `listened`'s answer stands (wall s)
 
 
 class ZenohBus(Bus):
@@ -50,7 +48,7 @@ class ZenohBus(Bus):
         self._pid = os.getpid()
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
-        self._listened: dict[str, tuple[float, bool]] = {}  # wire key -> (asked at, answer)
+        self._listened: dict[str, bool] = {}  # wire key -> its publisher's matching status
         self._entities: set[Subscription] = set()
         self._session: zenoh.Session | None = open_session(
             config if config is not None else zenoh.Config(), cancelled
@@ -114,21 +112,34 @@ class ZenohBus(Bus):
             raise BusError(f"cannot publish on {wire_key}: {error}") from error
 
     def listened(self, key: str) -> bool:
-        """Whether zenoh knows a subscriber matching canonical ``key`` (its publisher's
-        matching status; it may learn of one a moment after the subscriber appeared, and this
-        asks zenoh at most every LISTENED_TTL_S: ~37 us a call in a walking stack, 200 a
-        second on the robot's loop)."""
+        """Whether zenoh knows a subscriber matching canonical ``key``: its publisher's
+        matching status, kept by a matching listener that zenoh calls on every change (a dict
+        read per call, 200 a second on the robot's loop). A publisher declared just now may
+        learn of a subscriber a moment after it appeared; asking zenoh each call cost ~37 us
+        in a walking stack, and holding an answer for a while hid a restarted robot's first
+        states (its watchdog hold) from every client that was already listening."""
         wire_key = keys.with_prefix(key, self.prefix)
-        now = time.monotonic()
-        asked = self._listened.get(wire_key)
-        if asked is not None and now - asked[0] < LISTENED_TTL_S:
-            return asked[1]
+        answer = self._listened.get(wire_key)
+        if answer is not None:
+            return answer
+        return self._watch_matching(wire_key)
+
+    def _watch_matching(self, wire_key: str) -> bool:
+        """Declare ``wire_key``'s publisher's matching listener; the status now."""
+        publisher = self._publisher(wire_key)
+
+        def on_status(status: zenoh.MatchingStatus) -> None:
+            with self._lock:
+                self._listened[wire_key] = bool(status.matching)
+
         try:
-            answer = bool(self._publisher(wire_key).matching_status.matching)
+            listener = publisher.declare_matching_listener(on_status)
+            now = bool(publisher.matching_status.matching)
         except zenoh.ZError as error:
             raise BusError(f"cannot tell who listens on {wire_key}: {error}") from error
-        self._listened[wire_key] = (now, answer)
-        return answer
+        self._track(listener.undeclare)
+        with self._lock:  # a change the listener reported since is newer than `now`
+            return self._listened.setdefault(wire_key, now)
 
     def _subscribe_raw(
         self, wire_key_expr: str, deliver: Callable[[str, bytes], None], handling: Handling
