@@ -53,6 +53,7 @@ STREAM_KEYS = (
     "railstep/robot/ticks",
     "railstep/joint/commands",
 )
+BLOCK = zenoh.CongestionControl.BLOCK
 REPLAYED_TARGET_KEY = "replay/" + TARGET_KEY  # what `railstep replay` puts, under its prefix
 ALL_KEYS = COMMAND_KEYS + STREAM_KEYS + (REPLAYED_TARGET_KEY,)
 MAY_PUT: dict[str, set[str]] = {
@@ -198,7 +199,11 @@ def test_wrong_credentials_are_refused(router, secrets_dir, user, password):
 def test_each_user_puts_only_its_own_keys(sessions):
     """Every user puts on every key, then a marker on a key it may use, on the same session
     (one link, one priority: in order); once a marker arrives, anything forbidden that was
-    put before it would have too."""
+    put before it would have too. A round counts once every marker and every allowed put of
+    it is heard: make test once heard a round's markers but not its very first put (the
+    operator's railstep/target), as when the viewer's subscription reaches a putter between
+    two of its puts; a forbidden put missing from a whole round was refused, not lost. The
+    puts block rather than drop under congestion for the same reason."""
     samples = Samples()
     # the viewer listens: a session hears its own puts without the router, so the listener
     # must not be one of the putters
@@ -215,14 +220,14 @@ def test_each_user_puts_only_its_own_keys(sessions):
             for user in users:
                 session = sessions[user]
                 for key in ALL_KEYS:
-                    session.put(key, f"{user} {key} {n}".encode())
-                session.put(marker_of[user], f"{user} marker {n}".encode())
-            return samples.wait_for(
-                lambda items: all(
-                    (marker_of[user], f"{user} marker {n}".encode()) in items for user in users
-                ),
-                timeout_s=0.5,
-            )
+                    session.put(key, f"{user} {key} {n}".encode(), congestion_control=BLOCK)
+                session.put(
+                    marker_of[user], f"{user} marker {n}".encode(), congestion_control=BLOCK
+                )
+            expected = {(marker_of[user], f"{user} marker {n}".encode()) for user in users} | {
+                (key, f"{user} {key} {n}".encode()) for user in users for key in MAY_PUT[user]
+            }
+            return samples.wait_for(lambda items: expected <= set(items), timeout_s=0.5)
 
         # subscriptions propagate asynchronously: rounds until one is heard whole
         done: list[int] = []
@@ -231,9 +236,13 @@ def test_each_user_puts_only_its_own_keys(sessions):
             done.append(len(done) + 1)
             return round_trip(done[-1])
 
-        assert wait_until(next_round)
+        finished = wait_until(next_round)
         n = done[-1]
         received = samples.payloads()
+        if not finished:  # an allowed put never got through (or a marker): name them
+            missing = [(user, key) for user in users for key in MAY_PUT[user]
+                       if f"{user} {key} {n}".encode() not in received]  # fmt: skip
+            pytest.fail(f"{len(done)} rounds, none heard whole; last missing {missing}")
         for user in users:
             for key in ALL_KEYS:
                 heard = f"{user} {key} {n}".encode() in received
