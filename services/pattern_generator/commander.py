@@ -7,10 +7,13 @@ nominal COM height.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
 
+from robot_sim import leg_chain as lc
+from robot_sim import model
 from robot_sim.kinematics import (
     NOMINAL_COM_HEIGHT,
     TaskSpaceTarget,
@@ -22,6 +25,16 @@ from services.pattern_generator.config import PatternConfig, PatternSample
 #: COM-target correction per metre of pelvis tracking error (see JointCommander): 0.5 kept a
 #: PyBullet robot steered by random targets up where 0 let one in six fall within 40 s.
 PELVIS_GAIN = 0.5
+#: Stance-leg counter-roll per radian of measured pelvis roll (see JointCommander). The soak's
+#: random targets in one process, three physics steps of 1/600 s, 600 s (seed 11): the pelvis
+#: tilt's 99.9th percentile 0.0252 rad at 0, 0.0089 at 2 (five steps of 1 ms at 0: 0.0072).
+#: Pitch too (gain 2) made it 0.0054, but a walk frozen 12 ticks then fell where it had not.
+TILT_GAIN = 2.0
+#: Share of a new roll measurement in the filtered roll the feedback uses, per 5 ms tick: on a
+#: robot whose body follows its joints exactly (the kinematic backend) the counter-roll comes
+#: back as measured roll one tick later, a loop of gain TILT_GAIN that the filter keeps
+#: stable (|1 - TILT_FILTER (1 + TILT_GAIN)| < 1).
+TILT_FILTER = 0.3
 
 
 def default_config(**overrides: Any) -> PatternConfig:
@@ -43,14 +56,28 @@ class JointCommander:
     An unreachable or non-converging target keeps the previous command (counted in `failures`).
     Plain floats throughout (`solve_whole_body_floats`): NumPy's per-call cost on 3-vectors
     was most of a tick's.
+
+    Roll feedback (tilt_gain > 0): each leg on the ground (the support leg, both in double
+    support and standing) is solved for a pelvis rolled back by tilt_gain x the measured
+    roll (filtered, TILT_FILTER), so its servos push a body tipping sideways upright harder
+    than their own stiffness would: it tips about a sole's edge, where the servos see no
+    error to correct. The swing leg is left as planned (solving it on the measured tilt, to
+    land flat, did not reduce the tilt).
     """
 
     def __init__(
-        self, tol: float = 1e-4, com_per_pelvis: float = 0.8, pelvis_gain: float = 0.0
+        self,
+        tol: float = 1e-4,
+        com_per_pelvis: float = 0.8,
+        pelvis_gain: float = 0.0,
+        tilt_gain: float = 0.0,
     ) -> None:
         self.tol = tol
         self.com_per_pelvis = com_per_pelvis
         self.pelvis_gain = pelvis_gain
+        self.tilt_gain = tilt_gain
+        self.tilt_filter = TILT_FILTER
+        self._roll = 0.0  # the measured pelvis roll, filtered (rad)
         self._pelvis: tuple[float, float, float] | None = None  # last solution (m, world)
         self._com: tuple[float, float, float] | None = None
         self._q: tuple[float, ...] | None = None
@@ -86,8 +113,32 @@ class JointCommander:
                 raise
             return self._q
         self.iterations += iterations
-        self._pelvis, self._com, self._q = pelvis, com, q
+        self._pelvis, self._com = pelvis, com
+        if self.tilt_gain > 0.0 and base is not None:
+            self._roll += self.tilt_filter * (base[3] - self._roll)
+            q = self._counter_rolled(q, pelvis, sample, self._roll)
+        self._q = q
         return q
+
+    def _counter_rolled(
+        self,
+        q: tuple[float, ...],
+        pelvis: tuple[float, float, float],
+        sample: PatternSample,
+        roll: float,
+    ) -> tuple[float, ...]:
+        """`q` with each leg on the ground solved for the pelvis at `pelvis` (m, world) rolled
+        by -tilt_gain x `roll` (rad, about the pelvis's x axis: R = Rz(yaw) Rx(roll))."""
+        rot = lc.rot_axis(lc.rz(sample.pelvis_yaw), "x", -self.tilt_gain * roll)
+        legs = [q[:6], q[6:]]
+        for i, (side, sole) in enumerate(
+            zip(model.SIDES, (sample.left_sole, sample.right_sole), strict=True)
+        ):
+            if sample.phase == "single" and sample.support != side:
+                continue  # the swing leg
+            with contextlib.suppress(lc.Unreachable):  # else that leg stays as planned
+                legs[i] = lc.ik(pelvis, rot, (sole[0], sole[1], sole[2]), lc.rz(sole[3]), side)
+        return legs[0] + legs[1]
 
     def _with_pelvis_feedback(
         self, target: TaskSpaceTarget, base: tuple[float, ...] | None

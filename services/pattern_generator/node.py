@@ -18,7 +18,12 @@ from planar import Stance
 from robot_sim import model
 from schemas import JointCommand, Milestone, RobotState, StepRequest
 from services.pattern_generator.acceptance import MIN_STEP, StepAcceptance
-from services.pattern_generator.commander import PELVIS_GAIN, JointCommander, default_config
+from services.pattern_generator.commander import (
+    PELVIS_GAIN,
+    TILT_GAIN,
+    JointCommander,
+    default_config,
+)
 from services.pattern_generator.config import PatternConfig, PatternSample
 from services.pattern_generator.footstep import footstep_from_milestone, stance_from_soles
 from services.pattern_generator.generator import PatternGenerator
@@ -56,7 +61,7 @@ class PatternGeneratorNode:
     """Owns a PatternGenerator; `on_robot_state` ticks it, `on_milestone` feeds it.
 
     config: the pattern's (its dt, s, is the robot's tick). min_step (m, rad): a milestone
-    moving its foot less counts as standing (see StepAcceptance). pelvis_gain: see
+    moving its foot less counts as standing (see StepAcceptance). pelvis_gain, tilt_gain: see
     JointCommander. lookahead (ticks, >= 0): the robot executes the answer to a state this
     many ticks after the tick that follows it (its command lag, `schemas.control_link`), so
     the pattern runs that far ahead of the state's time and the measured pelvis the feedback
@@ -69,15 +74,17 @@ class PatternGeneratorNode:
         min_step: tuple[float, float] = MIN_STEP,
         pelvis_gain: float = PELVIS_GAIN,
         lookahead: int = 0,
+        tilt_gain: float = TILT_GAIN,
     ) -> None:
         if lookahead < 0:
             raise ValueError(f"lookahead must be >= 0 ticks, got {lookahead}")
         self.config = config or default_config()
         self.lookahead = lookahead
         self.pelvis_gain = pelvis_gain
+        self.tilt_gain = tilt_gain
         self.accept = StepAcceptance(min_step)
         self.pg: PatternGenerator | None = None
-        self.command = JointCommander(pelvis_gain=pelvis_gain)
+        self.command = JointCommander(pelvis_gain=pelvis_gain, tilt_gain=tilt_gain)
         self.seq = 0
         self.last_t: float | None = None
         self.last_sample: PatternSample | None = None
@@ -178,7 +185,7 @@ class PatternGeneratorNode:
                 reason = "the robot's watchdog took over" if state.holding else "robot time jumped"
                 logger.warning("%s (gap %s s): pattern restarted", reason, gap)
             self.pg = PatternGenerator(measured, self.config, com_xy=measured_com_xy(state))
-            self.command = JointCommander(pelvis_gain=self.pelvis_gain)
+            self.command = JointCommander(pelvis_gain=self.pelvis_gain, tilt_gain=self.tilt_gain)
             self._previous_base, self._shift = None, 0
             return 1 + self.lookahead
         ticks = max(0, round(gap / self.config.dt))

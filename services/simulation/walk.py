@@ -17,7 +17,12 @@ from typing import Any
 from planar import Pose2, Stance
 from robot_sim.backend import Observation, RobotBackend
 from services.pattern_generator.acceptance import MIN_STEP, StepAcceptance
-from services.pattern_generator.commander import PELVIS_GAIN, JointCommander, default_config
+from services.pattern_generator.commander import (
+    PELVIS_GAIN,
+    TILT_GAIN,
+    JointCommander,
+    default_config,
+)
 from services.pattern_generator.footstep import Footstep, footstep_from_milestone
 from services.pattern_generator.generator import PatternConfig, PatternGenerator
 from services.simulation.records import (
@@ -94,6 +99,7 @@ def walk(
     keep_records: bool = True,
     closed_loop: bool = True,
     pelvis_gain: float = PELVIS_GAIN,
+    tilt_gain: float = TILT_GAIN,
 ) -> WalkResult:
     """Walk the milestones from `source` on `backend` until it has nothing more to give.
 
@@ -108,7 +114,7 @@ def walk(
     keep_records False keeps only the last record (long-running services).
     closed_loop False never shows the generator a measurement (Kajita 2003's open loop; for
     comparison only -- the milestone source still sees the measured feet) and turns the
-    pelvis feedback off. pelvis_gain: see JointCommander.
+    pelvis and tilt feedback off. pelvis_gain, tilt_gain: see JointCommander.
     """
     cfg = config or default_config()
     walker = _Walker(
@@ -117,7 +123,10 @@ def walk(
         cfg,
         source,
         StepAcceptance(min_step),
-        JointCommander(pelvis_gain=pelvis_gain if closed_loop else 0.0),
+        JointCommander(
+            pelvis_gain=pelvis_gain if closed_loop else 0.0,
+            tilt_gain=tilt_gain if closed_loop else 0.0,
+        ),
         inbox=inbox,
         on_tick=on_tick,
         keep_records=keep_records,
