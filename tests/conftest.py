@@ -48,6 +48,7 @@ PURE_MODULES = frozenset(
         "test_robot_model",
         "test_robot_pybullet",
         "test_robot_view",
+        "test_roll_feedback",
         "test_schemas",
         "test_standing_drift",
         "test_targets",
