@@ -113,16 +113,21 @@ def test_at_one_tick_of_lag_the_soak_targets_never_fell(seed: int) -> None:
 FREEZE_TICKS = 12  # commands missed in a row mid-walk (~0.5 s wall of a descheduled PG at 5x)
 
 
-def walk_with_a_freeze(lag: int, lookahead: int, freeze_at: float, walk_s: float = 12.0):  # type: ignore[no-untyped-def]
+def walk_with_a_freeze(  # type: ignore[no-untyped-def]
+    lag: int, lookahead: int, freeze_at: float, walk_s: float = 12.0, tilt_gain=None
+):
     """The service cores in one process at ``lag`` ticks of command lag (the pattern generator
     ``lookahead`` ticks ahead) walk to a world target for ``walk_s`` robot s, the commands
-    stopping for FREEZE_TICKS ticks at ``freeze_at`` (robot s): (the stack, its last state)."""
+    stopping for FREEZE_TICKS ticks at ``freeze_at`` (robot s): (the stack, its last state).
+    tilt_gain: the joint commander's roll feedback gain (None: the default)."""
     from schemas import Target
     from tests.lockstep import Lockstep
 
     backend = pybullet_backend.PyBulletBackend()
     try:
         stack = Lockstep(DelayedBackend(backend, lag) if lag else backend, lookahead=lookahead)
+        if tilt_gain is not None and stack.pgn is not None:
+            stack.pgn.tilt_gain = stack.pgn.command.tilt_gain = tilt_gain
         stack.tick()
         goal = Target(t=stack.t, frame="world", source="test", x=0.6, y=-0.3, theta=2.5)
         stack.send_target(goal)

@@ -28,7 +28,8 @@ PELVIS_GAIN = 0.5
 #: Stance-leg counter-roll per radian of measured pelvis roll (see JointCommander). The soak's
 #: random targets in one process, three physics steps of 1/600 s, 600 s (seed 11): the pelvis
 #: tilt's 99.9th percentile 0.0252 rad at 0, 0.0089 at 2 (five steps of 1 ms at 0: 0.0072).
-#: Pitch too (gain 2) made it 0.0054, but a walk frozen 12 ticks then fell where it had not.
+#: Pitch too (gain 2) made it 0.0054, but a walk frozen 12 ticks then fell where it had not
+#: (`python -m bench.bench_tilt`, `python -m bench.bench_command_freeze`).
 TILT_GAIN = 2.0
 #: Share of a new roll measurement in the filtered roll the feedback uses, per 5 ms tick: on a
 #: robot whose body follows its joints exactly (the kinematic backend) the counter-roll comes
