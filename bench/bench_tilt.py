@@ -7,14 +7,22 @@ RAILSTEP_TILT_S robot s (default 300); printed per variant: the pelvis tilt's 99
 process CPU per 5 ms tick. Exactly repeatable: no clock, no process.
 
 Run: ``.venv/bin/python -m bench.bench_tilt`` (``RAILSTEP_TILT_S=600`` for the docs' figures).
+
+``--recording FILE.mcap`` replays instead the targets a `railstep up` recording heard, each at
+the robot time of the first robot view recorded after it (and again SHIFTS later), at three
+physics steps with and without the roll feedback: whether a fall in a soak is the walk's or
+the stack's.
 """
 
 from __future__ import annotations
 
+import argparse
+import bisect
 import os
 import random
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -29,8 +37,47 @@ VARIANTS = {  # name: (physics steps per 5 ms tick, roll feedback gain; None: th
 }
 
 
-def walk(substeps: int, gain: float | None) -> str:
-    """One variant's figures, as a line."""
+SHIFTS = (0.0, 0.02, 0.05, 0.1, 0.2)  # s added to a recording's target times
+
+
+def soak_targets(seconds: float) -> Iterator[tuple[float, dict]]:
+    """(robot s, target) of the soak's random stream in one process, as
+    tests.test_soak.walk_random_targets sends it: one after the first tick, the next 2-6 s
+    (whole ticks) after each (seed SEED), up to ``seconds``."""
+    from schemas import JOINT_COMMAND_PERIOD_S as TICK
+    from tests.test_soak import TARGET_EVERY_S, random_target
+
+    rng, t = random.Random(SEED), TICK
+    while t < seconds:
+        yield t, random_target(rng)
+        t += round(rng.uniform(*TARGET_EVERY_S) / TICK) * TICK
+
+
+def recorded_targets(path: str, shift: float) -> list[tuple[float, dict]]:
+    """(robot s, target) of each world target in the recording at ``path``: the robot time
+    of the first robot view logged after it, plus ``shift`` s."""
+    from schemas import ROBOT_VIEW_KEY, TARGET_KEY
+    from services.common.mcap_read import iter_recording
+
+    views: list[tuple[int, float]] = []
+    targets = []
+    for record in iter_recording(path, keys=[ROBOT_VIEW_KEY, TARGET_KEY]):
+        if record.key == TARGET_KEY:
+            m = record.message
+            targets.append((record.log_time_ns, {"x": m.x, "y": m.y, "theta": m.theta}))
+        else:
+            views.append((record.log_time_ns, record.message.t))
+    times = [log_time for log_time, _ in views]
+    out = []
+    for log_time, target in targets:
+        i = min(bisect.bisect_left(times, log_time), len(views) - 1)
+        out.append((views[i][1] + shift, target))
+    return out
+
+
+def walk(substeps: int, gain: float | None, targets, seconds: float) -> str:  # type: ignore[no-untyped-def]
+    """One variant's figures, as a line: ``targets`` (robot s, world target) sent in order,
+    for ``seconds`` of robot time."""
     import numpy as np
 
     from robot_sim.backend import tilt_of
@@ -38,25 +85,22 @@ def walk(substeps: int, gain: float | None) -> str:
     from schemas import JOINT_COMMAND_PERIOD_S, Target
     from services.pattern_generator.commander import TILT_GAIN
     from tests.lockstep import Lockstep
-    from tests.test_soak import TARGET_EVERY_S, random_target
 
     gain = TILT_GAIN if gain is None else gain
     backend = PyBulletBackend(physics_dt=JOINT_COMMAND_PERIOD_S / substeps)
+    pending = list(targets)[::-1]
     try:
         stack = Lockstep(backend)
         assert stack.pgn is not None
         stack.pgn.tilt_gain = stack.pgn.command.tilt_gain = gain
-        rng = random.Random(SEED)
         state, tilts = stack.tick(), []
         started = time.process_time()
-        while stack.t < SECONDS and not state.fallen:
-            stack.send_target(Target(t=stack.t, frame="world", source="bench",
-                                     **random_target(rng)))  # fmt: skip
-            for _ in range(round(rng.uniform(*TARGET_EVERY_S) / JOINT_COMMAND_PERIOD_S)):
-                state = stack.tick()
-                tilts.append(tilt_of(state.base[3], state.base[4]))
-                if state.fallen:
-                    break
+        while stack.t < seconds and not state.fallen:
+            while pending and stack.t >= pending[-1][0] - 1e-9:
+                stack.send_target(Target(t=stack.t, frame="world", source="bench",
+                                         **pending.pop()[1]))  # fmt: skip
+            state = stack.tick()
+            tilts.append(tilt_of(state.base[3], state.base[4]))
         cpu_ms = 1e3 * (time.process_time() - started) / len(tilts)
     finally:
         backend.close()
@@ -66,12 +110,26 @@ def walk(substeps: int, gain: float | None) -> str:
             f"max {t.max():.4f} rad; {fall}; {cpu_ms:.3f} ms of CPU per tick")  # fmt: skip
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--recording", help="replay the targets of this railstep up MCAP")
+    args = parser.parse_args([] if argv is None else argv)
     started = time.monotonic()
-    for name, (substeps, gain) in VARIANTS.items():
-        print(f"{name:30s}: {walk(substeps, gain)}", flush=True)
-    print(f"(seed {SEED}, {SECONDS:g} robot s each; {time.monotonic() - started:.0f} s)")
+    if args.recording is None:
+        for name, (substeps, gain) in VARIANTS.items():
+            line = walk(substeps, gain, soak_targets(SECONDS), SECONDS)
+            print(f"{name:30s}: {line}", flush=True)
+        print(f"(seed {SEED}, {SECONDS:g} robot s each; {time.monotonic() - started:.0f} s)")
+        return
+    for shift in SHIFTS:
+        targets = recorded_targets(args.recording, shift)
+        seconds = min(SECONDS, targets[-1][0] + 20.0)
+        for name, (substeps, gain) in VARIANTS.items():
+            if substeps == 3:
+                line = walk(substeps, gain, targets, seconds)
+                print(f"{name:30s} +{shift:g} s: {line}", flush=True)
+    print(f"({args.recording}; {time.monotonic() - started:.0f} s)")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

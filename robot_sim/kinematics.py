@@ -388,6 +388,24 @@ def solve_whole_body_floats(
     raise ValueError(f"whole-body IK did not converge: COM error {err} m after {max_iter} steps")
 
 
+def leg_angles_floats(
+    pelvis_pos: lc.Vec, pelvis_rot: lc.Mat, sole: tuple[float, ...], side: str
+) -> tuple[float, ...]:
+    """The 6 angles (rad) of the `side` leg putting its sole flat at `sole` (x, y, z m, yaw
+    rad; world) from the pelvis at `pelvis_pos` (m, world) turned by `pelvis_rot` (a
+    `leg_chain` row-major rotation), on plain floats: `leg_chain.leg_ik_moment` on the sole
+    target the whole-body solve caches (the same angles as `leg_chain.ik`, for a third less).
+
+    Raises UnreachableError if the sole cannot be reached or a joint limit is passed.
+    """
+    x, y, z, yaw = (float(v) for v in sole[:4])
+    target = _sole_target(x, y, z, yaw, math.copysign(1.0, yaw), side)
+    try:
+        return lc.leg_ik_moment(pelvis_pos, pelvis_rot, target)[0]
+    except lc.Unreachable as e:
+        raise _unreachable(side, (x, y, z), e) from None
+
+
 def whole_body_ik(
     target: TaskSpaceTarget,
     pelvis_guess: np.ndarray | None = None,

@@ -18,6 +18,7 @@ from robot_sim.kinematics import (
     NOMINAL_COM_HEIGHT,
     TaskSpaceTarget,
     UnreachableError,
+    leg_angles_floats,
     solve_whole_body_floats,
 )
 from services.pattern_generator.config import PatternConfig, PatternSample
@@ -36,6 +37,8 @@ TILT_GAIN = 2.0
 #: back as measured roll one tick later, a loop of gain TILT_GAIN that the filter keeps
 #: stable (|1 - TILT_FILTER (1 + TILT_GAIN)| < 1).
 TILT_FILTER = 0.3
+#: A filtered roll smaller than this (rad) is not fed back: the legs would move < 1e-9 rad.
+MIN_ROLL = 5e-10
 
 
 def default_config(**overrides: Any) -> PatternConfig:
@@ -117,7 +120,8 @@ class JointCommander:
         self._pelvis, self._com = pelvis, com
         if self.tilt_gain > 0.0 and base is not None:
             self._roll += self.tilt_filter * (base[3] - self._roll)
-            q = self._counter_rolled(q, pelvis, sample, self._roll)
+            if abs(self._roll) > MIN_ROLL:
+                q = self._counter_rolled(q, pelvis, sample, self._roll)
         self._q = q
         return q
 
@@ -137,8 +141,8 @@ class JointCommander:
         ):
             if sample.phase == "single" and sample.support != side:
                 continue  # the swing leg
-            with contextlib.suppress(lc.Unreachable):  # else that leg stays as planned
-                legs[i] = lc.ik(pelvis, rot, (sole[0], sole[1], sole[2]), lc.rz(sole[3]), side)
+            with contextlib.suppress(UnreachableError):  # else that leg stays as planned
+                legs[i] = leg_angles_floats(pelvis, rot, sole, side)
         return legs[0] + legs[1]
 
     def _with_pelvis_feedback(
