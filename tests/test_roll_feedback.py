@@ -94,3 +94,22 @@ def test_the_filter_keeps_the_loop_stable_where_the_body_follows_the_joints() ->
         history.append(abs(measured))
     assert max(history[-10:]) < 1e-4
     assert abs(1.0 - TILT_FILTER * (1.0 + TILT_GAIN)) < 1.0
+
+
+@pytest.mark.parametrize("roll", [0.0, 0.04, -0.04])
+def test_leg_angles_floats_are_the_leg_ik_angles(roll: float) -> None:
+    from robot_sim import leg_chain as lc
+
+    s = sample("single", "left")
+    pelvis = (
+        JointCommander().joint_targets(s, None)
+        and k.solve_whole_body_floats(
+            k.TaskSpaceTarget(s.com, s.pelvis_yaw, s.left_sole, s.right_sole)
+        )[1]
+    )
+    rot = lc.rot_axis(lc.rz(s.pelvis_yaw), "x", roll)
+    for side, sole in zip(model.SIDES, (s.left_sole, s.right_sole), strict=True):
+        expected = lc.ik(pelvis, rot, tuple(sole[:3]), lc.rz(sole[3]), side)
+        assert k.leg_angles_floats(pelvis, rot, sole, side) == expected
+    with pytest.raises(k.UnreachableError):
+        k.leg_angles_floats(pelvis, rot, (1.0, 0.0, 0.0, 0.0), "left")
