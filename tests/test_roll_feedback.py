@@ -101,12 +101,8 @@ def test_leg_angles_floats_are_the_leg_ik_angles(roll: float) -> None:
     from robot_sim import leg_chain as lc
 
     s = sample("single", "left")
-    pelvis = (
-        JointCommander().joint_targets(s, None)
-        and k.solve_whole_body_floats(
-            k.TaskSpaceTarget(s.com, s.pelvis_yaw, s.left_sole, s.right_sole)
-        )[1]
-    )
+    target = k.TaskSpaceTarget(s.com, s.pelvis_yaw, s.left_sole, s.right_sole)
+    pelvis = k.solve_whole_body_floats(target)[1]
     rot = lc.rot_axis(lc.rz(s.pelvis_yaw), "x", roll)
     for side, sole in zip(model.SIDES, (s.left_sole, s.right_sole), strict=True):
         expected = lc.ik(pelvis, rot, tuple(sole[:3]), lc.rz(sole[3]), side)
