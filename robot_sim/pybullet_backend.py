@@ -23,9 +23,12 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   random targets every 2-6 s) the robot fell twice, at 176 s and 226 s of robot time, while
   the same soak on 1 ms steps ran its 900 s without a fall, side by side: too little margin.
   With the same-foot deferral of the walking fix it still fell there, at 300 s: the pelvis
-  roll swung wider each step of a diagonal walk (0.05, 0.18, 0.38, then 0.7 rad), while in one
-  process (tests/lockstep.py, the soak's targets, the stack's seed too, with milestones 50 ms
-  late or not) it stood 4,200 s of robot time without a fall; what the stack adds is not found.
+  roll swung wider each step of a diagonal walk (0.05, 0.18, 0.38, then 0.7 rad). That was
+  the walk, not the stack: the soak's targets replayed in one process at the robot times they
+  reached the stack fell too (at 225 s). The pattern generator's roll feedback took that
+  (0 falls in five such replays; bench/bench_tilt.py), but the soak on it fell at 302 s
+  another way: at a touchdown the whole robot turned 0.1 rad in yaw in 75 ms with both
+  feet down, then left the ground. Not landed until that is understood.
   Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
   2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
 - Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
