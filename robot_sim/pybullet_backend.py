@@ -23,10 +23,11 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   random targets every 2-6 s) the robot fell twice, at 176 s and 226 s of robot time, while
   the same soak on 1 ms steps ran its 900 s without a fall, side by side: too little margin.
   With the same-foot deferral of the walking fix it still fell there, at 300 s: the pelvis
-  roll swung wider each step of a diagonal walk (0.05, 0.18, 0.38, then 0.7 rad). That was
-  the walk, not the stack: the soak's targets replayed in one process at the robot times they
-  reached the stack fell too (at 225 s). The pattern generator's roll feedback took that
-  (0 falls in five such replays; bench/bench_tilt.py), but the soak on it fell at 302 s
+  roll swung wider each step of a diagonal walk (0.05, 0.18, 0.38, then 0.7 rad). The walk,
+  not the stack, is the likelier cause: a later soak's targets, replayed in one process at the
+  robot times they reached its stack (the soak's timing, not walk_random_targets'), fell there
+  too without the roll feedback (at 225 s). The pattern generator's roll feedback took that
+  (0 falls in five such replays; bench/bench_tilt.py), but that soak, on it, fell at 302 s
   another way: at a touchdown the whole robot turned 0.1 rad in yaw in 75 ms with both
   feet down, then left the ground. Not landed until that is understood.
   Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
