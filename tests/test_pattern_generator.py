@@ -261,6 +261,10 @@ def test_reanchoring_moves_the_plan_onto_the_measured_support_foot() -> None:
             before = relative((*prev.com[:2], 0.0), (psup[0], psup[1], psup[3]))
             after = relative((*s.com[:2], 0.0), (sup[0], sup[1], sup[3]))
             assert math.hypot(after.x - before.x, after.y - before.y) < 1.5e-3
+            # Nor did the pelvis yaw seen from it (held in the world, it jumped by the slip:
+            # both hip yaws at once, and a robot on 1/600 s physics steps spun on it).
+            turn = (s.pelvis_yaw - sup[3]) - (prev.pelvis_yaw - psup[3])
+            assert abs(turn) < 1e-3 < abs(offset.theta)
             # Step 1 swings from the measured foot; its successor is planned from its support.
             assert tuple(pg.feet[side]) == pytest.approx(tuple(m))
             assert tuple(pg.base_stance().foot(a.swing_side)) == pytest.approx(tuple(a.landing))

@@ -367,12 +367,14 @@ class PatternGenerator:
     ) -> tuple[tuple[float, float, float], PointMap]:
         """Carry the plan onto the measured `anchor` sole: the COM state moves by the rigid 2-D
         transform taking the planned anchor sole onto the measured one, so the COM seen from
-        the support foot -- what the joints realise -- does not jump; both soles become the
-        measured ones. Returns the correction (dx, dy, dyaw) and the point transform."""
+        the support foot -- what the joints realise -- does not jump, nor does the pelvis yaw
+        (turned by the same angle); both soles become the measured ones. Returns the
+        correction (dx, dy, dyaw) and the point transform."""
         planned = self.feet[anchor]
         m = Pose2(*measured.foot(anchor))
         rel = relative(m, planned)
         self.preview.transform(rel.theta, (planned.x, planned.y), (m.x, m.y))
+        self._pelvis.turn(rel.theta)
         self.feet = {"left": Pose2(*measured.left), "right": Pose2(*measured.right)}
         c, s = math.cos(rel.theta), math.sin(rel.theta)
 

@@ -25,6 +25,15 @@ class PelvisYaw:
         self._from: float | None = None  # pelvis yaw at the last touchdown
         self._from_tick = 0
 
+    def turn(self, dyaw: float) -> None:
+        """The plan was carried by a rotation of `dyaw` rad (re-anchored on a measured sole):
+        turn the held yaw and the blend's start with it, so the pelvis seen from the feet
+        does not jump (held in the world, it turned against a slipped support foot by the
+        slip in one tick: 0.025 rad at a three-step soak's fall, its whole body then spun)."""
+        self.last = wrap_angle(self.last + dyaw)
+        if self._from is not None:
+            self._from = wrap_angle(self._from + dyaw)
+
     def touchdown(self, k: int) -> None:
         """A foot landed at tick `k`: blend from the yaw held so far."""
         self._from, self._from_tick = self.last, k
