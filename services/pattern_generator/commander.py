@@ -28,7 +28,8 @@ from services.pattern_generator.config import PatternConfig, PatternSample
 PELVIS_GAIN = 0.5
 #: Stance-leg counter-roll per radian of measured pelvis roll (see JointCommander). The soak's
 #: random targets in one process, three physics steps of 1/600 s, 600 s (seed 11): the pelvis
-#: tilt's 99.9th percentile 0.0252 rad at 0, 0.0089 at 2 (five steps of 1 ms at 0: 0.0072).
+#: tilt's 99.9th percentile 0.0252 rad at 0, 0.0090 at 2 (five steps of 1 ms: 0.0072 at 0,
+#: 0.0031 at 2).
 #: Pitch too (gain 2) made it 0.0054, but a walk frozen 12 ticks then fell where it had not
 #: (`python -m bench.bench_tilt`, `python -m bench.bench_command_freeze`).
 TILT_GAIN = 2.0
