@@ -30,8 +30,8 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   (0 falls in five such replays; bench/bench_tilt.py), but that soak, on it, fell at 302 s
   another way: at a touchdown the whole robot turned 0.1 rad in yaw in 75 ms with both
   feet down, then left the ground; with the pelvis yaw no longer stepping against the soles
-  at touchdowns it fell at 550 s, in a turn in place, both feet off the ground at a
-  touchdown. Not landed until the contacts that let go are understood.
+  at touchdowns two soaks fell at 550 s and at 20 s, in turns in place, both feet off the
+  ground at a touchdown. Not landed until the contacts that let go are understood.
   Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
   2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
 - Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
