@@ -90,9 +90,7 @@ def walk(substeps: int, gain: float | None, targets, seconds: float) -> str:  # 
     backend = PyBulletBackend(physics_dt=JOINT_COMMAND_PERIOD_S / substeps)
     pending = list(targets)[::-1]
     try:
-        stack = Lockstep(backend)
-        assert stack.pgn is not None
-        stack.pgn.tilt_gain = stack.pgn.command.tilt_gain = gain
+        stack = Lockstep(backend, tilt_gain=gain)
         state, tilts = stack.tick(), []
         started = time.process_time()
         while stack.t < seconds and not state.fallen:

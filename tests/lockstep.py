@@ -8,6 +8,7 @@ from __future__ import annotations
 from schemas import JointCommand, RobotState, StepRequest, Target
 from services.navigator.node import NavigatorNode
 from services.navigator.robot_params import robot_navigator_params
+from services.pattern_generator.commander import TILT_GAIN
 from services.pattern_generator.node import PatternGeneratorNode
 from services.robot.core import TICK_S, RobotCore
 
@@ -15,13 +16,17 @@ from services.robot.core import TICK_S, RobotCore
 class Lockstep:
     """The robot core on ``backend``, a pattern generator node and a navigator node, ticked
     together every TICK_S (5 ms) of robot time; faults are the switches ``link_up`` and
-    kill/restart_pattern_generator."""
+    kill/restart_pattern_generator. tilt_gain: every pattern generator node's (see
+    JointCommander)."""
 
-    def __init__(self, backend, lookahead: int = 0) -> None:  # type: ignore[no-untyped-def]
+    def __init__(  # type: ignore[no-untyped-def]
+        self, backend, lookahead: int = 0, tilt_gain: float = TILT_GAIN
+    ) -> None:
         self.core = RobotCore(backend)
         self.nav = NavigatorNode(robot_navigator_params())
         self.lookahead = lookahead  # the pattern generator's (a backend with a command lag)
-        self.pgn: PatternGeneratorNode | None = PatternGeneratorNode(lookahead=lookahead)
+        self.tilt_gain = tilt_gain  # its roll feedback's (JointCommander)
+        self.pgn: PatternGeneratorNode | None = self._pattern_generator()
         self.link_up = True
         self.command: JointCommand | None = None
         self.states: list[RobotState] = []
@@ -44,7 +49,10 @@ class Lockstep:
 
     def restart_pattern_generator(self) -> None:
         """A fresh pattern generator node, knowing nothing of the walk so far."""
-        self.pgn = PatternGeneratorNode(lookahead=self.lookahead)
+        self.pgn = self._pattern_generator()
+
+    def _pattern_generator(self) -> PatternGeneratorNode:
+        return PatternGeneratorNode(lookahead=self.lookahead, tilt_gain=self.tilt_gain)
 
     def tick(self) -> RobotState:
         """One robot tick (TICK_S): the last command in, the state out to both nodes (unless

@@ -13,6 +13,7 @@ from schemas import ROBOT_STATE_KEY
 from services.common.bus import ZenohBus
 from services.common.zenoh_config import build_zenoh_config
 from services.supervisor.spare import SPARE_NAME, is_spare
+from tests.test_bus import free_tcp_endpoint
 from tests.waiting import Inbox, wait_until
 
 WALKING_SERVICES = ("robot", "pattern-generator", "navigator")
@@ -49,6 +50,17 @@ def stop(processes: Sequence[subprocess.Popen], timeout: float = 15.0) -> None:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+
+
+def running_router() -> Iterator[str]:
+    """A railstep router on a free loopback endpoint, for a fixture to ``yield from``: yields
+    the endpoint, stops the router after."""
+    endpoint = free_tcp_endpoint()
+    process = start("services.router", "--listen", endpoint, stderr=subprocess.DEVNULL)
+    try:
+        yield endpoint
+    finally:
+        stop([process])
 
 
 def walking_stack(router: str, robot: Sequence[str], **robot_popen) -> list[subprocess.Popen]:

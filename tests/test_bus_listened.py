@@ -4,25 +4,20 @@ one that comes back. Real zenoh sessions, loopback, scouting off."""
 
 from __future__ import annotations
 
-import subprocess
+from collections.abc import Iterator
 
 import pytest
 
 from schemas import ROBOT_STATE_KEY
-from tests.processes import client_bus, start, stop
-from tests.test_bus import Inbox, free_tcp_endpoint, robot_state, wait_until
+from tests.processes import client_bus, running_router
+from tests.test_bus import Inbox, robot_state, wait_until
 
 pytestmark = pytest.mark.timeout(120)
 
 
 @pytest.fixture
-def router() -> str:
-    endpoint = free_tcp_endpoint()
-    process = start("services.router", "--listen", endpoint, stderr=subprocess.DEVNULL)
-    try:
-        yield endpoint
-    finally:
-        stop([process])
+def router() -> Iterator[str]:
+    yield from running_router()
 
 
 def test_a_publisher_hears_of_a_subscriber_older_than_it_and_of_one_leaving(router):

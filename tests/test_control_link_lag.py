@@ -125,9 +125,9 @@ def walk_with_a_freeze(  # type: ignore[no-untyped-def]
 
     backend = pybullet_backend.PyBulletBackend()
     try:
-        stack = Lockstep(DelayedBackend(backend, lag) if lag else backend, lookahead=lookahead)
-        if tilt_gain is not None and stack.pgn is not None:
-            stack.pgn.tilt_gain = stack.pgn.command.tilt_gain = tilt_gain
+        robot = DelayedBackend(backend, lag) if lag else backend
+        gain = {} if tilt_gain is None else {"tilt_gain": tilt_gain}
+        stack = Lockstep(robot, lookahead=lookahead, **gain)
         stack.tick()
         goal = Target(t=stack.t, frame="world", source="test", x=0.6, y=-0.3, theta=2.5)
         stack.send_target(goal)

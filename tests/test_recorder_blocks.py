@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -43,8 +44,8 @@ from schemas import (
 from services.common.mcap_log import McapLogWriter, is_complete, read_recording
 from services.robot.core import RobotCore
 from services.robot.feed import StateFeed
-from tests.processes import client_bus, client_flags, start, stop
-from tests.test_bus import PATIENCE_S, Inbox, free_tcp_endpoint, wait_until
+from tests.processes import client_bus, client_flags, running_router, start, stop
+from tests.test_bus import PATIENCE_S, Inbox, wait_until
 from tests.test_recorder import (
     REPO,
     handshake,
@@ -63,13 +64,8 @@ TICKS = re.compile(r"after (\d+) ticks")
 
 
 @pytest.fixture
-def router() -> str:
-    endpoint = free_tcp_endpoint()
-    process = start("services.router", "--listen", endpoint, stderr=subprocess.DEVNULL)
-    try:
-        yield endpoint
-    finally:
-        stop([process])
+def router() -> Iterator[str]:
+    yield from running_router()
 
 
 def test_the_robot_feed_puts_every_tick_in_blocks_and_flushes_the_rest(router):

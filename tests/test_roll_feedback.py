@@ -37,9 +37,7 @@ def base(roll: float) -> tuple[float, ...]:
 
 def commanders(gain: float = TILT_GAIN) -> tuple[JointCommander, JointCommander]:
     """(with roll feedback, its filter passing each measurement whole; without)."""
-    fed = JointCommander(tilt_gain=gain)
-    fed.tilt_filter = 1.0
-    return fed, JointCommander()
+    return JointCommander(tilt_gain=gain, tilt_filter=1.0), JointCommander()
 
 
 def pelvis_roll_from(sole: tuple[float, ...], q_leg: tuple[float, ...], side: str) -> float:

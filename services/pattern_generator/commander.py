@@ -76,12 +76,13 @@ class JointCommander:
         com_per_pelvis: float = 0.8,
         pelvis_gain: float = 0.0,
         tilt_gain: float = 0.0,
+        tilt_filter: float = TILT_FILTER,
     ) -> None:
         self.tol = tol
         self.com_per_pelvis = com_per_pelvis
         self.pelvis_gain = pelvis_gain
         self.tilt_gain = tilt_gain
-        self.tilt_filter = TILT_FILTER
+        self.tilt_filter = tilt_filter
         self._roll = 0.0  # the measured pelvis roll, filtered (rad)
         self._pelvis: tuple[float, float, float] | None = None  # last solution (m, world)
         self._com: tuple[float, float, float] | None = None
