@@ -54,6 +54,16 @@ The settings before are `LEGACY_SOLVER`; bench/bench_robot.py runs both side by 
 
 Solver: pyramid friction (cone friction made the standing robot creep in yaw).
 
+Contact and friction-anchor error reduction as rates: PyBullet's contactERP (0.08) and
+frictionERP (0.2) are fractions of the penetration and of the anchor's drift removed per physics
+step, so a longer step corrects them more slowly per second (0.08 per 1/600 s step is 48/s
+instead of 80/s). They are passed as `CONTACT_ERP_RATE` and `FRICTION_ERP_RATE` times the step:
+at 1 ms the defaults exactly (tests/test_robot_pybullet.py checks the walk is bit for bit the
+same). Measured on the soak's random targets in one process (seed 11, pelvis tilt p99.9, 300 s):
+three steps of 1/600 s 0.0087 -> 0.0059 rad, four of 1.25 ms 0.0529 -> 0.0053 (1 ms steps:
+0.0031); in `railstep up --speed 5`'s 900 s soak four steps with the per-step defaults fell at
+424.6 s and 394.2 s, three with the rates still at 325.7 s and 237.5 s (one run in three lasted).
+
 Friction anchors on the feet: Bullet's friction constraints are velocity-only, and the iterative
 solver never quite converges on the closed chain of two planted feet and twelve compliant servos,
 so a standing robot's feet kept a small tangential velocity every step that nothing pulled back:
@@ -88,6 +98,12 @@ PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 5
 #: Servo stiffness (1/s): PyBullet's positionGain is this times the physics step, since its
 #: position servo asks for a joint velocity of positionGain * error / step.
 SERVO_RATE = 100.0
+#: Contact and friction-anchor error reduction per second (1/s): PyBullet's defaults (contactERP
+#: 0.08 and frictionERP 0.2, fractions of the error removed per physics step) at 1 ms steps.
+#: Passed as these rates times the step, so a longer step corrects penetration and anchor drift
+#: as fast per second, not slower; see the module docstring.
+CONTACT_ERP_RATE = 80.0
+FRICTION_ERP_RATE = 200.0
 #: Solver iterations per physics step (PyBullet's default is 50); see the module docstring.
 SOLVER_ITERATIONS = 30
 #: The solver stops iterating once no constraint row changes by more than this (m/s).
@@ -108,6 +124,12 @@ _NO_ROTATION = (0.0, 0.0, 0.0, 1.0)
 
 
 _Transform = tuple[tuple[float, ...], tuple[float, ...]]  # (position, quaternion x y z w)
+
+
+def _per_step(rate: float, physics_dt: float) -> float:
+    """The fraction per physics step of `physics_dt` (s) that corrects an error at `rate` (1/s);
+    computed as rate x 1 ms x (step / 1 ms) so that 1 ms steps get PyBullet's defaults exactly."""
+    return rate * 0.001 * (physics_dt / 0.001)
 
 
 def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
@@ -240,6 +262,8 @@ class PyBulletBackend(MeasuringBackend):
             enableConeFriction=0,
             numSolverIterations=solver_iterations,
             solverResidualThreshold=solver_residual_threshold,
+            contactERP=_per_step(CONTACT_ERP_RATE, physics_dt),
+            frictionERP=_per_step(FRICTION_ERP_RATE, physics_dt),
             physicsClientId=cid,
         )
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)

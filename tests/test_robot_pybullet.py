@@ -298,3 +298,36 @@ def test_batched_steps_simulate_the_same_robot_bit_for_bit() -> None:
     finally:
         batched.close()
         single.close()
+
+
+def test_contact_error_reduction_is_a_rate_so_one_ms_steps_keep_pybullets_defaults(
+    monkeypatch,
+) -> None:
+    """Contact and friction-anchor ERP are passed as rates (1/s) times the physics step: at 1 ms
+    steps that is PyBullet's own defaults (contactERP 0.08, frictionERP 0.2), so the robot
+    stands and shifts its COM bit for bit as with nothing passed; at 1/600 s steps each step
+    corrects 5/3 as much, the same per second."""
+    from robot_sim import pybullet_backend as pb
+
+    assert pb._per_step(pb.CONTACT_ERP_RATE, 0.001) == 0.08
+    assert pb._per_step(pb.FRICTION_ERP_RATE, 0.001) == 0.2
+    assert pb._per_step(pb.CONTACT_ERP_RATE, 0.005 / 3) == pytest.approx(0.08 * 5 / 3)
+    ours = PyBulletBackend()
+    set_parameters = p.setPhysicsEngineParameter
+
+    def without_erp(**kwargs):  # type: ignore[no-untyped-def]
+        kwargs.pop("contactERP", None)
+        kwargs.pop("frictionERP", None)
+        return set_parameters(**kwargs)
+
+    monkeypatch.setattr(pb.p, "setPhysicsEngineParameter", without_erp)
+    pybullets = PyBulletBackend()
+    try:
+        a, b = ours.reset(LEFT, RIGHT), pybullets.reset(LEFT, RIGHT)
+        for q in _com_shift_targets(0.03, 150, 30):
+            a, b = ours.step(q), pybullets.step(q)
+            assert a.base == b.base and np.array_equal(a.q, b.q)
+        assert not a.fallen
+    finally:
+        ours.close()
+        pybullets.close()
