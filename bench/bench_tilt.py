@@ -1,5 +1,7 @@
 """The walk's margin against tipping sideways, with and without the joint commander's roll
-feedback, at five physics steps of 1 ms per tick and at three of 1/600 s: the service cores
+feedback, at five physics steps of 1 ms per tick, four of 1.25 ms and three of 1/600 s (the
+longer steps also with contact ERP as PyBullet's per-step fractions, as before it was passed
+as a rate, robot_sim/pybullet_backend.py): the service cores
 in one process (tests.lockstep: robot core on PyBullet DIRECT, pattern generator node,
 navigator node) walk the soak's random world targets (a new one every 2-6 s, seed 11) for
 RAILSTEP_TILT_S robot s (default 300); printed per variant: the pelvis tilt's 99th and
@@ -29,11 +31,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 SECONDS = float(os.environ.get("RAILSTEP_TILT_S", "300"))
 SEED = 11
-VARIANTS = {  # name: (physics steps per 5 ms tick, roll feedback gain; None: the default)
-    "5 x 1 ms, no roll feedback": (5, 0.0),
-    "5 x 1 ms, roll feedback": (5, None),
-    "3 x 1/600 s, no roll feedback": (3, 0.0),
-    "3 x 1/600 s, roll feedback": (3, None),
+VARIANTS = {  # name: (physics steps per 5 ms tick, roll feedback gain (None: the default),
+    # contact and friction-anchor ERP as PyBullet's per-step fractions instead of rates)
+    "5 x 1 ms, no roll feedback": (5, 0.0, False),
+    "5 x 1 ms, roll feedback": (5, None, False),
+    "4 x 1.25 ms, per-step ERP": (4, None, True),
+    "4 x 1.25 ms, roll feedback": (4, None, False),
+    "3 x 1/600 s, no roll feedback": (3, 0.0, False),
+    "3 x 1/600 s, per-step ERP": (3, None, True),
+    "3 x 1/600 s, roll feedback": (3, None, False),
 }
 
 
@@ -75,7 +81,9 @@ def recorded_targets(path: str, shift: float) -> list[tuple[float, dict]]:
     return out
 
 
-def walk(substeps: int, gain: float | None, targets, seconds: float) -> str:  # type: ignore[no-untyped-def]
+def walk(  # type: ignore[no-untyped-def]
+    substeps: int, gain: float | None, targets, seconds: float, per_step_erp: bool = False
+) -> str:
     """One variant's figures, as a line: ``targets`` (robot s, world target) sent in order,
     for ``seconds`` of robot time."""
     import numpy as np
@@ -87,7 +95,10 @@ def walk(substeps: int, gain: float | None, targets, seconds: float) -> str:  # 
     from tests.lockstep import Lockstep
 
     gain = TILT_GAIN if gain is None else gain
-    backend = PyBulletBackend(physics_dt=JOINT_COMMAND_PERIOD_S / substeps)
+    dt = JOINT_COMMAND_PERIOD_S / substeps
+    # PyBullet's defaults (0.08, 0.2 per step) as rates at this step: what a longer step had
+    erp = {"contact_erp_rate": 0.08 / dt, "friction_erp_rate": 0.2 / dt} if per_step_erp else {}
+    backend = PyBulletBackend(physics_dt=dt, **erp)
     pending = list(targets)[::-1]
     try:
         stack = Lockstep(backend, tilt_gain=gain)
@@ -114,17 +125,17 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args([] if argv is None else argv)
     started = time.monotonic()
     if args.recording is None:
-        for name, (substeps, gain) in VARIANTS.items():
-            line = walk(substeps, gain, soak_targets(SECONDS), SECONDS)
+        for name, (substeps, gain, per_step_erp) in VARIANTS.items():
+            line = walk(substeps, gain, soak_targets(SECONDS), SECONDS, per_step_erp)
             print(f"{name:30s}: {line}", flush=True)
         print(f"(seed {SEED}, {SECONDS:g} robot s each; {time.monotonic() - started:.0f} s)")
         return
     for shift in SHIFTS:
         targets = recorded_targets(args.recording, shift)
         seconds = min(SECONDS, targets[-1][0] + 20.0)
-        for name, (substeps, gain) in VARIANTS.items():
+        for name, (substeps, gain, per_step_erp) in VARIANTS.items():
             if substeps == 3:
-                line = walk(substeps, gain, targets, seconds)
+                line = walk(substeps, gain, targets, seconds, per_step_erp)
                 print(f"{name:30s} +{shift:g} s: {line}", flush=True)
     print(f"({args.recording}; {time.monotonic() - started:.0f} s)")
 

@@ -239,6 +239,8 @@ class PyBulletBackend(MeasuringBackend):
         merge_fixed_links: bool = MERGE_FIXED_LINKS,
         batch_steps: bool = BATCH_STEPS,
         friction_anchor: bool = True,
+        contact_erp_rate: float = CONTACT_ERP_RATE,
+        friction_erp_rate: float = FRICTION_ERP_RATE,
         urdf_path: Path = model.URDF_PATH,
     ) -> None:
         if position_gain is None:
@@ -262,8 +264,8 @@ class PyBulletBackend(MeasuringBackend):
             enableConeFriction=0,
             numSolverIterations=solver_iterations,
             solverResidualThreshold=solver_residual_threshold,
-            contactERP=_per_step(CONTACT_ERP_RATE, physics_dt),
-            frictionERP=_per_step(FRICTION_ERP_RATE, physics_dt),
+            contactERP=_per_step(contact_erp_rate, physics_dt),
+            frictionERP=_per_step(friction_erp_rate, physics_dt),
             physicsClientId=cid,
         )
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
