@@ -13,7 +13,7 @@ from robot_sim import kinematics as k
 from robot_sim import model, registry
 from robot_sim.backend import FALL_BASE_HEIGHT, Observation, RobotBackend
 from robot_sim.kinematic_backend import KinematicBackend
-from robot_sim.pybullet_backend import PyBulletBackend, _quat_of_rot
+from robot_sim.pybullet_backend import PHYSICS_DT, PyBulletBackend, _quat_of_rot
 from robot_sim.registry import BackendNotFound, available_backends, make_backend, register_backend
 
 LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
@@ -276,16 +276,16 @@ def test_joint_speed_limit_holds_under_array_commands() -> None:
 
 
 def test_batched_steps_simulate_the_same_robot_bit_for_bit() -> None:
-    """A tick's five physics steps in one stepSimulation call (numSubSteps, the default) give the
-    very observations of five calls: over a COM shift in ticks, and across the switch to single
-    steps and back (a step of 1 ms, one of 7 ms: a batch and two single steps)."""
+    """A tick's physics steps in one stepSimulation call (numSubSteps, the default) give the
+    very observations of one call each: over a COM shift in ticks, and across the switch to
+    single steps and back (a step of one physics step, one of 7 ms: a batch and the rest)."""
     batched, single = PyBulletBackend(), PyBulletBackend(batch_steps=False)
     try:
-        assert (batched.batch, single.batch) == (5, 1)
+        assert (batched.batch, single.batch) == (round(0.005 / PHYSICS_DT), 1)
         for backend in (batched, single):
             backend.reset(LEFT, RIGHT)
         plan = [(q, 0.005) for q in _com_shift_targets(0.03, 150, 30)]
-        plan[60:60] = [(plan[59][0], 0.001), (plan[59][0], 0.007)]
+        plan[60:60] = [(plan[59][0], PHYSICS_DT), (plan[59][0], 0.007)]
         for q, dt in plan:
             a, b = batched.step(q, dt), single.step(q, dt)
             assert a.t == b.t
@@ -312,7 +312,7 @@ def test_contact_error_reduction_is_a_rate_so_one_ms_steps_keep_pybullets_defaul
     assert pb._per_step(pb.CONTACT_ERP_RATE, 0.001) == 0.08
     assert pb._per_step(pb.FRICTION_ERP_RATE, 0.001) == 0.2
     assert pb._per_step(pb.CONTACT_ERP_RATE, 0.005 / 3) == pytest.approx(0.08 * 5 / 3)
-    ours = PyBulletBackend()
+    ours = PyBulletBackend(physics_dt=0.001)
     set_parameters = p.setPhysicsEngineParameter
 
     def without_erp(**kwargs):  # type: ignore[no-untyped-def]
@@ -321,7 +321,7 @@ def test_contact_error_reduction_is_a_rate_so_one_ms_steps_keep_pybullets_defaul
         return set_parameters(**kwargs)
 
     monkeypatch.setattr(pb.p, "setPhysicsEngineParameter", without_erp)
-    pybullets = PyBulletBackend()
+    pybullets = PyBulletBackend(physics_dt=0.001)
     try:
         a, b = ours.reset(LEFT, RIGHT), pybullets.reset(LEFT, RIGHT)
         for q in _com_shift_targets(0.03, 150, 30):
