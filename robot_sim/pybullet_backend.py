@@ -1,4 +1,4 @@
-"""The humanoid in PyBullet: 1 ms physics, joint position servos, measured observations.
+"""The humanoid in PyBullet: 1.25 ms physics, joint position servos, measured observations.
 
 Settings that made a robot of this size walk open loop (measured): POSITION_CONTROL with a servo
 of 100 1/s (positionGain = 100/s x the physics step: PyBullet's servo asks for a joint velocity
@@ -17,7 +17,12 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   0.81x walking, worst touchdown 0.88 mm / 0.36 deg (1.03 mm / 0.48 deg before). PyBullet
   then reports the base by its COM, 2 cm above the pelvis origin, and the soles exist only as
   an offset of the feet: `_measure` and `set_base_pose` convert.
-- Physics steps of 1 ms, five per 5 ms tick. Three of 1/600 s (servo rate kept) passed every
+- Physics steps of 1.25 ms, four per 5 ms tick (2026-12-17; five of 1 ms before), with the
+  contact ERP as a rate (below): every walk of the walking tests passed (worst 0.99 mm / 0.29
+  deg; 1 ms: 0.66 mm / 0.39 deg), the standing drift held at 0.0000 deg/min and mm/min, and
+  three 900 s soaks of `railstep up --speed 5` ran without a fall (they fell at 424.6 s and
+  394.2 s with PyBullet's per-step ERP). 0.8x the physics of five steps.
+- Three steps of 1/600 s (servo rate kept) passed every
   walk of the walking tests (worst 1.21 mm / 0.49 deg), held the standing drift at 0.0000
   deg/min and cost 0.68x per tick, but in `railstep up --speed 5`'s soak (tests/test_soak.py,
   random targets every 2-6 s) the robot fell twice, at 176 s and 226 s of robot time, while
@@ -31,7 +36,9 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   another way: at a touchdown the whole robot turned 0.1 rad in yaw in 75 ms with both
   feet down, then left the ground; with the pelvis yaw no longer stepping against the soles
   at touchdowns two soaks fell at 550 s and at 20 s, in turns in place, both feet off the
-  ground at a touchdown. Not landed until the contacts that let go are understood.
+  ground at a touchdown. With the contact ERP as a rate, one soak in three lasted its 900 s
+  (falls at 325.7 s and 237.5 s: a turn in place, the feet bouncing off the ground, then a
+  pitch swinging +-0.2 rad). Not landed.
   Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
   2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
 - Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
@@ -41,8 +48,8 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   deterministicOverlappingPairs cost 1.23x; filtering the collisions of every link but the
   feet against the floor, split impulse off, a larger minimum solver island: no gain (these
   also must not go: a kneeling robot is fallen by its shanks' contact).
-- One stepSimulation call per tick: PyBullet's numSubSteps runs the five 1 ms steps in one call
-  (fixedTimeStep 5 ms), which spares four calls into the physics server per tick: 0.90x the
+- One stepSimulation call per tick: PyBullet's numSubSteps runs a tick's steps in one call
+  (fixedTimeStep 5 ms), which spared four calls into the physics server per tick: 0.90x the
   physics CPU of a walk (bench/bench_robot.py), with the same dynamics bit for bit
   (tests/test_robot_pybullet.py compares every observation of a walk). The catch: the server
   turns a motor's force into the impulse it may apply per step with the call's time step (5
@@ -93,8 +100,8 @@ from robot_sim.backend import Contacts, MeasuringBackend, Observation, _frozen, 
 from robot_sim.kinematics import solve_whole_body, standing_target
 from schemas.rates import JOINT_COMMAND_PERIOD_S
 
-#: Physics step (s): five per 5 ms tick; see the module docstring.
-PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 5
+#: Physics step (s): four per 5 ms tick; see the module docstring.
+PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 4
 #: Servo stiffness (1/s): PyBullet's positionGain is this times the physics step, since its
 #: position servo asks for a joint velocity of positionGain * error / step.
 SERVO_RATE = 100.0
