@@ -162,7 +162,8 @@ def test_a_walking_robot_pattern_generator_and_recorder_record_every_tick(tmp_pa
                 return views.wait_for(lambda items: any(m.walking for _, m in items[-40:]))
 
             assert wait_until(walking, PATIENCE_S)
-            assert views.wait_for(lambda items: items[-1][1].t > 4.0)  # 4 s of robot time
+            walked_from = views.messages()[-1].t  # robot s when it was seen walking
+            assert views.wait_for(lambda items: items[-1][1].t > walked_from + 3.0)
             for process in processes[:0:-1]:  # navigator, pattern generator, robot
                 process.send_signal(signal.SIGTERM)
             out = robot.communicate(timeout=PATIENCE_S)[0]
@@ -189,7 +190,10 @@ def test_a_walking_robot_pattern_generator_and_recorder_record_every_tick(tmp_pa
     seqs = [command.seq for command in commands]
     assert seqs == list(range(len(seqs))), "a command missing or out of order"
     assert {command.t for command in commands} <= set(stamps)  # each answers a recorded state
-    assert len(commands) >= 0.9 * ticks  # the robot waits for each (lockstep)
+    # From the pattern generator's first answer on the robot waits for each (lockstep); the
+    # robot's ticks before it (the pattern generator still starting) go uncommanded.
+    answered = [t for t in stamps if t >= commands[0].t]
+    assert len(commands) >= 0.9 * len(answered) and len(answered) >= 2.5 / TICK_S
     topics = {record.topic for record in recorded(path)}  # the blocks themselves are not
     assert ROBOT_TICKS_KEY not in topics and JOINT_COMMANDS_KEY not in topics
 
