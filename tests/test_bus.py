@@ -39,24 +39,25 @@ BusFactory = Callable[..., Bus]
 
 @pytest.fixture(params=["memory", "zenoh"])
 def connect(request) -> Iterator[BusFactory]:
-    """``connect(prefix="")`` opens another bus on one shared network.
+    """``connect(prefix="", deliver_all=False)`` opens another bus on one shared network.
 
     For zenoh the first bus is a peer listening on a loopback port, the others clients of
-    it; multicast scouting is off so no other zenoh on the machine can join.
+    it; multicast scouting is off so no other zenoh on the machine can join. ``deliver_all``:
+    every key's puts block rather than drop under congestion (zenoh only; as a replay's).
     """
     buses: list[Bus] = []
     network = InMemoryNetwork()
     endpoint = free_tcp_endpoint()
 
-    def open_bus(prefix: str = "") -> Bus:
+    def open_bus(prefix: str = "", deliver_all: bool = False) -> Bus:
         if request.param == "memory":
             bus: Bus = InMemoryBus(network, prefix=prefix)
         elif not buses:
             config = build_zenoh_config(mode="peer", listen=[endpoint], multicast_scouting=False)
-            bus = ZenohBus(config, prefix=prefix)
+            bus = ZenohBus(config, prefix=prefix, deliver_all=deliver_all)
         else:
             config = build_zenoh_config(mode="client", connect=[endpoint], multicast_scouting=False)
-            bus = ZenohBus(config, prefix=prefix)
+            bus = ZenohBus(config, prefix=prefix, deliver_all=deliver_all)
         buses.append(bus)
         return bus
 
@@ -255,8 +256,10 @@ def test_a_latest_only_subscriber_that_falls_behind_skips_to_the_newest(connect)
 
 def test_subscribe_payloads_hands_over_every_payload_unvalidated_in_order_and_closes(connect):
     """The recorder's subscription: every payload, in order, even one no model accepts (the
-    subscriber validates it itself), none past the size limit; closing ends delivery."""
-    sender, receiver = connect(), connect()
+    subscriber validates it itself), none past the size limit; closing ends delivery. The
+    sender blocks rather than drops under congestion (a target's puts drop: 91 of 500 went
+    once under make test's load), so every payload it sent is the receiver's to hand over."""
+    sender, receiver = connect(deliver_all=True), connect()
     handshake_inbox = Inbox()
     receiver.subscribe(HEARTBEAT_KEY, handshake_inbox)
     handshake(sender, handshake_inbox)
