@@ -68,8 +68,9 @@ instead of 80/s). They are passed as `CONTACT_ERP_RATE` and `FRICTION_ERP_RATE` 
 at 1 ms the defaults exactly (tests/test_robot_pybullet.py checks the walk is bit for bit the
 same). Measured on the soak's random targets in one process (`RAILSTEP_TILT_S=300 python -m
 bench.bench_tilt`: seed 11, pelvis tilt p99.9 over 300 s): three steps of 1/600 s 0.0087 ->
-0.0057 rad, four of 1.25 ms 0.0529 -> 0.0046 (five of 1 ms: 0.0031); in `railstep up --speed 5`'s 900 s soak four steps with the per-step defaults fell at
-424.6 s and 394.2 s, three with the rates still at 325.7 s and 237.5 s (one run in three lasted).
+0.0057 rad, four of 1.25 ms 0.0529 -> 0.0046 (five of 1 ms: 0.0031); in `railstep up
+--speed 5`'s 900 s soak four steps with the per-step defaults fell at 424.6 s and 394.2 s,
+three with the rates still at 325.7 s and 237.5 s (one run in three lasted).
 
 Friction anchors on the feet: Bullet's friction constraints are velocity-only, and the iterative
 solver never quite converges on the closed chain of two planted feet and twelve compliant servos,
