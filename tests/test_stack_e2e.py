@@ -179,7 +179,8 @@ def standing_still(stack: Stack):
 
     def check():
         s = stack.state()
-        if s["mode"] != "standing" or s["step"] != seen.get("step"):
+        # "since" unset: the first look (a robot standing at step None matched the empty dict)
+        if s["mode"] != "standing" or "since" not in seen or s["step"] != seen["step"]:
             seen.update(step=s["step"] if s["mode"] == "standing" else None, since=time.monotonic())
             return None
         return s if time.monotonic() - seen["since"] >= SETTLED_S else None
