@@ -89,16 +89,20 @@ def walk(  # type: ignore[no-untyped-def]
     import numpy as np
 
     from robot_sim.backend import tilt_of
-    from robot_sim.pybullet_backend import PyBulletBackend
+    from robot_sim.pybullet_backend import CONTACT_ERP_RATE, FRICTION_ERP_RATE, PyBulletBackend
     from schemas import JOINT_COMMAND_PERIOD_S, Target
     from services.pattern_generator.commander import TILT_GAIN
     from tests.lockstep import Lockstep
 
     gain = TILT_GAIN if gain is None else gain
     dt = JOINT_COMMAND_PERIOD_S / substeps
-    # PyBullet's defaults (0.08, 0.2 per step) as rates at this step: what a longer step had
-    erp = {"contact_erp_rate": 0.08 / dt, "friction_erp_rate": 0.2 / dt} if per_step_erp else {}
-    backend = PyBulletBackend(physics_dt=dt, **erp)
+    # 1 ms's fractions (PyBullet's defaults) held per step, as a longer step had them before
+    held = 0.001 / dt if per_step_erp else 1.0
+    backend = PyBulletBackend(
+        physics_dt=dt,
+        contact_erp_rate=CONTACT_ERP_RATE * held,
+        friction_erp_rate=FRICTION_ERP_RATE * held,
+    )
     pending = list(targets)[::-1]
     try:
         stack = Lockstep(backend, tilt_gain=gain)

@@ -134,12 +134,6 @@ _NO_ROTATION = (0.0, 0.0, 0.0, 1.0)
 _Transform = tuple[tuple[float, ...], tuple[float, ...]]  # (position, quaternion x y z w)
 
 
-def _per_step(rate: float, physics_dt: float) -> float:
-    """The fraction per physics step of `physics_dt` (s) that corrects an error at `rate` (1/s);
-    computed as rate x 1 ms x (step / 1 ms) so that 1 ms steps get PyBullet's defaults exactly."""
-    return rate * 0.001 * (physics_dt / 0.001)
-
-
 def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
     """Vector v rotated by the unit quaternion q (x, y, z, w), in double precision (PyBullet's
     multiplyTransforms rounds to float32: 3e-8 m)."""
@@ -272,8 +266,9 @@ class PyBulletBackend(MeasuringBackend):
             enableConeFriction=0,
             numSolverIterations=solver_iterations,
             solverResidualThreshold=solver_residual_threshold,
-            contactERP=_per_step(contact_erp_rate, physics_dt),
-            frictionERP=_per_step(friction_erp_rate, physics_dt),
+            # Fractions per step (80/s x 1 ms is 0.08 exactly, PyBullet's default).
+            contactERP=contact_erp_rate * physics_dt,
+            frictionERP=friction_erp_rate * physics_dt,
             physicsClientId=cid,
         )
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)

@@ -13,7 +13,13 @@ from robot_sim import kinematics as k
 from robot_sim import model, registry
 from robot_sim.backend import FALL_BASE_HEIGHT, Observation, RobotBackend
 from robot_sim.kinematic_backend import KinematicBackend
-from robot_sim.pybullet_backend import PHYSICS_DT, PyBulletBackend, _quat_of_rot
+from robot_sim.pybullet_backend import (
+    CONTACT_ERP_RATE,
+    FRICTION_ERP_RATE,
+    PHYSICS_DT,
+    PyBulletBackend,
+    _quat_of_rot,
+)
 from robot_sim.registry import BackendNotFound, available_backends, make_backend, register_backend
 
 LEFT = Pose2(0.0, model.HIP_Y_OFFSET, 0.0)
@@ -307,11 +313,9 @@ def test_contact_error_reduction_is_a_rate_so_one_ms_steps_keep_pybullets_defaul
     steps that is PyBullet's own defaults (contactERP 0.08, frictionERP 0.2), so the robot
     stands and shifts its COM bit for bit as with nothing passed; at 1/600 s steps each step
     corrects 5/3 as much, the same per second."""
-    from robot_sim import pybullet_backend as pb
-
-    assert pb._per_step(pb.CONTACT_ERP_RATE, 0.001) == 0.08
-    assert pb._per_step(pb.FRICTION_ERP_RATE, 0.001) == 0.2
-    assert pb._per_step(pb.CONTACT_ERP_RATE, 0.005 / 3) == pytest.approx(0.08 * 5 / 3)
+    assert CONTACT_ERP_RATE * 0.001 == 0.08
+    assert FRICTION_ERP_RATE * 0.001 == 0.2
+    assert pytest.approx(0.08 * 5 / 3) == CONTACT_ERP_RATE * (0.005 / 3)
     ours = PyBulletBackend(physics_dt=0.001)
     set_parameters = p.setPhysicsEngineParameter
 
@@ -320,7 +324,7 @@ def test_contact_error_reduction_is_a_rate_so_one_ms_steps_keep_pybullets_defaul
         kwargs.pop("frictionERP", None)
         return set_parameters(**kwargs)
 
-    monkeypatch.setattr(pb.p, "setPhysicsEngineParameter", without_erp)
+    monkeypatch.setattr(p, "setPhysicsEngineParameter", without_erp)
     pybullets = PyBulletBackend(physics_dt=0.001)
     try:
         a, b = ours.reset(LEFT, RIGHT), pybullets.reset(LEFT, RIGHT)
