@@ -51,7 +51,7 @@ RELIABLE_KEYS = frozenset(
 # answer a query on that same key with it (Bus.get_latest), so a process that (re)starts reads
 # what it last published. The robot's view (the robot state at ROBOT_VIEW_RATE_HZ, so latching
 # it costs the latches no 200 Hz stream): a robot killed and restarted respawns where it was,
-# its clock going on (the view is at most one view period behind its last state). The
+# its clock going on (the view is at most ROBOT_VIEW_MAX_PERIOD_S behind its last state). The
 # navigator's goal: a navigator killed and restarted goes on to the goal (or stays stopped).
 # Latched by the api and the recorder (either one suffices).
 RESPAWN_KEY = ROBOT_VIEW_KEY

@@ -16,10 +16,31 @@ ROBOT_STATE_RATE_HZ = 100
 ROBOT_STATE_PERIOD_S = 1.0 / ROBOT_STATE_RATE_HZ
 
 # The robot state's decimated view (railstep/robot/view): the api, monitor, navigator and
-# operator follow the robot at this rate of robot time instead of every 5 ms tick; the pattern
-# generator and the recorder keep the full stream.
+# operator follow the robot at this rate instead of every 5 ms tick; the pattern generator and
+# the recorder keep the full stream. It is a rate of robot time at real time and slower; a
+# robot paced faster (`--speed` > 1) stretches the view's period by its speed, up to
+# ROBOT_VIEW_MAX_STRETCH, so that the view stays at this rate of wall time: what its consumers
+# do with it (a person watching, a 50 Hz navigator loop) runs on wall time, and at 5x a view
+# at 40 Hz of robot time cost them 200 wake-ups a second (`robot_view_period_s`).
 ROBOT_VIEW_RATE_HZ = 40
 ROBOT_VIEW_PERIOD_S = 1.0 / ROBOT_VIEW_RATE_HZ
+ROBOT_VIEW_MAX_STRETCH = 10.0
+# The longest robot time between two views at any pace (s): how far the latched view may lag
+# the robot's last state.
+ROBOT_VIEW_MAX_PERIOD_S = ROBOT_VIEW_MAX_STRETCH * ROBOT_VIEW_PERIOD_S
+
+
+def robot_view_period_s(speed: float) -> float:
+    """The view's period (s of robot time) for a robot paced at `speed` x real time (0: as
+    fast as it can): ROBOT_VIEW_PERIOD_S at real time and slower, and unpaced (no pace to
+    follow: the robot-time rule, as a replay derives it); stretched by the speed above real
+    time, so 40 Hz of wall time, up to ROBOT_VIEW_MAX_PERIOD_S.
+
+    Raises ValueError for a negative or non-finite speed."""
+    if not 0.0 <= speed < float("inf"):
+        raise ValueError(f"speed must be >= 0 and finite, got {speed}")
+    return ROBOT_VIEW_PERIOD_S * min(max(speed, 1.0), ROBOT_VIEW_MAX_STRETCH)
+
 
 # Blocks for the recorder (railstep/robot/ticks, railstep/joint/commands): the robot and the
 # pattern generator publish their 200 Hz streams' copy for the recorder this many ticks at a

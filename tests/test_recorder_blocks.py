@@ -15,6 +15,7 @@ import csv
 import json
 import re
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -41,6 +42,7 @@ from schemas import (
     json_schema,
     schema_name,
 )
+from schemas.rates import robot_view_period_s
 from services.common.mcap_log import McapLogWriter, is_complete, read_recording
 from services.robot.core import RobotCore
 from services.robot.feed import StateFeed
@@ -196,6 +198,12 @@ def test_a_walking_robot_pattern_generator_and_recorder_record_every_tick(tmp_pa
     assert len(commands) >= 0.9 * len(answered) and len(answered) >= 2.5 / TICK_S
     topics = {record.topic for record in recorded(path)}  # the blocks themselves are not
     assert ROBOT_TICKS_KEY not in topics and JOINT_COMMANDS_KEY not in topics
+    # At 5x the view is at 40 Hz of wall time: a state every 25 ticks of robot time (the
+    # first gap from the robot's first state, which is always in the view, is shorter).
+    view_times = [m.t for m in views.messages()]
+    gaps = [round(b - a, 6) for a, b in zip(view_times[1:], view_times[2:], strict=False)]
+    assert min(gaps) >= robot_view_period_s(5.0) - 1e-6, gaps
+    assert statistics.median(gaps) == pytest.approx(robot_view_period_s(5.0)), gaps
 
 
 def old_recording(path: Path, count: int = 40) -> list[tuple[str, bytes]]:

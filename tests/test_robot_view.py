@@ -15,11 +15,13 @@ from schemas import (
     HEARTBEAT_KEY,
     ROBOT_STATE_KEY,
     ROBOT_VIEW_KEY,
+    ROBOT_VIEW_MAX_PERIOD_S,
     ROBOT_VIEW_PERIOD_S,
     ROBOT_VIEW_RATE_HZ,
     encode,
     model_for_key,
 )
+from schemas.rates import robot_view_period_s
 from services.common.decimate import ViewDecimator
 from services.robot.core import TICK_S, RobotCore
 from services.robot.messages import joint_command_message
@@ -56,6 +58,36 @@ def test_never_two_states_in_one_period_of_increasing_time(times):
     assert chosen[0] == min(times)  # the first state is always in the view
     buckets = [int(t / ROBOT_VIEW_PERIOD_S + 1e-6) for t in chosen]
     assert len(buckets) == len(set(buckets))
+
+
+@pytest.mark.parametrize(
+    ("speed", "period_s"),
+    [(0.0, 0.025), (0.5, 0.025), (1.0, 0.025), (2.0, 0.05), (5.0, 0.125), (10.0, 0.25),
+     (40.0, 0.25)],
+)  # fmt: skip
+def test_a_robot_paced_faster_than_real_time_keeps_the_view_at_its_rate_of_wall_time(
+    speed, period_s
+):
+    # unpaced (0) and real time or slower: the robot-time rule; faster: 40 Hz of wall time,
+    # up to the longest period
+    assert robot_view_period_s(speed) == pytest.approx(period_s)
+    assert robot_view_period_s(speed) <= ROBOT_VIEW_MAX_PERIOD_S
+    wall_hz = 1.0 / (robot_view_period_s(speed) / max(speed, 1e-9))
+    if 1.0 <= speed <= 10.0:
+        assert wall_hz == pytest.approx(ROBOT_VIEW_RATE_HZ)
+
+
+def test_at_5x_one_state_in_twenty_five_is_in_the_view():
+    view = ViewDecimator(robot_view_period_s(5.0))
+    chosen = [t for t in tick_times(2000) if view.due(t)]
+    assert len(chosen) == 1 + 2000 // 25
+    assert {round(b - a, 9) for a, b in zip(chosen[1:], chosen[2:], strict=False)} == {0.125}
+
+
+@pytest.mark.parametrize("speed", [-1.0, float("inf"), float("nan")])
+def test_a_bad_speed_has_no_view_period(speed):
+    with pytest.raises(ValueError, match="speed"):
+        robot_view_period_s(speed)
 
 
 def test_time_going_back_restarts_the_view():

@@ -4,15 +4,17 @@ The robot loop (services/robot/service.py `_loop`) publishes the state its contr
 each tick itself; everything else it hands to a `StateFeed` once per tick (`tick`) and closes it
 at shutdown (`close`, which flushes the ticks still held):
 
-- the decimated view, `railstep/robot/view` (the state at ROBOT_VIEW_RATE_HZ of robot time:
-  the api, monitor, navigator; latched for a respawning robot);
+- the decimated view, `railstep/robot/view` (the state once per view period of robot time,
+  `schemas.rates.robot_view_period_s` of the robot's pace: ROBOT_VIEW_RATE_HZ of robot time
+  at real time, of wall time when paced faster; the api, monitor, navigator; latched for a
+  respawning robot);
 - the recorder's blocks, `railstep/robot/ticks`: every tick's state and joint measurements,
   ROBOT_TICKS_PER_BLOCK ticks per message, published reliably.
 """
 
 from __future__ import annotations
 
-from schemas import ROBOT_TICKS_KEY, ROBOT_VIEW_KEY, RobotTick, RobotTicks
+from schemas import ROBOT_TICKS_KEY, ROBOT_VIEW_KEY, ROBOT_VIEW_PERIOD_S, RobotTick, RobotTicks
 from services.common.blocks import BlockPublisher
 from services.common.bus import Bus
 from services.common.decimate import ViewDecimator
@@ -32,11 +34,12 @@ def robot_ticks(ticks: list[RobotTick]) -> RobotTicks:
 
 
 class StateFeed:
-    """Publishes one robot tick's output for the non-controller consumers on `bus`."""
+    """Publishes one robot tick's output for the non-controller consumers on `bus`; the view
+    once per `view_period_s` (s of robot time)."""
 
-    def __init__(self, bus: Bus) -> None:
+    def __init__(self, bus: Bus, view_period_s: float = ROBOT_VIEW_PERIOD_S) -> None:
         self._bus = bus
-        self._view = ViewDecimator()
+        self._view = ViewDecimator(view_period_s)
         self._blocks = BlockPublisher(bus, ROBOT_TICKS_KEY, robot_tick, robot_ticks)
 
     def tick(self, out: TickResult) -> None:

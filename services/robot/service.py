@@ -6,7 +6,8 @@ there -- each tick's state sent to it, its command read back -- else over the bu
 `railstep/joint/command` kept, `railstep/robot/state` published every 5 ms tick of robot time
 while anyone subscribes to it (zenoh's matching status: with the link up, usually nobody).
 For the others (services/robot/feed.py) the same state on
-`railstep/robot/view` at ROBOT_VIEW_RATE_HZ (the decimated view) and every tick's state and
+`railstep/robot/view` at ROBOT_VIEW_RATE_HZ (the decimated view; of wall time when paced faster
+than real time) and every tick's state and
 joints in blocks on `railstep/robot/ticks` (the recorder's). Log records from INFO up go to
 `railstep/log/robot` stamped with robot time. SIGINT/SIGTERM (or `stop`) end the loop (the
 ticks held for the recorder are flushed); ServiceProcess closes the bus.
@@ -28,7 +29,7 @@ import time
 from planar import Pose2, wrap_angle
 from robot_sim.registry import make_backend
 from schemas import JOINT_COMMAND_KEY, RESPAWN_KEY, ROBOT_STATE_KEY, RobotState
-from schemas.rates import LATCH_QUERY_TIMEOUT_S, ROBOT_VIEW_PERIOD_S
+from schemas.rates import LATCH_QUERY_TIMEOUT_S, ROBOT_VIEW_MAX_PERIOD_S, robot_view_period_s
 from services.common.bus import Bus
 from services.common.control_link import (
     ControlLinkError,
@@ -146,8 +147,8 @@ def link_summary(link: LinkServer | None) -> str:
 def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
     """A core standing where the last robot was, if the bus remembers one (the latched view,
     `schemas.RESPAWN_KEY`): on its soles' x, y, yaw (world; a lifted sole set down), its clock
-    going on from that view's t plus one view period (s); None when nobody answers or the robot
-    cannot stand there."""
+    going on from that view's t plus the longest view period (s); None when nobody answers or
+    the robot cannot stand there."""
     last = proc.bus.get_latest(RESPAWN_KEY, LATCH_QUERY_TIMEOUT_S)
     if not isinstance(last, RobotState):
         return None
@@ -159,9 +160,10 @@ def respawned(proc: ServiceProcess, core: RobotCore) -> RobotCore | None:
             core.backend,
             (left, right),
             command_timeout=core.command_timeout,
-            # The view is at most one view period behind the last robot's last state: start
-            # past it, so robot time never runs back across a respawn.
-            clock_start=last.t + ROBOT_VIEW_PERIOD_S,
+            # The view is at most one view period behind the last robot's last state, and that
+            # period stretches with the pace the last robot ran at (unknown here): start past
+            # the longest, so robot time never runs back across a respawn.
+            clock_start=last.t + ROBOT_VIEW_MAX_PERIOD_S,
             respawn=True,
         )
     except ValueError as error:  # UnreachableError: the legs cannot stand on those soles
@@ -198,7 +200,9 @@ def _loop(
     `railstep/joint/command` (the newest command is executed)."""
     bus: Bus = proc.bus
     slot = LatestSlot()
-    feed = StateFeed(bus)  # everything for the others (services/robot/feed.py)
+    # Everything for the others (services/robot/feed.py); the view at 40 Hz of wall time when
+    # paced faster than real time.
+    feed = StateFeed(bus, robot_view_period_s(pacer.speed))
     bus.subscribe(JOINT_COMMAND_KEY, slot.put)
     proc.announce()  # only now: "robot alive" means it hears commands
     start = time.monotonic()
