@@ -154,13 +154,12 @@ def serve_link(
 
 
 def drain_waiting(events: queue.Queue[Message]) -> list[Message]:
-    """Whatever is queued, in arrival order, without waiting."""
+    """Whatever is queued, in arrival order, without waiting (this loop is its only reader:
+    what `empty` says is there stays there)."""
     batch = []
-    while True:
-        try:
-            batch.append(events.get_nowait())
-        except queue.Empty:
-            return batch
+    while not events.empty():  # not get_nowait's Empty: it raised on every 5 ms tick
+        batch.append(events.get_nowait())
+    return batch
 
 
 def handle(node: PatternGeneratorNode, batch: list[Message]) -> list[JointCommand | StepRequest]:
