@@ -177,6 +177,39 @@ def bench_robot_tick(chunk: int = 50) -> None:
     )
 
 
+PHYSICS_STEPS: dict[str, dict[str, Any]] = {
+    "now: four steps of 1.25 ms, 30 iterations": {},
+    "five of 1 ms, 30 iterations": {"physics_dt": 0.001},
+    "three of 1/600 s, 30 iterations": {"physics_dt": JOINT_COMMAND_PERIOD_S / 3},
+    "three of 1/600 s, 40 iterations": {
+        "physics_dt": JOINT_COMMAND_PERIOD_S / 3,
+        "solver_iterations": 40,
+    },
+}
+
+
+def bench_physics_steps(chunk: int = 50) -> None:
+    """The physics of a walk's ticks (stepSimulation CPU per tick) on each setting of
+    PHYSICS_STEPS, interleaved in chunks in one process: what fewer, longer steps save.
+    Bullet's solver stops before its iteration count once its residual is below the
+    threshold, so a step's cost is not fixed per iteration."""
+    targets = _walk_targets()
+    cores = {name: _TimedCore(PyBulletBackend(**opts)) for name, opts in PHYSICS_STEPS.items()}
+    load = os.getloadavg()[0]
+    try:
+        for start in range(0, len(targets), chunk):
+            for timed in cores.values():
+                timed.run(targets[start : start + chunk], start)
+    finally:
+        for timed in cores.values():
+            timed.backend.close()
+    physics = {name: timed.per_tick_us()["physics"] for name, timed in cores.items()}
+    now = physics[next(iter(physics))]
+    print(f"physics per tick of a {len(targets)}-tick walk, by step setting (load {load:.2f}):")
+    for name, us in physics.items():
+        print(f"  {name}: {us:.0f} us ({us / now:.2f}x now); fell: {cores[name].fallen}")
+
+
 def bench_messages(n: int = 3000) -> None:
     """Build cost of the two state messages (us each)."""
     obs = KinematicBackend().reset(LEFT, RIGHT)
@@ -352,6 +385,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{name}: {walk_accuracy(options)}", flush=True)
         return
     bench_robot_tick()
+    bench_physics_steps()
     bench_messages()
     bench_ik()
     bench_kinematic()

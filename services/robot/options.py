@@ -27,14 +27,17 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 # shorter wait (50 ms until issue 16) left the robot holding its last command mid-swing.
 COMMAND_WAIT_S = 0.5
 # Lag 0 is strict lockstep: each tick waits for the answer to the state it just sent. One tick
-# of lag overlaps the physics step with the pattern generator's work (3.61x vs 2.83x real time
-# for the robot and pattern generator alone, bench_sim_speed) and, on the control link, each
+# of lag overlaps the physics step with the pattern generator's work: on the control link each
 # tick then executes exactly the answer to the state one tick back (AnswerPipeline), which the
-# pattern generator computes for that tick (its lookahead). But the whole stack gains only
-# 1.06x from it on two cores, and a walk at lag 1 damps a disturbance less: a 12-tick command
-# freeze mid-walk threw the lag-1 robot 2 times in 6, the lockstep one 1 time
-# (bench_command_freeze). So lockstep by default; lag for fast runs on a quiet machine.
-COMMAND_LAG_TICKS = 0
+# pattern generator computes for that tick (its lookahead), so every command is at most one
+# tick old (the robot counts them: "fresh"). Lag 1 by default since 2026-12-17 evening: with the
+# robot's view at 40 Hz of wall time the second core has room for the overlap, and the whole
+# stack at --speed 5 ran 4.05x / 4.49x / 4.74x against lockstep's 3.70x / 3.87x / 3.64x in
+# alternated pairs, at no more CPU per tick; on four physics steps a 12-tick command freeze
+# mid-walk threw the lag-1 robot 0 times in 6, the lockstep one once (bench_command_freeze);
+# the walks of the walking tests land within 5 mm and 2 deg at lag 1
+# (tests/test_control_link_lag.py). Lag 0 remains for strict lockstep.
+COMMAND_LAG_TICKS = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
