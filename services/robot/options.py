@@ -30,14 +30,13 @@ COMMAND_WAIT_S = 0.5
 # of lag overlaps the physics step with the pattern generator's work: on the control link each
 # tick then executes exactly the answer to the state one tick back (AnswerPipeline), which the
 # pattern generator computes for that tick (its lookahead), so every command is at most one
-# tick old (the robot counts them: "fresh"). Lag 1 by default since 2026-12-17 evening: with the
-# robot's view at 40 Hz of wall time the second core has room for the overlap, and the whole
-# stack at --speed 5 ran 4.05x / 4.49x / 4.74x against lockstep's 3.70x / 3.87x / 3.64x in
-# alternated pairs, at no more CPU per tick; on four physics steps a 12-tick command freeze
-# mid-walk threw the lag-1 robot 0 times in 6, the lockstep one once (bench_command_freeze);
-# the walks of the walking tests land within 5 mm and 2 deg at lag 1
-# (tests/test_control_link_lag.py). Lag 0 remains for strict lockstep.
-COMMAND_LAG_TICKS = 1
+# tick old. With the robot's view at 40 Hz of wall time, lag 1 ran the whole stack at --speed 5
+# 1.09-1.30x faster than lockstep (three alternated pairs, 2026-12-17), and on four physics
+# steps it rides out all six 12-tick command freezes of bench_command_freeze (lockstep: 5).
+# But it walks with less margin: its hour soak fell at 695 s, in a turn in place with the feet
+# bouncing (the way three physics steps fall), where lockstep's hour soak and four 900 s soaks
+# on four steps ran without a fall. So lockstep by default; lag 1 for speed.
+COMMAND_LAG_TICKS = 0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
