@@ -33,9 +33,9 @@ COMMAND_WAIT_S = 0.5
 # tick old. With the robot's view at 40 Hz of wall time, lag 1 ran the whole stack at --speed 5
 # 1.09-1.30x faster than lockstep (three alternated pairs, 2026-12-17), and on four physics
 # steps it rides out all six 12-tick command freezes of bench_command_freeze (lockstep: 5).
-# But it walks with less margin: its hour soak fell at 695 s, in a turn in place with the feet
-# bouncing (the way three physics steps fall), where lockstep's hour soak and four 900 s soaks
-# on four steps ran without a fall. So lockstep by default; lag 1 for speed.
+# But its hour soak fell at 695 s, in a turn in place with the feet bouncing (the way three
+# physics steps fall); lockstep on four steps fell so too, but once in about three hours of
+# soaks (at 3440.78 s of its second hour). So lockstep stays the default; lag 1 for speed.
 COMMAND_LAG_TICKS = 0
 
 
