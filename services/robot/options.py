@@ -34,8 +34,8 @@ COMMAND_WAIT_S = 0.5
 # 1.09-1.30x faster than lockstep (three alternated pairs, 2026-12-17), and on four physics
 # steps it rides out all six 12-tick command freezes of bench_command_freeze (lockstep: 5).
 # But its hour soak fell at 695 s, in a turn in place with the feet bouncing (the way three
-# physics steps fall); lockstep on four steps fell so too, but once in about three hours of
-# soaks (at 3440.78 s of its second hour). So lockstep stays the default; lag 1 for speed.
+# physics steps fall); lockstep fell so too, but later (3440.78 s on four steps, 3391.75 s on
+# five, in hour soaks of 2026-12-17). So lockstep stays the default; lag 1 for speed.
 COMMAND_LAG_TICKS = 0
 
 
