@@ -130,6 +130,18 @@ def _walk_targets(steps: int = 8) -> list[np.ndarray]:
     return [r.q_cmd for r in result.records]
 
 
+def _run_interleaved(cores: dict[str, _TimedCore], targets: list[np.ndarray], chunk: int) -> None:
+    """Run `targets` on every core, `chunk` ticks at a time in turn (so all see the same machine
+    load), then close their backends."""
+    try:
+        for start in range(0, len(targets), chunk):
+            for timed in cores.values():
+                timed.run(targets[start : start + chunk], start)
+    finally:
+        for timed in cores.values():
+            timed.backend.close()
+
+
 def bench_robot_tick(chunk: int = 50) -> None:
     """RobotCore ticks of a walk on the settings before issue 16, on five physics calls per tick
     with a JointState per tick (as before the last two changes) and on today's, interleaved in
@@ -147,13 +159,7 @@ def bench_robot_tick(chunk: int = 50) -> None:
         "now (defaults: one call per tick)": _TimedCore(PyBulletBackend()),
     }
     load = os.getloadavg()[0]
-    try:
-        for start in range(0, len(targets), chunk):
-            for timed in cores.values():
-                timed.run(targets[start : start + chunk], start)
-    finally:
-        for timed in cores.values():
-            timed.backend.close()
+    _run_interleaved(cores, targets, chunk)
     rates = {}
     print(
         f"robot tick of a {len(targets)}-tick walk (RobotCore + PyBullet, in-process, no zenoh), "
@@ -196,13 +202,7 @@ def bench_physics_steps(chunk: int = 50) -> None:
     targets = _walk_targets()
     cores = {name: _TimedCore(PyBulletBackend(**opts)) for name, opts in PHYSICS_STEPS.items()}
     load = os.getloadavg()[0]
-    try:
-        for start in range(0, len(targets), chunk):
-            for timed in cores.values():
-                timed.run(targets[start : start + chunk], start)
-    finally:
-        for timed in cores.values():
-            timed.backend.close()
+    _run_interleaved(cores, targets, chunk)
     physics = {name: timed.per_tick_us()["physics"] for name, timed in cores.items()}
     now = physics[next(iter(physics))]
     print(f"physics per tick of a {len(targets)}-tick walk, by step setting (load {load:.2f}):")

@@ -27,15 +27,11 @@ DESCRIPTION = "the simulated robot: executes joint commands, publishes its measu
 # shorter wait (50 ms until issue 16) left the robot holding its last command mid-swing.
 COMMAND_WAIT_S = 0.5
 # Lag 0 is strict lockstep: each tick waits for the answer to the state it just sent. One tick
-# of lag overlaps the physics step with the pattern generator's work: on the control link each
-# tick then executes exactly the answer to the state one tick back (AnswerPipeline), which the
-# pattern generator computes for that tick (its lookahead), so every command is at most one
-# tick old. With the robot's view at 40 Hz of wall time, lag 1 ran the whole stack at --speed 5
-# 1.09-1.30x faster than lockstep (three alternated pairs, 2026-12-17), and on four physics
-# steps it rides out all six 12-tick command freezes of bench_command_freeze (lockstep: 5).
-# But its hour soak fell at 695 s, in a turn in place with the feet bouncing (the way three
-# physics steps fall); lockstep fell so too, but later (3440.78 s on four steps, 3391.75 s on
-# five, in hour soaks of 2026-12-17). So lockstep stays the default; lag 1 for speed.
+# of lag overlaps the physics step with the pattern generator's work (each tick executes
+# exactly the answer to the state one tick back, which the pattern generator computes for that
+# tick: its lookahead), so it runs faster, but its hour soak fell sooner than lockstep's, in
+# the same turns with the feet bouncing (docs/architecture.md, docs/benchmarks.md). So
+# lockstep by default; lag 1 for speed.
 COMMAND_LAG_TICKS = 0
 
 

@@ -7,8 +7,8 @@ there -- each tick's state sent to it, its command read back -- else over the bu
 while anyone subscribes to it (zenoh's matching status: with the link up, usually nobody).
 For the others (services/robot/feed.py) the same state on
 `railstep/robot/view` at ROBOT_VIEW_RATE_HZ (the decimated view; of wall time when paced faster
-than real time) and every tick's state and
-joints in blocks on `railstep/robot/ticks` (the recorder's). Log records from INFO up go to
+than real time) and every tick's state and joints in blocks on `railstep/robot/ticks` (the
+recorder's). Log records from INFO up go to
 `railstep/log/robot` stamped with robot time. SIGINT/SIGTERM (or `stop`) end the loop (the
 ticks held for the recorder are flushed); ServiceProcess closes the bus.
 
@@ -200,8 +200,7 @@ def _loop(
     `railstep/joint/command` (the newest command is executed)."""
     bus: Bus = proc.bus
     slot = LatestSlot()
-    # Everything for the others (services/robot/feed.py); the view at 40 Hz of wall time when
-    # paced faster than real time.
+    # Everything for the others (services/robot/feed.py), the view's period following the pace.
     feed = StateFeed(bus, robot_view_period_s(pacer.speed))
     bus.subscribe(JOINT_COMMAND_KEY, slot.put)
     proc.announce()  # only now: "robot alive" means it hears commands
