@@ -97,6 +97,7 @@ EXCLUSIVE_MODULES = frozenset(
         "test_security_stop_path",
         "test_security_up",
         "test_security_zenoh",
+        "test_pattern_answer_wait",
         "test_soak",
         "test_stack_e2e",
         "test_stack_netns",

@@ -190,3 +190,32 @@ def test_a_lookahead_change_moves_the_pattern_to_it_over_the_next_states() -> No
     assert node.pg.tick_count == 6
     with pytest.raises(ValueError, match="lookahead"):
         node.set_lookahead(-1)
+
+
+def test_a_step_request_mid_walk_stays_unanswered_until_its_milestone_comes() -> None:
+    """A request made at a step start is `unanswered` (its index and robot time) until its
+    milestone comes, which it must within `answer_budget_s` (0.04 s, two ticks before the
+    lock); requests made while standing never are (a late answer only starts later)."""
+    stack = Lockstep(kinematic_backend.KinematicBackend())
+    pgn = stack.pgn
+    assert pgn is not None and pgn.answer_budget_s == pytest.approx(0.04)
+    stack.send_target(Target(t=0.0, x=0.3, y=0.0, theta=0.0, source="test"))
+    while not any(s.walking for s in stack.states):
+        stack.tick()
+        assert pgn.unanswered is None
+    standing = len(stack.requests)
+    # The next request made mid-walk, held from the navigator.
+    answer = stack.nav.on_step_request
+    held: list[StepRequest] = []
+    stack.nav.on_step_request = lambda request: held.append(request) or []  # type: ignore[method-assign]
+    while not held:
+        stack.tick()
+    request = held[0]
+    assert len(stack.requests) > standing
+    assert pgn.unanswered == (request.i, request.t)
+    stack.tick()  # still missing a tick later
+    assert pgn.unanswered == (request.i, request.t)
+    for milestone in answer(request):
+        pgn.on_milestone(milestone)
+    assert pgn.unanswered is None
+    assert pgn.deferred == 0

@@ -96,6 +96,8 @@ class PatternGeneratorNode:
         self._waiting_for_hold = False  # started while the robot walks someone else's step
         self._previous_base: tuple[float, ...] | None = None  # (t, *base) of the last state
         self._shift = 0  # pattern ticks owed (or, negative, run ahead) by a lookahead change
+        # (step index, robot s) of a step request made mid-walk whose milestone has not come
+        self._unanswered: tuple[int, float] | None = None
 
     def set_lookahead(self, ticks: int) -> None:
         """The robot's command lag is now ``ticks`` (a new control link, or none: 0); the
@@ -116,12 +118,29 @@ class PatternGeneratorNode:
         return self.accept.deferred
 
     @property
+    def answer_budget_s(self) -> float:
+        """Robot s from a step request made at a step start until its milestone must be in
+        (two ticks before the lock of `PatternConfig.lock_time`: 0.04 s of a 0.5 s step): a
+        milestone later than that is deferred behind a stop."""
+        cfg = self.config
+        return (cfg.n_step - cfg.ticks(cfg.lock_time) - 2) * cfg.dt
+
+    @property
+    def unanswered(self) -> tuple[int, float] | None:
+        """(step index, robot s) of the step request made mid-walk whose milestone has not
+        come, or None. Its answer is due within `answer_budget_s`; a driver faster than real
+        time holds the robot meanwhile (services.pattern_generator.service.AnswerWait)."""
+        return self._unanswered
+
+    @property
     def next_index(self) -> int | None:
         """Index of the next step that has not started (what a milestone may still change)."""
         return None if self.pg is None else self.pg.steps_started
 
     def on_milestone(self, milestone: Milestone | Any) -> bool:
         """Take a milestone for the next step not started; False (refused) otherwise."""
+        if self._unanswered is not None and milestone.i == self._unanswered[0]:
+            self._unanswered = None  # answered, in time or not
         if self.pg is None or milestone.i != self.pg.steps_started:
             self.stale_milestones += 1
             logger.debug("milestone %s refused: next step not started is %s", milestone.i,
@@ -143,6 +162,7 @@ class PatternGeneratorNode:
             if self.pg is not None:
                 logger.error("robot fallen at %.3f s: no more commands until it stands", state.t)
             self.pg, self.last_t, self.last_sample = None, None, None
+            self._unanswered = None
             return []
         if self.pg is None and state.walking and not state.holding:
             # A step of a pattern not ours (this process restarted) is under way, perhaps a
@@ -185,6 +205,7 @@ class PatternGeneratorNode:
                 reason = "the robot's watchdog took over" if state.holding else "robot time jumped"
                 logger.warning("%s (gap %s s): pattern restarted", reason, gap)
             self.pg = PatternGenerator(measured, self.config, com_xy=measured_com_xy(state))
+            self._unanswered = None
             self.command = JointCommander(pelvis_gain=self.pelvis_gain, tilt_gain=self.tilt_gain)
             self._previous_base, self._shift = None, 0
             return 1 + self.lookahead
@@ -240,12 +261,15 @@ class PatternGeneratorNode:
         self.seq += 1
         if asked and not state.holding:
             base = pg.base_stance()
-            out.append(
-                StepRequest(
-                    t=state.t,
-                    i=pg.steps_started + len(pg.pending),
-                    left=tuple(float(v) for v in base.left),
-                    right=tuple(float(v) for v in base.right),
-                )
+            request = StepRequest(
+                t=state.t,
+                i=pg.steps_started + len(pg.pending),
+                left=tuple(float(v) for v in base.left),
+                right=tuple(float(v) for v in base.right),
             )
+            out.append(request)
+            # Mid-walk with nothing queued, the answer is the step after this one: it must
+            # come before the lock. Standing, a late answer only starts the walk later.
+            urgent = pg.active is not None and not pg.pending
+            self._unanswered = (request.i, state.t) if urgent else None
         return out

@@ -15,7 +15,9 @@ link is retried every RECONNECT_S. Always over the bus: `railstep/milestone` in,
 from __future__ import annotations
 
 import argparse
+import logging
 import queue
+import time
 
 from schemas import (
     JOINT_COMMAND_KEY,
@@ -42,6 +44,8 @@ from services.pattern_generator.node import PatternGeneratorNode
 
 SERVICE = "pattern-generator"
 POLL_S = 0.05  # how long the loop waits for a message before checking for a stop request
+
+logger = logging.getLogger("railstep.pattern_generator")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -86,11 +90,12 @@ def run(args: argparse.Namespace) -> int:
         states.open()
         proc.bus.subscribe(MILESTONE_KEY, lambda _k, m: events.put(m))
         feed = CommandFeed(proc.bus)  # the commands for the others (feed.py)
+        answers = AnswerWait(events)
         try:
             while proc.running:
                 if link is not None and link.connect():
                     states.close()
-                    serve_link(node, link, events, proc.bus, feed)
+                    serve_link(node, link, events, proc.bus, feed, answers)
                 else:
                     states.open()
                     serve_bus(node, events, proc.bus, feed)
@@ -98,7 +103,75 @@ def run(args: argparse.Namespace) -> int:
             feed.close()
             if link is not None:
                 link.close()
+            answers.report()
     return 0
+
+
+class AnswerWait:
+    """Gives the navigator the robot time it has at real time, at any robot speed.
+
+    A step request made mid-walk must be answered within the node's `answer_budget_s` of
+    robot time (0.04 s) or the next step waits behind a stop, and the later its answer within
+    that budget, the less notice the preview control has of the step (its ZMP margin shrinks
+    with the notice: acceptance.py). At real time a navigator answering in 2 ms of wall time
+    answers in 2 ms of robot time; on a robot paced at 5x the same answer took 10 ms of robot
+    time (0.031 s at the 99th percentile of the lockstep hour soak at 3.8x, 14 of its 6015
+    answers past 0.045 s). So while an answer is missing, a state is held (and with it the
+    robot, which waits for its command) until the milestone comes or the wall time since the
+    request catches up with the robot time since it, at most `answer_budget_s`: the robot
+    runs at real time until the answer is in. At real time the two clocks keep together and
+    nothing waits. Milestones only arrive on ``events`` while the control link is up.
+    """
+
+    def __init__(self, events: queue.Queue[Message]) -> None:
+        self._events = events
+        self._asked: tuple[int, float] | None = None  # (step index, monotonic s) of a request
+        self.waits = 0  # states held for a milestone
+        self.waited_s = 0.0  # wall s they were held, in all
+        self.missed = 0  # answers still missing when the budget had passed in wall time too
+
+    def asked(self, i: int) -> None:
+        """A step request for step ``i`` went out now."""
+        self._asked = (i, time.monotonic())
+
+    def wait(self, node: PatternGeneratorNode, t: float) -> None:
+        """Before ``node`` answers the state of robot time ``t`` (s): while the last request's
+        milestone is missing, take milestones from the queue until it is in, at most until
+        the wall time since the request reaches the robot time since it (capped at the
+        budget)."""
+        request, asked = node.unanswered, self._asked
+        if request is None or asked is None or asked[0] != request[0]:
+            return
+        behind = min(t - request[1], node.answer_budget_s)  # robot s the answer may take
+        deadline = asked[1] + behind
+        started = time.monotonic()
+        if deadline <= started:
+            if behind >= node.answer_budget_s:
+                self.missed += 1
+                self._asked = None  # given up: the milestone, when it comes, is deferred
+            return
+        self.waits += 1
+        while node.unanswered is not None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            try:
+                message = self._events.get(timeout=remaining)
+            except queue.Empty:
+                break
+            if isinstance(message, Milestone):
+                node.on_milestone(message)
+        self.waited_s += time.monotonic() - started
+
+    def report(self) -> None:
+        """Log how often and how long the robot was held for the navigator."""
+        logger.info(
+            "held %d states for the navigator's answer (%.3f s of wall time in all); "
+            "%d answers came later than their budget",
+            self.waits,
+            self.waited_s,
+            self.missed,
+        )
 
 
 def serve_bus(
@@ -126,12 +199,14 @@ def serve_link(
     events: queue.Queue[Message],
     bus: Bus,
     feed: CommandFeed,
+    answers: AnswerWait,
 ) -> None:
     """One turn on the control link: wait up to POLL_S for states, take the milestones that
     came meanwhile, then answer every state that came, in order, none skipped (the robot
     executes exactly the answer to the state its command lag back: `AnswerPipeline`): with
     its command, or an idle frame when it has none. Step requests go on the bus, the
-    commands sent into `feed` too."""
+    commands sent into `feed` too; a state past a request's answer budget waits for its
+    milestone first (`answers`)."""
     node.set_lookahead(link.lag)  # the robot's command lag: answer for the tick that executes
     link.wait(POLL_S)
     states = link.receive_states()
@@ -141,6 +216,7 @@ def serve_link(
         if isinstance(message, Milestone):
             node.on_milestone(message)
     for state in states:
+        answers.wait(node, state.t)
         commanded = False
         for out in node.on_robot_state(state):
             if isinstance(out, JointCommand):
@@ -149,6 +225,7 @@ def serve_link(
                     feed.add(out)
             else:
                 bus.publish(STEP_REQUEST_KEY, out)
+                answers.asked(out.i)
         if not commanded:
             link.send_idle(state.t)
 
