@@ -11,6 +11,7 @@ service whose loop is not `proc.running` (uvicorn's) hooks it with `on_stop`.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import signal
 import sys
@@ -24,6 +25,8 @@ from services.common.bus import Bus, InMemoryBus, Subscription, ZenohBus
 from services.common.bus_log import BusLogHandler
 from services.common.cli import LogLevelError, log_level
 from services.common.errors import OpenCancelled
+
+STOP_DUMP_S = 8.0  # s after SIGINT/SIGTERM a service still running dumps its threads' stacks
 
 
 def configure_logging(service: str, args: argparse.Namespace | None = None) -> logging.Logger:
@@ -154,6 +157,7 @@ class ServiceProcess:
         self.bus.close()  # joins the bus's threads and closes the zenoh session
         for sig, previous in self._previous_handlers.items():
             signal.signal(sig, previous)  # type: ignore[arg-type]
+        faulthandler.cancel_dump_traceback_later()
         self.log.info("stopped")
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
@@ -162,6 +166,9 @@ class ServiceProcess:
         # forwards would publish and wait for that lock forever (a robot hung on SIGTERM).
         self._signal = signum
         self.stop()
+        # A service still here STOP_DUMP_S later is stuck: every thread's stack goes to
+        # stderr (its log), to show where (C-level, safe in a handler; cancelled at exit).
+        faulthandler.dump_traceback_later(STOP_DUMP_S, exit=False)
 
 
 def _printable(args: argparse.Namespace) -> str:
