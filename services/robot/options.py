@@ -29,10 +29,11 @@ COMMAND_WAIT_S = 0.5
 # Lag 0 is strict lockstep: each tick waits for the answer to the state it just sent. One tick
 # of lag overlaps the physics step with the pattern generator's work (each tick executes
 # exactly the answer to the state one tick back, which the pattern generator computes for that
-# tick: its lookahead), so it runs faster, but its hour soak fell sooner than lockstep's, in
-# the same turns with the feet bouncing (docs/architecture.md, docs/benchmarks.md). So
-# lockstep by default; lag 1 for speed.
-COMMAND_LAG_TICKS = 0
+# tick: its lookahead), so every command is at most one tick old and the stack runs faster.
+# Lag 1 by default since its hour soaks stopped falling once the navigator's answers kept their
+# robot time at 5x (the pattern generator's AnswerWait): two hours at 4.27x and 4.18x without a
+# fall, lockstep's at 3.11x (docs/benchmarks.md). Lag 0 remains for strict lockstep.
+COMMAND_LAG_TICKS = 1
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
