@@ -205,8 +205,9 @@ def serve_link(
     came meanwhile, then answer every state that came, in order, none skipped (the robot
     executes exactly the answer to the state its command lag back: `AnswerPipeline`): with
     its command, or an idle frame when it has none. Step requests go on the bus, the
-    commands sent into `feed` too; a state past a request's answer budget waits for its
-    milestone first (`answers`)."""
+    commands sent into `feed` too; while a step request is unanswered, a state whose robot
+    time has run ahead of the wall time since the request waits for the milestone first
+    (`answers`)."""
     node.set_lookahead(link.lag)  # the robot's command lag: answer for the tick that executes
     link.wait(POLL_S)
     states = link.receive_states()
