@@ -142,8 +142,8 @@ class AnswerWait:
         request, asked = node.unanswered, self._asked
         if request is None or asked is None or asked[0] != request[0]:
             return
-        behind = min(t - request[1], node.answer_budget_s)  # robot s the answer may take
-        deadline = asked[1] + behind
+        behind = t - request[1]  # robot s since the request
+        deadline = asked[1] + min(behind, node.answer_budget_s)
         started = time.monotonic()
         if deadline <= started:
             if behind >= node.answer_budget_s:
@@ -151,10 +151,7 @@ class AnswerWait:
                 self._asked = None  # given up: the milestone, when it comes, is deferred
             return
         self.waits += 1
-        while node.unanswered is not None:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                break
+        while node.unanswered is not None and (remaining := deadline - time.monotonic()) > 0:
             try:
                 message = self._events.get(timeout=remaining)
             except queue.Empty:
