@@ -297,6 +297,7 @@ def test_a_gamepad_steers_streams_while_off_centre_and_stops(browser, tmp_path):
             time.sleep(0.3)
             released = sticks(monitor)
             assert sum(s.centred for s in released) == 1 and released[-1].centred
+            assert page.evaluate("() => window.railstepMonitor.gamepad.releases") == 1
 
             # Left stick to the left (y), right stick to the right (clockwise yaw).
             page.evaluate("() => { window.__pad.axes = [-0.5, 0, 0.6, 0]; }")
@@ -348,6 +349,10 @@ def test_a_gamepad_in_the_monitor_walks_the_real_stack_and_centring_it_stands_it
         stack.wait(lambda: stack.state()["step"] >= start["step"] + 4, timeout=90)
         assert page.evaluate("() => window.railstepMonitor.gamepad.sent") > 0
         page.evaluate("() => { window.__pad.axes = [0, 0, 0, 0]; }")
+        # Counted from when the api took the centred stick: the page's 50 ms poll and its
+        # request are wall time that a loaded machine stretches, and at 4x each 0.125 s of
+        # it is a step walked before the stop was even sent.
+        page.wait_for_function("() => window.railstepMonitor.gamepad.releases === 1")
         released = stack.state()
         final = stack.wait(standing_still(stack), timeout=90)
     finally:
@@ -357,9 +362,12 @@ def test_a_gamepad_in_the_monitor_walks_the_real_stack_and_centring_it_stands_it
     x0, y0, _, _, _, yaw0 = start["base"]
     x1, y1 = final["base"][:2]
     forward = (x1 - x0) * math.cos(yaw0) + (y1 - y0) * math.sin(yaw0)
-    print(f"gamepad: {final['step'] - start['step']} steps, {forward:.3f} m forward")
+    after = final["step"] - released["step"]
+    walked = final["step"] - start["step"]
+    print(f"gamepad: {walked} steps ({after} after release), {forward:.3f} m forward")
     assert forward > 0.1, (start["base"], final["base"])
-    assert final["step"] - released["step"] <= 3 and final["target"] is None
+    # the step in progress ends, and the next if already locked in, then it squares up
+    assert after <= 3 and final["target"] is None, (released["step"], final["step"])
 
 
 def drag(page: Page, start: tuple[float, float], end: tuple[float, float]) -> None:

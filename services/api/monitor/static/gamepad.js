@@ -20,6 +20,7 @@
     latched: false, // stopped with a stick held: wait for the centre before streaming again
     stopHeld: false,
     sent: 0, // sticks the api accepted
+    releases: 0, // centred sticks the api accepted (each stops the walk it ended)
   };
   monitor.gamepad = pad;
 
@@ -57,7 +58,10 @@
     }
     inFlight = true;
     try {
-      if (await monitor.post("/steer", stick)) pad.sent += 1;
+      if (await monitor.post("/steer", stick)) {
+        pad.sent += 1;
+        if (stick.x === 0 && stick.y === 0 && stick.yaw === 0) pad.releases += 1;
+      }
     } finally {
       inFlight = false;
     }
