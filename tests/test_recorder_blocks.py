@@ -149,7 +149,17 @@ def test_a_walking_robot_pattern_generator_and_recorder_record_every_tick(tmp_pa
             assert bus.wait_for_services(["recorder"], PATIENCE_S)
             path = handshake(bus, log_dir)
             robot = start(
-                "services.robot", "--speed", "5", *client, stdout=subprocess.PIPE, text=True
+                "services.robot",
+                "--speed",
+                "5",
+                # lockstep: each tick waits for the answer to its own state (at the default
+                # lag of one tick a pattern generator behind on a loaded machine answers only
+                # the newer of two states, and fewer commands than ticks is no fault)
+                "--command-lag",
+                "0",
+                *client,
+                stdout=subprocess.PIPE,
+                text=True,
             )
             processes += [robot]
             processes += [start("services.pattern_generator", *client)]
