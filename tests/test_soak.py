@@ -1,5 +1,6 @@
 """Soak (slow suite, `make soak`): `railstep up` for an hour of simulated time at 5x real time
-with a random world target every 2-6 s, watched over Zenoh and REST: the robot never falls, no
+with a random world target every 2-6 s, watched over Zenoh (the robot's view, as the api and
+the monitor watch it) and REST: the robot never falls (no recorded state of any tick), no
 service is restarted, every service's private memory (RssAnon) stays flat (< 5% growth after
 warm-up; zenoh's shared-memory pools, RssShmem, fill up to their 16 MiB and are printed apart),
 and the MCAP recording is complete -- every 5 ms robot state from the first the recorder heard
@@ -22,7 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from schemas import ROBOT_STATE_KEY
+from bench.proc_stats import cpu_seconds
+from schemas import ROBOT_VIEW_KEY
 from services.common.bus import ZenohBus
 from services.common.mcap_log import is_complete
 from tests.processes import memory_kib
@@ -37,13 +39,11 @@ TARGET_RADIUS_M = 0.8  # world targets drawn uniformly in this disc, yaw uniform
 MEMORY_GROWTH = 0.05
 TICK_S = 0.005
 
-# A safety net only: this 2-core machine reaches 1.5-3x, not the 5x asked for (README, "Why
-# not 5x here": the robot's loop and the messages alone take about 2 cores at 5x).
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(int(SOAK_S) + 900)]
 
 
 class LatestState:
-    """Robot time and fall flag of the newest robot state (keeps nothing else)."""
+    """Robot time and fall flag of the newest robot view (keeps nothing else)."""
 
     def __init__(self) -> None:
         self.t = -1.0
@@ -70,11 +70,15 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
         stack.wait_healthy()
         pids = stack.children()
         with ZenohBus(stack.bus_config()) as bus:
-            bus.subscribe(ROBOT_STATE_KEY, latest)
+            # The view, not every tick's state: a watcher of railstep/robot/state makes the
+            # robot publish it 200 times a second of robot time through the router, load that
+            # is no part of the stack (the MCAP check below looks at every tick's state).
+            bus.subscribe(ROBOT_VIEW_KEY, latest)
             stack.wait(lambda: latest.t >= 0.0)
             rng = random.Random(20261213)
             wall0, sim0 = time.monotonic(), latest.t
             baseline: dict[str, int] | None = None
+            cpu0: tuple[float, dict[str, float]] | None = None  # robot s, CPU s per process
             peak: dict[str, int] = {}
             next_target, next_check, targets = latest.t, time.monotonic(), 0
             while latest.t < SOAK_S:
@@ -89,11 +93,13 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
                     rss = {name: memory_kib(pid)[0] for name, pid in pids.items()}
                     if baseline is None and latest.t >= WARM_UP_S:
                         baseline = rss
+                        cpu0 = latest.t, cpu_by_process(stack, pids)
                     peak = {n: max(peak.get(n, 0), v) for n, v in rss.items()}
                     next_check = time.monotonic() + 10.0
                 time.sleep(0.05)
             wall, sim = time.monotonic() - wall0, latest.t - sim0
             final = {name: memory_kib(pid)[0] for name, pid in pids.items()}
+            cpu1 = latest.t, cpu_by_process(stack, pids)
             shared = {name: memory_kib(pid)[1] for name, pid in pids.items()}
             assert stack.children() == pids, "a service was restarted"
     finally:
@@ -111,31 +117,55 @@ def test_an_hour_of_random_targets_at_5x_no_fall_no_restart_flat_memory_complete
               f"{final[name] / 1024:7.1f} MiB at the end ({100 * growth[name]:+.1f}%), "
               f"peak {peak[name] / 1024:.1f} MiB; "
               f"shared {shared[name] / 1024:.1f} MiB")  # fmt: skip
+    print_cpu_per_tick(cpu0, cpu1)
     record_property("soak_speed", sim / wall)
     record_property("soak_rss_growth", json.dumps(growth))
     check_recording_complete(stack.log_dir, up_stdout)
     assert max(growth.values()) < MEMORY_GROWTH, growth
 
 
+def cpu_by_process(stack: Stack, pids: dict[str, int]) -> dict[str, float]:
+    """CPU s (user + system) each service and `railstep up` itself have used so far."""
+    return {"up": cpu_seconds(stack.process.pid)} | {n: cpu_seconds(p) for n, p in pids.items()}
+
+
+def print_cpu_per_tick(
+    start: tuple[float, dict[str, float]] | None, end: tuple[float, dict[str, float]]
+) -> None:
+    """CPU per 5 ms robot tick (ms) after warm-up, summed over the stack and per process."""
+    if start is None:
+        return
+    ticks = (end[0] - start[0]) / TICK_S
+    used = {name: (end[1][name] - start[1][name]) / ticks * 1e3 for name in end[1]}
+    parts = ", ".join(f"{n} {ms:.3f}" for n, ms in sorted(used.items(), key=lambda i: -i[1]))
+    print(f"  CPU per tick after warm-up: {sum(used.values()):.3f} ms ({parts})")
+
+
 def check_recording_complete(log_dir: Path, up_stdout: str) -> None:
-    """Every file finished; every robot tick from the first recorded to the robot's last."""
+    """Every file finished; every robot tick from the first recorded to the robot's last, and
+    none of them fallen."""
     from mcap.reader import make_reader
 
     paths = sorted(log_dir.glob("*.mcap"))
     assert paths and all(is_complete(p) for p in paths), paths
     ticks: set[int] = set()
+    fallen: list[float] = []
     counts: dict[str, int] = {}
     for path in paths:
         with path.open("rb") as stream:
             for _schema, channel, message in make_reader(stream).iter_messages():
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
                 if channel.topic == "railstep/robot/state":
-                    ticks.add(round(json.loads(message.data)["t"] / TICK_S))
+                    state = json.loads(message.data)
+                    ticks.add(round(state["t"] / TICK_S))
+                    if state["fallen"]:
+                        fallen.append(state["t"])
     last = int(re.search(r"after (\d+) ticks", up_stdout).group(1))
     states = counts["railstep/robot/state"]
     print(f"  MCAP: {len(paths)} file(s), {sum(counts.values())} messages; "
           f"robot states {states} for ticks {min(ticks)}-{max(ticks)}")  # fmt: skip
     assert max(ticks) == last
+    assert not fallen, f"a recorded state is fallen at {min(fallen):.3f} s"
     assert len(ticks) == max(ticks) - min(ticks) + 1, "robot states missing from the recording"
     assert min(ticks) * TICK_S < 1.0, "the recorder heard the robot from its first second"
 
