@@ -1,13 +1,16 @@
 """The hot path of issue 16, old code path against new in one run: `railstep up --speed 5`
-(recorder included) walking to a new target every 5 s, once from the baseline commit (checked
-out into a temporary git worktree, run with its own code) and once from this tree.
+(recorder included) walking on the soak's kind of target stream (a random world target in a
+0.8 m disc every 2-6 s of robot time, so it is walking nearly all the time), once from the
+baseline commit (checked out into a temporary git worktree, run with its own code) and once
+from this tree.
 
 Printed for each: the multiple of real time (200 ticks/s = 1x), CPU per 5 ms tick summed over
 every stack process (from /proc: `railstep up` and all it started), the share of the robot's
 commanded ticks that executed a command answering a state at most one tick old (the robot's
 own count; the baseline does not count it), the share of the robot's ticks whose state the
-MCAP holds, and each process's share of one core while walking (what the CPU per tick is made
-of). The machine's load average goes with the figures: compare the ratios.
+MCAP holds, the share of those states walking (a step in progress), and each process's share
+of one core while walking (what the CPU per tick is made of). The machine's load average goes
+with the figures: compare the ratios.
 
 RAILSTEP_HOT_PATH_BASELINE (a commit, default 5d375ae), RAILSTEP_HOT_PATH_SECONDS (default 20)
 and RAILSTEP_HOT_PATH_SPEED (default 5; 1 for the real-time figures) choose the run.
@@ -16,7 +19,9 @@ and RAILSTEP_HOT_PATH_SPEED (default 5; 1 for the real-time figures) choose the 
 from __future__ import annotations
 
 import json
+import math
 import os
+import random
 import re
 import shutil
 import signal
@@ -51,20 +56,30 @@ class StackFigures:
     cpu_per_tick_s: float
     fresh_share: float | None
     recorded_share: float
+    walking_share: float  # of the recorded states: a step in progress (0 if not recorded)
     load: float
     core_share: dict[str, float]
 
 
-def recorded_states(log_dir: Path) -> int:
-    """RobotStates in every MCAP file under `log_dir` (distinct robot times)."""
-    stamps: set[float] = set()
+def recorded_states(log_dir: Path) -> tuple[int, int]:
+    """RobotStates in every MCAP file under `log_dir` (distinct robot times), and how many of
+    them have a step in progress."""
+    walking: dict[float, bool] = {}
     for path in log_dir.rglob("*.mcap"):
         with path.open("rb") as stream:
             for _schema, _channel, message in make_reader(stream).iter_messages(
                 topics=["railstep/robot/state"]
             ):
-                stamps.add(json.loads(message.data)["t"])
-    return len(stamps)
+                state = json.loads(message.data)
+                walking[state["t"]] = bool(state.get("walking", False))
+    return len(walking), sum(walking.values())
+
+
+def random_target(rng: random.Random) -> dict:
+    """A world target as the soak draws them (tests/test_soak.py): uniform in a 0.8 m disc,
+    yaw uniform in (-3.1, 3.1) rad."""
+    r, a = 0.8 * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+    return {"x": r * math.cos(a), "y": r * math.sin(a), "theta": rng.uniform(-3.1, 3.1)}
 
 
 def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> StackFigures:
@@ -82,9 +97,10 @@ def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> Sta
         wait_healthy(url)
         before = {**cpu_seconds_by_service(up.pid), "up": cpu_seconds(up.pid)}
         started = time.monotonic()
-        for k in range(max(1, int(seconds / 5))):
-            post(url + "/target", {"x": 0.4 * (k % 2), "y": 0.1 * k, "theta": 0.8 * k})
-            time.sleep(5.0)
+        rng = random.Random(20261213)  # the soak's seed: the same targets for both trees
+        while time.monotonic() - started < seconds:
+            post(url + "/target", random_target(rng))
+            time.sleep(rng.uniform(2.0, 6.0) / speed)  # 2-6 s of robot time at full pace
         after = {**cpu_seconds_by_service(up.pid), "up": cpu_seconds(up.pid)}
         wall, load = time.monotonic() - started, os.getloadavg()[0]
     finally:
@@ -94,7 +110,7 @@ def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> Sta
         rate = robot_rate(out)
         fresh = FRESH.search(out)
         ticks = int(TICKS.search(out).group(1))
-        recorded = recorded_states(log_dir)
+        recorded, walking = recorded_states(log_dir)
     finally:
         shutil.rmtree(log_dir, ignore_errors=True)
     # CPU s each process used while walking (one restarted meanwhile: all of its time)
@@ -104,6 +120,7 @@ def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> Sta
         cpu_per_tick_s=sum(used.values()) / wall / rate,
         fresh_share=None if fresh is None else int(fresh[1]) / max(1, int(fresh[2])),
         recorded_share=recorded / max(1, ticks),
+        walking_share=walking / max(1, recorded),
         load=load,
         core_share={name: seconds_used / wall for name, seconds_used in used.items()},
     )
@@ -212,7 +229,8 @@ def line(name: str, figures: StackFigures) -> str:
     fresh = "   n/a" if figures.fresh_share is None else f"{100 * figures.fresh_share:5.1f}%"
     return (
         f"  {name:9s} {figures.speed:5.2f}x   {figures.cpu_per_tick_s * 1e3:5.2f} ms   {fresh}"
-        f"   {100 * figures.recorded_share:6.2f}%   load {figures.load:.1f}"
+        f"   {100 * figures.recorded_share:6.2f}%   {100 * figures.walking_share:5.1f}%"
+        f"   load {figures.load:.1f}"
     )
 
 
@@ -232,7 +250,7 @@ def main() -> None:
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(into)],
                            capture_output=True)  # fmt: skip
     print(f"railstep up --speed {SPEED:g}, walking {SECONDS:g} s (old = {BASELINE}):")
-    print("  path      speed    CPU/tick   fresh    recorded")
+    print("  path      speed    CPU/tick   fresh    recorded  walking")
     if old is not None:
         print(line("old", old))
     print(line("new", new))
