@@ -184,13 +184,13 @@ def bench_robot_tick(chunk: int = 50) -> None:
 
 
 PHYSICS_STEPS: dict[str, dict[str, Any]] = {
-    "now: four steps of 1.25 ms, 30 iterations": {},
-    "five of 1 ms, 30 iterations": {"physics_dt": 0.001},
-    "three of 1/600 s, 30 iterations": {"physics_dt": JOINT_COMMAND_PERIOD_S / 3},
-    "three of 1/600 s, 40 iterations": {
-        "physics_dt": JOINT_COMMAND_PERIOD_S / 3,
-        "solver_iterations": 40,
+    "now: three steps of 1/600 s, 40 iterations": {},
+    "four of 1.25 ms, 30 iterations (before)": {
+        "physics_dt": JOINT_COMMAND_PERIOD_S / 4,
+        "solver_iterations": 30,
     },
+    "five of 1 ms, 30 iterations": {"physics_dt": 0.001, "solver_iterations": 30},
+    "three of 1/600 s, 30 iterations": {"solver_iterations": 30},
 }
 
 
@@ -297,13 +297,18 @@ def bench_kinematic(n: int = 2000) -> None:
 #: The solver settings of the module docstring of robot_sim/pybullet_backend.py, for `--sweep`.
 SWEEP: dict[str, dict[str, Any]] = {
     "before (LEGACY_SOLVER)": dict(LEGACY_SOLVER),
-    "merged links, 1 ms": {"physics_dt": 0.001},
+    "merged links, 1 ms": {"physics_dt": 0.001, "solver_iterations": 30},
     "merged, 1 ms, 20 iterations": {"physics_dt": 0.001, "solver_iterations": 20},
     "merged, 1 ms, 10 iterations": {"physics_dt": 0.001, "solver_iterations": 10},
-    "now (defaults)": {},
+    "four of 1.25 ms, 30 iterations (before)": {
+        "physics_dt": JOINT_COMMAND_PERIOD_S / 4,
+        "solver_iterations": 30,
+    },
+    "now (defaults: three of 1/600 s, 40 iterations)": {},
+    "three of 1/600 s, 30 iterations": {"solver_iterations": 30},
     "now, 20 iterations": {"solver_iterations": 20},
     "now, residual 1e-3": {"solver_residual_threshold": 1e-3},
-    "merged, 2.5 ms steps": {"physics_dt": 0.0025},
+    "merged, 2.5 ms steps": {"physics_dt": 0.0025, "solver_iterations": 30},
 }
 
 

@@ -1,4 +1,4 @@
-"""The humanoid in PyBullet: 1.25 ms physics, joint position servos, measured observations.
+"""The humanoid in PyBullet: 1/600 s physics, joint position servos, measured observations.
 
 Settings that made a robot of this size walk open loop (measured): POSITION_CONTROL with a servo
 of 100 1/s (positionGain = 100/s x the physics step: PyBullet's servo asks for a joint velocity
@@ -17,6 +17,14 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   0.81x walking, worst touchdown 0.88 mm / 0.36 deg (1.03 mm / 0.48 deg before). PyBullet
   then reports the base by its COM, 2 cm above the pelvis origin, and the soles exist only as
   an offset of the feet: `_measure` and `set_base_pose` convert.
+- Physics steps of 1/600 s, three per 5 ms tick, at 40 solver iterations (2026-12-17 night;
+  four of 1.25 ms at 30 before): 0.86x the physics of four (bench/bench_robot.py). With the
+  navigator's answers on robot time (the pattern generator's AnswerWait), which is what made
+  the soaks below fall, the hour soak of `railstep up --speed 5` ran at 5.00x without a fall
+  on three steps at 30 iterations and on three at 40; but at 30 iterations a walk of the
+  walking tests at one tick of command lag (the default) landed 11 mm off its milestone and
+  a twelve-tick command freeze in lockstep fell (tests/test_control_link_lag.py); at 40 every
+  walking test passes, lag 1 included.
 - Physics steps of 1.25 ms, four per 5 ms tick (2026-12-17; five of 1 ms before), with the
   contact ERP as a rate (below): every walk of the walking tests passed (worst 0.99 mm / 0.29
   deg; 1 ms: 0.66 mm / 0.39 deg), the standing drift held at 0.0000 deg/min and mm/min, and
@@ -41,7 +49,8 @@ tests/test_walk_scenarios.py's scenarios, their pass criteria: no fall, every to
   pitch swinging +-0.2 rad). Not landed.
   Before the merge, steps of 2 ms (with the servo gain unscaled) made it fall; steps of
   2.5 ms fall even merged (2 of 16 walks), 5 ms (13 of 16).
-- Solver iterations: 30. With 20 steps of 1/600 s fell in 4 walks, with 10 even at 1 ms
+- Solver iterations: 40 (on three steps, above; 30 on four and five before). With 20 steps of
+  1/600 s fell in 4 walks, with 10 even at 1 ms
   (2 walks), with 5 in 7; 20 at 1 ms merged passed but did not cost measurably less walking.
 - solverResidualThreshold 1e-3 (the solver stops early): every walk passed, 0.77x standing,
   but no measurable gain walking (0.97-1.02x, within the noise); left at PyBullet's 1e-7.
@@ -101,8 +110,8 @@ from robot_sim.backend import Contacts, MeasuringBackend, Observation, _frozen, 
 from robot_sim.kinematics import solve_whole_body, standing_target
 from schemas.rates import JOINT_COMMAND_PERIOD_S
 
-#: Physics step (s): four per 5 ms tick; see the module docstring.
-PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 4
+#: Physics step (s): three per 5 ms tick; see the module docstring.
+PHYSICS_DT = JOINT_COMMAND_PERIOD_S / 3
 #: Servo stiffness (1/s): PyBullet's positionGain is this times the physics step, since its
 #: position servo asks for a joint velocity of positionGain * error / step.
 SERVO_RATE = 100.0
@@ -113,7 +122,7 @@ SERVO_RATE = 100.0
 CONTACT_ERP_RATE = 80.0
 FRICTION_ERP_RATE = 200.0
 #: Solver iterations per physics step (PyBullet's default is 50); see the module docstring.
-SOLVER_ITERATIONS = 30
+SOLVER_ITERATIONS = 40
 #: The solver stops iterating once no constraint row changes by more than this (m/s).
 SOLVER_RESIDUAL_THRESHOLD = 1e-7
 #: Weld the fixed-joint links (torso, head, arms, soles) into their parents at load.
