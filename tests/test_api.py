@@ -137,7 +137,7 @@ def test_publishing_on_a_closed_bus_is_a_503_not_a_500():
 
 def test_state_before_anything_is_heard(api):
     state = api.client.get("/state").json()
-    assert state["mode"] == "standing"
+    assert state["mode"] == "unknown"  # not "standing": nothing says so yet
     for field in ("target", "com", "left_foot", "right_foot", "base", "step", "state_age_s"):
         assert state[field] is None, field
     assert state["services"] == dict.fromkeys(DEFAULT_EXPECTED_SERVICES, False)
@@ -193,6 +193,9 @@ def test_mode_of_prefers_a_walking_field_and_falls_back_to_milestones():
     assert mode_of(legacy, now=11.5, walking_window_s=1.0) == "standing"
     standing = Snapshot(robot_state=robot_state(), milestone=milestone(), milestone_at=10.0)
     assert mode_of(standing, now=10.5, walking_window_s=1.0) == "standing"
+    assert mode_of(Snapshot(), now=10.5, walking_window_s=1.0) == "unknown"
+    double_support = Snapshot(milestone=milestone(None), milestone_at=10.0)
+    assert mode_of(double_support, now=10.5, walking_window_s=1.0) == "standing"
 
 
 def test_targets_of_other_senders_show_in_state(api):

@@ -9,7 +9,7 @@ from schemas import Milestone, PlannedLandingArea, PlannedRail
 # Strict: a JSON string, bool, NaN or infinity is refused rather than coerced.
 StrictFinite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 
-Mode = Literal["standing", "walking", "fallen"]
+Mode = Literal["unknown", "standing", "walking", "fallen"]
 
 
 class TargetRequest(BaseModel):
@@ -88,7 +88,8 @@ class StateReport(ServicesReport):
     t: float = Field(description="s, api clock when this report was made")
     mode: Mode = Field(
         description="'fallen', 'walking' or 'standing' (standing: no step in progress and the "
-        "robot settled, its base over the feet's midpoint and at rest)"
+        "robot settled, its base over the feet's midpoint and at rest); 'unknown' before any "
+        "robot state or milestone is heard"
     )
     arrived: bool = Field(
         description="standing in the canonical stance of the target, within 1 cm and 2 deg; "

@@ -96,7 +96,8 @@ def arrived(
 
 
 def mode_of(snapshot: Snapshot, now: float, walking_window_s: float) -> Mode:
-    """'fallen', 'walking' or 'standing' at monotonic time ``now`` (s).
+    """'fallen', 'walking' or 'standing' at monotonic time ``now`` (s); 'unknown' while
+    neither a robot state nor a milestone has been heard.
 
     The robot state decides when it says (fallen; walking while a step is in progress or the
     robot has not yet settled after it, see ``settled``); with no robot state, a milestone
@@ -110,6 +111,8 @@ def mode_of(snapshot: Snapshot, now: float, walking_window_s: float) -> Mode:
         assert state is not None
         return "standing" if not walking and settled(state, snapshot.base_speed) else "walking"
     milestone, received = snapshot.milestone, snapshot.milestone_at
+    if state is None and (milestone is None or received is None):
+        return "unknown"  # nothing heard of the robot: "standing" would be a guess
     if milestone is not None and milestone.swing is not None and received is not None:
         return "walking" if now - received <= walking_window_s else "standing"
     return "standing"
