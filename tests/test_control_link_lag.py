@@ -10,11 +10,11 @@ touchdown within 5 mm and 2 deg of its milestone, the final stance within 1.5 cm
 and the service cores in one process stand up under the soak's random world targets.
 Commands that stop for 12 ticks mid-walk (the robot holds its last command, then jumps to
 the fresh one) at 2.45 s or 3.3 s of this walk are ridden out in lockstep. Which instants
-fall moves with the physics: on four physics steps per tick lockstep falls at 2.9 s, on five
-it fell at 4.1 s; lag 1 with the pattern generator's lookahead rides out all six instants of
-bench/bench_command_freeze.py on four steps (4.1 s fell on five), without the lookahead two
-fall. Since the robot waits up to 0.5 s for a live pattern generator, such a freeze takes a
-dead or hung one.
+fall moves with the physics: on three physics steps per tick (the code) lockstep falls at
+4.1 s, on four at 2.9 s, on five at 4.1 s; lag 1 with the pattern generator's lookahead rides
+out all six instants of bench/bench_command_freeze.py on three steps and on four (4.1 s fell
+on five), without the lookahead three fall on three steps, two on four. Since the robot
+waits up to 0.5 s for a live pattern generator, such a freeze takes a dead or hung one.
 """
 
 from __future__ import annotations
