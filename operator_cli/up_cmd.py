@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import threading
 import time
@@ -25,6 +24,7 @@ from services.common.control_link import add_control_link_argument
 from services.common.credentials import ensure_credentials
 from services.common.errors import ZenohConfigError
 from services.common.process import configure_logging
+from services.common.signal_relay import SignalRelay
 from services.common.zenoh_config import (
     CREDENTIALS_FILE,
     DEFAULT_ROUTER_ENDPOINT,
@@ -141,8 +141,8 @@ def run(args: argparse.Namespace) -> int:
             return 2
         log.info("bus credentials %s %s", "written to" if made else "from", dictionary)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    # Set from the relay's thread: Event.set in the handler can deadlock on stop.wait's lock.
+    SignalRelay(lambda _signum: stop.set()).install()
     supervisor = Supervisor(process_specs(args))
     supervisor.start()
     url = f"http://127.0.0.1:{args.port}"

@@ -183,3 +183,32 @@ def test_ctrl_c_interrupts_a_client_waiting_for_its_router():
     finally:
         child.kill()
         child.wait()
+
+
+def test_close_session_closes_a_real_router_session_in_time():
+    from services.common.zenoh_config import close_session, start_router
+    from tests.processes import free_tcp_endpoint
+
+    session = start_router(free_tcp_endpoint())
+    assert close_session(session, timeout_s=5.0)
+    assert session.is_closed()
+
+
+def test_close_session_gives_up_on_a_close_that_does_not_return(capfd):
+    """The bound itself (a session that hangs in close cannot be made on demand: the close
+    here waits on an event instead), and the stacks dumped to stderr for the log."""
+    import threading
+
+    from services.common.zenoh_config import close_session
+
+    released = threading.Event()
+
+    class Stuck:
+        def close(self) -> None:
+            released.wait(10.0)
+
+    try:
+        assert close_session(Stuck(), timeout_s=0.2) is False  # type: ignore[arg-type]
+    finally:
+        released.set()
+    assert "in close" in capfd.readouterr().err  # the stuck thread's frame, by name

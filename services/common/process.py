@@ -18,13 +18,13 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from types import FrameType
 from typing import Self
 
 from services.common.bus import Bus, InMemoryBus, Subscription, ZenohBus
 from services.common.bus_log import BusLogHandler
 from services.common.cli import LogLevelError, log_level
 from services.common.errors import OpenCancelled
+from services.common.signal_relay import SignalRelay
 
 STOP_DUMP_S = 8.0  # s after SIGINT/SIGTERM a service still running dumps its threads' stacks
 
@@ -87,14 +87,15 @@ class ServiceProcess:
         self._handler: BusLogHandler | None = None
         self._log_clock = log_clock
         self._bus_log_level = bus_log_level
-        self._previous_handlers: dict[int, object] = {}
+        self._signals = SignalRelay(self._on_signal)
+        self._trapped = False
         self.opened = False  # the real bus opened (False: stopped before it did)
         self._signal: int | None = None  # the signal that asked the stop, logged at exit
         # Trapped from here, not from __enter__: a stop during the service's own setup
         # between the two (the robot's backend) must end it cleanly, not kill it.
         if threading.current_thread() is threading.main_thread():  # only there can Python trap
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
+            self._signals.install()
+            self._trapped = True
 
     @property
     def bus(self) -> Bus:
@@ -124,7 +125,8 @@ class ServiceProcess:
 
     def on_stop(self, hook: Callable[[], None]) -> None:
         """Call `hook()` when a stop is asked (at once if one already was): for a loop that
-        does not watch `running`. Runs in the signal handler: keep it to setting a flag."""
+        does not watch `running`. Runs on the signal relay's thread (services.common.
+        signal_relay) or the caller's: keep it to setting a flag."""
         self._on_stop.append(hook)
         if self._stop.is_set():
             hook()
@@ -155,15 +157,16 @@ class ServiceProcess:
         if self._token is not None:
             self._token.close()
         self.bus.close()  # joins the bus's threads and closes the zenoh session
-        for sig, previous in self._previous_handlers.items():
-            signal.signal(sig, previous)  # type: ignore[arg-type]
+        if self._trapped:
+            self._signals.restore()
+            self._trapped = False
         faulthandler.cancel_dump_traceback_later()
         self.log.info("stopped")
 
-    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        # Flags only, no logging: the handler runs on the main thread between any two
-        # bytecodes, perhaps inside the bus's publisher lock, and a log record the bus
-        # forwards would publish and wait for that lock forever (a robot hung on SIGTERM).
+    def _on_signal(self, signum: int) -> None:
+        # On the relay's thread, not in the handler: the stop's Event.set takes a lock the
+        # main thread may hold (inside Event.wait). No logging still: a record the bus
+        # forwards would wait for the bus's publisher lock while the main thread publishes.
         self._signal = signum
         self.stop()
         # A service still here STOP_DUMP_S later is stuck: every thread's stack goes to

@@ -18,6 +18,7 @@ and ``transport/auth/usrpwd/dictionary_file`` (the router).
 """
 
 import argparse
+import faulthandler
 import json
 import logging
 import os
@@ -375,6 +376,20 @@ def router_config(
         multicast_scouting=multicast_scouting,
         base=base,
     )
+
+
+def close_session(session: zenoh.Session, timeout_s: float) -> bool:
+    """Close ``session``, waiting at most ``timeout_s`` wall s; False if it was still closing
+    then (every thread's stack is dumped to stderr, and the close goes on in a daemon thread:
+    the caller may exit without it). A router stopped under a loaded make test once did not
+    close in 30 s, holding its SIGTERM up."""
+    closer = threading.Thread(target=session.close, name="zenoh-close", daemon=True)
+    closer.start()
+    closer.join(timeout_s)
+    if not closer.is_alive():
+        return True
+    faulthandler.dump_traceback(all_threads=True)
+    return False
 
 
 def start_router(

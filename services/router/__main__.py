@@ -5,7 +5,8 @@ bus is open to anyone who reaches the endpoint, and the router says so at start.
 
 from __future__ import annotations
 
-import signal
+import logging
+import os
 import sys
 import threading
 from pathlib import Path
@@ -13,8 +14,16 @@ from pathlib import Path
 from services.common.cli import command_parser
 from services.common.errors import BusError, ZenohConfigError
 from services.common.process import configure_logging
-from services.common.zenoh_config import DEFAULT_ROUTER_ENDPOINT, ROUTER_CONFIG, start_router
+from services.common.signal_relay import SignalRelay
+from services.common.zenoh_config import (
+    DEFAULT_ROUTER_ENDPOINT,
+    ROUTER_CONFIG,
+    close_session,
+    start_router,
+)
 from services.supervisor.spare import wait_if_spare
+
+CLOSE_PATIENCE_S = 5.0  # wall s the router's zenoh session may take to close once stopped
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,26 +42,33 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     log = configure_logging("router", args)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    SignalRelay(lambda _signum: stop.set()).install()  # not stop.set in the handler: it hung
     if args.dictionary is not None and not args.dictionary.is_file():
         log.error("no credentials dictionary at %s", args.dictionary)
         return 2
     try:
-        with start_router(args.listen, dictionary=args.dictionary):
-            log.info("routing on %s", args.listen)
-            if args.dictionary is None:
-                log.warning("OPEN BUS: no authentication, no ACL (--dictionary FILE secures it)")
-            else:
-                log.info("authentication and the ACL of %s on", ROUTER_CONFIG)
-            while not stop.wait(0.1):
-                pass
+        session = start_router(args.listen, dictionary=args.dictionary)
     except ZenohConfigError as error:
         log.error("cannot configure the router: %s", error)
         return 2
     except BusError as error:
         log.error("cannot start the router on %s: %s", args.listen, error)
         return 1
+    try:
+        log.info("routing on %s", args.listen)
+        if args.dictionary is None:
+            log.warning("OPEN BUS: no authentication, no ACL (--dictionary FILE secures it)")
+        else:
+            log.info("authentication and the ACL of %s on", ROUTER_CONFIG)
+        while not stop.wait(0.1):
+            pass
+    finally:
+        if not close_session(session, CLOSE_PATIENCE_S):
+            # Asked to stop, it stops: the sockets go with the process.
+            log.error("the zenoh session did not close within %g s: exiting without it",
+                      CLOSE_PATIENCE_S)  # fmt: skip
+            logging.shutdown()
+            os._exit(0)
     return 0
 
 
