@@ -45,13 +45,16 @@ def test_the_router_stops_on_sigterm_every_time_however_the_signal_falls():
 
     for k in range(20):
         router = subprocess.Popen(
-            [sys.executable, "-m", "services.router", "--listen", free_tcp_endpoint(), "-q"],
+            [sys.executable, "-m", "services.router", "--listen", free_tcp_endpoint()],
             stderr=subprocess.PIPE,
             text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
         try:
-            time.sleep(0.5 + 0.0137 * k)  # past start-up, at a different phase of each turn
+            assert router.stderr is not None
+            line = router.stderr.readline()  # its handlers are in place once it routes
+            assert "routing on" in line, line
+            time.sleep(0.0137 * k)  # at a different phase of each 0.1 s turn
             router.send_signal(signal.SIGTERM)
             _, err = router.communicate(timeout=10)
         finally:
