@@ -19,7 +19,6 @@ and RAILSTEP_HOT_PATH_SPEED (default 5; 1 for the real-time figures) choose the 
 from __future__ import annotations
 
 import json
-import math
 import os
 import random
 import re
@@ -37,6 +36,7 @@ from mcap.reader import make_reader
 from bench.bench_sim_speed import TICKS_PER_S, cpu_seconds_by_service, robot_rate
 from bench.bench_stack import free_port, post, wait_healthy
 from bench.proc_stats import cpu_seconds
+from tests.test_soak import random_target  # the soak's own target stream
 
 # The last commit before the hot-path redesign (issue 16): the "old path".
 BASELINE = os.environ.get("RAILSTEP_HOT_PATH_BASELINE", "5d375ae")
@@ -73,13 +73,6 @@ def recorded_states(log_dir: Path) -> tuple[int, int]:
                 state = json.loads(message.data)
                 walking[state["t"]] = bool(state.get("walking", False))
     return len(walking), sum(walking.values())
-
-
-def random_target(rng: random.Random) -> dict:
-    """A world target as the soak draws them (tests/test_soak.py): uniform in a 0.8 m disc,
-    yaw uniform in (-3.1, 3.1) rad."""
-    r, a = 0.8 * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
-    return {"x": r * math.cos(a), "y": r * math.sin(a), "theta": rng.uniform(-3.1, 3.1)}
 
 
 def run_stack(code: Path, seconds: float = SECONDS, speed: float = SPEED) -> StackFigures:

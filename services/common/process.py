@@ -88,14 +88,12 @@ class ServiceProcess:
         self._log_clock = log_clock
         self._bus_log_level = bus_log_level
         self._signals = SignalRelay(self._on_signal)
-        self._trapped = False
         self.opened = False  # the real bus opened (False: stopped before it did)
         self._signal: int | None = None  # the signal that asked the stop, logged at exit
         # Trapped from here, not from __enter__: a stop during the service's own setup
         # between the two (the robot's backend) must end it cleanly, not kill it.
         if threading.current_thread() is threading.main_thread():  # only there can Python trap
             self._signals.install()
-            self._trapped = True
 
     @property
     def bus(self) -> Bus:
@@ -157,9 +155,7 @@ class ServiceProcess:
         if self._token is not None:
             self._token.close()
         self.bus.close()  # joins the bus's threads and closes the zenoh session
-        if self._trapped:
-            self._signals.restore()
-            self._trapped = False
+        self._signals.restore()  # nothing to put back if it was never installed
         faulthandler.cancel_dump_traceback_later()
         self.log.info("stopped")
 

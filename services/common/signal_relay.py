@@ -4,8 +4,8 @@ Why: a Python signal handler runs on the main thread between two bytecodes, perh
 thread holds a lock. `threading.Event.wait` holds its condition's lock on the way in and out
 of its wait, and `Event.set` takes that lock: a handler that sets an Event the main thread is
 waiting on deadlocks the process for good. A router stopped by SIGTERM hung so, its main
-thread blocked in `Event.set` called from inside its own `Event.wait` (1 stop in ~60 under
-load; py-spy showed the frame). So the handler only writes the signal's number into a pipe (no
+thread blocked in `Event.set` called from inside its own `Event.wait` (3 stops in ~100;
+py-spy showed the frame). So the handler only writes the signal's number into a pipe (no
 Python lock taken); a daemon thread reads it and makes the call, off the main thread, where
 waiting for a lock the main thread holds for a moment is harmless.
 """
@@ -46,7 +46,7 @@ class SignalRelay:
             self._previous[sig] = signal.signal(sig, self._handle)
 
     def restore(self) -> None:
-        """Put the previous handlers back and end the relay thread."""
+        """Put the previous handlers back and end the relay thread (nothing if not installed)."""
         for sig, previous in self._previous.items():
             signal.signal(sig, previous)  # type: ignore[arg-type]
         self._previous.clear()

@@ -32,6 +32,10 @@
     return Math.round(Math.sign(value) * scaled * 1000) / 1000 || 0; // no -0
   }
 
+  function centred(stick) {
+    return stick.x === 0 && stick.y === 0 && stick.yaw === 0;
+  }
+
   function connectedPad() {
     const pads = navigator.getGamepads ? Array.from(navigator.getGamepads()) : [];
     return pads.find((gp) => gp && gp.connected && gp.axes.length >= 2) || null;
@@ -60,7 +64,7 @@
     try {
       if (await monitor.post("/steer", stick)) {
         pad.sent += 1;
-        if (stick.x === 0 && stick.y === 0 && stick.yaw === 0) pad.releases += 1;
+        if (centred(stick)) pad.releases += 1;
       }
     } finally {
       inFlight = false;
@@ -96,7 +100,7 @@
     const stick = gp ? stickOf(gp) : { ...CENTRED };
     pad.stick = stick;
     const stopPressed = Boolean(gp && gp.buttons[STOP_BUTTON] && gp.buttons[STOP_BUTTON].pressed);
-    const offCentre = stick.x !== 0 || stick.y !== 0 || stick.yaw !== 0;
+    const offCentre = !centred(stick);
     if (stopPressed && !pad.stopHeld) {
       pad.streaming = false;
       pad.latched = offCentre;
